@@ -299,7 +299,9 @@ def test_assignment_and_select_need_equal_formats() -> None:
         select(1, a, b)
     with pytest.raises(TypeError, match="needs a 8-bit raw value, not 7 bits"):
         FixedValue(S("s8.4"), Signal(7))
-    assert a.eq(b.resize(S("s8.4"))) is not None
+    stmt = a.eq(b.resize(S("s8.4")))  # s8.3 -> s8.4: one zero appended below the point, then the top 8 bits
+    assert stmt.lhs is a.raw and len(stmt.rhs) == 8
+    assert repr(stmt.rhs) == f"(s (slice (s (cat (const 1'd0) {b.raw!r})) 0:8))"
     assert (a * b).format == S("s8.4").mul_result(S("s8.3"))
     assert a.shift(3).format == Format(True, 8, 1) and a.shift(3).raw is a.raw
 
