@@ -7,6 +7,8 @@ never a traceback; a traceback means a bug in ugvhdl.
 from __future__ import annotations
 
 import contextlib
+import os
+import signal
 import sys
 from collections.abc import Iterator
 from pathlib import Path
@@ -59,6 +61,54 @@ def _tool_errors() -> Iterator[None]:
         raise click.ClickException(f"synthesis failed: {exc}") from None
 
 
+@contextlib.contextmanager
+def _output(folder: Path, command: str, force: bool, reads: tuple[str | Path | None, ...] = ()) -> Iterator[Path]:
+    """The one way a command writes its output folder (see ugvhdl/_files.py): a folder that holds anything but
+    an earlier output is not replaced without --force, and a file-system error ends the command with a message
+    that names the path (exit 1), the previous output left as it was."""
+    from ._files import OutputError, atomic_dir
+
+    try:
+        with atomic_dir(folder, command=command, force=force, inputs=[p for p in reads if p is not None]) as tmp:
+            yield tmp
+    except OutputError as exc:
+        raise click.ClickException(str(exc)) from None
+
+
+_force = click.option(
+    "--force", is_flag=True, help="Replace OUT even if it holds files that ugvhdl did not write (they are deleted)."
+)
+
+
+class _Terminated(KeyboardInterrupt):
+    """SIGTERM, raised where the program is, so that everything a Ctrl-C cleans up is cleaned up too."""
+
+
+_MAIN_PID = os.getpid()
+
+
+def _on_sigterm(signum: int, frame: object) -> None:
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)  # a second SIGTERM ends the process at once
+    if os.getpid() != _MAIN_PID:  # a forked child: die as it would have without us
+        os.kill(os.getpid(), signal.SIGTERM)
+        return
+    raise _Terminated()
+
+
+class _Cli(click.Group):
+    """The group: an interrupted command (Ctrl-C, or SIGTERM from ``timeout`` or a service manager) ends with a
+    message and exit code 130 or 143, after its temporary output is removed, instead of click's "Aborted!"."""
+
+    def invoke(self, ctx: click.Context):
+        try:
+            return super().invoke(ctx)
+        except KeyboardInterrupt as exc:
+            term = isinstance(exc, _Terminated)
+            how = "terminated by SIGTERM" if term else "interrupted"
+            click.echo(f"ugvhdl: {how}; the command's output was not written.", err=True)
+            raise SystemExit(143 if term else 130) from None
+
+
 class _Progress:
     """The mission's status line on a terminal; silent in logs (CI), where only the result line is printed."""
 
@@ -78,7 +128,7 @@ def _say():
     return (lambda msg: click.echo(f"  {msg} ...", err=True)) if sys.stderr.isatty() else None
 
 
-@click.group(context_settings={"help_option_names": ["-h", "--help"]})
+@click.group(cls=_Cli, context_settings={"help_option_names": ["-h", "--help"]})
 @click.version_option(__version__, prog_name="ugvhdl")
 def cli() -> None:
     """ugvhdl: a YAML controller design for an unmanned ground vehicle, compiled to verified fixed-point
@@ -133,6 +183,7 @@ def check(design: str) -> None:
 )
 @click.option("--time-limit", type=float, help="Give up after this much simulated time (s) [from the design].")
 @click.option("--no-plots", is_flag=True, help="Skip the PNG plots.")
+@_force
 def simulate(
     design: str,
     mission: str | None,
@@ -141,13 +192,15 @@ def simulate(
     vcd: str | None,
     time_limit: float | None,
     no_plots: bool,
+    force: bool,
 ) -> None:
     """Fly a mission in closed loop: the truck model against the controller on one backend.
 
     Writes OUT/trace.csv (one row per sample: plant state, controller inputs, outputs and state registers, raw
-    integers for the bit-true backends), OUT/summary.json and plots of the path and the speed.
+    integers for the bit-true backends), OUT/summary.json and plots of the path and the speed. A --vcd path inside
+    OUT is written into the new OUT.
     """
-    from ._files import atomic_dir, write_atomic
+    from ._files import OutputError, check_file_target, write_atomic
     from .sim import run_mission, write_run
     from .sim.verilator import VerilatorError
 
@@ -160,9 +213,23 @@ def simulate(
             f"the '{backend}' backend simulates no clock cycles; use amaranth.", param_hint="--vcd"
         )
     folder = Path(out) if out else Path("build") / "sim" / f"{d.name}-{g.mission.name}-{backend}"
+    vcd_in = None  # the VCD's place inside the output folder, if it is there
+    if vcd is not None:
+        real_vcd, real_folder = Path(os.path.realpath(vcd)), Path(os.path.realpath(folder))
+        if real_vcd == real_folder:
+            raise click.BadParameter(f"'{vcd}' is the output folder itself; name a file.", param_hint="--vcd")
+        if real_folder in real_vcd.parents:
+            vcd_in = real_vcd.relative_to(real_folder)
+        else:
+            try:
+                check_file_target(Path(vcd), inputs=[design])
+            except OutputError as exc:
+                raise click.BadParameter(str(exc), param_hint="--vcd") from None
     progress = _Progress(f"{g.mission.name} [{backend}]")
-    with atomic_dir(folder) as tmp:
-        tmp_vcd = (tmp / "_wave.vcd") if vcd else None
+    with _output(folder, "simulate", force, reads=(design,)) as tmp:
+        tmp_vcd = None if vcd is None else tmp / (vcd_in or "_wave.vcd")
+        if tmp_vcd is not None:
+            tmp_vcd.parent.mkdir(parents=True, exist_ok=True)
         try:
             run = run_mission(g, backend, time_limit=time_limit, vcd=tmp_vcd, progress=progress)
         except VerilatorError as exc:
@@ -170,8 +237,8 @@ def simulate(
         finally:
             progress.close()
         write_run(run, tmp, plots=not no_plots)
-        if tmp_vcd is not None:
-            write_atomic(Path(vcd), tmp_vcd.read_bytes())
+        if tmp_vcd is not None and vcd_in is None:
+            write_atomic(Path(vcd), tmp_vcd.read_bytes(), inputs=[design])
             tmp_vcd.unlink()
     s = run.summary()
     status = "completed" if s["completed"] else "NOT completed"
@@ -191,13 +258,13 @@ def simulate(
 @click.option(
     "--out", "-o", type=click.Path(file_okay=False), help="Folder for compare.json and plots [RUN_B/compare]."
 )
-def compare(run_a: str, run_b: str, design_path: str | None, out: str | None) -> None:
+@_force
+def compare(run_a: str, run_b: str, design_path: str | None, out: str | None, force: bool) -> None:
     """Compare two simulation folders: bit-exactness, first divergent sample, path deviation, error plots.
 
     Writes compare.json and the plots of the thesis' figures 31-40: the distance to the current waypoint
     against X and against Y for both runs, and those errors sorted in descending order.
     """
-    from ._files import atomic_dir
     from .sim.compare import compare_runs, load_run
 
     try:
@@ -213,7 +280,7 @@ def compare(run_a: str, run_b: str, design_path: str | None, out: str | None) ->
         raise click.ClickException(f"the design {path} has no mission '{sa['mission']}'.")
     folder = Path(out) if out else Path(run_b) / "compare"
     try:
-        with atomic_dir(folder) as tmp:
+        with _output(folder, "compare", force, reads=(run_a, run_b, path)) as tmp:
             result = compare_runs(Path(run_a), Path(run_b), tmp, (m.x, m.y))
     except FileNotFoundError as exc:
         raise click.ClickException(str(exc)) from None
@@ -262,6 +329,7 @@ def compare(run_a: str, run_b: str, design_path: str | None, out: str | None) ->
     show_default=True,
     help="frame: a sample per sensor frame (hardware in the loop); timer: every sample period (stand-alone).",
 )
+@_force
 def build(
     design: str,
     targets: tuple[str, ...],
@@ -273,6 +341,7 @@ def build(
     pins: str | None,
     baud: float,
     strobe: str,
+    force: bool,
 ) -> None:
     """Compile DESIGN: the controller core as Verilog, and per target a resource and timing report.
 
@@ -285,7 +354,6 @@ def build(
     OUT/BOARD/              with --board: the ISE project of the board top (top.v, top.ucf, top.prj, top.xst,
                             build_top.sh), board.json, and report.json/.txt of the whole top on that device
     """
-    from ._files import atomic_dir
     from .back.build import DEFAULT_TARGETS, TARGETS
     from .back.build import build as run_build
 
@@ -303,7 +371,7 @@ def build(
         targets = tuple(dict.fromkeys((*targets, _board_check(check_board, g, board, pins, baud, strobe))))
     folder = Path(out) if out else Path("build") / d.name
     say = _say()
-    with atomic_dir(folder) as tmp, _tool_errors():
+    with _output(folder, "build", force, reads=(design, pins)) as tmp, _tool_errors():
         summary = run_build(g, tmp, targets, synth=not no_synth, n_paths=paths, progress=say)
         if board is not None:
             from .back.board_build import board_build
@@ -353,6 +421,7 @@ def build(
     is_flag=True,
     help="No board: serve the board top's Verilog (Verilator) on a pseudo-terminal and fly against it.",
 )
+@_force
 def hil(
     design: str,
     mission: str | None,
@@ -364,6 +433,7 @@ def hil(
     time_limit: float | None,
     no_plots: bool,
     simulate: bool,
+    force: bool,
 ) -> None:
     """Hardware in the loop: the truck on this PC, the controller on the board, one frame per sample.
 
@@ -375,7 +445,6 @@ def hil(
     import contextlib
     import json
 
-    from ._files import atomic_dir
     from .hil import HilBackend, HilError, serve_simulated
     from .sim import run_mission, write_run
     from .sim.verilator import VerilatorError
@@ -399,7 +468,7 @@ def hil(
                 server = stack.enter_context(serve_simulated(g, "pty", progress=say))
                 port = server.port
             backend = stack.enter_context(HilBackend(g, port=port, baud=baud, timeout=timeout, retries=retries))
-            with atomic_dir(folder) as tmp:
+            with _output(folder, "hil", force, reads=(design,)) as tmp:
                 try:
                     run = run_mission(g, backend, time_limit=time_limit, progress=progress)
                 finally:
@@ -479,6 +548,7 @@ def _echo_board(folder: Path, b: dict) -> None:
 @click.option(
     "--max-frac", type=int, default=16, show_default=True, help="Fractional bits of the high-precision start."
 )
+@_force
 def wordlength(
     design: str,
     missions: tuple[str, ...],
@@ -493,6 +563,7 @@ def wordlength(
     no_amaranth: bool,
     mult_weight: float,
     max_frac: int,
+    force: bool,
 ) -> None:
     """Search the fixed-point formats of DESIGN: the cheapest word lengths with which the truck still reaches
     every waypoint and stays within TOLERANCE of the float path (chapter 7's missing tool).
@@ -504,7 +575,6 @@ def wordlength(
 
     Ctrl-C stops the sweep and writes the best proposal found so far (exit code 130).
     """
-    from ._files import atomic_dir
     from .wordlength import SearchConfig, SweepProgress, default_model, propose, write_outputs
 
     if tolerance <= 0:
@@ -527,7 +597,7 @@ def wordlength(
     )
     progress = SweepProgress()
     try:
-        with _tool_errors(), atomic_dir(Path(out)) as tmp:
+        with _tool_errors(), _output(Path(out), "wordlength", force, reads=(design,)) as tmp:
             try:
                 prop = propose(
                     design,
@@ -579,6 +649,8 @@ def wordlength(
 
 
 def main() -> None:
+    """The entry point: SIGTERM is handled here, like Ctrl-C (library code installs no handlers)."""
+    signal.signal(signal.SIGTERM, _on_sigterm)
     cli(prog_name="ugvhdl")
 
 

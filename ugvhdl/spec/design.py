@@ -309,6 +309,22 @@ def _check_version(root: Node, ctx: Context) -> bool:
     return True
 
 
+#: The longest design or mission name: both become file and folder names (build/sim/DESIGN-MISSION-BACKEND and
+#: the temporary folder beside it must stay within a file name's 255 bytes); the name rule keeps them ASCII.
+NAME_MAX_CHARS = 64
+
+
+def _check_name_length(name: str, loc: Location, what: str, becomes: str, ctx: Context) -> bool:
+    if len(name) <= NAME_MAX_CHARS:
+        return True
+    ctx.error(
+        f"{what} has {len(name)} characters, but it becomes part of file names ({becomes}), so it may have at "
+        f"most {NAME_MAX_CHARS}.",
+        loc,
+    )
+    return False
+
+
 def _check_name(name: str, loc: Location, noun: str, ctx: Context) -> bool:
     if NAME_PATTERN.fullmatch(name):
         return True
@@ -373,6 +389,11 @@ def _check_missions(node: Node, ctx: Context, what: str) -> dict[str, MissionSpe
     out: dict[str, MissionSpec] = {}
     for name, mnode in node.value.items():
         if not _check_name(name, node.key_locs[name], "mission", ctx):
+            continue
+        short = name if len(name) <= 24 else name[:24] + "..."
+        if not _check_name_length(
+            name, node.key_locs[name], f"the mission name '{short}'", "build/sim/DESIGN-MISSION-BACKEND", ctx
+        ):
             continue
         label = f"mission '{name}'"
         m = _MISSION.check(mnode, ctx, label)
@@ -658,6 +679,8 @@ def parse_design(root: Node, path: str, text: str = "") -> Design:
         "blocks": _Pass(),
     }
     top, _ = Record(fields).check_entries(root, ctx, "the design", fields)
+    if isinstance(top.get("name"), str):
+        _check_name_length(top["name"], root.value["name"].loc, "'name'", "build/NAME/NAME.v", ctx)
     _check_timing(top, root, ctx)
 
     def section(key: str) -> Node | None:

@@ -1,0 +1,420 @@
+"""Output folders (ugvhdl/_files.py and the commands that write them): nothing of the user's is lost, nothing is
+left half-written, no temporary folder is left behind (issue 11, items 1-6)."""
+
+from __future__ import annotations
+
+import errno
+import json
+import multiprocessing
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+from click.testing import CliRunner
+
+from ugvhdl import _files
+from ugvhdl._files import MANIFEST, OutputError, atomic_dir, remove_stale
+from ugvhdl.cli import cli
+
+ROOT = Path(__file__).resolve().parent.parent
+RC_TRUCK = ROOT / "designs" / "rc_truck.yaml"
+SIM = ["simulate", str(RC_TRUCK), "-b", "fixed", "--time-limit", "1", "--no-plots"]
+
+
+def run(*args: str):
+    return CliRunner().invoke(cli, list(args))
+
+
+def snapshot(folder: Path) -> dict[str, bytes]:
+    """Every file under ``folder`` with its bytes (hidden ones too)."""
+    return {p.relative_to(folder).as_posix(): p.read_bytes() for p in sorted(folder.rglob("*")) if p.is_file()}
+
+
+def temporaries(parent: Path) -> list[str]:
+    return sorted(p.name for p in parent.iterdir() if p.name.startswith(".") and "ugvhdl" in p.name)
+
+
+def build(out: Path, *extra: str):
+    return run("build", str(RC_TRUCK), "--no-synth", "-o", str(out), *extra)
+
+
+# -- item 1: only an earlier output of ugvhdl is replaced ------------------------------------------------------------
+
+
+def test_a_folder_with_the_users_files_is_refused_and_left_alone(tmp_path):
+    out = tmp_path / "mine"
+    out.mkdir()
+    (out / "notes.txt").write_text("my notes")
+    r = build(out)
+    assert r.exit_code == 1
+    assert r.stderr == (
+        f"Error: {out} already exists and was not written by ugvhdl (it has no .ugvhdl-output.json); replacing it "
+        "would delete what it holds. Choose another folder, or give --force to replace it.\n"
+    )
+    assert snapshot(out) == {"notes.txt": b"my notes"}
+    assert temporaries(tmp_path) == []
+
+
+def test_a_file_added_to_an_output_is_refused_force_replaces(tmp_path):
+    out = tmp_path / "b"
+    assert build(out).exit_code == 0
+    manifest = json.loads((out / MANIFEST).read_text())
+    assert manifest == {"ugvhdl_output": 1, "command": "build", "files": ["design.json", "rc_truck.v"]}
+    assert build(out).exit_code == 0  # an earlier output alone is replaced
+    (out / "keep.txt").write_text("x")
+    (out / "sub").mkdir()
+    (out / "sub" / "more.txt").write_text("y")
+    r = build(out)
+    assert r.exit_code == 1
+    assert r.stderr == (
+        f"Error: {out} holds keep.txt, sub/, which ugvhdl did not write; replacing the folder would delete them. "
+        "Move them away, choose another folder, or give --force to replace it.\n"
+    )
+    assert (out / "keep.txt").read_text() == "x"
+    r = build(out, "--force")
+    assert r.exit_code == 0, r.output
+    assert sorted(p.name for p in out.iterdir()) == [MANIFEST, "design.json", "rc_truck.v"]
+
+
+def test_an_empty_folder_is_filled_and_builds_stay_byte_identical(tmp_path):
+    (tmp_path / "a").mkdir()
+    assert build(tmp_path / "a").exit_code == 0
+    assert build(tmp_path / "b").exit_code == 0
+    assert snapshot(tmp_path / "a") == snapshot(tmp_path / "b")
+
+
+def test_the_folder_of_the_design_is_refused_even_with_force(tmp_path):
+    proj = tmp_path / "designs"
+    proj.mkdir()
+    design = proj / "rc.yaml"
+    design.write_text(RC_TRUCK.read_text())
+    for extra in ((), ("--force",)):
+        r = run("build", str(design), "--no-synth", "-o", str(proj), *extra)
+        assert r.exit_code == 1
+        assert r.stderr == (
+            f"Error: {proj} cannot be the output folder: it contains {design}, which this command reads, and "
+            "replacing the folder would delete it; name another folder (--force does not override this).\n"
+        )
+    assert snapshot(proj) == {"rc.yaml": RC_TRUCK.read_bytes()}
+    r = run("wordlength", str(design), "--out", str(proj), "--no-synth", "--no-amaranth", "--workers", "1")
+    assert r.exit_code == 1
+    assert f"Error: {proj} cannot be the output folder: it contains {design}" in r.stderr
+    assert snapshot(proj) == {"rc.yaml": RC_TRUCK.read_bytes()}
+
+
+def test_compare_never_replaces_a_run_it_compares_and_its_output_nests_in_a_run(tmp_path):
+    a, b = tmp_path / "a", tmp_path / "b"
+    assert run(*SIM, "-o", str(a)).exit_code == 3  # 3: mission not completed in 1 s
+    assert run(*SIM, "-o", str(b)).exit_code == 3
+    before = snapshot(a)
+    r = run("compare", str(a), str(b), "-o", str(a), "--force")
+    assert r.exit_code == 1
+    assert r.stderr == (
+        f"Error: {a} cannot be the output folder: it is {a}, which this command reads, and replacing the folder "
+        "would delete it; name another folder (--force does not override this).\n"
+    )
+    assert snapshot(a) == before
+    r = run("compare", str(a), str(b))  # writes b/compare, an output inside an output
+    assert r.exit_code == 0, r.output
+    assert (b / "compare" / "compare.json").is_file()
+    assert run(*SIM, "-o", str(b)).exit_code == 3  # b holds only outputs of ugvhdl: replaced
+    assert not (b / "compare").exists()
+
+
+# -- item 2: a VCD inside the output folder --------------------------------------------------------------------------
+
+
+def test_a_vcd_inside_the_output_folder_lands_in_the_new_folder(tmp_path):
+    out = tmp_path / "out"
+    for _ in range(2):  # into a new folder, then replacing the earlier output
+        r = run(
+            "simulate", str(RC_TRUCK), "-b", "amaranth", "--time-limit", "0.2", "--no-plots",
+            "--vcd", str(out / "waves" / "w.vcd"), "-o", str(out),
+        )  # fmt: skip
+        assert r.exit_code == 3, r.output
+        assert "$enddefinitions" in (out / "waves" / "w.vcd").read_text()
+        assert "waves/w.vcd" in json.loads((out / MANIFEST).read_text())["files"]
+    assert temporaries(tmp_path) == []
+
+
+def test_a_vcd_elsewhere_still_works_and_never_overwrites_the_design(tmp_path):
+    vcd = tmp_path / "elsewhere" / "w.vcd"
+    args = ["simulate", str(RC_TRUCK), "-b", "amaranth", "--time-limit", "0.2", "--no-plots"]
+    r = run(*args, "--vcd", str(vcd), "-o", str(tmp_path / "out"))
+    assert r.exit_code == 3, r.output
+    assert vcd.stat().st_size > 0
+    r = run(*args, "--vcd", str(RC_TRUCK), "-o", str(tmp_path / "out2"))
+    assert r.exit_code == 2
+    assert r.stderr.endswith(
+        f"Error: Invalid value for --vcd: cannot write {RC_TRUCK}: this command reads that file.\n"
+    )
+    assert not (tmp_path / "out2").exists()
+
+
+# -- item 3: -o . and -o .., and a failing rename ---------------------------------------------------------------------
+
+
+def test_the_current_folder_and_its_ancestors_are_refused(tmp_path, monkeypatch):
+    here = tmp_path / "here"
+    here.mkdir()
+    monkeypatch.chdir(here)
+    for out, why in ((".", "it is the current folder"), ("..", "it contains the current folder")):
+        r = build(Path(out), "--force")
+        assert r.exit_code == 1
+        assert r.stderr == (
+            f"Error: {out} cannot be the output folder: {why}, and replacing the folder would delete it; "
+            "name another folder (--force does not override this).\n"
+        )
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["here"]
+    assert list(here.iterdir()) == []
+
+
+def test_a_failing_swap_removes_its_temporary_folder_and_keeps_the_old_output(tmp_path, monkeypatch):
+    out = tmp_path / "out"
+    assert build(out).exit_code == 0
+    before = snapshot(out)
+    real = os.rename
+
+    def busy(src, dst, *a, **kw):
+        if os.path.abspath(src) == str(out):
+            raise OSError(errno.EBUSY, "Device or resource busy", str(src))
+        return real(src, dst, *a, **kw)
+
+    monkeypatch.setattr(os, "rename", busy)
+    r = build(out)
+    assert r.exit_code == 1
+    assert r.stderr == f"Error: cannot replace the output folder {out}: Device or resource busy.\n"
+    assert snapshot(out) == before
+    assert temporaries(tmp_path) == []
+
+
+# -- item 4: SIGTERM, SIGKILL and stale temporary folders ------------------------------------------------------------
+
+
+def _start_long_run(out: Path) -> subprocess.Popen:
+    """A whole amaranth mission (minutes) through ``python -m ugvhdl``, once its temporary folder exists."""
+    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    p = subprocess.Popen(
+        [sys.executable, "-m", "ugvhdl", "simulate", str(RC_TRUCK), "-b", "amaranth", "--no-plots", "-o", str(out)],
+        cwd=ROOT,
+        env=env,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    deadline = time.monotonic() + 120
+    while not temporaries(out.parent):
+        assert p.poll() is None, p.communicate()
+        assert time.monotonic() < deadline, "no temporary folder appeared"
+        time.sleep(0.05)
+    time.sleep(0.3)  # inside the simulation now
+    return p
+
+
+def test_sigterm_cleans_up_and_exits_143_without_traceback(tmp_path):
+    out = tmp_path / "out"
+    p = _start_long_run(out)
+    p.send_signal(signal.SIGTERM)
+    stdout, stderr = p.communicate(timeout=60)
+    assert p.returncode == 143
+    assert stderr == "ugvhdl: terminated by SIGTERM; the command's output was not written.\n"
+    assert stdout == ""
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_after_sigkill_the_next_run_removes_the_stale_folder_and_nothing_else(tmp_path):
+    p = _start_long_run(tmp_path / "out")
+    p.kill()
+    p.wait()
+    (stale,) = temporaries(tmp_path)
+    assert stale.startswith(f".out.ugvhdl-{p.pid}-")
+    users = [tmp_path / ".mine.tmp", tmp_path / f".x.ugvhdl-{p.pid}-0123abcd.tmp"]  # the second has no marker
+    for u in users:
+        u.mkdir()
+        (u / "data").write_text("keep")
+    alive = tmp_path / f".y.ugvhdl-{os.getpid()}-0123abcd.tmp"  # marked, but its run is alive
+    alive.mkdir()
+    (alive / ".ugvhdl-partial.json").write_text(json.dumps({"host": os.uname().nodename, "pid": os.getpid()}))
+    assert run(*SIM, "-o", str(tmp_path / "other")).exit_code == 3
+    assert not (tmp_path / stale).exists()
+    assert all((u / "data").read_text() == "keep" for u in users)
+    assert alive.is_dir()
+
+
+def test_ctrl_c_removes_the_temporary_folder_and_exits_130(tmp_path, monkeypatch):
+    import ugvhdl.sim
+
+    def interrupted(*a, **kw):
+        assert temporaries(tmp_path)
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(ugvhdl.sim, "run_mission", interrupted)
+    r = run(*SIM, "-o", str(tmp_path / "out"))
+    assert r.exit_code == 130
+    assert r.stderr == "ugvhdl: interrupted; the command's output was not written.\n"
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_remove_stale_needs_pattern_marker_host_and_a_dead_pid(tmp_path):
+    dead = subprocess.Popen([sys.executable, "-c", "pass"])
+    dead.wait()
+    host = os.uname().nodename
+
+    def folder(name: str, marker: dict | None) -> Path:
+        f = tmp_path / name
+        f.mkdir()
+        if marker is not None:
+            (f / ".ugvhdl-partial.json").write_text(json.dumps(marker))
+        return f
+
+    stale = folder(f".o.ugvhdl-{dead.pid}-00000000.tmp", {"host": host, "pid": dead.pid})
+    keep = [
+        folder(f".o.ugvhdl-{dead.pid}-00000001.tmp", {"host": "elsewhere", "pid": dead.pid}),
+        folder(f".o.ugvhdl-{dead.pid}-00000002.tmp", {"host": host, "pid": dead.pid + 1}),
+        folder(f".o.ugvhdl-{dead.pid}-00000003.tmp", None),
+        folder(f"o.ugvhdl-{dead.pid}-00000004.tmp", {"host": host, "pid": dead.pid}),
+        folder(".o.12345.tmp", {"host": host, "pid": dead.pid}),
+    ]
+    assert remove_stale(tmp_path) == [stale]
+    assert all(k.is_dir() for k in keep)
+
+
+# -- item 5: runs into one folder at once ----------------------------------------------------------------------------
+
+
+def _racer(out: str, ident: int, barrier, results) -> None:
+    try:
+        with atomic_dir(Path(out), command="race") as tmp:
+            barrier.wait()
+            for name in ("a.txt", "b.txt", "sub/c.txt"):
+                (tmp / name).parent.mkdir(exist_ok=True)
+                (tmp / name).write_text(f"{ident}\n" * 1000)
+        results.put((ident, "ok"))
+    except OutputError as exc:
+        results.put((ident, f"refused: {exc}"))
+    except BaseException as exc:  # any other exception is what this test looks for
+        results.put((ident, f"{type(exc).__name__}: {exc}"))
+
+
+def test_many_runs_into_one_folder_at_once_leave_one_complete_output(tmp_path):
+    n = 30
+    ctx = multiprocessing.get_context("fork")
+    barrier, results = ctx.Barrier(n), ctx.Queue()
+    out = tmp_path / "out"
+    procs = [ctx.Process(target=_racer, args=(str(out), i, barrier, results)) for i in range(n)]
+    for p in procs:
+        p.start()
+    outcomes = dict(results.get(timeout=120) for _ in procs)
+    for p in procs:
+        p.join(timeout=60)
+    assert outcomes == dict.fromkeys(range(n), "ok")
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["out"]  # no temporary folder, no lock file
+    files = snapshot(out)
+    assert sorted(files) == [MANIFEST, "a.txt", "b.txt", "sub/c.txt"]
+    assert len({files[k] for k in ("a.txt", "b.txt", "sub/c.txt")}) == 1  # all three from one run
+
+
+# -- item 6: file-system errors, names too long ------------------------------------------------------------------------
+
+
+def test_an_output_below_a_file_is_a_clear_error(tmp_path):
+    (tmp_path / "afile").write_text("x")
+    r = build(tmp_path / "afile" / "sub")
+    assert r.exit_code == 1
+    assert (
+        r.stderr == f"Error: cannot write {tmp_path / 'afile' / 'sub'}: {tmp_path / 'afile'} is a file, not a folder.\n"
+    )
+    assert (tmp_path / "afile").read_text() == "x"
+
+
+def test_a_read_only_parent_is_a_clear_error(tmp_path, monkeypatch):
+    real = os.mkdir
+    parent = tmp_path / "ro"
+    parent.mkdir()
+
+    def read_only(path, *a, **kw):  # root ignores chmod, so the file system's answer is played here
+        if os.path.dirname(os.path.abspath(path)) == str(parent):
+            raise PermissionError(errno.EACCES, "Permission denied", str(path))
+        return real(path, *a, **kw)
+
+    monkeypatch.setattr(os, "mkdir", read_only)
+    r = build(parent / "out")
+    assert r.exit_code == 1
+    assert r.stderr == f"Error: cannot write the output folder {parent / 'out'}: Permission denied.\n"
+    assert list(parent.iterdir()) == []
+
+
+def test_a_full_disk_is_a_clear_error_and_the_previous_output_stays(tmp_path, monkeypatch):
+    out = tmp_path / "out"
+    assert build(out).exit_code == 0
+    before = snapshot(out)
+    real = Path.write_text
+
+    def full(self, *a, **kw):
+        if self.name == "design.json":
+            raise OSError(errno.ENOSPC, "No space left on device")  # as write() raises it: no file name
+        return real(self, *a, **kw)
+
+    monkeypatch.setattr(Path, "write_text", full)
+    r = build(out)
+    assert r.exit_code == 1
+    assert r.stderr == f"Error: cannot write the output folder {out}: No space left on device.\n"
+    assert snapshot(out) == before
+    assert temporaries(tmp_path) == []
+
+
+def test_a_name_too_long_is_refused_before_any_work(tmp_path):
+    out = tmp_path / ("x" * 300)
+    r = build(out)
+    assert r.exit_code == 1
+    assert r.stderr == (
+        f"Error: cannot write {out}: the name 'xxxxxxxxxxxxxxxxxxxxxxxx...' has 300 bytes; a file name may have at "
+        "most 255.\n"
+    )
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_a_file_name_too_long_inside_the_output_names_the_output_path(tmp_path):
+    out = tmp_path / "out"
+    out.mkdir()
+    with pytest.raises(OutputError) as exc, atomic_dir(out, command="test") as tmp:
+        (tmp / ("y" * 300 + ".v")).write_text("module")
+    assert str(exc.value) == f"cannot write {out / ('y' * 300 + '.v')}: File name too long."
+    assert list(tmp_path.iterdir()) == [out] and list(out.iterdir()) == []
+
+
+def test_a_design_name_that_cannot_be_a_file_name_is_a_check_error(tmp_path):
+    text = RC_TRUCK.read_text()
+    assert "\nname: rc_truck\n" in text
+    path = tmp_path / "long.yaml"
+    path.write_text(text.replace("\nname: rc_truck\n", "\nname: " + "a" * 300 + "\n"))
+    line = text.splitlines().index("name: rc_truck") + 1
+    r = run("check", str(path))
+    assert r.exit_code == 1
+    assert r.stderr == (
+        f"{path}:{line}:7: error: 'name' has 300 characters, but it becomes part of file names (build/NAME/NAME.v), "
+        "so it may have at most 64.\n1 error found.\n"
+    )
+    path.write_text(text.replace("\nname: rc_truck\n", "\nname: ../x\n"))
+    r = run("check", str(path))
+    assert r.exit_code == 1
+    assert "error: 'name' must be a name (letters, digits and '_', not starting with a digit)" in r.stderr
+
+
+def test_output_folders_get_the_users_permissions_not_mkdtemps_0700(tmp_path):
+    umask = os.umask(0o022)
+    os.umask(umask)
+    assert build(tmp_path / "out").exit_code == 0
+    assert (tmp_path / "out").stat().st_mode & 0o777 == 0o777 & ~umask
+
+
+def test_write_atomic_refuses_a_folder_and_errors_name_the_file(tmp_path):
+    with pytest.raises(OutputError, match=f"^cannot write {tmp_path}: it is a folder.$"):
+        _files.write_atomic(tmp_path, "x")
+    (tmp_path / "f").write_text("x")
+    with pytest.raises(OutputError, match="is a file, not a folder"):
+        _files.write_atomic(tmp_path / "f" / "g.vcd", "x")
