@@ -87,7 +87,7 @@ def test_no_synth_build_and_atomic_failure(tmp_path, monkeypatch):
     out = tmp_path / "core"
     result = CliRunner().invoke(cli, ["build", "designs/rc_truck.yaml", "--no-synth", "--out", str(out)])
     assert result.exit_code == 0, result.output
-    assert sorted(p.name for p in out.iterdir()) == ["design.json", "rc_truck.v"]
+    assert sorted(p.name for p in out.iterdir()) == [".ugvhdl-output.json", "design.json", "rc_truck.v"]
     before = {p: p.read_bytes() for p in out.iterdir()}
 
     def boom(*a, **k):

@@ -212,7 +212,7 @@ def test_cli_hil_simulated_writes_the_simulate_outputs(tmp_path):
     out = tmp_path / "h"
     res = CliRunner().invoke(cli, ["hil", DESIGN, "--simulate", "--time-limit", "2", "--no-plots", "--out", str(out)])
     assert res.exit_code == 3, res.output  # the time limit ends the mission early
-    assert {p.name for p in out.iterdir()} == {"trace.csv", "summary.json", "hil.json"}
+    assert {p.name for p in out.iterdir()} == {".ugvhdl-output.json", "trace.csv", "summary.json", "hil.json"}
     summary = json.loads((out / "summary.json").read_text())
     assert summary["backend"] == "hil" and summary["samples"] == 20
     link = json.loads((out / "hil.json").read_text())

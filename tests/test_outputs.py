@@ -289,10 +289,10 @@ def test_remove_stale_needs_pattern_marker_host_and_a_dead_pid(tmp_path):
 def _racer(out: str, ident: int, barrier, results) -> None:
     try:
         with atomic_dir(Path(out), command="race") as tmp:
-            barrier.wait()
             for name in ("a.txt", "b.txt", "sub/c.txt"):
                 (tmp / name).parent.mkdir(exist_ok=True)
                 (tmp / name).write_text(f"{ident}\n" * 1000)
+            barrier.wait()  # every run swaps its folder in at the same moment
         results.put((ident, "ok"))
     except OutputError as exc:
         results.put((ident, f"refused: {exc}"))
@@ -301,7 +301,7 @@ def _racer(out: str, ident: int, barrier, results) -> None:
 
 
 def test_many_runs_into_one_folder_at_once_leave_one_complete_output(tmp_path):
-    n = 30
+    n = 40
     ctx = multiprocessing.get_context("fork")
     barrier, results = ctx.Barrier(n), ctx.Queue()
     out = tmp_path / "out"
