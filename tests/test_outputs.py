@@ -418,3 +418,42 @@ def test_write_atomic_refuses_a_folder_and_errors_name_the_file(tmp_path):
     (tmp_path / "f").write_text("x")
     with pytest.raises(OutputError, match="is a file, not a folder"):
         _files.write_atomic(tmp_path / "f" / "g.vcd", "x")
+
+
+def test_a_mission_name_too_long_for_a_folder_name_is_a_check_error(tmp_path):
+    text = RC_TRUCK.read_text()
+    assert "\n  star:\n" in text
+    path = tmp_path / "long.yaml"
+    path.write_text(text.replace("\n  star:\n", "\n  " + "s" * 65 + ":\n"))
+    line = text.splitlines().index("  star:") + 1
+    r = run("check", str(path))
+    assert r.exit_code == 1
+    assert r.stderr == (
+        f"{path}:{line}:3: error: the mission name '{'s' * 24}...' has 65 characters, but it becomes part of file "
+        "names (build/sim/DESIGN-MISSION-BACKEND), so it may have at most 64.\n1 error found.\n"
+    )
+
+
+def test_a_vcd_below_a_file_and_a_symlinked_output_are_refused_before_any_work(tmp_path):
+    (tmp_path / "afile").write_text("x")
+    args = ["simulate", str(RC_TRUCK), "-b", "amaranth", "--time-limit", "0.2", "--no-plots"]
+    r = run(*args, "--vcd", str(tmp_path / "afile" / "w.vcd"), "-o", str(tmp_path / "out"))
+    assert r.exit_code == 2
+    assert r.stderr.endswith(
+        f"Error: Invalid value for --vcd: cannot write {tmp_path / 'afile' / 'w.vcd'}: {tmp_path / 'afile'} is a "
+        "file, not a folder.\n"
+    )
+    target = tmp_path / "target"
+    target.mkdir()
+    (target / "data").write_text("keep")
+    (tmp_path / "link").symlink_to(target)
+    r = build(tmp_path / "link")
+    assert r.exit_code == 1
+    assert r.stderr == (
+        f"Error: {tmp_path / 'link'} is a symbolic link, which ugvhdl never writes; replacing it would remove the "
+        "link. Choose another folder, or give --force to replace it.\n"
+    )
+    assert build(tmp_path / "link", "--force").exit_code == 0
+    assert (target / "data").read_text() == "keep"  # --force replaced the link, not what it points to
+    assert (tmp_path / "link").is_dir() and not (tmp_path / "link").is_symlink()
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["afile", "link", "target"]
