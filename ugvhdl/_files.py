@@ -216,8 +216,7 @@ def _foreign(folder: Path) -> list[str] | None:
         listed = set(json.loads((folder / MANIFEST).read_text(encoding="utf-8"))["files"])
     except (OSError, ValueError, KeyError, TypeError):
         return None
-    dirs = {str(Path(f).parent.as_posix()) for f in listed}
-    dirs |= {p.as_posix() for f in listed for p in Path(f).parents}
+    dirs = {p.as_posix() for f in listed for p in Path(f).parents}  # the folders on the way to listed files
     out: list[str] = []
 
     def walk(path: Path, rel: str) -> None:
