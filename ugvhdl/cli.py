@@ -15,7 +15,7 @@ import click
 
 from . import __version__
 from ._progress import StatusLine, bar
-from .errors import DesignError, DesignErrors
+from .errors import DesignError, DesignErrors, DesignNote, DesignWarning
 
 BACKEND_NAMES = ("float", "fixed", "amaranth", "verilator")
 
@@ -41,11 +41,23 @@ def _graph(design, mission: str | None):
     from .ir import build_graph
 
     try:
-        return build_graph(design, mission)
+        graph = build_graph(design, mission)
     except DesignErrors as exc:
         _fail(exc)
     except DesignError as exc:
         _fail(DesignErrors([exc]))
+    for w in _new_remarks(graph, DesignWarning):
+        click.echo(str(w), err=True)
+    return graph
+
+
+def _new_remarks(graph, kind: type[DesignWarning]) -> list[DesignWarning]:
+    """The graph's warnings (or notes) not yet shown by this command: a command that builds the graph of
+    every mission shows each once."""
+    shown = click.get_current_context().meta.setdefault(f"ugvhdl.shown.{kind.KIND}", set())
+    new = [r for r in graph.remarks if type(r) is kind and r not in shown]
+    shown.update(new)
+    return new
 
 
 @contextlib.contextmanager
@@ -104,15 +116,19 @@ def check(design: str) -> None:
     """
     d = _load(design)
     lines = []
+    notes = []
     for name in d.missions:
         g = _graph(d, name)
         lines.append(f"  mission {name}: {len(d.missions[name].x)} waypoints")
+        notes += _new_remarks(g, DesignNote)
     click.echo(
         f"{design}: ok: {len(d.blocks)} blocks, static latency {g.latency + 2} cycles from start to done "
         f"({(g.latency + 2) / d.clock_hz * 1e9:.0f} ns at {d.clock_hz / 1e6:g} MHz)"
     )
     for line in lines:
         click.echo(line)
+    for note in notes:
+        click.echo(str(note))
 
 
 @cli.command()
@@ -517,6 +533,7 @@ def wordlength(
     for m in missions:
         if m not in d.missions:
             _fail(DesignErrors([DesignError(f"the design has no mission '{m}'; it has {', '.join(d.missions)}.")]))
+    _graph(d, missions[0] if missions else None)  # its mistakes and warnings, before the search starts
     config = SearchConfig(
         missions=tuple(dict.fromkeys(missions)) or None,
         tolerance=tolerance,

@@ -22,7 +22,7 @@ from typing import Any, ClassVar
 import numpy as np
 from amaranth.hdl import Const, Module, Signal, Value, signed, unsigned
 
-from ..errors import DesignError, Location
+from ..errors import DesignError, DesignNote, DesignWarning, Location
 from ..fixed import (
     Fixed,
     FixedValue,
@@ -35,11 +35,23 @@ from ..fixed import (
     resize,
 )
 from ..spec.design import BlockSpec, Design, MissionSpec
-from ..spec.schema import Choice, Field, FormatRef
+from ..spec.schema import Choice, Field, FormatRef, rate_text
 
-__all__ = ["Block", "Events", "Signals", "auto_gain_format", "const_raw", "output_resize_params", "register"]
+__all__ = [
+    "QUANTISATION_WARNING",
+    "Block",
+    "Events",
+    "Signals",
+    "auto_gain_format",
+    "const_raw",
+    "output_resize_params",
+    "register",
+]
 
 Signals = dict[str, Any]  # port name -> numpy array (float or raw integers)
+
+#: A constant whose quantised value is further than this (relative) from the value written gets a warning.
+QUANTISATION_WARNING = 0.10
 
 
 class Events:
@@ -99,6 +111,8 @@ class Block(ABC):
         self.state_formats: dict[str, Format] = {}
         #: Quantised constants for the report: name -> (wanted, quantised value, format).
         self.constants: dict[str, tuple[float, float, Format]] = {}
+        #: Warnings and notes on the block's constants, for the user (they do not stop the design).
+        self.remarks: list[DesignWarning] = []
 
     # --- locations and errors -----------------------------------------------------------------------------
 
@@ -110,13 +124,46 @@ class Block(ABC):
     def error(self, message: str, param: str | None = None) -> DesignError:
         return DesignError(f"block '{self.name}' ({self.TYPE}): {message}", self.loc(param))
 
-    def constant(self, name: str, value: float, fmt: Format, param: str | None = None) -> int:
-        """Quantise a parameter into ``fmt`` (round to nearest), remembering the error for the report."""
+    def constant(
+        self, name: str, value: float, fmt: Format, param: str | None = None, *, zero_means: str | None = None
+    ) -> int:
+        """Quantise a parameter into ``fmt`` (round to nearest), remembering the error for the report.
+
+        A value that is lost in quantisation is reported at its line: when it becomes 0, an error if
+        ``zero_means`` says why the block cannot work with 0 (a threshold, a limit), else a warning; when it
+        moves by more than :data:`QUANTISATION_WARNING` of itself, a warning. A value given per second gets a
+        note with the per-sample value it became.
+        """
+        param = param or name
         try:
             raw, _err = quantize_constant(value, fmt, Rounding.ROUND)
         except FormatError as exc:
-            raise self.error(f"its {name}: {exc}", param or name) from None
-        self.constants[name] = (value, raw * 2.0**-fmt.frac, fmt)
+            raise self.error(f"its {name}: {exc}", param) from None
+        q = raw * 2.0**-fmt.frac
+        self.constants[name] = (value, q, fmt)
+        written = self.spec.param_text.get(param)
+        if written is not None and rate_text(written):
+            self.remarks.append(
+                DesignNote(
+                    f"block '{self.name}' ({self.TYPE}): its {name} {written.strip()} is {value:.6g} per sample "
+                    f"(times the sample period of {self.design.sample_period:g} s), quantised to {q:.6g} in {fmt}.",
+                    self.loc(param),
+                )
+            )
+        if value == 0:
+            return raw
+        lost = f"its {name} {value:.6g} quantises to {q:.6g} in {fmt} (steps of {fmt.resolution:.6g})"
+        if raw == 0 and zero_means is not None:
+            raise self.error(f"{lost}, so {zero_means}.", param)
+        if raw == 0:
+            self.remarks.append(
+                DesignWarning(f"block '{self.name}' ({self.TYPE}): {lost}: none of it is left.", self.loc(param))
+            )
+        elif abs(q - value) > QUANTISATION_WARNING * abs(value):
+            off = abs(q - value) / abs(value)
+            self.remarks.append(
+                DesignWarning(f"block '{self.name}' ({self.TYPE}): {lost}, {off:.0%} off.", self.loc(param))
+            )
         return raw
 
     # --- formats and timing --------------------------------------------------------------------------------

@@ -53,7 +53,9 @@ class MissionPlanner(Block):
         self.diff_fmt = fmt.sub_result(fmt)
         self.sq_fmt = self.diff_fmt.mul_result(self.diff_fmt)
         self.d2_fmt = self.sq_fmt.add_result(self.sq_fmt)
-        self.thr2 = self.constant("threshold²", self.p["threshold"] ** 2, self.d2_fmt, "threshold")
+        self.thr2 = self.constant(
+            "threshold²", self.p["threshold"] ** 2, self.d2_fmt, "threshold", zero_means="no waypoint is ever reached"
+        )
         ibits = max(1, (self.n - 1).bit_length())
         self.index_fmt = Format(False, ibits, 0)
         self.out_formats = {"x_sp": fmt, "y_sp": fmt, "index": self.index_fmt, "arrived": Format(False, 1, 0)}

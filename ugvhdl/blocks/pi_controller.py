@@ -2,7 +2,9 @@
 
 ``integration: trapezoidal`` (the default, as the thesis' text says) accumulates ``S += e + e_prev`` and uses
 ``I = S/2`` (an exact shift); ``integration: backward`` is the literal ``z/(z-1)`` of equation 6.2,
-``S += e`` and ``I = S``. Ki is per sample. The accumulator saturates in its own format.
+``S += e`` and ``I = S``. Ki is per sample: ``I`` sums the error over samples, and either rule's sum is
+``∫e dt / T``, so a Ki per second (``ki: 0.02 /s``) is ``Ki·T`` per sample for both. The accumulator saturates
+in its own format.
 """
 
 from __future__ import annotations
@@ -22,7 +24,7 @@ class PIController(Block):
     PARAMS = {
         "format": FormatRef(),
         "kp": Number(),
-        "ki": Number(),
+        "ki": Number(rate=True),
         "integration": Choice("trapezoidal", "backward", default="trapezoidal"),
         "acc_format": FormatRef(required=False, default=None),
         "kp_format": FormatRef(required=False, default=None),

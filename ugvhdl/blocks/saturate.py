@@ -25,7 +25,7 @@ def clamp_hw(v: FixedValue, limit_raw: int) -> FixedValue:
 
 
 def limit_raw(block: Block, fmt: Format, param: str = "limit") -> int:
-    raw = block.constant(param, block.p[param], fmt, param)
+    raw = block.constant(param, block.p[param], fmt, param, zero_means="the output is always 0")
     if -raw < fmt.min_raw:  # a symmetric clamp needs -limit too
         raise block.error(f"the limit {block.p[param]:g} must fit its negative in {fmt} too.", param)
     return raw

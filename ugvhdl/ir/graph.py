@@ -19,7 +19,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from ..blocks import BLOCK_TYPES, Block
-from ..errors import DesignError, DesignErrors
+from ..errors import DesignError, DesignErrors, DesignWarning, Location
 from ..fixed import Format
 from ..spec.design import Connection, Design, MissionSpec
 
@@ -47,6 +47,8 @@ class Graph:
     latency: int  # cycles from the input registers to the output registers
     min_interval: int = 1  # cycles from one start strobe to the earliest next one (start to done)
     notes: list[str] = field(default_factory=list)
+    #: Warnings and notes of the blocks (constants that lost their value, gains given per second), in file order.
+    remarks: list[DesignWarning] = field(default_factory=list)
 
     @functools.cached_property
     def planner(self) -> str | None:
@@ -257,4 +259,7 @@ def build_graph(design: Design, mission: str | None = None) -> Graph:
                 )
             ]
         )
-    return Graph(design, ms, blocks, balanced, formats, start, latency, latency + 2)
+    remarks = sorted(
+        (r for b in blocks.values() for r in b.remarks), key=lambda r: (r.loc or Location("", 0, 0), r.message)
+    )
+    return Graph(design, ms, blocks, balanced, formats, start, latency, latency + 2, remarks=remarks)

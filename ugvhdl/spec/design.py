@@ -628,6 +628,21 @@ def _check_timing(top: dict[str, Any], root: Node, ctx: Context) -> None:
         )
 
 
+def _check_design_name(top: dict[str, Any], root: Node, ctx: Context) -> None:
+    """The design's name is its Verilog top module's: it must not be a cell of an FPGA library."""
+    from .library_cells import FAMILY_NAMES, library_of
+
+    name = top.get("name")
+    family = library_of(name) if isinstance(name, str) else None
+    if family is not None:
+        ctx.error(
+            f"the design name '{name}' is taken by a cell of the {FAMILY_NAMES[family]} library: the Verilog top "
+            "module is named after the design, and yosys would take the library cell in its place; choose another "
+            "name.",
+            root.value["name"].loc,
+        )
+
+
 def parse_design(root: Node, path: str, text: str = "") -> Design:
     """Check a parsed design file completely and return the typed design, or raise every error at once."""
     ctx = Context()
@@ -659,6 +674,9 @@ def parse_design(root: Node, path: str, text: str = "") -> Design:
     }
     top, _ = Record(fields).check_entries(root, ctx, "the design", fields)
     _check_timing(top, root, ctx)
+    _check_design_name(top, root, ctx)
+    period = top.get("sample_period")
+    ctx.sample_period = period if isinstance(period, float) else None  # for gains given per second
 
     def section(key: str) -> Node | None:
         v = top.get(key)

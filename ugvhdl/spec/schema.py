@@ -42,6 +42,7 @@ __all__ = [
     "did_you_mean",
     "item",
     "one_of",
+    "rate_text",
     "short",
 ]
 
@@ -61,11 +62,13 @@ class Context:
     """Where checking records its findings.
 
     ``formats`` resolves named formats for :class:`FormatRef`; a name whose definition was rejected maps to
-    :data:`INVALID`, so that references to it are not reported a second time.
+    :data:`INVALID`, so that references to it are not reported a second time. ``sample_period`` (s) converts
+    a rate given per second (``0.02 /s``) into the per-sample number the hardware uses; ``None`` when unknown.
     """
 
     errors: list[DesignError] = field(default_factory=list)
     formats: Mapping[str, Any] = field(default_factory=dict)
+    sample_period: float | None = None
 
     def error(self, message: str, loc: Location | None) -> Any:
         self.errors.append(DesignError(message, loc))
@@ -165,7 +168,9 @@ class Field(ABC):
 
 
 _UNITS = {"deg": math.pi / 180.0, "rad": 1.0}
-_QUANTITY = re.compile(r"\s*([-+]?(?:\d[\d_]*\.?[\d_]*|\.\d[\d_]*)(?:[eE][-+]?\d+)?)\s*([A-Za-z°]+)\s*")
+#: Units of a rate (a gain per unit of time), converted with the design's sample period.
+_RATE_UNITS = ("/s",)
+_QUANTITY = re.compile(r"\s*([-+]?(?:\d[\d_]*\.?[\d_]*|\.\d[\d_]*)(?:[eE][-+]?\d+)?)\s*(/?[A-Za-z°]+)\s*")
 _NUMBER_TEXT = re.compile(r"[-+]?(?:\d[\d_]*\.?[\d_]*|\.\d[\d_]*)(?:[eE][-+]?\d+)?")
 
 
@@ -190,9 +195,17 @@ def _number_hint(node: Node) -> str:
     return f"; YAML 1.1 reads {v} as text, so write it as {yaml11_float(v)}"
 
 
+def rate_text(text: str) -> bool:
+    """Whether ``text`` is a rate with its unit (``0.02 /s``), which :class:`Number` converts per sample."""
+    m = _QUANTITY.fullmatch(text)
+    return m is not None and m.group(2) in _RATE_UNITS
+
+
 class Number(Field):
     """A real number; ``angle=True`` also takes ``"30 deg"`` or ``"0.5 rad"`` and gives radians.
 
+    ``rate=True`` is a gain per sample that may also be given per second, ``"0.02 /s"``: it is multiplied by
+    the sample period (so that the design keeps its behaviour in time when the sample period changes).
     ``positive`` rejects zero and below; ``minimum``/``maximum`` are inclusive, ``below`` is a strict bound.
     """
 
@@ -204,11 +217,12 @@ class Number(Field):
         maximum: float | None = None,
         below: float | None = None,
         angle: bool = False,
+        rate: bool = False,
         **kw: Any,
     ) -> None:
         super().__init__(**kw)
         self.positive, self.minimum, self.maximum, self.below = positive, minimum, maximum, below
-        self.angle = angle
+        self.angle, self.rate = angle, rate
 
     def _show(self, v: float) -> str:
         if self.angle:
@@ -220,12 +234,17 @@ class Number(Field):
         quantity = _QUANTITY.fullmatch(v) if isinstance(v, str) and not _NUMBER_TEXT.fullmatch(v.strip()) else None
         if quantity is not None:
             number, unit = quantity.groups()
-            if not self.angle:
+            if self.rate:
+                v = self._per_sample(number, unit, ctx, what, node.loc)
+                if v is INVALID:
+                    return v
+            elif not self.angle:
                 return ctx.error(
-                    f"{what} must be a plain number, not the text '{v}'; only angles take a unit ('30 deg').",
+                    f"{what} must be a plain number, not the text '{v}'; only angles ('30 deg') and integral gains "
+                    "('0.02 /s') take a unit.",
                     node.loc,
                 )
-            if unit not in _UNITS:
+            elif unit not in _UNITS:
                 guess = closest(unit, list(_UNITS))
                 hint = f"; did you mean '{number} {guess}'?" if guess is not None else "."
                 return ctx.error(
@@ -233,9 +252,12 @@ class Number(Field):
                     f"radians){hint}",
                     node.loc,
                 )
-            v = float(number.replace("_", "")) * _UNITS[unit]
+            else:
+                v = float(number.replace("_", "")) * _UNITS[unit]
         elif isinstance(v, bool) or not isinstance(v, int | float):
             expected = "an angle (a number in radians, or such as '30 deg')" if self.angle else "a number"
+            if self.rate:
+                expected = "a number (per sample, or per second such as '0.02 /s')"
             return ctx.error(f"{what} must be {expected}, not {describe(node)}{_number_hint(node)}.", node.loc)
         try:
             v = float(v)
@@ -253,6 +275,23 @@ class Number(Field):
         if self.below is not None and v >= self.below:
             return ctx.error(f"{what} must be below {self._show(self.below)}, not {shown}.", node.loc)
         return v
+
+    @staticmethod
+    def _per_sample(number: str, unit: str, ctx: Context, what: str, loc: Location) -> Any:
+        """A rate written with its unit (``0.02 /s``), as the number per sample, or INVALID."""
+        if unit not in _RATE_UNITS:
+            guess = closest(unit, list(_RATE_UNITS))
+            hint = f"; did you mean '{number} {guess}'?" if guess is not None else "."
+            return ctx.error(
+                f"{what} has the unknown unit '{unit}': a gain is per second ('/s') or, as a plain number, per "
+                f"sample{hint}",
+                loc,
+            )
+        if ctx.sample_period is None:
+            if ctx.errors:  # the sample period is wrong or missing, and that is reported already
+                return INVALID
+            return ctx.error(f"{what} is per second, but the design has no sample period to convert it with.", loc)
+        return float(number.replace("_", "")) * ctx.sample_period
 
 
 class Integer(Field):
