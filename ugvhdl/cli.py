@@ -113,6 +113,8 @@ def check(design: str) -> None:
     """Validate DESIGN: its structure, every connection and every format, for every mission.
 
     Prints every mistake as FILE:LINE:COL: error: MESSAGE and exits with 1, or prints a summary and exits 0.
+    Warnings (FILE:LINE:COL: warning: MESSAGE, such as a constant that quantises to 0) do not change the exit
+    code; notes after the summary say what a gain given per second became per sample.
     """
     d = _load(design)
     lines = []
