@@ -1107,12 +1107,12 @@ def _remarks(*changes: tuple[str, str], base: str = BASE) -> tuple[list[str], li
         (
             [("kp: 0.15", "kp: §1.0e-5")],
             "{0}: warning: block 'speed_ctl' (pi_controller): its kp 1e-05 quantises to 7.62939e-06 in s18.17 (steps "
-            "of 7.62939e-06), 24% off.",
+            "of 7.62939e-06), 23.7% off.",
         ),
         (
             [("threshold: 1.0 ", "threshold: §0.05 ")],
             "{0}: warning: block 'planner' (mission_planner): its threshold² 0.0025 quantises to 0.00390625 in s27.8 "
-            "(steps of 0.00390625), 56% off.",
+            "(steps of 0.00390625), 56.2% off.",
         ),
         (
             [("    value: 5.0 ", "    value: §1.0e-6 ")],
@@ -1120,11 +1120,11 @@ def _remarks(*changes: tuple[str, str], base: str = BASE) -> tuple[list[str], li
             "1.52588e-05): none of it is left.",
         ),
         (
-            [("    limit: 30 deg", "    limit: §0.0001")],  # 6.55 steps: 0.0000916, 8 % off, no warning
+            [("    limit: 30 deg", "    limit: §0.0001")],  # 6.55 steps round to 7: 6.8 % off, no warning
             None,
         ),
     ],
-    ids=["gain-to-0", "gain-24-percent-off", "threshold-56-percent-off", "constant-to-0", "limit-8-percent-off"],
+    ids=["gain-to-0", "gain-24-percent-off", "threshold-56-percent-off", "constant-to-0", "limit-7-percent-off"],
 )
 def test_a_constant_that_loses_its_value_is_a_warning(changes, expected):
     remarks, locs = _remarks(*changes)

@@ -162,7 +162,7 @@ class Block(ABC):
         elif abs(q - value) > QUANTISATION_WARNING * abs(value):
             off = abs(q - value) / abs(value)
             self.remarks.append(
-                DesignWarning(f"block '{self.name}' ({self.TYPE}): {lost}, {off:.0%} off.", self.loc(param))
+                DesignWarning(f"block '{self.name}' ({self.TYPE}): {lost}, {off:.1%} off.", self.loc(param))
             )
         return raw
 
