@@ -1120,11 +1120,23 @@ def _remarks(*changes: tuple[str, str], base: str = BASE) -> tuple[list[str], li
             "1.52588e-05): none of it is left.",
         ),
         (
+            [("iterations: 16", "iterations: §40")],
+            "{0}: warning: block 'bearing' (atan2): its 40 iterations rotate by atan(2^-i), which quantises to 0 in "
+            "the angle accumulator (s28.24) from i = 25 on, so the last 15 add latency and no precision.",
+        ),
+        (
             [("    limit: 30 deg", "    limit: §0.0001")],  # 6.55 steps round to 7: 6.8 % off, no warning
             None,
         ),
     ],
-    ids=["gain-to-0", "gain-24-percent-off", "threshold-56-percent-off", "constant-to-0", "limit-7-percent-off"],
+    ids=[
+        "gain-to-0",
+        "gain-24-percent-off",
+        "threshold-56-percent-off",
+        "constant-to-0",
+        "cordic-iterations-of-0",
+        "limit-7-percent-off",
+    ],
 )
 def test_a_constant_that_loses_its_value_is_a_warning(changes, expected):
     remarks, locs = _remarks(*changes)

@@ -124,6 +124,10 @@ class Block(ABC):
     def error(self, message: str, param: str | None = None) -> DesignError:
         return DesignError(f"block '{self.name}' ({self.TYPE}): {message}", self.loc(param))
 
+    def warn(self, message: str, param: str | None = None) -> None:
+        """Record a warning on the block, at ``param``'s line (the design still works)."""
+        self.remarks.append(DesignWarning(f"block '{self.name}' ({self.TYPE}): {message}", self.loc(param)))
+
     def constant(
         self, name: str, value: float, fmt: Format, param: str | None = None, *, zero_means: str | None = None
     ) -> int:
@@ -156,14 +160,9 @@ class Block(ABC):
         if raw == 0 and zero_means is not None:
             raise self.error(f"{lost}, so {zero_means}.", param)
         if raw == 0:
-            self.remarks.append(
-                DesignWarning(f"block '{self.name}' ({self.TYPE}): {lost}: none of it is left.", self.loc(param))
-            )
+            self.warn(f"{lost}: none of it is left.", param)
         elif abs(q - value) > QUANTISATION_WARNING * abs(value):
-            off = abs(q - value) / abs(value)
-            self.remarks.append(
-                DesignWarning(f"block '{self.name}' ({self.TYPE}): {lost}, {off:.1%} off.", self.loc(param))
-            )
+            self.warn(f"{lost}, {abs(q - value) / abs(value):.1%} off.", param)
         return raw
 
     # --- formats and timing --------------------------------------------------------------------------------

@@ -51,6 +51,13 @@ class Atan2(Block):
         self.z_fmt = Format(True, out.frac + self.guard + 4, out.frac + self.guard)
         zscale = 2.0**self.z_fmt.frac
         self.table = [round(math.atan(2.0**-i) * zscale) for i in range(n)]
+        useful = sum(1 for v in self.table if v != 0)
+        if useful < n:  # micro-rotations by an angle of 0: the angle is final after the last useful one
+            self.warn(
+                f"its {n} iterations rotate by atan(2^-i), which quantises to 0 in the angle accumulator "
+                f"({self.z_fmt}) from i = {useful} on, so the last {n - useful} add latency and no precision.",
+                "iterations",
+            )
         self.pi = round(math.pi * zscale)
         self.out_formats = {"out": out}
         return self.out_formats
