@@ -111,7 +111,7 @@ class Block(ABC):
         self.state_formats: dict[str, Format] = {}
         #: Quantised constants for the report: name -> (wanted, quantised value, format).
         self.constants: dict[str, tuple[float, float, Format]] = {}
-        #: Warnings and notes on the block's constants, for the user (they do not stop the design).
+        #: Warnings and notes on the block's parameters, for the user (they do not stop the design).
         self.remarks: list[DesignWarning] = []
 
     # --- locations and errors -----------------------------------------------------------------------------
