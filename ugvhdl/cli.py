@@ -198,38 +198,47 @@ def compare(run_a: str, run_b: str, design_path: str | None, out: str | None) ->
     against X and against Y for both runs, and those errors sorted in descending order.
     """
     from ._files import atomic_dir
-    from .sim.compare import compare_runs, load_run
+    from .sim.compare import CompareError, check_comparable, check_design, compare_runs, load_runs
+    from .sim.output import RunErrors
 
     try:
-        sa, _ = load_run(Path(run_a))
-    except FileNotFoundError as exc:
-        raise click.ClickException(str(exc)) from None
-    path = design_path or sa.get("design_path")
-    if path is None:
-        raise click.UsageError("give --design: the runs do not say which design they came from.")
-    d = _load(path)
-    m = d.missions.get(sa["mission"])
-    if m is None:
-        raise click.ClickException(f"the design {path} has no mission '{sa['mission']}'.")
+        ra, rb = load_runs(run_a, run_b)
+    except RunErrors as exc:
+        for e in exc.errors:
+            click.echo(str(e), err=True)
+        raise SystemExit(1) from None
     folder = Path(out) if out else Path(run_b) / "compare"
+    for r in (ra, rb):  # the output replaces its folder: never a run's folder, nor one that holds a run
+        if folder.resolve() == r.folder.resolve() or folder.resolve() in r.folder.resolve().parents:
+            raise click.BadParameter(
+                f"{folder} would replace the run {r.folder}; choose another folder.", param_hint="--out"
+            )
     try:
+        check_comparable(ra, rb)
+        path = design_path or ra.design_path
+        if path is None:
+            raise click.UsageError("give --design: the runs do not say which design they came from.")
+        mission = check_design([ra, rb], _load(path), given=design_path is not None)
         with atomic_dir(folder) as tmp:
-            result = compare_runs(Path(run_a), Path(run_b), tmp, (m.x, m.y))
-    except FileNotFoundError as exc:
+            result = compare_runs(ra, rb, tmp, mission)
+    except CompareError as exc:
         raise click.ClickException(str(exc)) from None
     dv = result["deviation_m"]
-    exact = (
-        "bit-exact"
-        if result["bit_exact"]
-        else (
-            f"first divergent sample {result['first_divergent_sample']}"
-            if result["first_divergent_sample"] is not None
-            else "not comparable bit for bit (float run)"
-        )
+    n = len(result["columns_compared"])
+    if result["bit_exact"]:
+        exact = f"bit-exact on {n} raw column{'s' if n != 1 else ''}"
+    elif result["first_divergent_sample"] is not None:
+        exact = f"first divergent sample {result['first_divergent_sample']} ({n} raw columns compared)"
+    else:
+        exact = "not comparable bit for bit (" + result["bit_exact_note"].split(";")[0] + ")"
+    only = "".join(
+        f"; only in {result[side]['folder']}: {', '.join(result['columns_only_in_' + side])}"
+        for side in ("a", "b")
+        if result["columns_only_in_" + side]
     )
     click.echo(
-        f"{result['a']['backend']} vs {result['b']['backend']} on '{result['mission']}': {exact}; path deviation "
-        f"max {dv['max']:.3f} m, rms {dv['rms']:.3f} m; wrote {folder}"
+        f"{result['a']['backend']} vs {result['b']['backend']} on '{result['mission']}': {exact}{only}; path "
+        f"deviation max {dv['max']:.3f} m, rms {dv['rms']:.3f} m; wrote {folder}"
     )
     ws = result["waypoint_error_before_switch_m"]
     click.echo(

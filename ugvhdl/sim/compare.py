@@ -3,6 +3,10 @@
 The thesis (figures 31-40) plots the distance from the truck to its current waypoint against X and against Y,
 and the same errors sorted in descending order; we draw those for both runs, and add the deviation between the
 two paths sample by sample.
+
+Two runs are compared only when they fly the same mission of the same design (the design fingerprint in
+``summary.json``), and bit for bit on the raw columns both traces have; the answer does not depend on the order
+in which the runs are given, except that "a" and "b" swap.
 """
 
 from __future__ import annotations
@@ -17,92 +21,207 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 
-from .output import read_trace
+from .output import Run, RunErrors, design_fingerprint, load_run
 
-__all__ = ["compare_runs", "load_run"]
+__all__ = ["CompareError", "check_comparable", "check_design", "compare_runs", "load_run", "load_runs"]
 
 _META = {"Software": None}
 
 
-def load_run(folder: Path) -> tuple[dict[str, Any], list[dict[str, str]]]:
-    folder = Path(folder)
-    summary_path, trace_path = folder / "summary.json", folder / "trace.csv"
-    for p in (summary_path, trace_path):
-        if not p.is_file():
-            raise FileNotFoundError(f"{folder} is not a simulation folder: {p.name} is missing.")
-    return json.loads(summary_path.read_text()), read_trace(trace_path)
+class CompareError(Exception):
+    """Two runs (or a run and a design) that cannot be compared; the message says why, in a full sentence."""
 
 
-def _waypoint_error(rows: list[dict[str, str]], mission: tuple[list[float], list[float]]) -> list[float]:
+def load_runs(*folders: Path | str) -> list[Run]:
+    """Load and check every run folder, reporting the damage of all of them at once."""
+    runs, errors = [], []
+    for folder in folders:
+        try:
+            runs.append(load_run(folder))
+        except RunErrors as exc:
+            errors.extend(exc.errors)
+    if errors:
+        raise RunErrors(errors)
+    return runs
+
+
+def _fp(fp: str | None) -> str:
+    return fp[:12] if fp else "none"
+
+
+def check_comparable(a: Run, b: Run) -> None:
+    """Refuse two runs whose traces cannot be set side by side: another mission, design or sample period."""
+    if a.mission != b.mission:
+        raise CompareError(
+            f"{a.folder} flies the mission '{a.mission}' and {b.folder} the mission '{b.mission}'; "
+            "only runs of the same mission can be compared."
+        )
+    if a.design != b.design:
+        raise CompareError(
+            f"{a.folder} is a run of the design '{a.design}' and {b.folder} of the design '{b.design}'; "
+            "only runs of the same design can be compared."
+        )
+    if a.design_fingerprint and b.design_fingerprint and a.design_fingerprint != b.design_fingerprint:
+        raise CompareError(
+            f"{a.folder} and {b.folder} are runs of two different designs named '{a.design}' (design "
+            f"fingerprints {_fp(a.design_fingerprint)} and {_fp(b.design_fingerprint)}); only runs of the same "
+            "design can be compared."
+        )
+    if a.sample_period is not None and b.sample_period is not None and a.sample_period != b.sample_period:
+        raise CompareError(
+            f"{a.folder} samples every {a.sample_period:g} s and {b.folder} every {b.sample_period:g} s; "
+            "only runs with the same sample period can be compared."
+        )
+    if a.waypoints_total != b.waypoints_total:
+        raise CompareError(
+            f"{a.folder} has {a.waypoints_total} waypoints in the mission '{a.mission}' and {b.folder} has "
+            f"{b.waypoints_total}; only runs of the same mission can be compared."
+        )
+
+
+def check_design(runs: list[Run], design: Any, given: bool) -> tuple[list[float], list[float]]:
+    """The waypoints of the runs' mission in ``design``, after checking that it is the design of the runs.
+
+    ``given``: the user named the design (``--design``), rather than the runs' ``design_path``.
+    """
+    where = "the design given with --design" if given else "the design file the runs were made from"
+    path = design.path
+    for r in runs:
+        if design.name != r.design:
+            raise CompareError(
+                f"{path} ({where}) is the design '{design.name}', but {r.folder} is a run of '{r.design}'."
+            )
+    fp = design_fingerprint(design)
+    for r in runs:
+        if r.design_fingerprint is not None and r.design_fingerprint != fp:
+            hint = (
+                "give the design they were made from"
+                if given
+                else "it has changed since; give the design they were made from with --design"
+            )
+            raise CompareError(
+                f"{path} ({where}) is not the design of the run {r.folder} (design fingerprint {_fp(fp)}, the run "
+                f"records {_fp(r.design_fingerprint)}); {hint}."
+            )
+    m = design.missions.get(runs[0].mission)
+    if m is None:
+        raise CompareError(f"{path} ({where}) has no mission '{runs[0].mission}'.")
+    if len(m.x) != runs[0].waypoints_total:
+        raise CompareError(
+            f"the mission '{m.name}' of {path} ({where}) has {len(m.x)} waypoints, but the runs record "
+            f"{runs[0].waypoints_total}; it is not the design of the runs."
+        )
+    return list(m.x), list(m.y)
+
+
+def _waypoint_error(run: Run, mission: tuple[list[float], list[float]]) -> list[float]:
     xs, ys = mission
-    out = []
-    for r in rows:
-        k = int(r["waypoint"])
-        out.append(math.hypot(float(r["x"]) - xs[k], float(r["y"]) - ys[k]))
-    return out
+    d = run.data
+    return [math.hypot(x - xs[k], y - ys[k]) for x, y, k in zip(d["x"], d["y"], d["waypoint"], strict=True)]
 
 
-def compare_runs(a: Path, b: Path, out: Path | None, mission: tuple[list[float], list[float]]) -> dict[str, Any]:
-    """Compare run folders ``a`` and ``b``; write ``compare.json`` and plots into ``out`` if given."""
-    sa, ra = load_run(a)
-    sb, rb = load_run(b)
-    raw_cols = [c for c in ra[0] if c.startswith(("in_", "out_", "state_"))] if ra else []
-    both_bit_true = sa["backend"] != "float" and sb["backend"] != "float"
-    first_div = None
-    if both_bit_true:
-        for i, (x, y) in enumerate(zip(ra, rb, strict=False)):
-            if any(x.get(c) != y.get(c) for c in raw_cols):
-                first_div = i
+def _first_divergence(a: Run, b: Run, columns: list[str]) -> int | None:
+    """The first sample at which a compared column differs, or where the shorter run ends."""
+    n = min(a.samples, b.samples)
+    first = None
+    for c in columns:
+        va, vb = a.data[c], b.data[c]
+        for i in range(n if first is None else first):
+            if va[i] != vb[i]:
+                first = i
                 break
-        if first_div is None and len(ra) != len(rb):
-            first_div = min(len(ra), len(rb))
-    n = min(len(ra), len(rb))
-    dev = [math.hypot(float(ra[i]["x"]) - float(rb[i]["x"]), float(ra[i]["y"]) - float(rb[i]["y"])) for i in range(n)]
+    if first is None and a.samples != b.samples:
+        first = n
+    return first
+
+
+def compare_runs(
+    a: Path | Run, b: Path | Run, out: Path | None, mission: tuple[list[float], list[float]]
+) -> dict[str, Any]:
+    """Compare run folders ``a`` and ``b``; write ``compare.json`` and plots into ``out`` if given."""
+    ra, rb = (r if isinstance(r, Run) else load_run(r) for r in (a, b))
+    check_comparable(ra, rb)
+    if len(mission[0]) != ra.waypoints_total:
+        raise CompareError(
+            f"the mission given has {len(mission[0])} waypoints, but the runs record {ra.waypoints_total}."
+        )
+    in_b = set(rb.columns)
+    in_a = set(ra.columns)
+    both_bit_true = ra.bit_true and rb.bit_true
+    compared = [c for c in ra.raw_columns if c in in_b] if both_bit_true else []
+    first_div = _first_divergence(ra, rb, compared) if compared else None
+    n = min(ra.samples, rb.samples)
+    xa, ya, xb, yb = ra.data["x"], ra.data["y"], rb.data["x"], rb.data["y"]
+    dev = [math.hypot(xa[i] - xb[i], ya[i] - yb[i]) for i in range(n)]
     ea, eb = _waypoint_error(ra, mission), _waypoint_error(rb, mission)
     result: dict[str, Any] = {
-        "a": {"backend": sa["backend"], "folder": str(a), "samples": len(ra), "completed": sa.get("completed")},
-        "b": {"backend": sb["backend"], "folder": str(b), "samples": len(rb), "completed": sb.get("completed")},
-        "mission": sa["mission"],
-        "bit_exact": bool(both_bit_true and first_div is None),
+        "a": _side(ra),
+        "b": _side(rb),
+        "mission": ra.mission,
+        "design": ra.design,
+        "design_fingerprint": ra.design_fingerprint or rb.design_fingerprint,
+        "design_check": (
+            "fingerprint"
+            if ra.design_fingerprint and rb.design_fingerprint
+            else "name only: a run written by an older ugvhdl records no design fingerprint"
+        ),
+        "bit_exact": bool(compared) and first_div is None,
         "first_divergent_sample": first_div,
+        "columns_compared": compared,
+        "columns_only_in_a": [c for c in ra.columns if c not in in_b],
+        "columns_only_in_b": [c for c in rb.columns if c not in in_a],
+        "samples_compared": n,
         "deviation_m": {
-            "max": max(dev, default=0.0),
-            "mean": sum(dev) / n if n else 0.0,
-            "rms": math.sqrt(sum(d * d for d in dev) / n) if n else 0.0,
-            "final": dev[-1] if dev else 0.0,
+            "max": max(dev),
+            "mean": sum(dev) / n,
+            "rms": math.sqrt(sum(d * d for d in dev) / n),
+            "final": dev[-1],
         },
         "waypoint_error_before_switch_m": {
             "a": _before_switch(ra, ea),
             "b": _before_switch(rb, eb),
         },
-        "overflow_events": {"a": sa.get("overflow_events", {}), "b": sb.get("overflow_events", {})},
+        "overflow_events": {"a": ra.overflow_events, "b": rb.overflow_events},
     }
     if not both_bit_true:
         result["bit_exact_note"] = "a float run has no raw integers; only the paths are compared."
+    elif not compared:
+        result["bit_exact_note"] = "the runs have no raw column in common; only the paths are compared."
     if out is not None:
         out.mkdir(parents=True, exist_ok=True)
         (out / "compare.json").write_text(json.dumps(result, indent=2) + "\n")
-        _plots(out, sa["backend"], sb["backend"], ra, rb, ea, eb, dev)
+        _plots(out, ra.backend, rb.backend, ra, rb, ea, eb, dev)
     return result
 
 
-def _before_switch(rows: list[dict[str, str]], err: list[float]) -> float:
+def _side(r: Run) -> dict[str, Any]:
+    return {
+        "backend": r.backend,
+        "folder": str(r.folder),
+        "samples": r.samples,
+        "completed": r.completed,
+        "sample_period_s": r.sample_period,
+    }
+
+
+def _before_switch(run: Run, err: list[float]) -> float:
     """The largest distance to a waypoint in the last sample before the planner moved on from it."""
+    wp = run.data["waypoint"]
     worst = 0.0
-    for i in range(1, len(rows)):
-        if rows[i]["waypoint"] != rows[i - 1]["waypoint"]:
+    for i in range(1, len(wp)):
+        if wp[i] != wp[i - 1]:
             worst = max(worst, err[i - 1])
     return worst
 
 
-def _plots(out: Path, na: str, nb: str, ra, rb, ea, eb, dev) -> None:
+def _plots(out: Path, na: str, nb: str, ra: Run, rb: Run, ea, eb, dev) -> None:
     fig, axes = plt.subplots(2, 2, figsize=(9, 6.5))
-    for col, (name, rows, err) in enumerate(((na, ra, ea), (nb, rb, eb))):
-        axes[0][col].plot([float(r["x"]) for r in rows], err, ".", ms=1.5)
+    for col, (name, run, err) in enumerate(((na, ra, ea), (nb, rb, eb))):
+        axes[0][col].plot(run.data["x"], err, ".", ms=1.5)
         axes[0][col].set_xlabel("X (m)")
         axes[0][col].set_ylabel("error to waypoint (m)")
         axes[0][col].set_title(f"{name}: X vs error")
-        axes[1][col].plot([float(r["y"]) for r in rows], err, ".", ms=1.5)
+        axes[1][col].plot(run.data["y"], err, ".", ms=1.5)
         axes[1][col].set_xlabel("Y (m)")
         axes[1][col].set_ylabel("error to waypoint (m)")
         axes[1][col].set_title(f"{name}: Y vs error")
