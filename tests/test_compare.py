@@ -264,6 +264,18 @@ def test_a_design_file_changed_since_the_runs_is_refused(other_designs, tmp_path
     assert res.stderr.endswith("; it has changed since; give the design they were made from with --design.\n")
 
 
+def test_a_design_file_that_is_gone_asks_for_the_design_option(runs, tmp_path):
+    a = _copy(runs["star-fixed"], tmp_path, "a")
+    _edit_summary(a, design_path="nowhere/rc.yaml")
+    res = _compare(a, a, "-o", str(tmp_path / "o"))
+    assert res.exit_code == 1
+    assert res.stderr == (
+        "Error: the runs were made from the design file nowhere/rc.yaml, which is not there (any more); give the "
+        "design with --design.\n"
+    )
+    assert _compare(a, a, "--design", str(DESIGN), "-o", str(tmp_path / "o")).exit_code == 0
+
+
 def test_the_fingerprint_ignores_comments_and_is_deterministic(tmp_path):
     from ugvhdl.sim.output import design_fingerprint
     from ugvhdl.spec import load_design
@@ -284,6 +296,20 @@ def test_older_runs_without_a_fingerprint_are_compared_by_name_and_say_so(runs, 
     r = _result(tmp_path / "o")
     assert r["design_check"] == "name only: a run written by an older ugvhdl records no design fingerprint"
     assert r["a"]["sample_period_s"] == r["b"]["sample_period_s"] == 0.1  # from the trace's time column
+
+
+def test_an_older_run_takes_its_sample_period_from_the_trace(runs, tmp_path):
+    a = _copy(runs["star-fixed"], tmp_path, "a")
+    _edit_summary(a, design_fingerprint=None, sample_period_s=None)
+    _set_field(a, 10, "time", "0.9")  # sample 8 at 0.9 s: the first two times say 0.1 s
+    res = _compare(a, a, "-o", str(tmp_path / "o"))
+    assert res.exit_code == 1
+    assert res.stderr == (
+        f"{a}/trace.csv:10: error: sample 8 is at time 0.9 s, but the run samples every 0.1 s; the file is damaged.\n"
+    )
+    _set_field(a, 3, "time", "0.0")
+    res = _compare(a, a, "-o", str(tmp_path / "o"))
+    assert res.stderr == f"{a}/trace.csv:3: error: the times of the first two samples are not 0 and a later time.\n"
 
 
 def test_older_runs_with_different_sample_periods_are_refused(runs, other_designs, tmp_path):
@@ -313,7 +339,8 @@ def _truncate_inside_line_17(run: Path) -> str:
     lines = _lines(run / "trace.csv")
     cut = lines[16][:25]
     (run / "trace.csv").write_text("".join(lines[:16]) + cut, encoding="utf-8")
-    return f"trace.csv:17: error: the row has {len(cut.split(','))} fields, the header {HEADER_FIELDS}; the file is damaged."
+    n = len(cut.split(","))
+    return f"trace.csv:17: error: the row has {n} fields, the header {HEADER_FIELDS}; the file is damaged."
 
 
 def _write(name: str, text: str | bytes):
@@ -385,6 +412,10 @@ DAMAGE = {
     "raw value in Unicode digits": (
         _field(17, "in_x", "\u0661\u0662"),
         "trace.csv:17: error: column 'in_x' holds '\u0661\u0662', which is not a whole number.",
+    ),
+    "a time out of step": (
+        _field(17, "time", "9.9"),
+        "trace.csv:17: error: sample 15 is at time 9.9 s, but the run samples every 0.1 s; the file is damaged.",
     ),
     "waypoint=-1": (
         _field(17, "waypoint", "-1"),

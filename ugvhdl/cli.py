@@ -215,9 +215,14 @@ def compare(run_a: str, run_b: str, design_path: str | None, out: str | None) ->
             )
     try:
         check_comparable(ra, rb)
-        path = design_path or ra.design_path
+        path = design_path or ra.design_path or rb.design_path
         if path is None:
             raise click.UsageError("give --design: the runs do not say which design they came from.")
+        if design_path is None and not Path(path).is_file():
+            raise click.ClickException(
+                f"the runs were made from the design file {path}, which is not there (any more); give the "
+                "design with --design."
+            )
         mission = check_design([ra, rb], _load(path), given=design_path is not None)
         with atomic_dir(folder) as tmp:
             result = compare_runs(ra, rb, tmp, mission)

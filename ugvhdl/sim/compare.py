@@ -21,7 +21,7 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 
-from .output import Run, RunErrors, design_fingerprint, load_run
+from .output import Run, RunError, RunErrors, design_fingerprint, load_run
 
 __all__ = ["CompareError", "check_comparable", "check_design", "compare_runs", "load_run", "load_runs"]
 
@@ -33,16 +33,23 @@ class CompareError(Exception):
 
 
 def load_runs(*folders: Path | str) -> list[Run]:
-    """Load and check every run folder, reporting the damage of all of them at once."""
-    runs, errors = [], []
+    """Load and check every run folder, reporting the damage of all of them at once (a folder given twice,
+    as in ``compare A A``, is read and reported once)."""
+    loaded: dict[Path, Run] = {}
+    failed: set[Path] = set()
+    errors: list[RunError] = []
     for folder in folders:
+        key = Path(folder).resolve()
+        if key in loaded or key in failed:
+            continue
         try:
-            runs.append(load_run(folder))
+            loaded[key] = load_run(folder)
         except RunErrors as exc:
             errors.extend(exc.errors)
+            failed.add(key)
     if errors:
         raise RunErrors(errors)
-    return runs
+    return [loaded[Path(f).resolve()] for f in folders]
 
 
 def _fp(fp: str | None) -> str:

@@ -215,9 +215,13 @@ def _summary(path: Path) -> tuple[dict[str, Any], str]:
     return s, text
 
 
-def _trace(path: Path, bit_true: bool, samples: int, waypoints: int, mission: str) -> dict[str, list[int | float]]:
-    """The columns of ``trace.csv``, parsed and checked row by row against ``summary.json``."""
+def _trace(path: Path, summary: dict[str, Any]) -> tuple[dict[str, list[int | float]], float | None]:
+    """The columns of ``trace.csv``, parsed and checked row by row against ``summary.json``, and the sample
+    period (from the summary, or for an older run from the trace's first two times)."""
     f = str(path)
+    bit_true = summary["backend"] in BIT_TRUE_BACKENDS
+    samples, waypoints, mission = summary["samples"], summary["waypoints_total"], summary["mission"]
+    period = summary.get("sample_period_s")
     text = _text(path)
     if text == "":
         raise RunError(f, 1, "the trace is empty: the run has no samples, so there is nothing to compare.")
@@ -260,6 +264,17 @@ def _trace(path: Path, bit_true: bool, samples: int, waypoints: int, mission: st
                     f"waypoint {w} is not a waypoint of the mission '{mission}', which has {waypoints} "
                     f"(0 to {waypoints - 1}, as summary.json records).",
                 )
+            t = data["time"][-1]
+            if period is None and k == 1:  # an older run: lenient, the trace's clock gives the period
+                if not t > data["time"][0] == 0:
+                    raise RunError(f, line, "the times of the first two samples are not 0 and a later time.")
+                period = t
+            if period is not None and abs(t - k * period) > 1e-6 * period * (k + 1):
+                raise RunError(
+                    f,
+                    line,
+                    f"sample {k} is at time {t:g} s, but the run samples every {period:g} s; the file is damaged.",
+                )
             k += 1
     except csv.Error as exc:
         raise RunError(f, reader.line_num, f"the file is damaged: {exc}.") from None
@@ -272,7 +287,7 @@ def _trace(path: Path, bit_true: bool, samples: int, waypoints: int, mission: st
         raise RunError(
             f, end + 1, f"the trace ends after {k} samples, but summary.json records {samples}; the file is truncated."
         )
-    return data
+    return data, period
 
 
 def _value(file: str, line: int, column: str, text: str, is_int: bool) -> int | float:
@@ -305,14 +320,10 @@ def load_run(folder: Path | str) -> Run:
         s, _ = _summary(summary_path)
     except RunError as exc:
         raise RunErrors([exc]) from None
-    bit_true = s["backend"] in BIT_TRUE_BACKENDS
     try:
-        data = _trace(trace_path, bit_true, s["samples"], s["waypoints_total"], s["mission"])
+        data, period = _trace(trace_path, s)
     except RunError as exc:
         raise RunErrors([exc]) from None
-    period = s.get("sample_period_s")
-    if period is None and len(data["time"]) > 1:  # an older run: lenient, the trace's clock says it
-        period = data["time"][1] - data["time"][0]
     return Run(
         folder=folder,
         backend=s["backend"],
