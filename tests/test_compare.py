@@ -141,14 +141,14 @@ def test_a_trace_without_some_state_columns_gives_the_same_answer_in_both_orders
     rab, rba = _result(tmp_path / "ab"), _result(tmp_path / "ba")
     assert rab["bit_exact"] is True and rab["first_divergent_sample"] is None
     assert rab["columns_compared"] == [
-        "in_x",
-        "in_y",
         "in_heading",
         "in_velocity",
-        "out_steering",
+        "in_x",
+        "in_y",
         "out_motor_voltage",
-        "state_planner.index",
+        "out_steering",
         "state_planner.arrived",
+        "state_planner.index",
     ]
     assert rab["columns_only_in_a"] == ["state_speed_ctl.acc", "state_speed_ctl.prev"]
     assert rab["columns_only_in_b"] == []
@@ -165,6 +165,24 @@ def test_a_divergence_in_a_shared_column_is_found_in_both_orders(runs, tmp_path)
     assert "fixed vs fixed on 'star': first divergent sample 7 (8 raw columns compared); only in" in ab.stdout
     assert _result(tmp_path / "ab")["first_divergent_sample"] == 7
     assert _result(tmp_path / "ba") == _swapped(_result(tmp_path / "ab"))
+
+
+def test_columns_in_another_order_and_a_shorter_run_give_the_same_answer_in_both_orders(runs, tmp_path):
+    fixed = runs["star-fixed"]
+    other = _copy(fixed, tmp_path, "other")
+    with open(other / "trace.csv", newline="") as f:
+        rows = list(csv.reader(f))
+    order = list(reversed(range(len(rows[0]))))
+    with open(other / "trace.csv", "w", newline="") as f:
+        csv.writer(f, lineterminator="\n").writerows([[r[i] for i in order] for r in rows[:21]])  # 20 samples
+    _edit_summary(other, samples=20)
+    ab, ba = _compare(fixed, other, "-o", str(tmp_path / "ab")), _compare(other, fixed, "-o", str(tmp_path / "ba"))
+    assert ab.exit_code == 0 and ba.exit_code == 0, ab.output + ba.output
+    rab, rba = _result(tmp_path / "ab"), _result(tmp_path / "ba")
+    assert rab["first_divergent_sample"] == 20 and rab["bit_exact"] is False and rab["samples_compared"] == 20
+    assert len(rab["columns_compared"]) == 10 and rab["columns_only_in_a"] == rab["columns_only_in_b"] == []
+    assert rba == _swapped(rab)
+    assert "on 'star': first divergent sample 20 (10 raw columns compared); path deviation max 0.000 m" in ab.stdout
 
 
 def test_a_run_compared_with_itself_is_bit_exact_on_every_raw_column(runs, tmp_path):

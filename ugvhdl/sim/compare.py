@@ -155,7 +155,8 @@ def compare_runs(
     in_b = set(rb.columns)
     in_a = set(ra.columns)
     both_bit_true = ra.bit_true and rb.bit_true
-    compared = [c for c in ra.raw_columns if c in in_b] if both_bit_true else []
+    # sorted: the answer must not depend on the order of the runs, nor on the order of a backend's columns
+    compared = sorted(c for c in ra.raw_columns if c in in_b) if both_bit_true else []
     first_div = _first_divergence(ra, rb, compared) if compared else None
     n = min(ra.samples, rb.samples)
     xa, ya, xb, yb = ra.data["x"], ra.data["y"], rb.data["x"], rb.data["y"]
@@ -175,8 +176,8 @@ def compare_runs(
         "bit_exact": bool(compared) and first_div is None,
         "first_divergent_sample": first_div,
         "columns_compared": compared,
-        "columns_only_in_a": [c for c in ra.columns if c not in in_b],
-        "columns_only_in_b": [c for c in rb.columns if c not in in_a],
+        "columns_only_in_a": sorted(in_a - in_b),
+        "columns_only_in_b": sorted(in_b - in_a),
         "samples_compared": n,
         "deviation_m": {
             "max": max(dev),

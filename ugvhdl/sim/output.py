@@ -12,6 +12,7 @@ import io
 import json
 import math
 import re
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -166,7 +167,8 @@ def _is_int(v: Any) -> bool:
     return isinstance(v, int) and not isinstance(v, bool)
 
 
-def _summary(path: Path) -> tuple[dict[str, Any], str]:
+def _summary(path: Path) -> dict[str, Any]:
+    """``summary.json``, with every field that ``compare`` reads checked (the others are not its business)."""
     text = _text(path)
     f = str(path)
     try:
@@ -176,21 +178,19 @@ def _summary(path: Path) -> tuple[dict[str, Any], str]:
     if not isinstance(s, dict):
         raise RunError(f, 1, "the summary must be a JSON object, as ugvhdl simulate writes it.")
 
-    def need(key: str, ok: Any, what: str, optional: bool = False) -> Any:
+    def need(key: str, ok: Callable[[Any], bool], what: str, optional: bool = False) -> None:
         if key not in s:
             if optional:
-                return None
+                return
             raise RunError(f, 1, f'the summary has no "{key}"; it was not written by ugvhdl simulate or hil.')
-        v = s[key]
-        if not ok(v):
-            raise RunError(f, _key_line(text, key), f'"{key}" is {json.dumps(v)}; it must be {what}.')
-        return v
+        if not ok(s[key]):
+            raise RunError(f, _key_line(text, key), f'"{key}" is {json.dumps(s[key])}; it must be {what}.')
 
     backends = ("float", *BIT_TRUE_BACKENDS)
     need("backend", lambda v: v in backends, "one of " + ", ".join(f'"{b}"' for b in backends))
     need("mission", lambda v: isinstance(v, str) and v != "", "the name of a mission")
     need("design", lambda v: isinstance(v, str) and v != "", "the name of a design")
-    need("design_path", lambda v: v is None or isinstance(v, str), "the path of a design file or null", True)
+    need("design_path", lambda v: v is None or isinstance(v, str), "the path of a design file or null", optional=True)
     need("samples", lambda v: _is_int(v) and v >= 0, "a whole number of samples")
     need("waypoints_total", lambda v: _is_int(v) and v >= 1, "the number of waypoints of the mission")
     need("completed", lambda v: isinstance(v, bool), "true or false")
@@ -198,21 +198,21 @@ def _summary(path: Path) -> tuple[dict[str, Any], str]:
         "overflow_events",
         lambda v: isinstance(v, dict) and all(_is_int(n) and n >= 0 for n in v.values()),
         "an object of event counts",
-        True,
+        optional=True,
     )
     need(
         "design_fingerprint",
         lambda v: isinstance(v, str) and re.fullmatch("[0-9a-f]{64}", v) is not None,
         "a SHA-256 in hexadecimal",
-        True,
+        optional=True,
     )
     need(
         "sample_period_s",
         lambda v: isinstance(v, int | float) and not isinstance(v, bool) and math.isfinite(v) and v > 0,
         "a positive number of seconds",
-        True,
+        optional=True,
     )
-    return s, text
+    return s
 
 
 def _trace(path: Path, summary: dict[str, Any]) -> tuple[dict[str, list[int | float]], float | None]:
@@ -317,7 +317,7 @@ def load_run(folder: Path | str) -> Run:
             [RunError(str(folder), None, f"the folder has no file {what}; it is not a run of ugvhdl simulate or hil.")]
         )
     try:
-        s, _ = _summary(summary_path)
+        s = _summary(summary_path)
     except RunError as exc:
         raise RunErrors([exc]) from None
     try:
