@@ -196,6 +196,10 @@ def compare(run_a: str, run_b: str, design_path: str | None, out: str | None) ->
 
     Writes compare.json and the plots of the thesis' figures 31-40: the distance to the current waypoint
     against X and against Y for both runs, and those errors sorted in descending order.
+
+    Both runs must fly the same mission of the same design (summary.json records its fingerprint); they are
+    compared bit for bit on the raw columns both traces have, with the same answer in either order. A damaged
+    run is reported at its file and line.
     """
     from ._files import atomic_dir
     from .sim.compare import CompareError, check_comparable, check_design, compare_runs, load_runs

@@ -2,7 +2,7 @@
 
 from .backends import BACKENDS, Backend, FixedBackend, FloatBackend, SampleResult, get_backend
 from .loop import MissionRun, run_mission, wrap_pi
-from .output import read_trace, write_run
+from .output import Run, RunError, RunErrors, design_fingerprint, load_run, read_trace, write_run
 
 __all__ = [
     "BACKENDS",
@@ -10,8 +10,13 @@ __all__ = [
     "FixedBackend",
     "FloatBackend",
     "MissionRun",
+    "Run",
+    "RunError",
+    "RunErrors",
     "SampleResult",
+    "design_fingerprint",
     "get_backend",
+    "load_run",
     "read_trace",
     "run_mission",
     "wrap_pi",
