@@ -18,7 +18,6 @@ from click.testing import CliRunner
 from ugvhdl.cli import cli
 
 DESIGN = Path("designs/rc_truck.yaml")
-HEADER_FIELDS = 22  # sample, time, 7 plant columns, 4 inputs, 2 outputs, 4 state registers, waypoint, 2 outputs
 
 
 def _simulate(design: Path, mission: str, backend: str, out: Path) -> Path:
@@ -358,7 +357,7 @@ def _truncate_inside_line_17(run: Path) -> str:
     cut = lines[16][:25]
     (run / "trace.csv").write_text("".join(lines[:16]) + cut, encoding="utf-8")
     n = len(cut.split(","))
-    return f"trace.csv:17: error: the row has {n} fields, the header {HEADER_FIELDS}; the file is damaged."
+    return f"trace.csv:17: error: the row has {n} fields, the header {{fields}}; the file is damaged."
 
 
 def _write(name: str, text: str | bytes):
@@ -451,12 +450,11 @@ DAMAGE = {
     ),
     "a row with an extra field": (
         _field(17, "x", "1.0,2.0"),
-        f"trace.csv:17: error: the row has {HEADER_FIELDS + 1} fields, the header {HEADER_FIELDS}; the file is "
-        "damaged.",
+        "trace.csv:17: error: the row has {fields_plus_one} fields, the header {fields}; the file is damaged.",
     ),
     "a blank line": (
         _replace_bytes("trace.csv", 10, b"8,", b"\n8,"),
-        f"trace.csv:10: error: the row has 0 fields, the header {HEADER_FIELDS}; the file is damaged.",
+        "trace.csv:10: error: the row has 0 fields, the header {fields}; the file is damaged.",
     ),
     "a missing column": (
         _replace_bytes("trace.csv", 1, b",x,", b",xx,"),
@@ -513,7 +511,7 @@ DAMAGE = {
     ),
     "a negative sample period": (
         _summary(sample_period_s=-0.1),
-        'summary.json:24: error: "sample_period_s" is -0.1; it must be a positive number of seconds.',
+        'summary.json:{period_line}: error: "sample_period_s" is -0.1; it must be a positive number of seconds.',
     ),
     "more samples than the summary says": (
         _summary(samples=12),
@@ -534,8 +532,11 @@ DAMAGE = {
 def test_a_damaged_run_is_reported_at_its_file_and_line(runs, tmp_path, case):
     damage, expected = DAMAGE[case]
     bad = _copy(runs["star-fixed"], tmp_path, "bad")
+    fields = len(_lines(bad / "trace.csv")[0].split(","))  # 22 columns for rc_truck
     got = damage(bad)
-    message = (expected or got).format(run=bad)
+    summary = (bad / "summary.json").read_bytes().split(b"\n")
+    period_line = next((i + 1 for i, line in enumerate(summary) if b'"sample_period_s"' in line), 0)
+    message = (expected or got).format(run=bad, fields=fields, fields_plus_one=fields + 1, period_line=period_line)
     for a, b in ((runs["star-fixed"], bad), (bad, runs["star-fixed"])):
         res = _compare(a, b, "-o", str(tmp_path / "o"))
         assert res.exit_code == 1, res.output
