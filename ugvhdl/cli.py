@@ -175,6 +175,8 @@ def simulate(
             tmp_vcd.unlink()
     s = run.summary()
     status = "completed" if s["completed"] else "NOT completed"
+    if s["diverged_at_s"] is not None:
+        status += f" (the closed loop diverged out of float64's range at {s['diverged_at_s']:g} s)"
     click.echo(
         f"{g.mission.name} [{backend}]: {status}: {s['waypoints_reached']}/{s['waypoints_total']} waypoints in "
         f"{s['sim_time_s']:.1f} s simulated ({s['samples']} samples, {s['cycles']} cycles) in {s['wall_s']:.2f} s; "

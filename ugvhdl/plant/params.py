@@ -18,7 +18,7 @@ from collections.abc import Mapping
 from dataclasses import dataclass, fields
 from numbers import Real
 
-__all__ = ["REFERENCE_PARAMS", "TruckParams", "TruckParamsError"]
+__all__ = ["PARAM_RANGE", "REFERENCE_PARAMS", "TruckParams", "TruckParamsError"]
 
 _UNITS = {
     "R": "Ω",
@@ -34,7 +34,12 @@ _UNITS = {
     "steer_limit": "rad",
 }
 
-#: The effective values issue 2 fixed for the reference design (L/R = 2 ms); the design file is authoritative.
+#: The range (SI units) of every parameter but ``steer_limit``: far beyond any truck, and narrow enough that no
+#: rate or gain of the model (a product of up to four parameters) can overflow or underflow float64.
+PARAM_RANGE: tuple[float, float] = (1e-12, 1e12)
+
+#: The values of designs/rc_truck.yaml's plant (L/R = 2 ms, effective mass 1.2 kg), for tests and benchmarks that
+#: want the reference truck without a design file; the design file is authoritative and a test keeps them equal.
 REFERENCE_PARAMS: Mapping[str, float] = {
     "R": 0.5,
     "L": 0.001,
@@ -44,7 +49,7 @@ REFERENCE_PARAMS: Mapping[str, float] = {
     "J": 0.05,
     "N": 1.0,
     "r": 0.05,
-    "M": 2.5,
+    "M": 1.2,
     "wheelbase": 0.33,
     "steer_limit": math.radians(30.0),
 }
@@ -64,8 +69,14 @@ def _problem(name: str, value: object) -> str | None:
     x = float(value)
     if not math.isfinite(x) or x <= 0.0:
         return f"Truck parameter '{name}' must be a positive finite number ({_UNITS[name]}), got {value!r}."
-    if name == "steer_limit" and x >= math.pi / 2:
-        return f"Truck parameter 'steer_limit' must be below π/2 rad (90°), got {value!r}."
+    if name == "steer_limit":
+        if x >= math.pi / 2:
+            return f"Truck parameter 'steer_limit' must be below π/2 rad (90°), got {value!r}."
+    elif not PARAM_RANGE[0] <= x <= PARAM_RANGE[1]:
+        return (
+            f"Truck parameter '{name}' must be between {PARAM_RANGE[0]:g} and {PARAM_RANGE[1]:g} ({_UNITS[name]}), "
+            f"got {x:g}."
+        )
     return None
 
 

@@ -21,14 +21,23 @@ from functools import lru_cache
 
 import numpy as np
 
-from .linalg import expm
+from .linalg import expm, expm_minus_identity, squarings
 from .params import TruckParams
 from .state import TruckState
 
-__all__ = ["RCTruck"]
+__all__ = ["RCTruck", "TruckModelError"]
 
 # Below this |half turn angle| the kinematics use the series of sin(x)/x (error < x**6/5040 ≈ 2e-16).
 _SINC_SERIES_BELOW = 1e-2
+# Up to this many squarings the plain algorithm is used: its error is about 2**s·u (≤ 3e-14 at s = 8), and it
+# is the computation every recorded trace of the reference design (s = 5 at 0.1 s) was made with, bit for bit.
+_PLAIN_SQUARINGS = 8
+# Working accuracy of a transition, as measured by _steady_state_residual.
+_TOLERANCE = 1e-9
+
+
+class TruckModelError(ValueError):
+    """Parameters and a sample period whose transition float64 cannot give to working accuracy."""
 
 
 def _system_matrix(p: TruckParams) -> np.ndarray:
@@ -44,17 +53,97 @@ def _system_matrix(p: TruckParams) -> np.ndarray:
     return a
 
 
-@lru_cache(maxsize=64)
-def _transition(p: TruckParams, dt: float) -> np.ndarray:
-    """ZOH transition over one sample: rows i, ω, v, ΔD from columns i, ω, V_in (v enters exactly)."""
-    phi = expm(_system_matrix(p) * dt)
-    # Structure the exact solution has: v only feeds D, so column v of Φ is (0, 0, 1, dt, 0); the
-    # held input stays constant. A larger deviation would mean expm failed, not rounding.
+def _pow2(x: float) -> float:
+    return 2.0 ** round(math.log2(x))
+
+
+def _state_scales(p: TruckParams) -> np.ndarray:
+    """Powers of two for [i, ω, v, D, V_in] that make the couplings of the rescaled system of similar size.
+
+    ω is measured in units of σ with σ² ≈ (Kt/J)·(Kv·L), so that the motor's two cross terms (ω → i and
+    i → ω) are of one size; v and D in units of γ ≈ Kt/(N·r·M), so that a large acceleration gain, which
+    is no time constant, does not dominate the norm (and the number of squarings). Powers of two make the
+    similarity transform exact.
+    """
+    sigma = _pow2(math.sqrt(p.Kt / p.J) * math.sqrt(p.Kv * p.L))
+    gamma = _pow2(p.Kt / (p.N * p.r * p.M))
+    return np.array([1.0, sigma, gamma, gamma, 1.0])
+
+
+def _plain(p: TruckParams, dt: float) -> np.ndarray | None:
+    """exp(A·dt) by the plain algorithm, or None where it is not accurate enough: more than
+    _PLAIN_SQUARINGS squarings, or a result that fails :func:`_accuracy_problem`."""
+    a = _system_matrix(p) * dt
+    if squarings(a) > _PLAIN_SQUARINGS:
+        return None
+    phi = expm(a)
+    return phi if _accuracy_problem(p, phi, dt) is None else None
+
+
+def _stiff_safe(p: TruckParams, dt: float) -> np.ndarray:
+    """exp(A·dt) for stiff or badly scaled parameters: :func:`expm_minus_identity` on the rescaled system."""
+    d = _state_scales(p)
+    f = expm_minus_identity(_system_matrix(p) * dt * d[None, :] / d[:, None])
+    return f * d[:, None] / d[None, :] + np.eye(5)
+
+
+def _steady_state_residual(p: TruckParams, phi: np.ndarray, dt: float) -> float:
+    """How far Φ is from two exact properties, relative to the size of the terms.
+
+    Held at its steady state i = V/(R + Kt/(B·Kv)), ω = Kt·i/B, the motor stays there, and the truck gains
+    Kt·i/(N·r·M)·dt of speed and half that times dt of distance in a sample: a check of the motor block
+    against the input column and the integrals that does not depend on how Φ was computed.
+    """
+    i_ss = 1.0 / (p.R + p.Kt / (p.B * p.Kv))
+    x = np.array([i_ss, p.Kt * i_ss / p.B, 0.0, 0.0, 1.0])
+    accel = p.Kt / (p.N * p.r * p.M) * i_ss
+    want = np.array([x[0], x[1], accel * dt, accel * dt * dt / 2.0, 1.0])
+    scale = np.abs(phi) @ np.abs(x)
+    # The current passes near the stall current V/R before the back-EMF brings it down to i_ss (which can
+    # be tiny next to it), so its rounding error is measured against V/R.
+    scale[0] = max(scale[0], 1.0 / p.R)
+    return float((np.abs(phi @ x - want) / scale).max())
+
+
+def _accuracy_problem(p: TruckParams, phi: np.ndarray, dt: float) -> str | None:
+    """What is wrong with Φ as the exact transition, or None: the guard on both algorithms."""
+    if not np.isfinite(phi).all():
+        return "it overflows"
+    # Structure the exact solution has: v only feeds D, so column v of Φ is (0, 0, 1, dt, 0); the held
+    # input stays constant. Squaring amplifies rounding here first (by 2**s), so this catches lost accuracy.
     expected = np.array([0.0, 0.0, 1.0, dt, 0.0])
     if not np.allclose(phi[:, 2], expected, rtol=1e-12, atol=1e-12) or not np.allclose(
         phi[4], [0, 0, 0, 0, 1], rtol=0, atol=1e-12
     ):
-        raise ArithmeticError("The matrix exponential of the truck model lost accuracy; this is a bug.")
+        return "the integrators of v and D drift"
+    residual = _steady_state_residual(p, phi, dt)
+    if not residual <= _TOLERANCE:
+        return f"the steady state is off by {residual:.1e} of its size"
+    return None
+
+
+def _poles(p: TruckParams) -> str:
+    tr = -p.R / p.L - p.B / p.J
+    det = (p.R / p.L) * (p.B / p.J) + p.Kt / (p.J * p.Kv * p.L)
+    disc = tr * tr / 4.0 - det
+    if disc >= 0.0:
+        return f"{tr / 2.0 - math.sqrt(disc):.3g} and {tr / 2.0 + math.sqrt(disc):.3g} /s"
+    return f"{tr / 2.0:.3g} ± {math.sqrt(-disc):.3g}j /s"
+
+
+@lru_cache(maxsize=64)
+def _transition(p: TruckParams, dt: float) -> np.ndarray:
+    """ZOH transition over one sample: rows i, ω, v, ΔD from columns i, ω, V_in (v enters exactly)."""
+    phi = _plain(p, dt)
+    if phi is None:
+        phi = _stiff_safe(p, dt)
+        problem = _accuracy_problem(p, phi, dt)
+        if problem is not None:
+            raise TruckModelError(
+                f"The truck model cannot be integrated to working accuracy in float64 with these parameters at a "
+                f"sample period of {dt:g} s ({problem}): its motor poles are {_poles(p)}; make the motor less "
+                "stiff or the sample period shorter."
+            )
     out = phi[:4][:, [0, 1, 4]].copy()
     out.setflags(write=False)
     return out
@@ -111,6 +200,9 @@ class RCTruck:
         """Advance every truck by one sample with V_in and α held (α clipped to ±steer_limit), exactly."""
         if isinstance(state, TruckState) and state.i.shape[0] == 1:
             return self._step_one(state, v_in, steer)
+        return self._step_many(state, v_in, steer)
+
+    def _step_many(self, state: TruckState, v_in: np.ndarray | float, steer: np.ndarray | float) -> TruckState:
         volts, alpha = self._inputs(state, v_in, steer)
         (a0, a1, a2), (b0, b1, b2), (c0, c1, c2), (d0, d1, d2) = self._rows
         i, w, v = state.i, state.omega, state.v
@@ -145,6 +237,9 @@ class RCTruck:
         v1 = v + (c0 * i + c1 * w + c2 * volts)
         dd = self.dt * v + (d0 * i + d1 * w + d2 * volts)
         half = (0.5 * self._inv_wb) * dd * math.sin(alpha)
+        if not math.isfinite(half):  # the state overflowed (an unstable loop): numpy gives inf/nan, math raises
+            with np.errstate(all="ignore"):
+                return self._step_many(state, v_in, steer)
         if abs(half) < _SINC_SERIES_BELOW:
             x2 = half * half
             sinc = 1.0 - x2 / 6.0 * (1.0 - x2 / 20.0)

@@ -2,7 +2,8 @@
 
 Each sample the plant state is sensed (the heading wrapped to (-π, π], as a compass gives it), the controller
 computes, and its outputs are held over the sample period while the plant advances exactly (zero-order hold).
-The loop stops when every truck has reached its last waypoint, or when the time limit has passed.
+The loop stops when every truck has reached its last waypoint, when the time limit has passed, or when an
+unstable loop has run the truck's state or the controller's outputs out of float64 (``diverged_at_s``).
 """
 
 from __future__ import annotations
@@ -52,6 +53,7 @@ class MissionRun:
     arrived: np.ndarray | None = None
     events: dict[str, int] = field(default_factory=dict)
     ranges: dict[str, tuple[float, float]] = field(default_factory=dict)
+    diverged_s: float | None = None  # when the closed loop overflowed float64 (and the run stopped), if it did
 
     @property
     def waypoints_total(self) -> int:
@@ -78,6 +80,7 @@ class MissionRun:
             "batch": int(reached.shape[0]),
             "batch_completed": int(np.count_nonzero(arrived)),
             "overflow_events": dict(sorted(self.events.items())),
+            "diverged_at_s": self.diverged_s,
             "wall_s": round(self.wall_s, 3),
         }
 
@@ -113,13 +116,17 @@ def run_mission(
 
     def sense() -> Arrays | None:
         nonlocal sensed
-        if k >= max_samples or arrived.all():
+        if k >= max_samples or arrived.all() or run.diverged_s is not None:
             return None
         sensed = {"x": state.x, "y": state.y, "heading": wrap_pi(state.psi), "velocity": state.v}
         return sensed
 
     def apply(res: SampleResult) -> None:
         nonlocal state, k, waypoint, arrived
+        volts, steer = res.outputs["motor_voltage"], res.outputs["steering"]
+        if not (np.isfinite(volts).all() and np.isfinite(steer).all()):
+            run.diverged_s = round(k * dt, 9)  # the controller overflowed: there is nothing to hold
+            return
         if record:
             row: dict[str, Any] = {"sample": k, "time": round(k * dt, 9)}
             row.update({c: float(getattr(state, c)[0]) for c in PLANT_COLUMNS})
@@ -137,7 +144,9 @@ def run_mission(
             row["steering_rad"] = float(res.outputs["steering"][0])
             row["motor_voltage_v"] = float(res.outputs["motor_voltage"][0])
             run.rows.append(row)
-        state = plant.step(state, res.outputs["motor_voltage"], res.outputs["steering"])
+        state = plant.step(state, volts, steer)
+        if not all(np.isfinite(getattr(state, c)).all() for c in PLANT_COLUMNS):
+            run.diverged_s = round((k + 1) * dt, 9)  # an unstable loop ran the truck's state out of float64
         run.cycles += res.cycles
         if planner is not None:
             waypoint = np.asarray(res.state[f"{planner}.index"]).astype(np.int64)

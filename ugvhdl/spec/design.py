@@ -269,13 +269,34 @@ _PLANT_MODELS = ("rc_truck",)
 
 
 def _plant_fields(model: str) -> dict[str, Field]:
-    from ..plant import TruckParams
+    from ..plant import PARAM_RANGE, TruckParams
 
     assert model == "rc_truck"
+    lo, hi = PARAM_RANGE
     return {
-        name: Number(angle=True, positive=True, below=math.pi / 2) if name == "steer_limit" else Number(positive=True)
+        name: Number(angle=True, positive=True, below=math.pi / 2)
+        if name == "steer_limit"
+        else Number(positive=True, minimum=lo, maximum=hi)
         for name in TruckParams.names()
     }
+
+
+def _check_plant_integrable(
+    plant: PlantSpec | None, node: Node | None, period: Any, period_node: Any, ctx: Context
+) -> None:
+    """The truck model must integrate the parameters at the sample period: each value in range does not make
+    the combination so (a motor resonance far beyond float64's resolution of a sample, say)."""
+    from ..plant import RCTruck, TruckModelError, TruckParams
+
+    if plant is None or node is None or not isinstance(period, float) or not isinstance(period_node, Node):
+        return
+    if any(e.loc == period_node.loc for e in ctx.errors):
+        return  # a sample period already reported (not a whole number of cycles) is no basis for more
+    try:
+        RCTruck(TruckParams.from_mapping(plant.params), period)
+    except TruckModelError as e:
+        msg = str(e)
+        ctx.error(msg[0].lower() + msg[1:], node.key_locs.get("params", node.loc))
 
 
 _INITIAL = Record(
@@ -669,6 +690,7 @@ def parse_design(root: Node, path: str, text: str = "") -> Design:
     ctx.formats = formats
     plant_node, missions_node = section("plant"), section("missions")
     plant = _check_plant(plant_node, ctx, "'plant'") if plant_node is not None else None
+    _check_plant_integrable(plant, plant_node, top.get("sample_period"), root.value.get("sample_period"), ctx)
     missions = _check_missions(missions_node, ctx, "'missions'") if missions_node is not None else {}
     inputs_node, outputs_node, blocks_node = section("inputs"), section("outputs"), section("blocks")
     inputs = _check_ports(inputs_node, ctx, "'inputs'", INPUT_PORTS, _INPUT) if inputs_node is not None else {}
