@@ -12,6 +12,14 @@ The controller's outputs V_in and α are held over each sample (zero-order hold)
 with the held V_in through one precomputed matrix exponential, and — because with α held ψ is affine in
 D — the pose in closed form on a circle of radius wheelbase/tan α. :meth:`RCTruck.step_rk4` integrates
 the same ODEs with fine RK4 steps as an independent cross-check.
+
+The matrix exponential is the plain scaling-and-squaring one while it needs at most eight squarings and passes
+the guard (the reference design's transition, bit for bit). A stiff motor (L/R of microseconds) needs many
+more, and plain squaring would lose 2**s rounding errors on the integrators; then exp − I is squared instead,
+on a system rescaled by powers of two. The guard checks every result against exact properties of the model
+(the integrators' structure, the motor's steady state); parameters and sample periods that float64 cannot
+integrate to working accuracy (a motor resonance of ~1e14 rad/s) raise :class:`TruckModelError`, which
+``check`` reports.
 """
 
 from __future__ import annotations
