@@ -578,6 +578,112 @@ def wordlength(
         raise SystemExit(3)
 
 
+@cli.command()
+@click.argument("design", type=click.Path(dir_okay=False))
+@click.option("--mission", "-m", help="Mission to fly (default: the design's first).")
+@click.option("--runs", "-n", type=click.IntRange(min=1), default=100, show_default=True, help="Missions to fly.")
+@click.option("--seed", type=click.IntRange(min=0), default=0, show_default=True, help="Seed of every random draw.")
+@click.option(
+    "--backend",
+    "-b",
+    type=click.Choice(("float", "fixed", "verilator")),
+    default="fixed",
+    show_default=True,
+    help="float and fixed fly all trucks as one numpy batch; verilator one Verilated model per truck.",
+)
+@click.option(
+    "--vary",
+    multiple=True,
+    metavar="NAME=DIST",
+    help="Vary a truck parameter or the initial pose (x0, y0, heading0, velocity0), repeatable: M=±20%, "
+    "R=U(0.4,0.6), x0=N(0,1), heading0=±5deg; replaces the design's 'uncertainty' entry of that name.",
+)
+@click.option("--out", "-o", type=click.Path(file_okay=False), help="Output folder [build/mc/DESIGN-MISSION-BACKEND].")
+@click.option("--time-limit", type=float, help="Give up a run after this much simulated time (s) [from the design].")
+@click.option("--workers", type=click.IntRange(min=1), default=1, show_default=True, help="Local worker processes.")
+@click.option("--scheduler", help="Address of a Dask scheduler (tcp://HOST:8786) instead of local workers.")
+@click.option("--no-plots", is_flag=True, help="Skip the PNG plots.")
+def montecarlo(
+    design: str,
+    mission: str | None,
+    runs: int,
+    seed: int,
+    backend: str,
+    vary: tuple[str, ...],
+    out: str | None,
+    time_limit: float | None,
+    workers: int,
+    scheduler: str | None,
+    no_plots: bool,
+) -> None:
+    """Fly a mission RUNS times with sampled trucks and sensors: will the controller still complete it?
+
+    \b
+    OUT/runs.csv          one row per run: the sampled values, completed, waypoints reached, samples,
+                          max/rms distance to the waypoint and cross-track error, saturation counts
+    OUT/summary.json      runs, completed, success_rate with its 95 % Wilson interval, error percentiles
+    OUT/paths.png, OUT/histograms.png, OUT/success_vs_NAME.png
+
+    Run r depends on the seed and r only, so fixed and verilator give identical rows. Ctrl-C writes the runs
+    finished so far (exit code 130).
+    """
+    from ._files import atomic_dir
+    from .montecarlo import merge_vary, parse_vary, run_campaign, write_campaign
+    from .sim.verilator import VerilatorError
+
+    if time_limit is not None and not (time_limit > 0 and time_limit < float("inf")):
+        raise click.BadParameter("must be a positive number of seconds.", param_hint="--time-limit")
+    d = _load(design)
+    g = _graph(d, mission)
+    try:
+        dists = merge_vary(d, parse_vary(vary, d))
+    except ValueError as exc:
+        raise click.BadParameter(str(exc), param_hint="--vary") from None
+    folder = Path(out) if out else Path("build") / "mc" / f"{d.name}-{g.mission.name}-{backend}"
+    status = StatusLine()
+    label = f"montecarlo {g.mission.name} [{backend}]"
+
+    def progress(done: int, total: int, failed: int, eta: float) -> None:
+        left = f", ~{eta:.0f} s left" if eta == eta else ""
+        status.show(f"{label} {bar(done, total, 24)} {done}/{total} runs, {failed} failed{left}   ")
+
+    try:
+        res = run_campaign(
+            g,
+            backend,
+            runs,
+            seed,
+            dists,
+            time_limit=time_limit,
+            workers=workers,
+            scheduler=scheduler,
+            progress=progress,
+        )
+    except VerilatorError as exc:
+        raise click.ClickException(f"the Verilog could not be compiled or run: {exc}") from None
+    except ValueError as exc:  # too many workers
+        raise click.UsageError(str(exc)) from None
+    except OSError as exc:
+        raise click.ClickException(f"cannot reach the Dask scheduler {scheduler}: {exc}") from None
+    finally:
+        status.close()
+    if res.interrupted and not res.rows:
+        click.echo("montecarlo: interrupted before any run finished; nothing written.", err=True)
+        raise SystemExit(130)
+    texts = {k: v.text for k, v in dists.items()}
+    with atomic_dir(folder) as tmp:
+        s = write_campaign(res, g, tmp, backend, seed, texts, plots=not no_plots)
+    lo, hi = s["success_rate_ci95"]
+    click.echo(
+        f"{label}: {s['completed']}/{s['runs']} runs completed, success rate {s['success_rate']:.3f} "
+        f"(95 % interval {lo:.3f}-{hi:.3f}) in {s['wall_s']:.1f} s ({s['truck_samples_per_s']} truck-samples/s, "
+        f"{res.pool}); wrote {folder}"
+    )
+    if res.interrupted:
+        click.echo(f"montecarlo: interrupted; {s['runs']} of {runs} runs written.", err=True)
+        raise SystemExit(130)
+
+
 def main() -> None:
     cli(prog_name="ugvhdl")
 

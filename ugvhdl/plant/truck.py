@@ -17,6 +17,7 @@ the same ODEs with fine RK4 steps as an independent cross-check.
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from functools import lru_cache
 
 import numpy as np
@@ -69,19 +70,41 @@ def _sinc(x: np.ndarray) -> np.ndarray:
 
 
 class RCTruck:
-    """The truck model for one set of parameters and one sample period ``dt`` (s)."""
+    """The truck model for one set of parameters and one sample period ``dt`` (s).
 
-    def __init__(self, params: TruckParams, dt: float) -> None:
+    ``params`` may also be a sequence of TruckParams, one per truck of the batch (uncertain trucks): every
+    coefficient of :meth:`step` is then an array with one entry per truck, used in the same operations, so a
+    truck of such a batch follows the path it would follow alone. One set (or a sequence of equal sets) keeps
+    the scalar coefficients; :meth:`step_rk4` and the analysis methods need one set.
+    """
+
+    def __init__(self, params: TruckParams | Sequence[TruckParams], dt: float) -> None:
+        batch: tuple[TruckParams, ...] | None = None
+        if not isinstance(params, TruckParams) and isinstance(params, Sequence) and params:
+            batch = tuple(params)
+            if any(not isinstance(p, TruckParams) for p in batch):
+                raise TypeError("RCTruck needs TruckParams, or a sequence of them (one per truck).")
+            if all(p == batch[0] for p in batch):
+                params, batch = batch[0], None
+            else:
+                params = batch[0]
         if not isinstance(params, TruckParams):
             raise TypeError(f"RCTruck needs TruckParams, got {type(params).__name__}.")
         dt_f = float(dt)
         if not np.isfinite(dt_f) or dt_f <= 0.0:
             raise ValueError(f"The sample period must be a positive number of seconds, got {dt!r}.")
         self.params = params
+        self.batch = batch
         self.dt = dt_f
         self._phi = _transition(params, dt_f)
         self._rows = tuple(tuple(float(c) for c in row) for row in self._phi)
         self._inv_wb = 1.0 / params.wheelbase
+        self._lim: float | np.ndarray = params.steer_limit
+        if batch is not None:
+            phis = np.stack([_transition(p, dt_f) for p in batch])  # (n, 4, 3)
+            self._brows = tuple(tuple(phis[:, r, c].copy() for c in range(3)) for r in range(4))
+            self._binv_wb = np.array([1.0 / p.wheelbase for p in batch])
+            self._lim = np.array([p.steer_limit for p in batch])
 
     @property
     def transition(self) -> np.ndarray:
@@ -102,17 +125,20 @@ class RCTruck:
         if not isinstance(state, TruckState):
             raise TypeError(f"The truck state must be a TruckState, got {type(state).__name__}.")
         n = state.i.shape[0]
+        if self.batch is not None and n != len(self.batch):
+            raise ValueError(f"The truck model has parameters for {len(self.batch)} trucks, the state has {n}.")
         volts = self._held(v_in, n, "motor voltage")
-        lim = self.params.steer_limit
+        lim = self._lim
         alpha = np.clip(self._held(steer, n, "steering angle"), -lim, lim)
         return volts, alpha
 
     def step(self, state: TruckState, v_in: np.ndarray | float, steer: np.ndarray | float) -> TruckState:
         """Advance every truck by one sample with V_in and α held (α clipped to ±steer_limit), exactly."""
-        if isinstance(state, TruckState) and state.i.shape[0] == 1:
+        if isinstance(state, TruckState) and state.i.shape[0] == 1 and self.batch is None:
             return self._step_one(state, v_in, steer)
         volts, alpha = self._inputs(state, v_in, steer)
-        (a0, a1, a2), (b0, b1, b2), (c0, c1, c2), (d0, d1, d2) = self._rows
+        rows, inv_wb = (self._rows, self._inv_wb) if self.batch is None else (self._brows, self._binv_wb)
+        (a0, a1, a2), (b0, b1, b2), (c0, c1, c2), (d0, d1, d2) = rows
         i, w, v = state.i, state.omega, state.v
         i1 = a0 * i + a1 * w + a2 * volts
         w1 = b0 * i + b1 * w + b2 * volts
@@ -120,7 +146,7 @@ class RCTruck:
         dd = self.dt * v + (d0 * i + d1 * w + d2 * volts)
         # ψ(D) = ψ0 + D·k with k = sin α / wheelbase; X/Y advance along the chord of that arc:
         # ∫cos α·cos(ψ0 + k s) ds over [0, ΔD] = cos α · ΔD · sinc(kΔD/2) · cos(ψ0 + kΔD/2).
-        half = (0.5 * self._inv_wb) * dd * np.sin(alpha)
+        half = (0.5 * inv_wb) * dd * np.sin(alpha)
         chord = np.cos(alpha) * dd * _sinc(half)
         mid = state.psi + half
         x1 = state.x + chord * np.cos(mid)
@@ -167,6 +193,8 @@ class RCTruck:
         self, state: TruckState, v_in: np.ndarray | float, steer: np.ndarray | float, substeps: int = 1000
     ) -> TruckState:
         """The same sample integrated with ``substeps`` classical RK4 steps of the ODEs (the cross-check)."""
+        if self.batch is not None:
+            raise TypeError("step_rk4() integrates one set of truck parameters, not a batch of them.")
         if isinstance(substeps, bool) or not isinstance(substeps, int | np.integer) or substeps < 1:
             raise ValueError(f"The number of RK4 substeps must be a positive integer, got {substeps!r}.")
         volts, alpha = self._inputs(state, v_in, steer)

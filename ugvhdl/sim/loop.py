@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import math
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -18,7 +18,9 @@ import numpy as np
 
 from ..ir import Graph
 from ..plant import RCTruck, TruckParams, TruckState
+from ..plant.uncertainty import TruckSample
 from .backends import Arrays, Backend, SampleResult, get_backend
+from .sensors import SensorBank
 
 __all__ = ["MissionRun", "run_mission", "wrap_pi"]
 
@@ -91,16 +93,33 @@ def run_mission(
     vcd: Path | None = None,
     record: bool = True,
     progress: Callable[[int, int, float], None] | None = None,
+    trucks: TruckSample | None = None,
+    seed: int = 0,
+    runs: Sequence[int] | None = None,
+    monitor: Callable[..., None] | None = None,
 ) -> MissionRun:
-    """Run one mission in closed loop; ``progress(waypoint, total, sim_time)`` is called now and then."""
+    """Run one mission in closed loop; ``progress(waypoint, total, sim_time)`` is called now and then.
+
+    ``trucks`` gives each truck of the batch its own parameters and initial pose (else the design's). The
+    design's sensors draw from ``seed`` and the trucks' run numbers ``runs`` (default 0..n-1).
+    ``monitor(k, state, sensed, result, waypoint, arrived)`` sees every sample: the plant state and the
+    waypoint index the sample started with, the sensed values, the controller's result and who has arrived.
+    """
     design = graph.design
     dt = design.sample_period
     limit = design.time_limit if time_limit is None else time_limit
     max_samples = math.ceil(limit / dt - 1e-9)
+    if trucks is not None:
+        n = trucks.n
     ctrl = get_backend(backend)(graph, n=n, vcd=vcd) if isinstance(backend, str) else backend
-    plant = RCTruck(TruckParams.from_mapping(design.plant.params), dt)
-    init = design.plant.initial
+    if trucks is None:
+        plant = RCTruck(TruckParams.from_mapping(design.plant.params), dt)
+        init = design.plant.initial
+    else:
+        plant = RCTruck(trucks.params, dt)
+        init = trucks.initial
     state = TruckState.initial(n, x=init["x"], y=init["y"], psi=init["heading"], v=init["velocity"])
+    sensors = SensorBank(design.sensors, seed, range(n) if runs is None else runs) if design.sensors else None
     planner = graph.planner
     run = MissionRun(ctrl.name, graph.mission.name, graph)
     waypoint = np.zeros(n, dtype=np.int64)
@@ -116,6 +135,8 @@ def run_mission(
         if k >= max_samples or arrived.all():
             return None
         sensed = {"x": state.x, "y": state.y, "heading": wrap_pi(state.psi), "velocity": state.v}
+        if sensors is not None:
+            sensed = sensors.apply(k, sensed)
         return sensed
 
     def apply(res: SampleResult) -> None:
@@ -137,11 +158,14 @@ def run_mission(
             row["steering_rad"] = float(res.outputs["steering"][0])
             row["motor_voltage_v"] = float(res.outputs["motor_voltage"][0])
             run.rows.append(row)
+        before, at = state, waypoint
         state = plant.step(state, res.outputs["motor_voltage"], res.outputs["steering"])
         run.cycles += res.cycles
         if planner is not None:
             waypoint = np.asarray(res.state[f"{planner}.index"]).astype(np.int64)
             arrived = np.asarray(res.state[f"{planner}.arrived"]).astype(bool)
+        if monitor is not None:
+            monitor(k, before, sensed, res, at, arrived)
         k += 1
         now = time.perf_counter()
         if progress is not None and now - last_report[0] > 0.25:

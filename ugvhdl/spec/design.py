@@ -155,6 +155,9 @@ class Design:
     blocks: list[BlockSpec]
     root: Node = field(repr=False)
     digest: str = ""
+    #: ``sensors:`` (input name -> SensorSpec) and ``uncertainty:`` (name -> Distribution); see spec/sensing.py.
+    sensors: dict[str, Any] = field(default_factory=dict)
+    uncertainty: dict[str, Any] = field(default_factory=dict)
 
     @property
     def cycles_per_sample(self) -> int:
@@ -206,6 +209,11 @@ class Design:
                 return v.value
             return v
 
+        extra: dict[str, Any] = {}
+        if self.sensors:
+            extra["sensors"] = {k: v.to_json() for k, v in self.sensors.items()}
+        if self.uncertainty:
+            extra["uncertainty"] = {k: v.text for k, v in self.uncertainty.items()}
         return {
             "ugvhdl": SCHEMA_VERSION,
             "name": self.name,
@@ -226,6 +234,7 @@ class Design:
                 }
                 for b in self.blocks
             ],
+            **extra,
         }
 
 
@@ -656,6 +665,8 @@ def parse_design(root: Node, path: str, text: str = "") -> Design:
         "inputs": _Pass(),
         "outputs": _Pass(),
         "blocks": _Pass(),
+        "sensors": _Pass(default=None),
+        "uncertainty": _Pass(default=None),
     }
     top, _ = Record(fields).check_entries(root, ctx, "the design", fields)
     _check_timing(top, root, ctx)
@@ -677,6 +688,13 @@ def parse_design(root: Node, path: str, text: str = "") -> Design:
     if blocks_node is None or not isinstance(blocks_node.value, list):
         outputs = {k: dataclasses.replace(p, source=None) for k, p in outputs.items()}  # nothing to resolve to
     _resolve(pending, declared, outputs, ctx)
+    from .sensing import check_sensors, check_uncertainty
+
+    sensors_node, uncertainty_node = section("sensors"), section("uncertainty")
+    sensors = (
+        check_sensors(sensors_node, ctx, INPUT_PORTS, top.get("sample_period")) if sensors_node is not None else {}
+    )
+    uncertainty = check_uncertainty(uncertainty_node, ctx, plant) if uncertainty_node is not None else {}
     if ctx.errors:
         raise DesignErrors(ctx.errors)
     assert plant is not None
@@ -710,6 +728,8 @@ def parse_design(root: Node, path: str, text: str = "") -> Design:
         blocks=blocks,
         root=root,
         digest=hashlib.sha256(text.encode()).hexdigest(),
+        sensors=sensors,
+        uncertainty=uncertainty,
     )
 
 

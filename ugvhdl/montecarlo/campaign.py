@@ -1,0 +1,300 @@
+"""Monte Carlo campaigns: N missions with sampled trucks and sensors, on one backend.
+
+Run *r* of a campaign is defined by the seed and *r* alone: its truck (:func:`sample_trucks`) and its sensor
+readings (:class:`ugvhdl.sim.sensors.SensorBank`) come from generators keyed by (seed, r). So the runs can be
+simulated as one numpy batch (``float``, ``fixed``), one Verilator model per truck, or split over worker
+processes, and each gives the same row for run *r*; ``fixed`` and ``verilator`` give identical rows.
+
+A run's figures stop at the sample in which its truck reached the last waypoint, also in a batch whose other
+trucks drive on.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from ..ir import Graph
+from ..plant.uncertainty import Distribution, TruckSample, sample_trucks
+from ..sim.loop import run_mission
+
+__all__ = ["CampaignResult", "Metrics", "RunRow", "run_campaign", "simulate_runs"]
+
+#: Every how many samples a path point is kept for the plot of all paths.
+PATH_STRIDE = 5
+
+
+@dataclass
+class RunRow:
+    """The figures of one run (one row of runs.csv)."""
+
+    run: int
+    drawn: dict[str, float]
+    completed: bool
+    waypoints_reached: int
+    samples: int
+    max_dist_m: float
+    rms_dist_m: float
+    max_xtrack_m: float
+    rms_xtrack_m: float
+    sat_inputs: int
+    steer_at_limit: int
+    path: np.ndarray = field(repr=False, default_factory=lambda: np.zeros((0, 2)))
+
+
+class Metrics:
+    """The loop's monitor for a batch: per-truck figures, each truck's up to the sample it arrived in."""
+
+    def __init__(self, graph: Graph, trucks: TruckSample) -> None:
+        n = trucks.n
+        m = graph.mission
+        self.wx, self.wy = np.asarray(m.x, dtype=float), np.asarray(m.y, dtype=float)
+        self.x0, self.y0 = trucks.initial["x"].copy(), trucks.initial["y"].copy()
+        self.lim = np.array([p.steer_limit for p in trucks.params])
+        self.ports = [(name, p.format.min_real, p.format.max_real) for name, p in graph.design.inputs.items()]
+        self.planner = graph.planner
+        self.total = len(m.x)
+        self.done = np.zeros(n, dtype=bool)
+        self.samples = np.zeros(n, dtype=np.int64)
+        self.reached = np.zeros(n, dtype=np.int64)
+        self.max_d = np.zeros(n)
+        self.sum_d2 = np.zeros(n)
+        self.max_x = np.zeros(n)
+        self.sum_x2 = np.zeros(n)
+        self.sat_in = np.zeros(n, dtype=np.int64)
+        self.sat_steer = np.zeros(n, dtype=np.int64)
+        self.paths: list[np.ndarray] = []  # (n, 2) points every PATH_STRIDE samples, NaN once a truck is done
+        self.k = 0
+
+    def __call__(self, k: int, state, sensed, res, waypoint: np.ndarray, arrived: np.ndarray) -> None:
+        active = ~self.done
+        x, y = state.x, state.y
+        wp = np.minimum(waypoint, self.total - 1)
+        wx, wy = self.wx[wp], self.wy[wp]
+        px = np.where(wp == 0, self.x0, self.wx[wp - 1])
+        py = np.where(wp == 0, self.y0, self.wy[wp - 1])
+        d = np.hypot(wx - x, wy - y)
+        sx, sy = wx - px, wy - py
+        seg2 = sx * sx + sy * sy
+        t = np.clip(((x - px) * sx + (y - py) * sy) / np.where(seg2 > 0, seg2, 1.0), 0.0, 1.0)
+        xt = np.hypot(px + t * sx - x, py + t * sy - y)
+        self.max_d = np.where(active, np.maximum(self.max_d, d), self.max_d)
+        self.sum_d2 += np.where(active, d * d, 0.0)
+        self.max_x = np.where(active, np.maximum(self.max_x, xt), self.max_x)
+        self.sum_x2 += np.where(active, xt * xt, 0.0)
+        out_of_range = np.zeros(len(active), dtype=bool)
+        for name, lo, hi in self.ports:
+            v = np.asarray(sensed[name], dtype=float)
+            out_of_range |= (v < lo) | (v > hi)
+        self.sat_in += active & out_of_range
+        steer = np.asarray(res.outputs["steering"], dtype=float)
+        self.sat_steer += active & (np.abs(steer) >= self.lim)
+        self.samples += active
+        if self.planner is not None:
+            index = np.asarray(res.state[f"{self.planner}.index"]).astype(np.int64)
+            self.reached = np.where(active, index + arrived, self.reached)
+        if k % PATH_STRIDE == 0:
+            self.paths.append(np.where(active[:, None], np.stack([x, y], axis=1), np.nan))
+        self.done |= arrived
+        self.k = k + 1
+
+    def rows(self, runs: Sequence[int], drawn: Mapping[str, np.ndarray], only_done: bool = False) -> list[RunRow]:
+        """One row per truck (with ``only_done``: the trucks that have finished, for an interrupted batch)."""
+        path = np.stack(self.paths, axis=1) if self.paths else np.zeros((len(runs), 0, 2))
+        out = []
+        for j, r in enumerate(runs):
+            if only_done and not self.done[j]:
+                continue
+            n = max(int(self.samples[j]), 1)
+            p = path[j]
+            out.append(
+                RunRow(
+                    int(r),
+                    {k: float(v[j]) for k, v in drawn.items()},
+                    bool(self.done[j]),
+                    int(self.reached[j]),
+                    int(self.samples[j]),
+                    float(self.max_d[j]),
+                    math.sqrt(float(self.sum_d2[j]) / n),
+                    float(self.max_x[j]),
+                    math.sqrt(float(self.sum_x2[j]) / n),
+                    int(self.sat_in[j]),
+                    int(self.sat_steer[j]),
+                    p[~np.isnan(p[:, 0])],
+                )
+            )
+        return out
+
+
+@dataclass
+class ChunkResult:
+    rows: list[RunRow]
+    interrupted: bool = False
+    truck_samples: int = 0  # samples simulated, summed over trucks (those of a batch after arrival too)
+
+
+def simulate_runs(
+    graph: Graph,
+    backend: str,
+    seed: int,
+    runs: Sequence[int],
+    vary: Mapping[str, Distribution],
+    *,
+    time_limit: float | None = None,
+    on_run: Callable[[RunRow], None] | None = None,
+    on_sample: Callable[[Metrics], None] | None = None,
+) -> ChunkResult:
+    """Simulate the runs ``runs``: one batch on ``float``/``fixed``, one model per truck on ``verilator``.
+
+    A Ctrl-C returns the runs finished so far, marked ``interrupted``.
+    """
+    p = graph.design.plant
+    if backend == "verilator":
+        return _one_by_one(graph, seed, runs, vary, time_limit, on_run)
+    trucks = sample_trucks(p.params, p.initial, vary, seed, runs)
+    metrics = Metrics(graph, trucks)
+    last = [time.perf_counter()]
+
+    def monitor(*args: Any) -> None:
+        metrics(*args)
+        now = time.perf_counter()
+        if on_sample is not None and now - last[0] > 0.25:
+            last[0] = now
+            on_sample(metrics)
+
+    try:
+        run_mission(
+            graph, backend, trucks=trucks, seed=seed, runs=runs, record=False, time_limit=time_limit, monitor=monitor
+        )
+    except KeyboardInterrupt:
+        return ChunkResult(metrics.rows(runs, trucks.drawn, only_done=True), True, metrics.k * trucks.n)
+    rows = metrics.rows(runs, trucks.drawn)
+    if on_run is not None:
+        for row in rows:
+            on_run(row)
+    return ChunkResult(rows, False, metrics.k * trucks.n)
+
+
+def _one_by_one(graph, seed, runs, vary, time_limit, on_run) -> ChunkResult:
+    from ..back.verilog import controller_verilog
+    from ..sim.verilated import VerilatorBackend
+
+    p = graph.design.plant
+    verilog = controller_verilog(graph, graph.design.name)
+    rows: list[RunRow] = []
+    samples = 0
+    try:
+        for r in runs:
+            trucks = sample_trucks(p.params, p.initial, vary, seed, [r])
+            metrics = Metrics(graph, trucks)
+            ctrl = VerilatorBackend(graph, verilog=verilog)
+            run_mission(
+                graph, ctrl, trucks=trucks, seed=seed, runs=[r], record=False, time_limit=time_limit, monitor=metrics
+            )
+            ctrl.model.close()
+            (row,) = metrics.rows([r], trucks.drawn)
+            rows.append(row)
+            samples += metrics.k
+            if on_run is not None:
+                on_run(row)
+    except KeyboardInterrupt:
+        return ChunkResult(rows, True, samples)
+    return ChunkResult(rows, False, samples)
+
+
+def _chunk_job(design_path: str, mission: str | None, backend: str, seed: int, runs, vary_texts, time_limit):
+    """One worker's share (a top-level function, so that worker processes can run it)."""
+    from ..ir import build_graph
+    from ..plant.uncertainty import parse_distribution
+    from ..spec import load_design
+
+    graph = build_graph(load_design(design_path), mission)
+    vary = {k: parse_distribution(k, t) for k, t in vary_texts.items()}
+    res = simulate_runs(graph, backend, seed, runs, vary, time_limit=time_limit)
+    for row in res.rows:  # the workers' paths come back thinned: the plot needs no more
+        row.path = row.path[::4]
+    return res
+
+
+@dataclass
+class CampaignResult:
+    rows: list[RunRow]
+    runs_requested: int
+    wall_s: float
+    truck_samples: int
+    interrupted: bool
+    pool: str
+
+
+def run_campaign(
+    graph: Graph,
+    backend: str,
+    runs: int,
+    seed: int,
+    vary: Mapping[str, Distribution],
+    *,
+    time_limit: float | None = None,
+    workers: int = 1,
+    scheduler: str | None = None,
+    progress: Callable[[int, int, int, float], None] | None = None,
+) -> CampaignResult:
+    """Run ``runs`` missions; ``progress(done, total, failed, eta_s)`` is called now and then."""
+    from ..wordlength.pool import make_pool
+
+    t0 = time.perf_counter()
+    numbers = list(range(runs))
+    rows: list[RunRow] = []
+    failed = [0]
+    interrupted = False
+    samples = 0
+    design = graph.design
+    limit = design.time_limit if time_limit is None else time_limit
+    max_samples = math.ceil(limit / design.sample_period - 1e-9)
+
+    def eta(done_fraction: float) -> float:
+        el = time.perf_counter() - t0
+        return el * (1 - done_fraction) / done_fraction if done_fraction > 0 else math.nan
+
+    def on_run(row: RunRow) -> None:
+        rows.append(row)
+        failed[0] += not row.completed
+        if progress is not None:
+            progress(len(rows), runs, failed[0], eta(len(rows) / runs))
+
+    def on_sample(m: Metrics) -> None:
+        if progress is not None:
+            progress(int(m.done.sum()), runs, 0, eta(m.k / max_samples))
+
+    if workers <= 1 and scheduler is None:
+        res = simulate_runs(
+            graph, backend, seed, numbers, vary, time_limit=time_limit, on_run=on_run, on_sample=on_sample
+        )
+        if res.interrupted:
+            rows = res.rows
+        interrupted, samples, pool_name = res.interrupted, res.truck_samples, "this process"
+    else:
+        pool = make_pool(workers, scheduler)
+        pool_name = pool.describe()
+        parts = max(pool.workers, 1) * (1 if backend != "verilator" else 4)
+        chunks = [numbers[i::parts] for i in range(parts) if numbers[i::parts]]
+        texts = {k: d.text for k, d in vary.items()}
+        try:
+            with pool:
+                calls = [(design.path, graph.mission.name, backend, seed, c, texts, time_limit) for c in chunks]
+                try:
+                    for _, res in pool.map_unordered(_chunk_job, calls):
+                        samples += res.truck_samples
+                        for row in res.rows:
+                            on_run(row)
+                except KeyboardInterrupt:
+                    pool.cancel()
+                    interrupted = True
+        except KeyboardInterrupt:
+            interrupted = True
+    rows.sort(key=lambda r: r.run)
+    return CampaignResult(rows, runs, time.perf_counter() - t0, samples, interrupted, pool_name)

@@ -1,0 +1,152 @@
+"""What a campaign writes: ``runs.csv`` (one row per run), ``summary.json`` and the plots."""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+import math
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from ..ir import Graph
+from .campaign import CampaignResult, RunRow
+
+__all__ = ["FIGURES", "runs_csv", "summary", "wilson", "write_campaign"]
+
+#: The per-run error figures (runs.csv columns) that summary.json gives percentiles of.
+FIGURES = ("max_dist_m", "rms_dist_m", "max_xtrack_m", "rms_xtrack_m")
+PERCENTILES = (50, 90, 95, 99)
+_META = {"Software": None}  # byte-identical PNGs
+
+
+def wilson(successes: int, n: int, z: float = 1.959963984540054) -> tuple[float, float]:
+    """The Wilson score interval of a success rate (95 % by default): sound also at 0 or n successes."""
+    if n == 0:
+        return (0.0, 1.0)
+    p = successes / n
+    den = 1 + z * z / n
+    mid = (p + z * z / (2 * n)) / den
+    half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / den
+    return (max(0.0, mid - half), min(1.0, mid + half))
+
+
+def runs_csv(rows: list[RunRow], drawn: list[str]) -> str:
+    buf = io.StringIO()
+    w = csv.writer(buf, lineterminator="\n")
+    w.writerow(["run", *drawn, "completed", "waypoints_reached", "samples", *FIGURES, "sat_inputs", "steer_at_limit"])
+    for r in rows:
+        w.writerow(
+            [
+                r.run,
+                *(repr(r.drawn[k]) for k in drawn),
+                int(r.completed),
+                r.waypoints_reached,
+                r.samples,
+                *(repr(getattr(r, f)) for f in FIGURES),
+                r.sat_inputs,
+                r.steer_at_limit,
+            ]
+        )
+    return buf.getvalue()
+
+
+def summary(res: CampaignResult, graph: Graph, backend: str, seed: int, vary: dict[str, str]) -> dict[str, Any]:
+    rows = res.rows
+    done = sum(r.completed for r in rows)
+    lo, hi = wilson(done, len(rows))
+    d = graph.design
+    out: dict[str, Any] = {
+        "design": d.name,
+        "design_path": d.path,
+        "mission": graph.mission.name,
+        "backend": backend,
+        "seed": seed,
+        "runs": len(rows),
+        "runs_requested": res.runs_requested,
+        "interrupted": res.interrupted,
+        "completed": done,
+        "success_rate": done / len(rows) if rows else None,
+        "success_rate_ci95": [lo, hi],
+        "vary": vary,
+        "sensors": {k: s.to_json() for k, s in d.sensors.items()},
+        "percentiles": {},
+        "wall_s": round(res.wall_s, 3),
+        "truck_samples": res.truck_samples,
+        "truck_samples_per_s": round(res.truck_samples / res.wall_s) if res.wall_s > 0 else None,
+        "pool": res.pool,
+    }
+    for f in FIGURES:
+        v = np.array([getattr(r, f) for r in rows])
+        if len(v):
+            out["percentiles"][f] = {
+                **{f"p{p}": float(np.percentile(v, p)) for p in PERCENTILES},
+                "max": float(v.max()),
+            }
+    return out
+
+
+def _plots(res: CampaignResult, graph: Graph, out: Path, drawn: list[str]) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    rows = res.rows
+    m = graph.mission
+    fig, ax = plt.subplots(figsize=(7, 6))
+    for r in rows:
+        if len(r.path):
+            ax.plot(r.path[:, 0], r.path[:, 1], lw=0.5, alpha=0.35, color="tab:blue" if r.completed else "tab:red")
+    ax.plot(m.x, m.y, "k--", lw=0.8, marker="o", ms=4, label="waypoints")
+    ax.set_xlabel("X (m)")
+    ax.set_ylabel("Y (m)")
+    ax.set_aspect("equal", adjustable="datalim")
+    ax.set_title(f"{len(rows)} runs of '{m.name}' (red: not completed)")
+    ax.legend(loc="best")
+    fig.savefig(out / "paths.png", dpi=110, metadata=_META)
+    plt.close(fig)
+
+    fig, axes = plt.subplots(2, 2, figsize=(9, 7))
+    for ax, f in zip(axes.flat, FIGURES, strict=True):
+        ax.hist([getattr(r, f) for r in rows], bins=30, color="tab:blue")
+        ax.set_xlabel(f.replace("_m", " (m)").replace("_", " "))
+        ax.set_ylabel("runs")
+    fig.tight_layout()
+    fig.savefig(out / "histograms.png", dpi=110, metadata=_META)
+    plt.close(fig)
+
+    for name in drawn:
+        v = np.array([r.drawn[name] for r in rows])
+        ok = np.array([r.completed for r in rows], dtype=float)
+        fig, ax = plt.subplots(figsize=(6, 4))
+        ax.plot(v, ok, "|", color="tab:gray", ms=12, label="runs (1: completed)")
+        edges = np.unique(np.quantile(v, np.linspace(0, 1, 11)))
+        if len(edges) > 1:
+            idx = np.clip(np.searchsorted(edges, v, side="right") - 1, 0, len(edges) - 2)
+            centres = [(edges[i] + edges[i + 1]) / 2 for i in range(len(edges) - 1)]
+            rate = [ok[idx == i].mean() if np.any(idx == i) else np.nan for i in range(len(edges) - 1)]
+            ax.plot(centres, rate, "o-", color="tab:blue", label="success rate (deciles)")
+        ax.set_xlabel(name)
+        ax.set_ylabel("success")
+        ax.set_ylim(-0.05, 1.05)
+        ax.legend(loc="best")
+        fig.tight_layout()
+        fig.savefig(out / f"success_vs_{name}.png", dpi=110, metadata=_META)
+        plt.close(fig)
+
+
+def write_campaign(
+    res: CampaignResult, graph: Graph, out: Path, backend: str, seed: int, vary: dict[str, str], plots: bool = True
+) -> dict[str, Any]:
+    """Write runs.csv, summary.json and (unless ``plots`` is false) the plots into ``out``; returns the summary."""
+    drawn = list(res.rows[0].drawn) if res.rows else list(vary)
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "runs.csv").write_text(runs_csv(res.rows, drawn))
+    s = summary(res, graph, backend, seed, vary)
+    (out / "summary.json").write_text(json.dumps(s, indent=2) + "\n")
+    if plots and res.rows:
+        _plots(res, graph, out, drawn)
+    return s

@@ -1,0 +1,146 @@
+"""The design's ``sensors:`` and ``uncertainty:`` sections: what the controller really sees, and which truck.
+
+``sensors:`` maps a sensed input (``x``, ``y``, ``heading``, ``velocity``) to its sensor model; every key is
+optional::
+
+    sensors:
+      x: {noise: 0.5, resolution: 0.1, rate: 1.0, dropout: 0.01}   # GPS: 0.5 m, 10 cm steps, 1 Hz
+      heading: {noise: 2 deg, bias: 1 deg}
+
+``uncertainty:`` maps a plant parameter or an initial-pose name (``x0``, ``y0``, ``heading0``,
+``velocity0``) to a distribution (:mod:`ugvhdl.plant.uncertainty`)::
+
+    uncertainty:
+      M: ±20%
+      x0: N(0, 1)
+
+Both are checked here, with located errors, so that design.py only calls :func:`check_sensors` and
+:func:`check_uncertainty`.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+from ..errors import Location
+from ._yaml import Node
+from .schema import INVALID, Context, Number, Record, describe, did_you_mean, one_of
+
+__all__ = ["SensorSpec", "check_sensors", "check_uncertainty"]
+
+
+@dataclass(frozen=True)
+class SensorSpec:
+    """One sensed input: ``noise`` σ and ``bias`` (in the signal's unit; radians for the heading),
+    ``resolution`` (the sensor's own step, 0 for none), an update every ``every`` samples (the value holds
+    between updates) and the probability ``dropout`` that an update is lost (the last value is seen again)."""
+
+    name: str
+    noise: float = 0.0
+    bias: float = 0.0
+    resolution: float = 0.0
+    every: int = 1
+    dropout: float = 0.0
+    rate_hz: float | None = None
+    loc: Location | None = None
+
+    def to_json(self) -> dict[str, Any]:
+        return {
+            "noise": self.noise,
+            "bias": self.bias,
+            "resolution": self.resolution,
+            "rate_hz": self.rate_hz,
+            "dropout": self.dropout,
+        }
+
+
+def _sensor_fields(angle: bool) -> dict[str, Number]:
+    return {
+        "noise": Number(minimum=0.0, angle=angle, default=0.0),
+        "bias": Number(angle=angle, default=0.0),
+        "resolution": Number(minimum=0.0, angle=angle, default=0.0),
+        "rate": Number(positive=True, default=None),
+        "dropout": Number(minimum=0.0, below=1.0, default=0.0),
+    }
+
+
+def check_sensors(node: Node, ctx: Context, inputs: tuple[str, ...], sample_period: Any) -> dict[str, SensorSpec]:
+    """The sensors of ``node`` (the value of ``sensors:``), reporting every mistake at its place."""
+    if not isinstance(node.value, dict):
+        ctx.error(
+            f"'sensors' must be a mapping of the inputs {one_of(inputs, word='and')} to their sensor models, "
+            f"not {describe(node)}.",
+            node.loc,
+        )
+        return {}
+    out: dict[str, SensorSpec] = {}
+    for name, snode in node.value.items():
+        if name not in inputs:
+            ctx.error(f"'sensors' names '{name}', which is not an input{_hint(name, inputs)}", node.key_locs[name])
+            continue
+        fields = _sensor_fields(angle=name == "heading")
+        v = Record(fields, expected="a mapping of 'noise', 'bias', 'resolution', 'rate' and 'dropout'").check(
+            snode, ctx, f"'sensors.{name}'"
+        )
+        if v is INVALID:
+            continue
+        every = 1
+        rate = v["rate"]
+        if rate is not None and isinstance(sample_period, float):
+            samples = 1.0 / (rate * sample_period)
+            every = round(samples)
+            if every < 1 or abs(samples - every) > 1e-9 * samples:
+                ctx.error(
+                    f"'sensors.{name}.rate' must give an update every whole number of samples, but {rate:g} Hz "
+                    f"at a sample period of {sample_period:g} s is one every {samples:.6g} samples.",
+                    snode.value["rate"].loc,
+                )
+                continue
+        out[name] = SensorSpec(name, v["noise"], v["bias"], v["resolution"], every, v["dropout"], rate, snode.where)
+    return out
+
+
+def _hint(name: str, options: tuple[str, ...]) -> str:
+    hint = did_you_mean(name, list(options))
+    return hint if hint != "." else f"; the inputs are {one_of(options, word='and')}."
+
+
+def check_uncertainty(node: Node, ctx: Context, plant: Any) -> dict[str, Any]:
+    """The distributions of ``node`` (the value of ``uncertainty:``) by name; ``plant`` is the checked
+    PlantSpec (None when it was wrong: then the nominal values cannot be checked against the ranges)."""
+    from ..plant.uncertainty import check_distribution, parse_distribution, varied_names
+
+    names = varied_names()
+    if not isinstance(node.value, dict):
+        ctx.error(
+            f"'uncertainty' must be a mapping of plant parameters and initial-pose names to distributions "
+            f"such as '±20%', not {describe(node)}.",
+            node.loc,
+        )
+        return {}
+    out: dict[str, Any] = {}
+    for name, dnode in node.value.items():
+        if name not in names:
+            ctx.error(
+                f"'uncertainty' names '{name}', which is neither a truck parameter nor an initial-pose name"
+                f"{_hint(name, names)}",
+                node.key_locs[name],
+            )
+            continue
+        text = dnode.text if dnode.text is not None else dnode.value
+        if not isinstance(dnode.value, str | int | float) or isinstance(dnode.value, bool):
+            ctx.error(f"'uncertainty.{name}' must be a distribution such as '±20%', not {describe(dnode)}.", dnode.loc)
+            continue
+        try:
+            dist = parse_distribution(name, str(text))
+        except ValueError as exc:
+            ctx.error(f"'uncertainty.{name}': {exc}", dnode.loc)
+            continue
+        if plant is not None:
+            why = check_distribution(name, dist, plant.params, plant.initial)
+            if why is not None:
+                ctx.error(f"'uncertainty.{name}': {why}", dnode.loc)
+                continue
+        out[name] = dist
+    return out
