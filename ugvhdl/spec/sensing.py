@@ -77,7 +77,9 @@ def check_sensors(node: Node, ctx: Context, inputs: tuple[str, ...], sample_peri
     out: dict[str, SensorSpec] = {}
     for name, snode in node.value.items():
         if name not in inputs:
-            ctx.error(f"'sensors' names '{name}', which is not an input{_hint(name, inputs)}", node.key_locs[name])
+            ctx.error(
+                f"'sensors' names '{name}', which is not an input{_hint(name, inputs, 'inputs')}", node.key_locs[name]
+            )
             continue
         fields = _sensor_fields(angle=name == "heading")
         v = Record(fields, expected="a mapping of 'noise', 'bias', 'resolution', 'rate' and 'dropout'").check(
@@ -101,9 +103,9 @@ def check_sensors(node: Node, ctx: Context, inputs: tuple[str, ...], sample_peri
     return out
 
 
-def _hint(name: str, options: tuple[str, ...]) -> str:
+def _hint(name: str, options: tuple[str, ...], noun: str) -> str:
     hint = did_you_mean(name, list(options))
-    return hint if hint != "." else f"; the inputs are {one_of(options, word='and')}."
+    return hint if hint != "." else f"; the {noun} are {one_of(options, word='and')}."
 
 
 def check_uncertainty(node: Node, ctx: Context, plant: Any) -> dict[str, Any]:
@@ -124,7 +126,7 @@ def check_uncertainty(node: Node, ctx: Context, plant: Any) -> dict[str, Any]:
         if name not in names:
             ctx.error(
                 f"'uncertainty' names '{name}', which is neither a truck parameter nor an initial-pose name"
-                f"{_hint(name, names)}",
+                f"{_hint(name, names, 'names')}",
                 node.key_locs[name],
             )
             continue

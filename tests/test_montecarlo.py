@@ -1,0 +1,283 @@
+"""Sensors, uncertain trucks and Monte Carlo campaigns: the format, the statistics, and that every backend and
+every way of splitting a campaign gives the same run for the same seed."""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+import re
+from pathlib import Path
+
+import numpy as np
+import pytest
+from click.testing import CliRunner
+
+from ugvhdl.cli import cli
+from ugvhdl.errors import DesignErrors
+from ugvhdl.ir import build_graph
+from ugvhdl.montecarlo import parse_vary, run_campaign, runs_csv, simulate_runs, wilson
+from ugvhdl.plant import RCTruck, TruckParams, TruckState
+from ugvhdl.plant.uncertainty import parse_distribution, sample_trucks
+from ugvhdl.sim import run_mission
+from ugvhdl.sim.sensors import SensorBank
+from ugvhdl.spec import load_design, parse_design_text
+from ugvhdl.spec.sensing import SensorSpec
+
+RC_TRUCK = Path("designs/rc_truck.yaml")
+BASE = RC_TRUCK.read_text(encoding="utf-8")
+SENSED = """sensors:
+  x: {noise: 0.5, resolution: 0.1, rate: 1.0, dropout: 0.05}
+  y: {noise: 0.5, resolution: 0.1, rate: 1.0, dropout: 0.05}
+  heading: {noise: 2 deg, bias: 1 deg, dropout: 0.02}
+  velocity: {noise: 0.1, dropout: 0.02}
+uncertainty:
+  M: ±20%
+  x0: N(0, 1)
+  heading0: ±5 deg
+
+plant:"""
+
+
+def _design(extra: str, file: str = "mc.yaml"):
+    assert BASE.count("\nplant:") == 1
+    return parse_design_text(BASE.replace("\nplant:", "\n" + extra, 1), file)
+
+
+def _errors(extra: str) -> list[str]:
+    with pytest.raises(DesignErrors) as e:
+        _design(extra)
+    return [str(x) for x in e.value.errors]
+
+
+def _line(extra: str, text: str) -> int:
+    """The line of ``text`` in the edited design (so the tests survive comment lines added to rc_truck.yaml)."""
+    full = BASE.replace("\nplant:", "\n" + extra, 1)
+    return full.splitlines().index(text) + 1
+
+
+# --- the design format --------------------------------------------------------------------------------------
+
+
+def test_sensors_and_uncertainty_parse():
+    d = _design(SENSED)
+    assert d.sensors["x"] == SensorSpec("x", 0.5, 0.0, 0.1, 10, 0.05, 1.0, d.sensors["x"].loc)
+    assert d.sensors["heading"].noise == pytest.approx(math.radians(2))
+    assert d.sensors["heading"].bias == pytest.approx(math.radians(1))
+    assert [d.uncertainty[k].text for k in d.uncertainty] == ["±20%", "N(0, 1)", "±5 deg"]
+    assert d.uncertainty["heading0"].a == pytest.approx(math.radians(5))
+    assert d.to_json()["uncertainty"] == {"M": "±20%", "x0": "N(0, 1)", "heading0": "±5 deg"}
+    assert "sensors" not in load_design(RC_TRUCK).to_json()  # designs without them keep their design.json
+
+
+def test_sensor_mistakes_located_word_for_word():
+    extra = """sensors:
+  gps: {noise: 0.5}
+  x: {noise: -1, rate: 3.0}
+  heading: {dropout: 1.0, nosie: 1}
+  y: {rate: 3.0}
+uncertainty:
+  M: ±120%
+  R: N(0.5, 0.1)
+  m: ±1%
+  x0: banana
+  wheelbase: U(0.2, 0.1)
+
+plant:"""
+    ln = lambda t: _line(extra, t)  # noqa: E731
+    assert _errors(extra) == [
+        f"mc.yaml:{ln('  gps: {noise: 0.5}')}:3: error: 'sensors' names 'gps', which is not an input; the inputs "
+        "are 'x', 'y', 'heading' and 'velocity'.",
+        f"mc.yaml:{ln('  x: {noise: -1, rate: 3.0}')}:14: error: 'sensors.x.noise' must be at least 0, not -1.",
+        f"mc.yaml:{ln('  heading: {dropout: 1.0, nosie: 1}')}:22: error: 'sensors.heading.dropout' must be below 1, "
+        "not 1.0.",
+        f"mc.yaml:{ln('  heading: {dropout: 1.0, nosie: 1}')}:27: error: unknown key 'nosie' in 'sensors.heading'; "
+        "did you mean 'noise'?",
+        f"mc.yaml:{ln('  y: {rate: 3.0}')}:13: error: 'sensors.y.rate' must give an update every whole number of "
+        "samples, but 3 Hz at a sample period of 0.1 s is one every 3.33333 samples.",
+        f"mc.yaml:{ln('  M: ±120%')}:6: error: 'uncertainty.M': '±120%' for 'M' must be below ±100% (the value "
+        "would reach zero).",
+        f"mc.yaml:{ln('  R: N(0.5, 0.1)')}:6: error: 'uncertainty.R': 'N(0.5, 0.1)' lets truck parameter 'R' reach "
+        "-0.1 (within 6 standard deviations); it must stay positive.",
+        f"mc.yaml:{ln('  m: ±1%')}:3: error: 'uncertainty' names 'm', which is neither a truck parameter nor "
+        "an initial-pose name; did you mean 'M'?",
+        f"mc.yaml:{ln('  x0: banana')}:7: error: 'uncertainty.x0': 'banana' for 'x0' is not a distribution; write "
+        "'±20%', '±0.5', 'U(a, b)' or 'N(mu, sigma)'.",
+        f"mc.yaml:{ln('  wheelbase: U(0.2, 0.1)')}:14: error: 'uncertainty.wheelbase': U(a, b) for 'wheelbase' "
+        "needs a <= b, not 'U(0.2, 0.1)'.",
+    ]
+
+
+def test_distributions():
+    assert parse_distribution("M", "+-20%").bounds(2.0) == pytest.approx((1.6, 2.4))
+    assert parse_distribution("x0", "±0.5").bounds(1.0) == (0.5, 1.5)
+    assert parse_distribution("heading0", "N(0, 90 deg)").b == pytest.approx(math.pi / 2)
+    with pytest.raises(ValueError, match=re.escape("'M' is not an angle, so its values take no unit 'deg'.")):
+        parse_distribution("M", "±5 deg")
+    d = load_design(RC_TRUCK)
+    with pytest.raises(ValueError) as e:
+        parse_vary(["M", "Q=±1%", "steer_limit=U(1.0, 2.0)"], d)
+    assert str(e.value) == (
+        "'M' must be NAME=DISTRIBUTION, such as M=±20% or x0=N(0,1). 'Q' in 'Q=±1%' is neither a truck parameter "
+        "nor an initial-pose name; the names are 'R', 'L', 'Kt', 'Kv', 'B', 'J', 'N', 'r', 'M', 'wheelbase', "
+        "'steer_limit', 'x0', 'y0', 'heading0' and 'velocity0'. 'U(1.0, 2.0)' lets 'steer_limit' reach 114.592 "
+        "deg; it must stay below 90 deg."
+    )
+
+
+# --- statistics ---------------------------------------------------------------------------------------------
+
+
+def test_noise_bias_and_dropouts_have_their_statistics():
+    """200 000 readings: σ within 2 % (its standard error is 0.16 %), the dropout rate within 0.004 of 0.1
+    (standard error 0.0007); both would fail 10 % off."""
+    specs = {
+        "x": SensorSpec("x", noise=0.5, bias=0.25, dropout=0.1),
+        "velocity": SensorSpec("velocity", noise=0.2),
+    }
+    n, samples = 10, 20_000
+    bank = SensorBank(specs, seed=7, runs=range(n))
+    true = {"x": np.full(n, 3.0), "y": np.zeros(n), "heading": np.zeros(n), "velocity": np.full(n, 1.0)}
+    xs = np.array([bank.apply(k, true)["x"] for k in range(samples)])  # (samples, n)
+    vs = np.array([bank.apply(samples + k, true)["velocity"] for k in range(samples)])
+    repeat = xs[1:] == xs[:-1]  # a lost reading shows the last one again (a fresh one never equals it)
+    assert abs(repeat.mean() - 0.1) < 0.004
+    fresh = xs[1:][~repeat] - 3.0
+    assert abs(fresh.mean() - 0.25) < 0.01
+    assert abs(fresh.std() / 0.5 - 1) < 0.02
+    assert abs((vs - 1.0).std() / 0.2 - 1) < 0.02
+    assert not np.any(vs[1:] == vs[:-1])  # no dropouts asked for, none seen
+
+
+def test_rate_and_resolution():
+    specs = {"y": SensorSpec("y", noise=1.0, resolution=0.25, every=10)}
+    bank = SensorBank(specs, seed=1, runs=[0, 1])
+    ys = np.array([bank.apply(k, {"y": np.array([0.1 * k, -0.1 * k])})["y"] for k in range(100)])
+    assert np.all(ys / 0.25 == np.round(ys / 0.25))
+    for k in range(100):
+        if k % 10:
+            assert np.array_equal(ys[k], ys[k - 1])
+        else:
+            assert k == 0 or not np.array_equal(ys[k], ys[k - 1])
+
+
+def test_truck_sees_the_same_readings_alone_or_in_a_batch():
+    specs = {"heading": SensorSpec("heading", noise=0.3, dropout=0.2)}
+    alone = SensorBank(specs, seed=3, runs=[5])
+    batch = SensorBank(specs, seed=3, runs=[2, 5, 9])
+    for k in range(150):  # crosses two draw blocks
+        t = {"heading": np.array([3.1, 3.1, 3.1])}
+        a = alone.apply(k, {"heading": t["heading"][:1]})["heading"]
+        b = batch.apply(k, t)["heading"]
+        assert a[0] == b[1]
+        assert -math.pi < b.min() and b.max() <= math.pi  # wrapped
+
+
+def test_wilson_interval():
+    assert wilson(0, 10)[0] == 0.0
+    lo, hi = wilson(95, 100)
+    assert lo == pytest.approx(0.8882, abs=1e-4) and hi == pytest.approx(0.9785, abs=1e-4)
+
+
+# --- per-truck plant parameters -----------------------------------------------------------------------------
+
+
+def test_batch_of_different_trucks_drives_each_as_alone():
+    p = load_design(RC_TRUCK).plant.params
+    ps = [TruckParams.from_mapping({**p, "M": m, "wheelbase": wb}) for m, wb in ((1.0, 0.3), (1.5, 0.4), (1.2, 0.33))]
+    batch = RCTruck(ps, 0.1)
+    alone = [RCTruck(q, 0.1) for q in ps]
+    rng = np.random.default_rng(0)
+    sb = TruckState.initial(3, x=[0.0, 1.0, 2.0])
+    sa = [TruckState.initial(1, x=x) for x in (0.0, 1.0, 2.0)]
+    for _ in range(200):
+        v, a = rng.uniform(-2, 8, 3), rng.uniform(-0.8, 0.8, 3)
+        sb = batch.step(sb, v, a)
+        sa = [t.step(s, v[j], a[j]) for j, (t, s) in enumerate(zip(alone, sa, strict=True))]
+    for j in range(3):
+        assert sb.row(j) == sa[j].row(0)  # bit for bit
+    assert sb.x[0] != sb.x[1]
+
+
+def test_trucks_depend_on_seed_and_run_only():
+    d = load_design(RC_TRUCK)
+    vary = parse_vary(["M=±20%", "x0=N(0,1)"], d)
+    all8 = sample_trucks(d.plant.params, d.plant.initial, vary, 4, range(8))
+    some = sample_trucks(d.plant.params, d.plant.initial, vary, 4, [6, 2])
+    assert some.drawn["M"].tolist() == [all8.drawn["M"][6], all8.drawn["M"][2]]
+    assert some.initial["x"].tolist() == [all8.initial["x"][6], all8.initial["x"][2]]
+    assert all8.params[3].M == all8.drawn["M"][3] and 0.96 <= all8.params[3].M <= 1.44
+
+
+# --- campaigns ----------------------------------------------------------------------------------------------
+
+
+def test_fixed_and_verilator_give_identical_rows():
+    """8 runs of 25 s with noisy, dropping sensors and uncertain trucks: every row equal on both backends."""
+    g = build_graph(_design(SENSED), "star")
+    vary = g.design.uncertainty
+    fixed = simulate_runs(g, "fixed", 11, range(8), vary, time_limit=25.0)
+    veri = simulate_runs(g, "verilator", 11, range(8), vary, time_limit=25.0)
+    a, b = runs_csv(fixed.rows, list(vary)), runs_csv(veri.rows, list(vary))
+    assert len(a.splitlines()) == 9
+    for ra, rb in zip(a.splitlines(), b.splitlines(), strict=True):
+        assert ra == rb
+    assert len({r.max_xtrack_m for r in fixed.rows}) == 8  # the runs differ from each other
+    assert sum(r.waypoints_reached for r in fixed.rows) > 0
+    flt = simulate_runs(g, "float", 11, range(8), vary, time_limit=25.0)
+    assert runs_csv(flt.rows, list(vary)) != a  # the float reference is not bit-true
+
+
+def test_split_campaign_gives_the_same_rows():
+    g = build_graph(_design(SENSED), "double_loop")
+    vary = g.design.uncertainty
+    whole = run_campaign(g, "fixed", 6, 2, vary, time_limit=12.0)
+    part = simulate_runs(g, "fixed", 2, [4, 1], vary, time_limit=12.0)
+    rows = {r.run: r for r in whole.rows}
+    assert [r.run for r in whole.rows] == list(range(6))
+    assert runs_csv(part.rows, list(vary)) == runs_csv([rows[4], rows[1]], list(vary))
+
+
+def test_no_sensors_no_change():
+    """Without 'sensors:' and 'uncertainty:' a batch truck follows exactly the design's single truck."""
+    g = build_graph(load_design(RC_TRUCK), "star")
+    one = run_mission(g, "fixed", time_limit=20.0)
+    d = g.design
+    trucks = sample_trucks(d.plant.params, d.plant.initial, {}, 0, range(3))
+    seen = []
+    run_mission(g, "fixed", trucks=trucks, time_limit=20.0, record=False, monitor=lambda k, s, *_: seen.append(s.x))
+    assert [r["x"] for r in one.rows] == [float(x[2]) for x in seen]
+
+
+def test_montecarlo_command(tmp_path):
+    design = tmp_path / "mc.yaml"
+    design.write_text(BASE.replace("\nplant:", "\n" + SENSED, 1))
+    out = tmp_path / "out"
+    r = CliRunner().invoke(
+        cli,
+        ["montecarlo", str(design), "-m", "star", "--runs", "5", "--seed", "1", "--time-limit", "10",
+         "--vary", "M=U(1.0, 1.4)", "-o", str(out)],
+    )  # fmt: skip
+    assert r.exit_code == 0, r.output
+    assert "montecarlo star [fixed]: 0/5 runs completed, success rate 0.000 (95 % interval 0.000-0.434)" in r.output
+    rows = list(csv.DictReader((out / "runs.csv").open()))
+    assert [row["run"] for row in rows] == ["0", "1", "2", "3", "4"]
+    assert all(1.0 <= float(row["M"]) <= 1.4 for row in rows)
+    assert list(rows[0])[:4] == ["run", "M", "x0", "heading0"]
+    s = json.loads((out / "summary.json").read_text())
+    assert (s["runs"], s["completed"], s["success_rate"], s["vary"]["M"]) == (5, 0, 0.0, "U(1.0, 1.4)")
+    assert set(s["percentiles"]["max_xtrack_m"]) == {"p50", "p90", "p95", "p99", "max"}
+    assert sorted(p.name for p in out.glob("*.png")) == [
+        "histograms.png",
+        "paths.png",
+        "success_vs_M.png",
+        "success_vs_heading0.png",
+        "success_vs_x0.png",
+    ]
+
+
+def test_montecarlo_bad_vary_is_a_usage_error(tmp_path):
+    r = CliRunner().invoke(cli, ["montecarlo", str(RC_TRUCK), "--vary", "M=±200%", "-o", str(tmp_path / "o")])
+    assert r.exit_code == 2
+    assert "Invalid value for --vary: '±200%' for 'M' must be below ±100% (the value would reach zero)." in r.output
+    assert not (tmp_path / "o").exists()
