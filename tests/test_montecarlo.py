@@ -213,15 +213,17 @@ def test_trucks_depend_on_seed_and_run_only():
 
 
 def test_fixed_and_verilator_give_identical_rows():
-    """8 runs of 25 s with noisy, dropping sensors and uncertain trucks: every row equal on both backends."""
+    """8 runs of 25 s with noisy, dropping sensors and uncertain trucks: every row equal on fixed, on the
+    Verilator batch and on one Verilator closed loop per truck."""
     g = build_graph(_design(SENSED), "star")
     vary = g.design.uncertainty
     fixed = simulate_runs(g, "fixed", 11, range(8), vary, time_limit=25.0)
-    veri = simulate_runs(g, "verilator", 11, range(8), vary, time_limit=25.0)
-    a, b = runs_csv(fixed.rows, list(vary)), runs_csv(veri.rows, list(vary))
+    veri = simulate_runs(g, "verilator", 11, range(8), vary, time_limit=25.0)  # a batch inside the harness
+    single = simulate_runs(g, "verilator", 11, range(8), vary, time_limit=25.0, one_by_one=True)
+    a, b, c = (runs_csv(r.rows, list(vary)) for r in (fixed, veri, single))
     assert len(a.splitlines()) == 9
-    for ra, rb in zip(a.splitlines(), b.splitlines(), strict=True):
-        assert ra == rb
+    for ra, rb, rc in zip(a.splitlines(), b.splitlines(), c.splitlines(), strict=True):
+        assert ra == rb == rc
     assert len({r.max_xtrack_m for r in fixed.rows}) == 8  # the runs differ from each other
     assert sum(r.waypoints_reached for r in fixed.rows) > 0
     flt = simulate_runs(g, "float", 11, range(8), vary, time_limit=25.0)
@@ -281,3 +283,55 @@ def test_montecarlo_bad_vary_is_a_usage_error(tmp_path):
     assert r.exit_code == 2
     assert "Invalid value for --vary: '±200%' for 'M' must be below ±100% (the value would reach zero)." in r.output
     assert not (tmp_path / "o").exists()
+
+
+def test_workers_give_the_same_rows():
+    g = build_graph(_design(SENSED), "star")
+    vary = g.design.uncertainty
+    serial = run_campaign(g, "fixed", 5, 9, vary, time_limit=8.0)
+    pooled = run_campaign(g, "fixed", 5, 9, vary, time_limit=8.0, workers=2)
+    assert pooled.pool == "2 local worker processes"
+    assert runs_csv(pooled.rows, list(vary)) == runs_csv(serial.rows, list(vary))
+
+
+def test_ctrl_c_keeps_the_finished_runs():
+    g = build_graph(_design(SENSED), "star")
+    seen = []
+
+    def on_run(row):
+        seen.append(row.run)
+        if len(seen) == 3:
+            raise KeyboardInterrupt
+
+    res = simulate_runs(
+        g, "verilator", 0, range(6), g.design.uncertainty, time_limit=3.0, on_run=on_run, one_by_one=True
+    )
+    assert res.interrupted and [r.run for r in res.rows] == [0, 1, 2]
+
+
+def test_montecarlo_command_interrupted(tmp_path, monkeypatch):
+    import ugvhdl.montecarlo as mc
+
+    g = build_graph(_design(SENSED), "star")
+    part = simulate_runs(g, "fixed", 0, [0, 1], g.design.uncertainty, time_limit=2.0)
+    design = tmp_path / "mc.yaml"
+    design.write_text(BASE.replace("\nplant:", "\n" + SENSED, 1))
+
+    def interrupted(*a, **k):
+        return mc.CampaignResult(part.rows, 10, 1.0, 40, True, "this process")
+
+    monkeypatch.setattr(mc, "run_campaign", interrupted)
+    r = CliRunner().invoke(cli, ["montecarlo", str(design), "--runs", "10", "-o", str(tmp_path / "o"), "--no-plots"])
+    assert r.exit_code == 130
+    assert "montecarlo: interrupted; 2 of 10 runs written." in r.output
+    assert len((tmp_path / "o" / "runs.csv").read_text().splitlines()) == 3
+    assert json.loads((tmp_path / "o" / "summary.json").read_text())["interrupted"] is True
+
+    def at_once(*a, **k):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(mc, "run_campaign", at_once)
+    r = CliRunner().invoke(cli, ["montecarlo", str(design), "-o", str(tmp_path / "p")])
+    assert r.exit_code == 130
+    assert "montecarlo: interrupted before any run finished; nothing written." in r.output
+    assert not (tmp_path / "p").exists()

@@ -659,6 +659,8 @@ def montecarlo(
             scheduler=scheduler,
             progress=progress,
         )
+    except KeyboardInterrupt:  # before the flying started (while compiling, say)
+        res = None
     except VerilatorError as exc:
         raise click.ClickException(f"the Verilog could not be compiled or run: {exc}") from None
     except ValueError as exc:  # too many workers
@@ -667,7 +669,7 @@ def montecarlo(
         raise click.ClickException(f"cannot reach the Dask scheduler {scheduler}: {exc}") from None
     finally:
         status.close()
-    if res.interrupted and not res.rows:
+    if res is None or (res.interrupted and not res.rows):
         click.echo("montecarlo: interrupted before any run finished; nothing written.", err=True)
         raise SystemExit(130)
     texts = {k: v.text for k, v in dists.items()}

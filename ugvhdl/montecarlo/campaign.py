@@ -148,15 +148,22 @@ def simulate_runs(
     time_limit: float | None = None,
     on_run: Callable[[RunRow], None] | None = None,
     on_sample: Callable[[Metrics], None] | None = None,
+    one_by_one: bool = False,
 ) -> ChunkResult:
-    """Simulate the runs ``runs``: one batch on ``float``/``fixed``, one model per truck on ``verilator``.
+    """Simulate the runs ``runs`` as one batch: numpy arrays on ``float``/``fixed``, a batch of Verilated
+    models inside the C++ harness on ``verilator`` (``one_by_one``: one closed loop per truck instead).
 
     A Ctrl-C returns the runs finished so far, marked ``interrupted``.
     """
     p = graph.design.plant
-    if backend == "verilator":
+    if backend == "verilator" and one_by_one:
         return _one_by_one(graph, seed, runs, vary, time_limit, on_run)
     trucks = sample_trucks(p.params, p.initial, vary, seed, runs)
+    ctrl: Any = backend
+    if backend == "verilator":
+        from ..sim.verilated_batch import VerilatorBatchBackend
+
+        ctrl = VerilatorBatchBackend(graph, trucks.n)
     metrics = Metrics(graph, trucks)
     last = [time.perf_counter()]
 
@@ -169,14 +176,17 @@ def simulate_runs(
 
     try:
         run_mission(
-            graph, backend, trucks=trucks, seed=seed, runs=runs, record=False, time_limit=time_limit, monitor=monitor
+            graph, ctrl, trucks=trucks, seed=seed, runs=runs, record=False, time_limit=time_limit, monitor=monitor
         )
     except KeyboardInterrupt:
         return ChunkResult(metrics.rows(runs, trucks.drawn, only_done=True), True, metrics.k * trucks.n)
     rows = metrics.rows(runs, trucks.drawn)
-    if on_run is not None:
+    try:
         for row in rows:
-            on_run(row)
+            if on_run is not None:
+                on_run(row)
+    except KeyboardInterrupt:  # every run of the batch has finished: keep them all
+        return ChunkResult(rows, True, metrics.k * trucks.n)
     return ChunkResult(rows, False, metrics.k * trucks.n)
 
 
@@ -207,13 +217,14 @@ def _one_by_one(graph, seed, runs, vary, time_limit, on_run) -> ChunkResult:
     return ChunkResult(rows, False, samples)
 
 
-def _chunk_job(design_path: str, mission: str | None, backend: str, seed: int, runs, vary_texts, time_limit):
-    """One worker's share (a top-level function, so that worker processes can run it)."""
+def _chunk_job(root, path: str, mission: str | None, backend: str, seed: int, runs, vary_texts, time_limit):
+    """One worker's share (a top-level function, so that worker processes can run it); the design comes as
+    its parsed YAML (``root``), so that a worker needs no file."""
     from ..ir import build_graph
     from ..plant.uncertainty import parse_distribution
-    from ..spec import load_design
+    from ..spec import parse_design
 
-    graph = build_graph(load_design(design_path), mission)
+    graph = build_graph(parse_design(root, path), mission)
     vary = {k: parse_distribution(k, t) for k, t in vary_texts.items()}
     res = simulate_runs(graph, backend, seed, runs, vary, time_limit=time_limit)
     for row in res.rows:  # the workers' paths come back thinned: the plot needs no more
@@ -285,7 +296,9 @@ def run_campaign(
         texts = {k: d.text for k, d in vary.items()}
         try:
             with pool:
-                calls = [(design.path, graph.mission.name, backend, seed, c, texts, time_limit) for c in chunks]
+                calls = [
+                    (design.root, design.path, graph.mission.name, backend, seed, c, texts, time_limit) for c in chunks
+                ]
                 try:
                     for _, res in pool.map_unordered(_chunk_job, calls):
                         samples += res.truck_samples

@@ -542,6 +542,7 @@ def _build_model(
     trace: bool,
     cache_dir: Path,
     progress: Callable[[str], None],
+    extra_cpp: str = "",
 ) -> None:
     prefix = f"V{top}"
     roles = {name: role for name, role in ((clock, "clock"), (reset, "reset")) if name is not None}
@@ -575,7 +576,7 @@ def _build_model(
     progress(f"verilating {top}")
     _run(cmd, tmp, f"Verilating module {top!r}", env=_verilator_env())
     _check_ports(top, ports, _header_ports((obj / f"{prefix}.h").read_text()), roles)
-    (obj / "ugv_harness.cpp").write_text(_harness(prefix, ports, clock))
+    (obj / "ugv_harness.cpp").write_text(_harness(prefix, ports, clock) + extra_cpp.replace("@PREFIX@", prefix))
 
     units = _group_sources(obj, prefix)
     for i, unit in enumerate(units):
@@ -619,13 +620,16 @@ def compile_model(
     trace: bool = False,
     cache_dir: Path | None = None,
     progress: Callable[[str], None] | None = None,
+    extra_cpp: str = "",
 ) -> VerilatorModel:
     """Verilate and compile `verilog` (module `top`), or take it from the cache, and load a fresh instance.
 
     `ports` lists the ports to access; the clock and reset ports are added if missing (1 bit, input).
     The ports are checked against the module as Verilator sees it. `clock=None` gives a model without
     ``tick``; `reset=None` a model without ``reset``. The cache key covers the Verilog text, top, ports,
-    clock, trace flag, the Verilator and compiler versions and the harness version.
+    clock, trace flag, the Verilator and compiler versions and the harness version. `extra_cpp` is C++
+    appended to the harness (it may use its ``Model``, ``cycle`` and ``@PREFIX@``) for callers that need
+    entry points of their own; it is part of the key.
     """
     if not isinstance(verilog, str):
         raise TypeError("compile_model() takes the Verilog source text as a str.")
@@ -661,6 +665,7 @@ def compile_model(
         _OPT_MODEL,
         _OPT_RUNTIME,
         _cxx_flags(trace),
+        *([extra_cpp] if extra_cpp else []),  # absent: the keys of existing cache entries stay valid
     ]
     key = hashlib.sha256(json.dumps(key_data).encode()).hexdigest()[:20]
     prefix = f"V{top}"
@@ -669,7 +674,7 @@ def compile_model(
         cache_dir,
         f"{prefix}-{key}",
         "meta.json",
-        lambda tmp: _build_model(tmp, verilog, top, ports, clock, reset, trace, cache_dir, say),
+        lambda tmp: _build_model(tmp, verilog, top, ports, clock, reset, trace, cache_dir, say, extra_cpp),
     )
     if built:
         say(f"built {top} in {time.perf_counter() - t0:.1f} s")

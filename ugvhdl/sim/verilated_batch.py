@@ -1,0 +1,211 @@
+"""The ``verilator`` backend for a batch of trucks: one Verilated model per truck, all inside the C++ harness.
+
+Python makes one ctypes call per sample for the whole batch: the raw inputs of every truck go in as one int64
+array, and for each model the harness sets them, pulses ``start``, clocks until ``done`` and reads the outputs
+and the planner's status ports back into one int64 array. The gateways and the plant work on the batch's
+arrays as they do for ``fixed``, so a truck here follows bit for bit the path it follows in the bit-true
+model and in a single-truck Verilator run.
+"""
+
+from __future__ import annotations
+
+import ctypes
+from collections.abc import Callable
+from pathlib import Path
+
+import numpy as np
+
+from ..back.verilog import controller_ports, controller_verilog
+from ..ir import Graph
+from .backends import Arrays, Backend, SampleResult
+from .verilator import Port, VerilatorError, compile_model
+
+__all__ = ["VerilatorBatchBackend"]
+
+_BATCH_CPP = r"""
+// ugvhdl.sim.verilated_batch: many instances of the model, stepped one controller sample per call.
+#include <vector>
+namespace {
+struct Batch { std::vector<Model*> models; };
+
+inline uint64_t width_mask(int w) { return w >= 64 ? ~0ULL : ((1ULL << w) - 1); }
+inline void put(const PortRef& p, int64_t v, int w) {
+    const uint64_t raw = static_cast<uint64_t>(v) & width_mask(w);
+    std::memcpy(p.addr, &raw, p.nbytes);
+}
+inline int64_t take(const PortRef& p, int w, int is_signed) {
+    uint64_t raw = 0;
+    std::memcpy(&raw, p.addr, p.nbytes);
+    const uint64_t mask = width_mask(w);
+    raw &= mask;
+    if (is_signed && w < 64 && ((raw >> (w - 1)) & 1ULL)) raw |= ~mask;
+    return static_cast<int64_t>(raw);
+}
+}  // namespace
+
+UGV_API void ugv_batch_destroy(void* h) {
+    Batch* b = static_cast<Batch*>(h);
+    for (Model* m : b->models) ugv_destroy(m);
+    delete b;
+}
+
+UGV_API void* ugv_batch_create(int n) {
+    Batch* b = new Batch;
+    for (int i = 0; i < n; ++i) {
+        void* m = ugv_create();
+        if (!m) { ugv_batch_destroy(b); return nullptr; }
+        b->models.push_back(static_cast<Model*>(m));
+    }
+    return b;
+}
+
+// Hold reset (port index `rst`) for one cycle in every model.
+UGV_API int ugv_batch_reset(void* h, int rst) {
+    Batch* b = static_cast<Batch*>(h);
+    GUARD(
+        for (Model* m : b->models) {
+            put(m->ports[rst], 1, 1);
+            cycle(m);
+            put(m->ports[rst], 0, 1);
+        }
+        return 0;
+    )
+}
+
+// One sample for every model: inputs in[j*nin + i] to port in_port[i]; start pulsed; clocked until `done`;
+// outputs out[j*nout + o] from port out_port[o]. Returns the cycles of the first model, -2 on a timeout.
+UGV_API int64_t ugv_batch_step(void* h, int nin, const int* in_port, const int* in_width, const int64_t* in,
+                               int nout, const int* out_port, const int* out_width, const int* out_signed,
+                               int64_t* out, int start, int done, uint64_t max_cycles) {
+    Batch* b = static_cast<Batch*>(h);
+    int64_t first = -1;
+    GUARD(
+        const int n = static_cast<int>(b->models.size());
+        for (int j = 0; j < n; ++j) {
+            Model* m = b->models[j];
+            for (int i = 0; i < nin; ++i) put(m->ports[in_port[i]], in[j * nin + i], in_width[i]);
+            put(m->ports[start], 1, 1);
+            cycle(m);
+            put(m->ports[start], 0, 1);
+            m->top->eval();
+            const PortRef d = m->ports[done];
+            uint64_t k = 0;
+            for (;; ++k) {
+                uint8_t v = 0;
+                std::memcpy(&v, d.addr, 1);
+                if (v & 1) break;
+                if (k == max_cycles) return -2;
+                cycle(m);
+            }
+            if (j == 0) first = static_cast<int64_t>(k + 1);
+            for (int o = 0; o < nout; ++o) out[j * nout + o] = take(m->ports[out_port[o]], out_width[o], out_signed[o]);
+        }
+        return first;
+    )
+}
+"""
+
+
+class VerilatorBatchBackend(Backend):
+    """The generated Verilog of the controller, one Verilated instance per truck, stepped from C++."""
+
+    name = "verilator"
+
+    def __init__(
+        self,
+        graph: Graph,
+        n: int = 1,
+        vcd: Path | None = None,
+        *,
+        verilog: str | None = None,
+        progress: Callable[[str], None] | None = None,
+    ) -> None:
+        super().__init__(graph, n, vcd)
+        top = graph.design.name
+        text = verilog if verilog is not None else controller_verilog(graph, top)
+        ports = [Port(nm, w, d, s) for nm, w, d, s in controller_ports(graph)]
+        if any(p.width > 64 for p in ports):
+            raise ValueError("the batch Verilator backend needs ports of at most 64 bits.")
+        model = compile_model(text, top, ports, progress=progress, extra_cpp=_BATCH_CPP)
+        self._model = model  # keeps the library loaded
+        lib = model._lib
+        vp, i32, i64, u64 = ctypes.c_void_p, ctypes.c_int, ctypes.c_int64, ctypes.c_uint64
+        pint, pi64 = ctypes.POINTER(ctypes.c_int), ctypes.POINTER(ctypes.c_int64)
+        lib.ugv_batch_create.restype, lib.ugv_batch_create.argtypes = vp, [i32]
+        lib.ugv_batch_destroy.restype, lib.ugv_batch_destroy.argtypes = None, [vp]
+        lib.ugv_batch_reset.restype, lib.ugv_batch_reset.argtypes = i32, [vp, i32]
+        lib.ugv_batch_step.restype = i64
+        lib.ugv_batch_step.argtypes = [vp, i32, pint, pint, pi64, i32, pint, pint, pint, pi64, i32, i32, u64]
+        self._lib = lib
+        index = {p.name: i for i, p in enumerate(model.ports)}
+        width = {p.name: p.width for p in model.ports}
+        signed = {p.name: p.signed for p in model.ports}
+        self._ins = [name for name, *_ in self._in_ports]
+        planner = graph.planner
+        self._status = (f"{planner}.index", f"{planner}.arrived") if planner is not None else ()
+        self._outs = [name for name, _ in self._out_ports] + (["waypoint", "arrived"] if self._status else [])
+
+        def arr(values: list[int]) -> ctypes.Array:
+            return (ctypes.c_int * len(values))(*values)
+
+        self._in_idx, self._in_w = arr([index[p] for p in self._ins]), arr([width[p] for p in self._ins])
+        self._out_idx = arr([index[p] for p in self._outs])
+        self._out_w = arr([width[p] for p in self._outs])
+        self._out_s = arr([int(signed[p]) for p in self._outs])
+        self._start, self._done = index["start"], index["done"]
+        self._limit = graph.latency + 4
+        self._in = np.zeros((n, len(self._ins)), dtype=np.int64)
+        self._out = np.zeros((n, len(self._outs)), dtype=np.int64)
+        handle = lib.ugv_batch_create(n)
+        if not handle:
+            raise VerilatorError(f"Creating {n} model instances failed: {lib.ugv_error().decode(errors='replace')}")
+        self._h = handle
+        self._check(lib.ugv_batch_reset(handle, index["rst"]), "reset")
+
+    def _check(self, status: int, what: str) -> int:
+        if status == -2:
+            raise VerilatorError(f"the controller did not raise 'done' within {self._limit} cycles during {what}.")
+        if status < 0:
+            msg = self._lib.ugv_error().decode(errors="replace")
+            raise VerilatorError(f"The Verilated model stopped with a fatal error during {what}: {msg}")
+        return status
+
+    def compute(self, inputs: Arrays) -> SampleResult:
+        raw_in = self.gateway_in(inputs)
+        for i, name in enumerate(self._ins):
+            self._in[:, i] = raw_in[name]
+        i64 = ctypes.POINTER(ctypes.c_int64)
+        first = self._lib.ugv_batch_step(
+            self._h,
+            len(self._ins),
+            self._in_idx,
+            self._in_w,
+            self._in.ctypes.data_as(i64),
+            len(self._outs),
+            self._out_idx,
+            self._out_w,
+            self._out_s,
+            self._out.ctypes.data_as(i64),
+            self._start,
+            self._done,
+            self._limit,
+        )
+        cycles = self._check(first, "a sample") * self.n
+        raw_out = {name: self._out[:, o].copy() for o, (name, _) in enumerate(self._out_ports)}
+        state = {}
+        if self._status:
+            k = len(self._out_ports)
+            state = {self._status[0]: self._out[:, k].copy(), self._status[1]: self._out[:, k + 1].copy()}
+        return SampleResult(self.gateway_out(raw_out), raw_in, raw_out, state, cycles)
+
+    def close(self) -> None:
+        """Destroy the model instances (the shared library stays loaded)."""
+        if getattr(self, "_h", None) is not None:
+            self._lib.ugv_batch_destroy(self._h)
+            self._h = None
+
+    def __del__(self) -> None:
+        try:
+            self.close()
+        except Exception:
+            pass
