@@ -335,3 +335,15 @@ def test_montecarlo_command_interrupted(tmp_path, monkeypatch):
     assert r.exit_code == 130
     assert "montecarlo: interrupted before any run finished; nothing written." in r.output
     assert not (tmp_path / "p").exists()
+
+
+def test_field_example_is_the_thesis_design_plus_sensors():
+    """examples/rc_truck_field.yaml (the README's campaign) must not drift from the thesis design."""
+    lines = Path("examples/rc_truck_field.yaml").read_text(encoding="utf-8").splitlines()
+    start = lines.index(
+        "# Sensors and uncertainty for Monte Carlo campaigns (`ugvhdl montecarlo`); see docs/design-format.md."
+    )
+    end = lines.index("plant:")
+    assert lines[1:start] + lines[end:] == BASE.splitlines()
+    d = load_design("examples/rc_truck_field.yaml")
+    assert set(d.sensors) == {"x", "y", "heading", "velocity"} and d.sensors["x"].every == 10

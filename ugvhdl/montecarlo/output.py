@@ -74,12 +74,15 @@ def summary(res: CampaignResult, graph: Graph, backend: str, seed: int, vary: di
         "sensors": {k: s.to_json() for k, s in d.sensors.items()},
         "percentiles": {},
         "wall_s": round(res.wall_s, 3),
-        "truck_samples": res.truck_samples,
-        "truck_samples_per_s": round(res.truck_samples / res.wall_s) if res.wall_s > 0 else None,
+        # the samples the runs needed (each up to its arrival), and those simulated (a batch drives on)
+        "truck_samples": sum(r.samples for r in rows),
+        "truck_samples_simulated": res.truck_samples,
+        "truck_samples_per_s": round(sum(r.samples for r in rows) / res.wall_s) if res.wall_s > 0 else None,
         "pool": res.pool,
     }
-    for f in FIGURES:
-        v = np.array([getattr(r, f) for r in rows])
+    dt = d.sample_period
+    for f in (*FIGURES, "mission_time_s"):
+        v = np.array([r.samples * dt if f == "mission_time_s" else getattr(r, f) for r in rows])
         if len(v):
             out["percentiles"][f] = {
                 **{f"p{p}": float(np.percentile(v, p)) for p in PERCENTILES},
@@ -97,7 +100,7 @@ def _plots(res: CampaignResult, graph: Graph, out: Path, drawn: list[str]) -> No
     rows = res.rows
     m = graph.mission
     fig, ax = plt.subplots(figsize=(7, 6))
-    for r in rows:
+    for r in sorted(rows, key=lambda r: not r.completed):  # the failed runs on top
         if len(r.path):
             ax.plot(r.path[:, 0], r.path[:, 1], lw=0.5, alpha=0.35, color="tab:blue" if r.completed else "tab:red")
     ax.plot(m.x, m.y, "k--", lw=0.8, marker="o", ms=4, label="waypoints")
