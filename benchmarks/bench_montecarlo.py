@@ -3,7 +3,8 @@ the bit-true ``fixed`` model and on Verilator (a batch of model instances steppe
 
 Truck-samples/s counts the samples of every run up to its own arrival (what the campaign needs), divided by
 the campaign's whole wall time (drawing the trucks, building the backend from a warm Verilator cache, flying,
-the metrics). The Verilator model is compiled beforehand, outside the timing.
+the metrics). The Verilator model is compiled beforehand, outside the timing. The machine is shared, so the
+figures per CPU second of this process are given too (the campaign runs in this one process).
 """
 
 from __future__ import annotations
@@ -28,12 +29,13 @@ def run() -> dict[str, tuple[float, str]]:
     out: dict[str, tuple[float, str]] = {}
     rows = {}
     for backend in ("fixed", "verilator"):
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         res = run_campaign(g, backend, RUNS, 0, vary)
-        wall = time.perf_counter() - t0
+        wall, cpu = time.perf_counter() - t0, time.process_time() - c0
         samples = sum(r.samples for r in res.rows)
         assert len(res.rows) == RUNS and not res.interrupted
         out[f"montecarlo_{backend}_truck_samples_per_s"] = (samples / wall, "truck-samples/s")
+        out[f"montecarlo_{backend}_truck_samples_per_cpu_s"] = (samples / cpu, "truck-samples/s")
         out[f"montecarlo_{backend}_1000_star_wall_s"] = (wall, "s")
         out[f"montecarlo_{backend}_success_rate"] = (sum(r.completed for r in res.rows) / RUNS, "")
         rows[backend] = [(r.samples, r.max_xtrack_m, r.waypoints_reached) for r in res.rows]

@@ -230,10 +230,15 @@ def test_fixed_and_verilator_give_identical_rows():
     assert runs_csv(flt.rows, list(vary)) != a  # the float reference is not bit-true
 
 
-def test_split_campaign_gives_the_same_rows():
+def test_split_campaign_gives_the_same_rows(monkeypatch):
+    import ugvhdl.montecarlo.campaign as campaign
+
     g = build_graph(_design(SENSED), "double_loop")
     vary = g.design.uncertainty
     whole = run_campaign(g, "fixed", 6, 2, vary, time_limit=12.0)
+    monkeypatch.setattr(campaign, "BATCH", 4)  # batches of runs 0-3 and 4-5
+    batched = run_campaign(g, "fixed", 6, 2, vary, time_limit=12.0)
+    assert runs_csv(batched.rows, list(vary)) == runs_csv(whole.rows, list(vary))
     part = simulate_runs(g, "fixed", 2, [4, 1], vary, time_limit=12.0)
     rows = {r.run: r for r in whole.rows}
     assert [r.run for r in whole.rows] == list(range(6))
@@ -347,3 +352,11 @@ def test_field_example_is_the_thesis_design_plus_sensors():
     assert lines[1:start] + lines[end:] == BASE.splitlines()
     d = load_design("examples/rc_truck_field.yaml")
     assert set(d.sensors) == {"x", "y", "heading", "velocity"} and d.sensors["x"].every == 10
+
+
+def test_unknown_top_level_key_still_lists_the_keys():
+    assert _errors("zzz: 1\n\nplant:") == [
+        f"mc.yaml:{_line('zzz: 1' + chr(10) + chr(10) + 'plant:', 'zzz: 1')}:1: error: unknown top-level key 'zzz'; "
+        "the keys are 'ugvhdl', 'name', 'description', 'clock_hz', 'sample_period', 'time_limit', 'plant', "
+        "'missions', 'formats', 'inputs', 'outputs', 'blocks', 'sensors' and 'uncertainty'."
+    ]

@@ -25,8 +25,11 @@ from ..sim.loop import run_mission
 
 __all__ = ["CampaignResult", "Metrics", "RunRow", "run_campaign", "simulate_runs"]
 
-#: Every how many samples a path point is kept for the plot of all paths.
+#: Every how many samples a path point is kept for the plot of all paths, and for how many runs (0..N-1).
 PATH_STRIDE = 5
+PATH_RUNS = 1000
+#: Trucks per batch: bounds the memory (a Verilated model per truck, the paths) of a large campaign.
+BATCH = 1000
 
 
 @dataclass
@@ -111,7 +114,7 @@ class Metrics:
             if only_done and not self.done[j]:
                 continue
             n = max(int(self.samples[j]), 1)
-            p = path[j]
+            p = path[j] if r < PATH_RUNS else path[j, :0]
             out.append(
                 RunRow(
                     int(r),
@@ -277,21 +280,30 @@ def run_campaign(
         if progress is not None:
             progress(len(rows), runs, failed[0], eta(len(rows) / runs))
 
-    def on_sample(m: Metrics) -> None:
-        if progress is not None:
-            progress(int(m.done.sum()), runs, 0, eta(m.k / max_samples))
-
     if workers <= 1 and scheduler is None:
-        res = simulate_runs(
-            graph, backend, seed, numbers, vary, time_limit=time_limit, on_run=on_run, on_sample=on_sample
-        )
-        if res.interrupted:
-            rows = res.rows
-        interrupted, samples, pool_name = res.interrupted, res.truck_samples, "this process"
+        pool_name = "this process"
+        chunks = [numbers[i : i + BATCH] for i in range(0, runs, BATCH)]
+        for c, chunk in enumerate(chunks):
+            before = len(rows)
+
+            def on_sample(m: Metrics, c: int = c, before: int = before) -> None:
+                if progress is not None:
+                    done = before + int(m.done.sum())
+                    progress(done, runs, failed[0], eta((c + m.k / max_samples) / len(chunks)))
+
+            res = simulate_runs(
+                graph, backend, seed, chunk, vary, time_limit=time_limit, on_run=on_run, on_sample=on_sample
+            )
+            samples += res.truck_samples
+            if res.interrupted:  # keep this chunk's finished runs (some may have been reported already)
+                del rows[before:]
+                rows.extend(res.rows)
+                interrupted = True
+                break
     else:
         pool = make_pool(workers, scheduler)
         pool_name = pool.describe()
-        parts = max(pool.workers, 1) * (1 if backend != "verilator" else 4)
+        parts = max(max(pool.workers, 1) * (1 if backend != "verilator" else 4), math.ceil(runs / BATCH))
         chunks = [numbers[i::parts] for i in range(parts) if numbers[i::parts]]
         texts = {k: d.text for k, d in vary.items()}
         try:

@@ -107,7 +107,9 @@ def _plots(res: CampaignResult, graph: Graph, out: Path, drawn: list[str]) -> No
     ax.set_xlabel("X (m)")
     ax.set_ylabel("Y (m)")
     ax.set_aspect("equal", adjustable="datalim")
-    ax.set_title(f"{len(rows)} runs of '{m.name}' (red: not completed)")
+    drawn_paths = sum(1 for r in rows if len(r.path))
+    shown = f"{len(rows)} runs" if drawn_paths == len(rows) else f"{drawn_paths} of {len(rows)} runs"
+    ax.set_title(f"{shown} of '{m.name}' (red: not completed)")
     ax.legend(loc="best")
     fig.savefig(out / "paths.png", dpi=110, metadata=_META)
     plt.close(fig)
