@@ -360,3 +360,15 @@ def test_unknown_top_level_key_still_lists_the_keys():
         "the keys are 'ugvhdl', 'name', 'description', 'clock_hz', 'sample_period', 'time_limit', 'plant', "
         "'missions', 'formats', 'inputs', 'outputs', 'blocks', 'sensors' and 'uncertainty'."
     ]
+
+
+def test_dask_scheduler_gives_the_same_rows():
+    from distributed import LocalCluster
+
+    g = build_graph(_design(SENSED), "star")
+    vary = g.design.uncertainty
+    serial = run_campaign(g, "fixed", 4, 5, vary, time_limit=5.0)
+    with LocalCluster(n_workers=1, threads_per_worker=2, processes=False, dashboard_address=None) as cluster:
+        pooled = run_campaign(g, "fixed", 4, 5, vary, time_limit=5.0, scheduler=cluster.scheduler_address)
+    assert pooled.pool.startswith("Dask scheduler ")
+    assert runs_csv(pooled.rows, list(vary)) == runs_csv(serial.rows, list(vary))
