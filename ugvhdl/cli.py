@@ -589,7 +589,8 @@ def wordlength(
     type=click.Choice(("float", "fixed", "verilator")),
     default="fixed",
     show_default=True,
-    help="float and fixed fly all trucks as one numpy batch; verilator one Verilated model per truck.",
+    help="float and fixed fly all trucks as numpy batches; verilator as batches of Verilated models, each "
+    "stepped from start to done inside the C++ harness, one call per sample for the whole batch.",
 )
 @click.option(
     "--vary",
