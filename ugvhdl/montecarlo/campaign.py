@@ -11,6 +11,7 @@ trucks drive on.
 
 from __future__ import annotations
 
+import json
 import math
 import time
 from collections.abc import Callable, Mapping, Sequence
@@ -152,6 +153,7 @@ def simulate_runs(
     on_run: Callable[[RunRow], None] | None = None,
     on_sample: Callable[[Metrics], None] | None = None,
     one_by_one: bool = False,
+    verilog: str | None = None,
 ) -> ChunkResult:
     """Simulate the runs ``runs`` as one batch: numpy arrays on ``float``/``fixed``, a batch of Verilated
     models inside the C++ harness on ``verilator`` (``one_by_one``: one closed loop per truck instead).
@@ -166,7 +168,7 @@ def simulate_runs(
     if backend == "verilator":
         from ..sim.verilated_batch import VerilatorBatchBackend
 
-        ctrl = VerilatorBatchBackend(graph, trucks.n)
+        ctrl = VerilatorBatchBackend(graph, trucks.n, verilog=verilog)
     metrics = Metrics(graph, trucks)
     last = [time.perf_counter()]
 
@@ -220,16 +222,26 @@ def _one_by_one(graph, seed, runs, vary, time_limit, on_run) -> ChunkResult:
     return ChunkResult(rows, False, samples)
 
 
+_WORKER_CACHE: dict[tuple, tuple[Graph, str | None]] = {}
+
+
 def _chunk_job(root, path: str, mission: str | None, backend: str, seed: int, runs, vary_texts, time_limit):
     """One worker's share (a top-level function, so that worker processes can run it); the design comes as
     its parsed YAML (``root``), so that a worker needs no file."""
+    from ..back.verilog import controller_verilog
     from ..ir import build_graph
     from ..plant.uncertainty import parse_distribution
     from ..spec import parse_design
 
-    graph = build_graph(parse_design(root, path), mission)
+    key = (path, mission, backend, json.dumps(root.plain(), sort_keys=True, default=str))
+    if key not in _WORKER_CACHE:  # a worker keeps the graph and the Verilog for its next share
+        _WORKER_CACHE.clear()
+        graph = build_graph(parse_design(root, path), mission)
+        text = controller_verilog(graph, graph.design.name) if backend == "verilator" else None
+        _WORKER_CACHE[key] = (graph, text)
+    graph, text = _WORKER_CACHE[key]
     vary = {k: parse_distribution(k, t) for k, t in vary_texts.items()}
-    res = simulate_runs(graph, backend, seed, runs, vary, time_limit=time_limit)
+    res = simulate_runs(graph, backend, seed, runs, vary, time_limit=time_limit, verilog=text)
     for row in res.rows:  # the workers' paths come back thinned: the plot needs no more
         row.path = row.path[::4]
     return res
@@ -283,6 +295,11 @@ def run_campaign(
     if workers <= 1 and scheduler is None:
         pool_name = "this process"
         chunks = [numbers[i : i + BATCH] for i in range(0, runs, BATCH)]
+        text = None
+        if backend == "verilator" and len(chunks) > 1:  # one Verilog text for every batch
+            from ..back.verilog import controller_verilog
+
+            text = controller_verilog(graph, design.name)
         for c, chunk in enumerate(chunks):
             before = len(rows)
 
@@ -292,7 +309,15 @@ def run_campaign(
                     progress(done, runs, failed[0], eta((c + m.k / max_samples) / len(chunks)))
 
             res = simulate_runs(
-                graph, backend, seed, chunk, vary, time_limit=time_limit, on_run=on_run, on_sample=on_sample
+                graph,
+                backend,
+                seed,
+                chunk,
+                vary,
+                time_limit=time_limit,
+                on_run=on_run,
+                on_sample=on_sample,
+                verilog=text,
             )
             samples += res.truck_samples
             if res.interrupted:  # keep this chunk's finished runs (some may have been reported already)
@@ -303,7 +328,7 @@ def run_campaign(
     else:
         pool = make_pool(workers, scheduler)
         pool_name = pool.describe()
-        parts = max(max(pool.workers, 1) * (1 if backend != "verilator" else 4), math.ceil(runs / BATCH))
+        parts = max(pool.workers, math.ceil(runs / BATCH))
         chunks = [numbers[i::parts] for i in range(parts) if numbers[i::parts]]
         texts = {k: d.text for k, d in vary.items()}
         try:
