@@ -29,6 +29,7 @@ import yaml
 from amaranth.build import Attrs, Clock, Pins, PinsN, Resource, Subsignal
 from amaranth_boards.resources import ButtonResources, LEDResources, SwitchResources
 
+from ugvhdl._read import InputFileError, read_input_file
 from ugvhdl.errors import DesignError, DesignErrors, Location
 
 from ._common import BoardError, UgvhdlXilinxPlatform
@@ -171,8 +172,8 @@ class _Checker:
         if node is None:
             return 100e6
         value = self.scalar(node, "clock.frequency")
-        try:
-            hz = float(value) if value is not None else 0.0
+        try:  # ASCII only: float() would also read other scripts' digits ('١٠٠e6')
+            hz = float(value) if value is not None and value.isascii() else 0.0
         except ValueError:
             hz = 0.0
         if not 1e6 <= hz <= 500e6:
@@ -255,9 +256,13 @@ def load_pin_file(path: str | os.PathLike) -> AutopilotPins:
     """Read and check a pin file; every mistake is reported at once as :class:`DesignErrors`."""
     p = Path(path)
     try:
-        text = p.read_text(encoding="utf-8")
-    except OSError as exc:
-        raise BoardError(f"Cannot read the ugv_autopilot pin file {str(p)!r}: {exc.strerror}.") from None
+        data = read_input_file(p, "ugv_autopilot pin file")  # a regular file of at most 10 MB
+        text = data.decode("utf-8")
+    except InputFileError as exc:
+        msg = str(exc)
+        raise BoardError(msg[0].upper() + msg[1:]) from None
+    except UnicodeDecodeError:
+        raise BoardError(f"The ugv_autopilot pin file {str(p)!r} is not UTF-8 text.") from None
     return _parse(text, str(path))
 
 

@@ -12,8 +12,10 @@ from collections.abc import Iterator
 from pathlib import Path
 
 import click
+from click.core import ParameterSource
 
 from . import __version__
+from . import _options as opt
 from ._progress import StatusLine, bar
 from .errors import DesignError, DesignErrors
 
@@ -131,7 +133,7 @@ def check(design: str) -> None:
 @click.option(
     "--vcd", type=click.Path(dir_okay=False), help="Write the waveform of every simulated cycle (amaranth, verilator)."
 )
-@click.option("--time-limit", type=float, help="Give up after this much simulated time (s) [from the design].")
+@click.option("--time-limit", type=opt.TIME_LIMIT, help="Give up after this much simulated time (s) [from the design].")
 @click.option("--no-plots", is_flag=True, help="Skip the PNG plots.")
 def simulate(
     design: str,
@@ -153,8 +155,6 @@ def simulate(
 
     d = _load(design)
     g = _graph(d, mission)
-    if time_limit is not None and time_limit <= 0:
-        raise click.BadParameter("must be positive.", param_hint="--time-limit")
     if vcd is not None and backend not in ("amaranth", "verilator"):
         raise click.BadParameter(
             f"the '{backend}' backend simulates no clock cycles; use amaranth.", param_hint="--vcd"
@@ -251,10 +251,16 @@ def compare(run_a: str, run_b: str, design_path: str | None, out: str | None) ->
 @click.option("--mission", "-m", help="Mission whose waypoints fill the planner's ROM [the design's first].")
 @click.option("--out", "-o", type=click.Path(file_okay=False), help="Output folder [build/DESIGN].")
 @click.option("--no-synth", is_flag=True, help="Write the Verilog and the resolved design only (no yosys run).")
-@click.option("--paths", default=10, show_default=True, help="How many worst timing paths to report.")
+@click.option("--paths", type=opt.PATHS, default=10, show_default=True, help="How many worst timing paths to report.")
 @click.option("--board", help="Also write the ISE project of a board: xup_v2p, s3an_starter, ugv_autopilot.")
 @click.option("--pins", type=click.Path(dir_okay=False), help="Pin file of the board (ugv_autopilot only).")
-@click.option("--baud", type=float, default=115200, show_default=True, help="Baud rate of the board's link.")
+@click.option(
+    "--baud",
+    type=opt.BAUD,
+    default=115200,
+    show_default=True,
+    help="Baud rate of the board's link; the board's clock must make it within 2 %.",
+)
 @click.option(
     "--strobe",
     type=click.Choice(("frame", "timer")),
@@ -342,11 +348,18 @@ def build(
     "-p",
     help="Serial port of the board: a device (/dev/ttyUSB0, COM3) or a pyserial URL (socket://HOST:PORT).",
 )
-@click.option("--baud", type=float, default=115200, show_default=True, help="Baud rate the board was built for.")
-@click.option("--timeout", type=float, default=0.25, show_default=True, help="Seconds to wait for a response.")
-@click.option("--retries", type=int, default=8, show_default=True, help="Resends of a frame before giving up.")
+@click.option(
+    "--baud",
+    type=opt.BAUD,
+    default=115200,
+    show_default=True,
+    help="Baud rate the board was built for. With --simulate, the simulated board's UART runs at this rate if "
+    "given (slow to simulate: give a longer --timeout), else at 8 clock cycles per bit.",
+)
+@click.option("--timeout", type=opt.TIMEOUT, default=0.25, show_default=True, help="Seconds to wait for a response.")
+@click.option("--retries", type=opt.RETRIES, default=8, show_default=True, help="Resends of a frame before giving up.")
 @click.option("--out", "-o", type=click.Path(file_okay=False), help="Output folder [build/sim/DESIGN-MISSION-hil].")
-@click.option("--time-limit", type=float, help="Give up after this much simulated time (s) [from the design].")
+@click.option("--time-limit", type=opt.TIME_LIMIT, help="Give up after this much simulated time (s) [from the design].")
 @click.option("--no-plots", is_flag=True, help="Skip the PNG plots.")
 @click.option(
     "--simulate",
@@ -382,13 +395,11 @@ def hil(
 
     if (port is None) == (not simulate):
         raise click.UsageError("give the board's serial port with --port, or --simulate to fly without a board.")
-    for value, name in ((timeout, "--timeout"), (time_limit, "--time-limit")):
-        if value is not None and value <= 0:
-            raise click.BadParameter("must be positive.", param_hint=name)
-    if retries < 0:
-        raise click.BadParameter("must not be negative.", param_hint="--retries")
     d = _load(design)
     g = _graph(d, mission)
+    board_kw = {}
+    if simulate and click.get_current_context().get_parameter_source("baud") is not ParameterSource.DEFAULT:
+        board_kw["divisor"] = _divisor(d.clock_hz, baud)  # the simulated board runs at the given rate
     folder = Path(out) if out else Path("build") / "sim" / f"{d.name}-{g.mission.name}-hil"
     progress = _Progress(f"{g.mission.name} [hil]")
     server = None
@@ -396,7 +407,7 @@ def hil(
         with contextlib.ExitStack() as stack:
             if simulate:
                 say = _say()
-                server = stack.enter_context(serve_simulated(g, "pty", progress=say))
+                server = stack.enter_context(serve_simulated(g, "pty", progress=say, **board_kw))
                 port = server.port
             backend = stack.enter_context(HilBackend(g, port=port, baud=baud, timeout=timeout, retries=retries))
             with atomic_dir(folder) as tmp:
@@ -426,6 +437,16 @@ def hil(
     )
     if not s["completed"]:
         raise SystemExit(3)
+
+
+def _divisor(clk_hz: float, baud: float) -> int:
+    """The UART divisor of ``baud`` at ``clk_hz``, or a usage error saying why the clock cannot make it."""
+    from .rtl.uart import baud_divisor
+
+    try:
+        return baud_divisor(clk_hz, baud)
+    except ValueError as exc:
+        raise click.BadParameter(str(exc), param_hint="--baud") from None
 
 
 def _board_check(check, graph, board: str, pins: str | None, baud: float, strobe: str) -> str:
@@ -461,23 +482,27 @@ def _echo_board(folder: Path, b: dict) -> None:
 @click.argument("design", type=click.Path(dir_okay=False))
 @click.option("--mission", "-m", "missions", multiple=True, help="Mission to fly (repeatable) [every mission].")
 @click.option(
-    "--tolerance", type=float, default=0.5, show_default=True, help="Largest distance (m) from the float path."
+    "--tolerance", type=opt.TOLERANCE, default=0.5, show_default=True, help="Largest distance (m) from the float path."
 )
 @click.option("--out", "-o", required=True, type=click.Path(file_okay=False), help="Output folder.")
 @click.option(
-    "--margin", type=float, default=1.25, show_default=True, help="Integer bits hold this many times the range."
+    "--margin", type=opt.MARGIN, default=1.25, show_default=True, help="Integer bits hold this many times the range."
 )
 @click.option("--scheduler", help="Address of a Dask scheduler (tcp://HOST:8786) [local worker processes].")
-@click.option("--workers", type=int, default=2, show_default=True, help="Local worker processes (1: no extra).")
+@click.option("--workers", type=opt.WORKERS, default=2, show_default=True, help="Local worker processes (1: no extra).")
 @click.option("--no-split", is_flag=True, help="Keep the design's format names; never give a use its own format.")
 @click.option("--no-params", is_flag=True, help="Keep block word-length parameters (CORDIC width, iterations).")
 @click.option("--no-synth", is_flag=True, help="No synthesis (no finalists, no before/after resources).")
 @click.option("--no-amaranth", is_flag=True, help="Verify the proposal on the fixed backend only.")
 @click.option(
-    "--mult-weight", type=float, default=64.0, show_default=True, help="LUTs one MULT18X18 is worth in the cost."
+    "--mult-weight",
+    type=opt.MULT_WEIGHT,
+    default=64.0,
+    show_default=True,
+    help="LUTs one MULT18X18 is worth in the cost.",
 )
 @click.option(
-    "--max-frac", type=int, default=16, show_default=True, help="Fractional bits of the high-precision start."
+    "--max-frac", type=opt.MAX_FRAC, default=16, show_default=True, help="Fractional bits of the high-precision start."
 )
 def wordlength(
     design: str,
@@ -507,12 +532,6 @@ def wordlength(
     from ._files import atomic_dir
     from .wordlength import SearchConfig, SweepProgress, default_model, propose, write_outputs
 
-    if tolerance <= 0:
-        raise click.BadParameter("must be positive.", param_hint="--tolerance")
-    if margin < 1:
-        raise click.BadParameter("must be at least 1 (no headroom).", param_hint="--margin")
-    if workers < 1:
-        raise click.BadParameter("must be at least 1.", param_hint="--workers")
     d = _load(design)
     for m in missions:
         if m not in d.missions:

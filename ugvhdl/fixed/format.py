@@ -13,9 +13,11 @@ import math
 import re
 from dataclasses import dataclass
 
+from ..limits import MAX_FORMAT_WIDTH
+
 __all__ = ["MAX_USER_WIDTH", "Format", "FormatError", "Overflow", "Rounding"]
 
-MAX_USER_WIDTH = 64
+MAX_USER_WIDTH = MAX_FORMAT_WIDTH
 
 
 class FormatError(ValueError):
@@ -55,7 +57,8 @@ class Overflow(enum.StrEnum):
             raise ValueError(f"Unknown overflow mode {value!r}; use one of {choices}.") from None
 
 
-_TEXT = re.compile(r"\s*([su])\s*(\d+)\s*\.\s*(-?\d+)\s*")
+# ASCII digits only ('\d' would take '١٢' and int() read it), and few enough of them for int().
+_TEXT = re.compile(r"\s*([su])\s*([0-9]{1,6})\s*\.\s*(-?[0-9]{1,6})\s*", re.ASCII)
 
 
 def _text(signed: object, width: object, frac: object) -> str:

@@ -25,6 +25,7 @@ import numpy as np
 import serial
 
 from ..ir import Graph
+from ..limits import MAX_BAUD, MAX_TIMEOUT_S, MIN_BAUD
 from ..link.frame import Frame, FrameCodec
 from ..rtl.board import DEFAULT_BAUD, FLAG_RESTART, response_fields, sensor_fields
 from ..sim.backends import Arrays, Backend, SampleResult
@@ -82,8 +83,10 @@ class HilBackend(Backend):
     ) -> None:
         if n != 1:
             raise ValueError("the 'hil' backend flies one truck at a time; use 'fixed' for batches.")
-        if not timeout > 0:
-            raise ValueError(f"The response timeout must be positive, not {timeout!r}.")
+        if not 0 < timeout <= MAX_TIMEOUT_S:  # false for NaN too
+            raise ValueError(f"The response timeout must be above 0 and at most {MAX_TIMEOUT_S:g} s, not {timeout!r}.")
+        if not MIN_BAUD <= baud <= MAX_BAUD:
+            raise ValueError(f"The baud rate must be from {MIN_BAUD:g} to {MAX_BAUD:g}, not {baud!r}.")
         if not isinstance(retries, int) or retries < 0:
             raise ValueError(f"The number of resends must be a non-negative int, not {retries!r}.")
         super().__init__(graph, n, vcd)

@@ -4,6 +4,8 @@ The divisor is the number of clock cycles per bit; :func:`baud_divisor` derives 
 and the baud rate and refuses a combination whose rate error would make the link unreliable.
 """
 
+import math
+
 from amaranth.hdl import Module, Signal
 from amaranth.lib import wiring
 from amaranth.lib.cdc import FFSynchronizer
@@ -19,9 +21,13 @@ MIN_DIVISOR = 4
 
 
 def baud_divisor(clk_hz: float, baud: float) -> int:
-    """Clock cycles per bit for ``baud`` at ``clk_hz``; ValueError if the rate error exceeds 2 %."""
-    if not clk_hz > 0 or not baud > 0:
-        raise ValueError(f"Clock ({clk_hz!r} Hz) and baud rate ({baud!r}) must both be positive.")
+    """Clock cycles per bit for ``baud`` at ``clk_hz``; ValueError if the rate error exceeds 2 %.
+
+    This is what a board can make of a baud rate; the command line's ``--baud`` also keeps to the rates a
+    serial port offers (:data:`ugvhdl.limits.MIN_BAUD` .. :data:`~ugvhdl.limits.MAX_BAUD`).
+    """
+    if not (math.isfinite(clk_hz) and clk_hz > 0 and math.isfinite(baud) and baud > 0):  # NaN fails too
+        raise ValueError(f"Clock ({clk_hz!r} Hz) and baud rate ({baud!r}) must both be positive and finite.")
     divisor = round(clk_hz / baud)
     if divisor < MIN_DIVISOR:
         raise ValueError(

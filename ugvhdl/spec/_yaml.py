@@ -15,6 +15,7 @@ from typing import Any
 
 import yaml
 
+from .._read import InputFileError, read_input_file
 from ..errors import DesignError, DesignErrors, Location
 
 __all__ = ["Node", "load_yaml", "parse_yaml"]
@@ -218,13 +219,9 @@ def read_design_text(path: Path | str) -> str:
     """The text of a design file, or :class:`DesignErrors` saying why it cannot be read."""
     p = Path(path)
     try:
-        data = p.read_bytes()
-    except FileNotFoundError:
-        raise DesignErrors([DesignError(f"the design file '{p}' does not exist.", None)]) from None
-    except IsADirectoryError:
-        raise DesignErrors([DesignError(f"'{p}' is a folder, not a design file.", None)]) from None
-    except OSError as exc:
-        raise DesignErrors([DesignError(f"cannot read the design file '{p}': {exc.strerror}.", None)]) from None
+        data = read_input_file(p, "design file")  # a regular file of at most 10 MB (not a FIFO, not /dev/zero)
+    except InputFileError as exc:
+        raise DesignErrors([DesignError(str(exc), None)]) from None
     try:
         return data.decode("utf-8")
     except UnicodeDecodeError as exc:

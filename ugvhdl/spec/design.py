@@ -19,6 +19,7 @@ from typing import Any
 
 from ..errors import DesignError, DesignErrors, Location
 from ..fixed import Format, Overflow, Rounding
+from ..limits import MAX_CLOCK_HZ, MAX_CYCLES_PER_SAMPLE, MAX_SAMPLE_PERIOD_S, MAX_TIME_LIMIT_S, MIN_CLOCK_HZ
 from ._yaml import Node, parse_yaml, read_design_text
 from .schema import (
     INVALID,
@@ -626,6 +627,12 @@ def _check_timing(top: dict[str, Any], root: Node, ctx: Context) -> None:
             f"{cycles:.6g} cycles.",
             root.value["sample_period"].loc,
         )
+    elif cycles > MAX_CYCLES_PER_SAMPLE:
+        ctx.error(
+            f"'sample_period' must be at most {MAX_CYCLES_PER_SAMPLE} clock cycles (the board's sample timer has "
+            f"32 bits), but {period:g} s at {clock:g} Hz is {cycles:.6g} cycles.",
+            root.value["sample_period"].loc,
+        )
 
 
 def parse_design(root: Node, path: str, text: str = "") -> Design:
@@ -647,9 +654,9 @@ def parse_design(root: Node, path: str, text: str = "") -> Design:
         "ugvhdl": _Pass(default=None),  # checked above
         "name": Text(name=True),
         "description": Text(default=""),
-        "clock_hz": Number(positive=True),
-        "sample_period": Number(positive=True),
-        "time_limit": Number(positive=True, default=600.0),
+        "clock_hz": Number(minimum=MIN_CLOCK_HZ, maximum=MAX_CLOCK_HZ),
+        "sample_period": Number(positive=True, maximum=MAX_SAMPLE_PERIOD_S),
+        "time_limit": Number(positive=True, maximum=MAX_TIME_LIMIT_S, default=600.0),
         "plant": _Pass(),
         "missions": _Pass(),
         "formats": _Pass(default=None),

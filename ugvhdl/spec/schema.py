@@ -165,13 +165,16 @@ class Field(ABC):
 
 
 _UNITS = {"deg": math.pi / 180.0, "rad": 1.0}
-_QUANTITY = re.compile(r"\s*([-+]?(?:\d[\d_]*\.?[\d_]*|\.\d[\d_]*)(?:[eE][-+]?\d+)?)\s*([A-Za-z°]+)\s*")
-_NUMBER_TEXT = re.compile(r"[-+]?(?:\d[\d_]*\.?[\d_]*|\.\d[\d_]*)(?:[eE][-+]?\d+)?")
+# re.ASCII: '\d' and '\s' would also match other scripts' digits and spaces, which float() then reads ('٣٠').
+_QUANTITY = re.compile(
+    r"\s*([-+]?(?:\d[\d_]*\.?[\d_]*|\.\d[\d_]*)(?:[eE][-+]?\d+)?)\s*([A-Za-z°]+)\s*", re.ASCII
+)
+_NUMBER_TEXT = re.compile(r"[-+]?(?:\d[\d_]*\.?[\d_]*|\.\d[\d_]*)(?:[eE][-+]?\d+)?", re.ASCII)
 
 
 def yaml11_float(text: str) -> str:
     """A spelling of the number ``text`` that YAML 1.1 reads as a float: a decimal point, a signed exponent."""
-    m = re.fullmatch(r"([-+]?)(\d[\d_]*)?(?:\.([\d_]*))?(?:[eE]([-+]?)(\d+))?", text.strip())
+    m = re.fullmatch(r"([-+]?)(\d[\d_]*)?(?:\.([\d_]*))?(?:[eE]([-+]?)(\d+))?", text.strip(), re.ASCII)
     assert m is not None
     sign, whole, frac, esign, exp = m.groups()
     out = f"{sign}{whole or '0'}.{frac or '0'}"
@@ -316,7 +319,7 @@ class Choice(Field):
         return v
 
 
-_FORMAT_TEXT = re.compile(r"\s*([su])\s*(\d+)\s*\.\s*(-?\d+)\s*")
+_FORMAT_TEXT = re.compile(r"\s*([su])\s*([0-9]{1,6})\s*\.\s*(-?[0-9]{1,6})\s*", re.ASCII)  # ASCII digits only
 
 
 def check_format_text(text: str, ctx: Context, what: str, loc: Location) -> Any:

@@ -25,7 +25,7 @@ from ..sim import get_backend, run_mission
 from ..sim.backends import Arrays, SampleResult
 from ..spec import parse_design_text
 
-__all__ = ["MissionResult", "Verdict", "deviation", "evaluate_candidate", "fly"]
+__all__ = ["MissionResult", "Verdict", "deviation", "evaluate_candidate", "fly", "within"]
 
 
 @dataclass
@@ -79,6 +79,11 @@ class Verdict:
         return cls(d["valid"], d["ok"], d.get("error"), ms, d.get("wall_s", 0.0))
 
 
+def within(deviation: float, tolerance: float) -> bool:
+    """True if ``deviation`` is within ``tolerance``; false-safe: a NaN on either side is never within."""
+    return deviation <= tolerance  # every comparison with NaN is false; never write this as not (d > tol)
+
+
 def deviation(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """Distance between two paths sample by sample, over the samples both have."""
     n = min(len(a), len(b))
@@ -112,8 +117,10 @@ class _Tracked:
             self.xy.append((x, y))
             if k < len(self.ref):
                 d = math.hypot(x - self.ref[k, 0], y - self.ref[k, 1])
+                if math.isnan(d):
+                    d = math.inf  # a position lost to NaN is as far off as can be (and keeps the JSON valid)
                 self.max_dev = max(self.max_dev, d)
-                if d > self.tolerance and self.stopped_at is None:
+                if not within(d, self.tolerance) and self.stopped_at is None:
                     self.stopped_at = k
                     if self.early_stop:
                         return None

@@ -24,6 +24,7 @@ from typing import Any
 from ..fixed import Format
 from ..ir import Graph
 from ..spec import parse_design_text
+from ..spec._yaml import read_design_text
 from .budget import BudgetEntry, BudgetPoint, error_budget
 from .cost import CostModel, default_model, rtl_features, synthesis_figures
 from .evaluate import MissionResult, fly
@@ -159,7 +160,7 @@ def propose(
 ) -> Proposal:
     """Search the word lengths of the design at ``path`` and check the proposal (see the module docstring)."""
     path = str(path)
-    text = Path(path).read_text(encoding="utf-8") if text is None else text
+    text = read_design_text(path) if text is None else text  # a regular file of at most 10 MB
     config = config or SearchConfig()
     model = model or default_model()
     say = progress or (lambda _e: None)

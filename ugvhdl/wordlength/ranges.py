@@ -196,7 +196,7 @@ def int_bits_for(lo: float, hi: float, signed: bool, margin: float = DEFAULT_MAR
     With ``frac`` fractional bits the format's largest value is ``2**(int-1) - 2**-frac``; the margin leaves
     room above the range, so that bound is ignored here (it only matters within one LSB of a power of two).
     """
-    if margin < 1:
+    if not (1 <= margin < math.inf):  # NaN fails too
         raise ValueError(f"the safety margin must be at least 1 (no headroom), not {margin}.")
     mag = max(abs(lo), abs(hi)) * margin
     if not signed and lo < 0:

@@ -20,12 +20,14 @@ is kept and the result says ``interrupted``.
 
 from __future__ import annotations
 
+import math
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
 from ..errors import DesignError, DesignErrors
+from ..fixed import MAX_USER_WIDTH
 from ..ir import Graph, build_graph
 from ..spec import parse_design_text
 from .cost import CostEstimate, CostModel, rtl_features
@@ -48,6 +50,15 @@ class SearchConfig:
     split: bool = True  # give coupled groups of uses their own formats
     params: bool = True  # search the block word-length parameters (CORDIC width, iterations)
     early_stop: bool = True
+
+    def __post_init__(self) -> None:
+        # Written so that NaN fails each test: a NaN tolerance would pass every candidate.
+        if not (0 < self.tolerance < math.inf):
+            raise ValueError(f"the tolerance must be a positive finite number of metres, not {self.tolerance!r}.")
+        if not (1 <= self.margin < math.inf):
+            raise ValueError(f"the safety margin must be a finite number of at least 1, not {self.margin!r}.")
+        if not (isinstance(self.max_frac, int) and 0 <= self.max_frac <= MAX_USER_WIDTH):
+            raise ValueError(f"max_frac must be a whole number from 0 to {MAX_USER_WIDTH}, not {self.max_frac!r}.")
 
     def to_json(self) -> dict[str, Any]:
         return {

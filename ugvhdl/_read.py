@@ -1,0 +1,64 @@
+"""Reading a user's input file (a design, a pin file) without hanging on it or reading it without end.
+
+A named pipe would block ``open`` until a writer comes, and ``/dev/zero`` or a huge file would be read into
+memory. So the file is opened without blocking, checked on the opened descriptor (``fstat``: no race between
+a check of the path and the open) to be a regular file, and read up to :data:`~ugvhdl.limits.MAX_INPUT_BYTES`.
+"""
+
+from __future__ import annotations
+
+import os
+import stat
+from pathlib import Path
+
+from .limits import MAX_INPUT_BYTES
+
+__all__ = ["InputFileError", "read_input_file"]
+
+_KINDS = (
+    (stat.S_ISDIR, "a folder"),
+    (stat.S_ISFIFO, "a named pipe (FIFO)"),
+    (stat.S_ISCHR, "a character device"),
+    (stat.S_ISBLK, "a block device"),
+    (stat.S_ISSOCK, "a socket"),
+)
+
+
+class InputFileError(OSError):
+    """Why an input file cannot be read, as a sentence that names the file."""
+
+
+def read_input_file(path: Path | str, what: str = "design file", limit: int = MAX_INPUT_BYTES) -> bytes:
+    """The bytes of the regular file ``path``, at most ``limit`` of them, else :class:`InputFileError`
+    (``what`` names the file in the message: "the design file 'x.yaml' does not exist.")."""
+    p = str(path)
+    try:
+        fd = os.open(p, os.O_RDONLY | os.O_NONBLOCK | getattr(os, "O_NOCTTY", 0))
+    except FileNotFoundError:
+        raise InputFileError(f"the {what} '{p}' does not exist.") from None
+    except IsADirectoryError:
+        raise InputFileError(f"'{p}' is a folder, not a {what}.") from None
+    except OSError as exc:
+        raise InputFileError(f"cannot read the {what} '{p}': {exc.strerror}.") from None
+    try:
+        st = os.fstat(fd)
+        if not stat.S_ISREG(st.st_mode):
+            kind = next((kind for test, kind in _KINDS if test(st.st_mode)), "not a regular file")
+            raise InputFileError(f"'{p}' is {kind}, not a {what}.")
+        too_big = f"a {what} may be at most {limit / 1e6:g} MB"
+        if st.st_size > limit:
+            raise InputFileError(f"the {what} '{p}' is {st.st_size / 1e6:.1f} MB; {too_big}.")
+        os.set_blocking(fd, True)
+        chunks, size = [], 0
+        while chunk := os.read(fd, min(1 << 20, limit + 1 - size)):
+            chunks.append(chunk)
+            size += len(chunk)
+            if size > limit:  # it grew while being read
+                raise InputFileError(f"the {what} '{p}' is larger than {limit / 1e6:g} MB; {too_big}.")
+        return b"".join(chunks)
+    except OSError as exc:
+        if isinstance(exc, InputFileError):
+            raise
+        raise InputFileError(f"cannot read the {what} '{p}': {exc.strerror}.") from None
+    finally:
+        os.close(fd)
