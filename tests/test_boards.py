@@ -219,5 +219,6 @@ def test_autopilot_pin_file_invalid_yaml_and_missing_file(tmp_path):
     with pytest.raises(DesignErrors) as info:
         boards.load_pin_file(p)
     assert info.value.errors[0].loc is not None and "not valid YAML" in str(info.value)
-    with pytest.raises(BoardError, match="Cannot read"):
+    with pytest.raises(BoardError) as missing:
         boards.load_pin_file(tmp_path / "nope.yaml")
+    assert missing.value.message == f"The ugv_autopilot pin file '{tmp_path / 'nope.yaml'}' does not exist."

@@ -175,11 +175,11 @@ CASES = [
         False,
     ),
     (
-        "clock-times-period-overflows",
-        [("clock_hz: 100_000_000", "clock_hz: 1.0e+300"), ("sample_period: 0.1", "sample_period: §1.0e+300")],
+        "clock-and-period-far-out-of-range",  # their product would overflow; each is refused at its line first
+        [("clock_hz: 100_000_000", "clock_hz: §1.0e+300"), ("sample_period: 0.1", "sample_period: §1.0e+300")],
         [
-            "{0}: error: 'sample_period' must be a whole number of clock cycles, but 1e+300 s at 1e+300 Hz is inf "
-            "cycles."
+            "{0}: error: 'clock_hz' must be at most 1e+09, not 1.0e+300.",
+            "{1}: error: 'sample_period' must be at most 10, not 1.0e+300.",
         ],
         False,
     ),
@@ -191,8 +191,41 @@ CASES = [
     ),
     (
         "sample-period-not-whole-cycles",
-        [("clock_hz: 100_000_000", "clock_hz: 25"), ("sample_period: 0.1", "sample_period: §0.1")],
-        ["{0}: error: 'sample_period' must be a whole number of clock cycles, but 0.1 s at 25 Hz is 2.5 cycles."],
+        [("clock_hz: 100_000_000", "clock_hz: 1000"), ("sample_period: 0.1", "sample_period: §0.0025")],
+        ["{0}: error: 'sample_period' must be a whole number of clock cycles, but 0.0025 s at 1000 Hz is 2.5 cycles."],
+        False,
+    ),
+    (
+        "clock-far-too-fast",
+        [("clock_hz: 100_000_000", "clock_hz: §1.0e+308")],
+        ["{0}: error: 'clock_hz' must be at most 1e+09, not 1.0e+308."],
+        False,
+    ),
+    (
+        "clock-too-slow",
+        [("clock_hz: 100_000_000", "clock_hz: §999")],
+        ["{0}: error: 'clock_hz' must be at least 1000, not 999."],
+        False,
+    ),
+    (
+        "sample-period-too-long",
+        [("sample_period: 0.1", "sample_period: §10.5")],
+        ["{0}: error: 'sample_period' must be at most 10, not 10.5."],
+        False,
+    ),
+    (
+        "sample-period-beyond-32-bit-timer",
+        [("clock_hz: 100_000_000", "clock_hz: 1_000_000_000"), ("sample_period: 0.1", "sample_period: §5.0")],
+        [
+            "{0}: error: 'sample_period' must be at most 4294967296 clock cycles (the board's sample timer has 32 "
+            "bits), but 5 s at 1e+09 Hz is 5e+09 cycles."
+        ],
+        False,
+    ),
+    (
+        "time-limit-beyond-a-day",
+        [("time_limit: 400.0", "time_limit: §86401.0")],
+        ["{0}: error: 'time_limit' must be at most 86400, not 86401.0."],
         False,
     ),
     # --- plant -----------------------------------------------------------------------------------------------
@@ -226,6 +259,15 @@ CASES = [
         [
             "{0}: error: 'plant.params.steer_limit' has the unknown unit 'degrees': an angle is in 'deg' or 'rad' "
             "(a plain number is in radians); did you mean '30 deg'?"
+        ],
+        False,
+    ),
+    (
+        "angle-with-arabic-indic-digits",  # float() reads '٣٠' as 30; a design file takes ASCII digits only
+        [("steer_limit: 30 deg", "steer_limit: §٣٠ deg")],
+        [
+            "{0}: error: 'plant.params.steer_limit' must be an angle (a number in radians, or such as '30 deg'), "
+            "not the text '٣٠ deg'; write its digits as ASCII 0-9."
         ],
         False,
     ),
@@ -298,6 +340,30 @@ CASES = [
             "{0}: error: format 'angle' must be a fixed-point format such as 's12.4' (signed, 12 bits, 4 of them "
             "fractional) or 'u8.0' (unsigned), not the text 'q32.16'."
         ],
+        False,
+    ),
+    (
+        "format-with-arabic-indic-digits",  # int() reads '١٢' as 12; a design file takes ASCII digits only
+        [("position: s12.4", "position: §s١٢.٤")],
+        [
+            "{0}: error: format 'position' must be a fixed-point format such as 's12.4' (signed, 12 bits, 4 of "
+            "them fractional) or 'u8.0' (unsigned), not the text 's١٢.٤'; write its digits as ASCII 0-9."
+        ],
+        False,
+    ),
+    (
+        "format-with-an-ideographic-space",  # '\s' would match U+3000 too
+        [("position: s12.4", "position: §s12\u3000.4")],
+        [
+            "{0}: error: format 'position' must be a fixed-point format such as 's12.4' (signed, 12 bits, 4 of "
+            "them fractional) or 'u8.0' (unsigned), not the text 's12\u3000.4'."
+        ],
+        False,
+    ),
+    (
+        "format-width-of-5000-digits",  # int() refuses more than 4300 digits: this was a ValueError
+        [("position: s12.4", "position: §s" + "9" * 5000 + ".4")],
+        ["{0}: error: format 'position' is s" + "9" * 55 + " ...; a width must be 1 to 64 bits."],
         False,
     ),
     (
@@ -595,10 +661,10 @@ CASES = [
     ),
     (
         "too-few-cycles-per-sample",
-        [("clock_hz: 100_000_000", "clock_hz: 200"), ("sample_period: 0.1", "sample_period: §0.1")],
+        [("clock_hz: 100_000_000", "clock_hz: 1000"), ("sample_period: 0.1", "sample_period: §0.02")],
         [
-            "{0}: error: the controller needs 26 clock cycles from start to done, but a sample period of 0.1 s at "
-            "200 Hz has only 20."
+            "{0}: error: the controller needs 26 clock cycles from start to done, but a sample period of 0.02 s at "
+            "1000 Hz has only 20."
         ],
         True,
     ),

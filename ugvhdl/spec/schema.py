@@ -166,9 +166,7 @@ class Field(ABC):
 
 _UNITS = {"deg": math.pi / 180.0, "rad": 1.0}
 # re.ASCII: '\d' and '\s' would also match other scripts' digits and spaces, which float() then reads ('٣٠').
-_QUANTITY = re.compile(
-    r"\s*([-+]?(?:\d[\d_]*\.?[\d_]*|\.\d[\d_]*)(?:[eE][-+]?\d+)?)\s*([A-Za-z°]+)\s*", re.ASCII
-)
+_QUANTITY = re.compile(r"\s*([-+]?(?:\d[\d_]*\.?[\d_]*|\.\d[\d_]*)(?:[eE][-+]?\d+)?)\s*([A-Za-z°]+)\s*", re.ASCII)
 _NUMBER_TEXT = re.compile(r"[-+]?(?:\d[\d_]*\.?[\d_]*|\.\d[\d_]*)(?:[eE][-+]?\d+)?", re.ASCII)
 
 
@@ -183,9 +181,16 @@ def yaml11_float(text: str) -> str:
     return out
 
 
+def _digits_hint(text: str) -> str:
+    """A hint for a text with digits of another script ('١٢'), which a design file does not take as numbers."""
+    return "; write its digits as ASCII 0-9" if any(c.isdigit() and not c.isascii() for c in text) else ""
+
+
 def _number_hint(node: Node) -> str:
     """Why a text that looks like a number is text, and how to write it."""
     v = node.value
+    if isinstance(v, str) and _digits_hint(v):
+        return _digits_hint(v)
     if not isinstance(v, str) or not _NUMBER_TEXT.fullmatch(v.strip()):
         return ""
     if node.quoted:
@@ -319,7 +324,7 @@ class Choice(Field):
         return v
 
 
-_FORMAT_TEXT = re.compile(r"\s*([su])\s*([0-9]{1,6})\s*\.\s*(-?[0-9]{1,6})\s*", re.ASCII)  # ASCII digits only
+_FORMAT_TEXT = re.compile(r"\s*([su])\s*([0-9]+)\s*\.\s*(-?[0-9]+)\s*", re.ASCII)  # ASCII digits only
 
 
 def check_format_text(text: str, ctx: Context, what: str, loc: Location) -> Any:
@@ -330,9 +335,12 @@ def check_format_text(text: str, ctx: Context, what: str, loc: Location) -> Any:
     if m is None:
         return ctx.error(
             f"{what} must be a fixed-point format such as 's12.4' (signed, 12 bits, 4 of them fractional) "
-            f"or 'u8.0' (unsigned), not the text '{short(text)}'.",
+            f"or 'u8.0' (unsigned), not the text '{short(text)}'{_digits_hint(text)}.",
             loc,
         )
+    if len(m.group(2)) > 6 or len(m.group(3)) > 7:  # no format is that wide, and int() refuses 4300 digits
+        spelled = short(f"{m.group(1)}{m.group(2)}.{m.group(3)}")
+        return ctx.error(f"{what} is {spelled}; a width must be 1 to {MAX_USER_WIDTH} bits.", loc)
     signed, width, frac = m.group(1) == "s", int(m.group(2)), int(m.group(3))
     spelled = f"{m.group(1)}{width}.{frac}"
     if not 1 <= width <= MAX_USER_WIDTH:
