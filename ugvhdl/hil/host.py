@@ -86,7 +86,7 @@ class HilBackend(Backend):
         if not 0 < timeout <= MAX_TIMEOUT_S:  # false for NaN too
             raise ValueError(f"The response timeout must be above 0 and at most {MAX_TIMEOUT_S:g} s, not {timeout!r}.")
         if not MIN_BAUD <= baud <= MAX_BAUD:
-            raise ValueError(f"The baud rate must be from {MIN_BAUD:g} to {MAX_BAUD:g}, not {baud!r}.")
+            raise ValueError(f"The baud rate must be from {MIN_BAUD:.0f} to {MAX_BAUD:.0f}, not {baud!r}.")
         if not isinstance(retries, int) or retries < 0:
             raise ValueError(f"The number of resends must be a non-negative int, not {retries!r}.")
         super().__init__(graph, n, vcd)
