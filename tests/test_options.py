@@ -57,6 +57,10 @@ def outside(value: str, rng: str) -> str:
     return f"{value} is not in the range {rng}."
 
 
+def not_an_address(value: str) -> str:
+    return f"'{value}' is not an address such as tcp://HOST:8786 (a port from 1 to 65535)."
+
+
 # (command, option, value, the message after "Error: Invalid value for 'OPTION': ")
 OPTION_CASES = [
     (SIMULATE, "--time-limit", "nan", nonfinite("nan", TIME)),
@@ -85,6 +89,8 @@ OPTION_CASES = [
     (WORDLENGTH, "--mult-weight", "nan", nonfinite("nan", "0<=x<=1000000")),
     (WORDLENGTH, "--mult-weight", "-1", outside("-1.0", "0<=x<=1000000")),
     (WORDLENGTH, "--workers", "0", outside("0", "1<=x<=1024")),
+    (WORDLENGTH, "--scheduler", "garbage", not_an_address("garbage")),  # Dask waited 60 s, then a traceback
+    (WORDLENGTH, "--scheduler", "tcp://h:99999", not_an_address("tcp://h:99999")),
 ]
 
 

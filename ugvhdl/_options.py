@@ -9,6 +9,7 @@ takes one of the types below, so a new option gets the same checks by choosing i
 from __future__ import annotations
 
 import math
+import re
 from typing import Any
 
 import click
@@ -22,6 +23,7 @@ __all__ = [
     "MULT_WEIGHT",
     "PATHS",
     "RETRIES",
+    "SCHEDULER",
     "TIMEOUT",
     "TIME_LIMIT",
     "TOLERANCE",
@@ -66,5 +68,23 @@ MARGIN = Real(1, 1000)
 MULT_WEIGHT = Real(0, 1e6)
 #: Fractional bits of the word-length search's high-precision start: a format has at most 64 bits.
 MAX_FRAC = click.IntRange(0, limits.MAX_FORMAT_WIDTH)
+
+
+class Address(click.ParamType):
+    """A network address ``[SCHEME://]HOST:PORT`` (a Dask scheduler): checked before a client tries it, which
+    would wait for a minute on a malformed one."""
+
+    name = "address"
+    _ADDRESS = re.compile(r"((tcp|tls|ws|wss|ucx)://)?([A-Za-z0-9_.-]+|\[[0-9A-Fa-f:.]+\]):([0-9]{1,5})", re.ASCII)
+
+    def convert(self, value: Any, param: click.Parameter | None, ctx: click.Context | None) -> Any:
+        m = self._ADDRESS.fullmatch(str(value))
+        if m is None or not 1 <= int(m.group(4)) <= 65535:
+            self.fail(f"'{value}' is not an address such as tcp://HOST:8786 (a port from 1 to 65535).", param, ctx)
+        return str(value)
+
+
+#: Address of a Dask scheduler.
+SCHEDULER = Address()
 #: Local worker processes of the word-length sweep (the pool also refuses more than the machine's cores).
 WORKERS = click.IntRange(1, 1024)

@@ -488,7 +488,9 @@ def _echo_board(folder: Path, b: dict) -> None:
 @click.option(
     "--margin", type=opt.MARGIN, default=1.25, show_default=True, help="Integer bits hold this many times the range."
 )
-@click.option("--scheduler", help="Address of a Dask scheduler (tcp://HOST:8786) [local worker processes].")
+@click.option(
+    "--scheduler", type=opt.SCHEDULER, help="Address of a Dask scheduler (tcp://HOST:8786) [local worker processes]."
+)
 @click.option("--workers", type=opt.WORKERS, default=2, show_default=True, help="Local worker processes (1: no extra).")
 @click.option("--no-split", is_flag=True, help="Keep the design's format names; never give a use its own format.")
 @click.option("--no-params", is_flag=True, help="Keep block word-length parameters (CORDIC width, iterations).")
