@@ -14,7 +14,7 @@ import difflib
 import math
 import re
 from abc import ABC, abstractmethod
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -23,14 +23,12 @@ from ._yaml import Node
 
 __all__ = [
     "INVALID",
-    "Bool",
     "Choice",
     "Context",
     "Field",
     "FormatRef",
     "Integer",
     "ListOf",
-    "MappingOf",
     "Number",
     "Record",
     "SignalRef",
@@ -157,10 +155,9 @@ def did_you_mean(word: str, options: Sequence[str], prefer: Sequence[str] = ()) 
 class Field(ABC):
     """Base of all fields: ``required`` fields must be present; others take ``default``."""
 
-    def __init__(self, *, required: bool = True, default: Any = _MISSING, doc: str = "") -> None:
+    def __init__(self, *, required: bool = True, default: Any = _MISSING) -> None:
         self.required = required and default is _MISSING
         self.default = None if default is _MISSING else default
-        self.doc = doc
 
     @abstractmethod
     def check(self, node: Node, ctx: Context, what: str) -> Any:
@@ -323,13 +320,6 @@ class Integer(Field):
         return v
 
 
-class Bool(Field):
-    def check(self, node: Node, ctx: Context, what: str) -> Any:
-        if not isinstance(node.value, bool):
-            return ctx.error(f"{what} must be true or false, not {describe(node)}.", node.loc)
-        return node.value
-
-
 NAME_PATTERN = re.compile(r"[A-Za-z_][A-Za-z0-9_]*")
 NAME_RULE = "letters, digits and '_', not starting with a digit"
 
@@ -447,36 +437,6 @@ class ListOf(Field):
         return INVALID if any(v is INVALID for v in out) else out
 
 
-class MappingOf(Field):
-    """A mapping from user-chosen names to values of one kind (``formats:``, ``missions:``).
-
-    Entries are named ``{noun} 'key'`` in messages.
-    """
-
-    def __init__(self, value: Field, *, noun: str, min_length: int = 0, **kw: Any) -> None:
-        super().__init__(**kw)
-        self.value, self.noun, self.min_length = value, noun, min_length
-
-    def check(self, node: Node, ctx: Context, what: str) -> Any:
-        if not isinstance(node.value, dict):
-            return ctx.error(
-                f"{what} must be a mapping of {self.noun} names to {self.noun}s, not {describe(node)}.", node.loc
-            )
-        if len(node.value) < self.min_length:
-            return ctx.error(f"{what} is empty; give at least one {self.noun}.", node.loc)
-        out: dict[str, Any] = {}
-        bad = False
-        for key, sub in node.value.items():
-            if not NAME_PATTERN.fullmatch(key):
-                ctx.error(f"the {self.noun} name '{key}' must be a name ({NAME_RULE}).", node.key_locs[key])
-                bad = True
-                continue
-            v = self.value.check(sub, ctx, f"{self.noun} '{key}'")
-            bad |= v is INVALID
-            out[key] = v
-        return INVALID if bad else out
-
-
 class Record(Field):
     """A mapping with known keys.
 
@@ -489,7 +449,6 @@ class Record(Field):
         self,
         fields: Mapping[str, Field],
         *,
-        post: Callable[[dict[str, Any], Node, Context], Any] | None = None,
         expected: str = "a mapping",
         key_noun: str = "key",
         refuse: Mapping[str, str] | None = None,
@@ -497,7 +456,6 @@ class Record(Field):
     ) -> None:
         super().__init__(**kw)
         self.fields = dict(fields)
-        self.post = post
         self.expected = expected
         self.key_noun = key_noun
         self.refuse = dict(refuse or {})
@@ -512,7 +470,7 @@ class Record(Field):
         out, bad = self.check_entries(node, ctx, what, fields)
         if bad:
             return INVALID
-        return self.post(out, node, ctx) if self.post is not None else out
+        return out
 
     def check_entries(
         self, node: Node, ctx: Context, what: str, fields: Mapping[str, Field]
