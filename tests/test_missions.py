@@ -97,3 +97,14 @@ def test_single_truck_heading_wrap_equals_the_batch_wrap():
     batch = wrap_pi(a)
     assert np.all((batch > -np.pi) & (batch <= np.pi))
     assert [wrap_pi(np.array([v]))[0] for v in a] == batch.tolist()
+
+
+def test_standing_on_the_first_waypoint_steers_like_the_float_reference():
+    """double_loop starts on its first waypoint: the bearing is atan2(0, 0), which is 0 at every level, so the
+    bit-true controller steers as the float one does (it steered +30° there, and the paths drifted 0.5 m apart)."""
+    g = graph("double_loop")
+    assert (g.mission.x[0], g.mission.y[0]) == (0, 0) == tuple(g.design.plant.initial[k] for k in ("x", "y"))
+    fixed, ref = (run_mission(g, b, time_limit=2.0) for b in ("fixed", "float"))
+    steer = np.array([[r["steering_rad"] for r in run.rows] for run in (fixed, ref)])
+    assert steer[1, 0] == 0.0
+    np.testing.assert_allclose(steer[0], steer[1], atol=0.01)  # position quantisation: 1/16 m

@@ -10,6 +10,16 @@ The float face is ``numpy.arctan2``; the bit-true and hardware faces run the sam
    nearest in the accumulator format (``guard`` extra fractional bits);
 4. the accumulated angle rounded into ``format``.
 
+atan2(0, 0) is defined as 0, on all three faces (and so on every backend). A truck that stands on its waypoint
+has no bearing to steer by; 0 is what ``numpy.arctan2`` and C's ``atan2`` give for (+0, +0), so the float
+reference keeps its meaning, and it needs no state (the other candidate, the previous bearing, would add a
+register and a ``valid`` strobe to a stateless block). Without the rule, the micro-rotations of the zero
+vector all turn the same way and accumulate about +1.74 rad. The datapath tests it in its last stage: a vector
+the CORDIC sees as (0, 0) stays (0, 0) through every micro-rotation (x never decreases and a non-zero vector
+never maps to zero), so the zero test there costs no pipeline register. "Seen as (0, 0)" is exactly x = y = 0
+unless the inputs are shifted right into the datapath (``width`` too small for them), in which case vectors
+shorter than one datapath LSB in the positive quadrant count as zero too.
+
 Worst-case angle error (:meth:`Atan2.error_bound`): the residual of the last micro-rotation, atan(2^-(n-1)),
 plus the rounding of the n table entries and of the output, plus the truncation of the shifted x/y values,
 which matters only for short vectors and is bounded by ``n·2/|v|`` radians for a scaled vector length |v|.
@@ -73,7 +83,9 @@ class Atan2(Block):
     # float ------------------------------------------------------------------------------------------------
 
     def float_step(self, ins, state):
-        return {"out": np.arctan2(ins["y"], ins["x"])}, state
+        x, y = np.asarray(ins["x"], dtype=float), np.asarray(ins["y"], dtype=float)
+        # atan2(0, 0) := 0 for either sign of zero (IEEE gives ±π for x = -0)
+        return {"out": np.where((x == 0) & (y == 0), 0.0, np.arctan2(y, x))}, state
 
     # bit-true ---------------------------------------------------------------------------------------------
 
@@ -87,13 +99,18 @@ class Atan2(Block):
         neg = x < 0
         z = np.where(neg, np.where(y >= 0, self.pi, -self.pi), 0).astype(np.int64)
         x, y = np.where(neg, -x, x), np.where(neg, -y, y)
+        last = len(self.table) - 1
+        zero = None
         for i, a in enumerate(self.table):
+            if i == last:  # the zero vector is still (0, 0) here: atan2(0, 0) := 0
+                zero = (x == 0) & (y == 0)
             up = y >= 0
             x, y, z = (
                 np.where(up, x + (y >> i), x - (y >> i)),
                 np.where(up, y - (x >> i), y + (x >> i)),
                 np.where(up, z + a, z - a),
             )
+        z = np.where(zero, 0, z)
         out = resize(z, self.z_fmt, self.p["format"], Rounding.ROUND, Overflow.SATURATE)
         return {"out": out}, state
 
@@ -121,7 +138,10 @@ class Atan2(Block):
         for i, a in enumerate(self.table):
             up = y >= 0
             zn = Signal(signed(zw), name=f"z{i + 1}")
-            m.d.sync += zn.eq(Mux(up, z + a, z - a))
+            step = Mux(up, z + a, z - a)
+            if i == last:  # the zero vector is still (0, 0) here: atan2(0, 0) := 0
+                step = Mux((x == 0) & (y == 0), 0, step)
+            m.d.sync += zn.eq(step)
             if i < last:  # the last stage only needs the angle
                 xn, yn = Signal(signed(w), name=f"x{i + 1}"), Signal(signed(w), name=f"y{i + 1}")
                 m.d.sync += [
