@@ -50,7 +50,8 @@ def test_verilator_equals_fixed_bit_for_bit_over_the_whole_mission(path, mission
     g = graph(path, mission)
     hw = run_mission(g, "verilator")
     ref = fixed_run(path, mission)
-    keys = [k for k in ref.rows[0] if k.startswith(("in_", "out_"))] + [f"state_{g.planner}.index"]
+    keys = [k for k in ref.rows[0] if k.startswith(("in_", "out_", "state_"))]
+    assert list(hw.rows[0]) == list(ref.rows[0])  # the same columns: every state register, not only the planner's
     assert hw.samples == ref.samples
     assert _raw(hw.rows, keys) == _raw(ref.rows, keys)
     assert hw.summary()["completed"]

@@ -42,6 +42,9 @@ class BlockHardware(Elaboratable):
         #: The state registers as ports of the block (so that the top can read them before elaboration).
         self.state = {k: Signal(Fixed(f), name=f"state_{k}") for k, f in block.state_formats.items()}
         self.expose_state = expose_state
+        #: The block's own state registers, known once elaborated (exposed or not): the signals that a
+        #: simulation of the unchanged Verilog reads by their hierarchical names (see ``back.verilog``).
+        self.registers: dict[str, Signal] = {}
 
     def elaborate(self, platform: object) -> Module:
         m = Module()
@@ -56,6 +59,11 @@ class BlockHardware(Elaboratable):
                 v = d
             ins[port] = v
         outs, state = self.block.elaborate(m, ins, self.valid)
+        for k, v in state.items():
+            reg = v.as_value() if isinstance(v, FixedValue) else v
+            if not isinstance(reg, Signal):
+                raise TypeError(f"block '{self.block.name}' returned state '{k}' as an expression, not a register.")
+            self.registers[k] = reg
         for port, v in outs.items():
             m.d.comb += self.outs[port].eq(v)
         for k, v in state.items() if self.expose_state else ():
