@@ -80,6 +80,9 @@ def test_amaranth_equals_fixed_bit_for_bit_over_the_whole_mission(mission):
         assert [a[k] for k in keys] == [b[k] for k in keys], f"sample {a['sample']}"
     assert hw.summary()["completed"]
     assert hw.cycles == hw.samples * (graph(mission).latency + 2)
+    # the same overflow events (counted by the bit-true model on what the hardware saw), and it agreed
+    assert hw.summary()["overflow_events"] == ref.summary()["overflow_events"] != {}
+    assert hw.summary()["bit_true_check"] == {"samples": ref.samples, "agree": True, "first_divergence": None}
 
 
 def test_amaranth_equals_fixed_on_the_first_samples():
@@ -88,6 +91,9 @@ def test_amaranth_equals_fixed_on_the_first_samples():
     ref = run_mission(graph("double_loop"), "fixed", time_limit=3.0)
     keys = [k for k in ref.rows[0] if k.startswith(("in_", "out_", "state_"))]
     assert [[r[k] for k in keys] for r in hw.rows] == [[r[k] for k in keys] for r in ref.rows]
+    # the heading controller saturates in samples 1 to 3: the same events on the hardware as on the model
+    assert hw.summary()["overflow_events"] == ref.summary()["overflow_events"] == {"heading_ctl.out": 3}
+    assert hw.summary()["bit_true_check"] == {"samples": 30, "agree": True, "first_divergence": None}
 
 
 def test_single_truck_heading_wrap_equals_the_batch_wrap():
@@ -108,3 +114,42 @@ def test_standing_on_the_first_waypoint_steers_like_the_float_reference():
     steer = np.array([[r["steering_rad"] for r in run.rows] for run in (fixed, ref)])
     assert steer[1, 0] == 0.0
     np.testing.assert_allclose(steer[0], steer[1], atol=0.01)  # position quantisation: 1/16 m
+
+
+def _hardware_like(run, keep_state=None):
+    """The SampleResults of a fixed run as a hardware backend hands them over (optionally part of the state)."""
+    from ugvhdl.sim import SampleResult
+
+    for r in run.rows:
+        state = {k[6:]: (v,) for k, v in r.items() if k.startswith("state_")}
+        if keep_state is not None:
+            state = {k: v for k, v in state.items() if k in keep_state}
+        ins = {k[3:]: (v,) for k, v in r.items() if k.startswith("in_")}
+        outs = {k[4:]: (v,) for k, v in r.items() if k.startswith("out_")}
+        yield SampleResult({}, ins, outs, state)
+
+
+@pytest.mark.parametrize("partial", [False, True], ids=["full-state", "planner-state-only"])
+def test_bit_true_check_counts_the_fixed_backends_events_and_finds_a_wrong_sample(partial):
+    """The model beside the hardware: chunked on the hardware's state, or sample by sample when the hardware
+    shows only the planner (a board); either way the fixed backend's events, and a flipped bit is found."""
+    from ugvhdl.blocks import Events
+    from ugvhdl.sim.backends import BitTrueCheck
+
+    g, ref = graph("star"), fixed_run("star")
+    keep = {f"{g.planner}.index", f"{g.planner}.arrived"} if partial else None
+    check = BitTrueCheck(g, Events(), chunk=100)
+    results = list(_hardware_like(ref, keep))
+    for res in results:
+        check.add(res)
+    check.flush()
+    assert dict(check.events.counts) == ref.events == {"heading_ctl.out": 20}
+    assert check.report() == {"samples": ref.samples, "agree": True, "first_divergence": None}
+
+    check = BitTrueCheck(g, Events(), chunk=100)
+    results[250].outputs_raw["steering"] = (results[250].outputs_raw["steering"][0] ^ 1,)
+    for res in results:
+        check.add(res)
+    check.flush()
+    want = ref.rows[250]["out_steering"]
+    assert check.divergence == {"sample": 250, "column": "out_steering", "hardware": want ^ 1, "model": want}

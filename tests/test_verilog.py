@@ -55,6 +55,9 @@ def test_verilator_equals_fixed_bit_for_bit_over_the_whole_mission(path, mission
     assert hw.samples == ref.samples
     assert _raw(hw.rows, keys) == _raw(ref.rows, keys)
     assert hw.summary()["completed"]
+    # the same overflow events (counted by the bit-true model on what the hardware saw), and it agreed
+    assert hw.summary()["overflow_events"] == ref.summary()["overflow_events"] != {}
+    assert hw.summary()["bit_true_check"] == {"samples": ref.samples, "agree": True, "first_divergence": None}
 
 
 def test_free_running_clock_gives_the_same_outputs_as_single_step():
@@ -86,3 +89,15 @@ def test_a_broken_verilog_fails_the_equivalence_check():
     ref = run_mission(g, "fixed", time_limit=t)
     keys = ["out_motor_voltage"]
     assert _raw(bad.rows, keys) != _raw(ref.rows, keys)
+    # ... and the bit-true model run beside it finds the first wrong sample by itself
+    first = next(
+        k
+        for k, (a, b) in enumerate(zip(bad.rows, ref.rows, strict=True))
+        if a["out_motor_voltage"] != b["out_motor_voltage"]
+    )
+    div = bad.summary()["bit_true_check"]["first_divergence"]
+    assert (div["sample"], div["column"], div["model"]) == (
+        first,
+        "out_motor_voltage",
+        ref.rows[first]["out_motor_voltage"],
+    )

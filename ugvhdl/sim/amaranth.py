@@ -45,6 +45,7 @@ class _Bench(Elaboratable):
 class AmaranthBackend(Backend):
     name = "amaranth"
     supports_vcd = True
+    hardware = True
 
     def __init__(self, graph: Graph, n: int = 1, vcd: Path | None = None) -> None:
         if n != 1:
@@ -89,8 +90,11 @@ class AmaranthBackend(Backend):
                 self.cycles += cycles
                 raw_out = {n: np.array([ctx.get(sig.as_value())]) for n, sig in core.outputs.items()}
                 state = {n: np.array([ctx.get(v)]) for n, v in states.items()}
-                apply(SampleResult(self.gateway_out(raw_out), raw_in, raw_out, state, cycles))
+                res = SampleResult(self.gateway_out(raw_out), raw_in, raw_out, state, cycles)
+                self.check.add(res)
+                apply(res)
                 inputs = sense()
+            self.check.flush()
 
         self.sim.add_testbench(testbench)
         if self.vcd is not None:

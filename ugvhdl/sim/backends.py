@@ -19,7 +19,17 @@ from ..blocks import Events
 from ..fixed import overflows, quantize, quantize_float, resize, to_real
 from ..ir import Graph
 
-__all__ = ["BACKENDS", "Backend", "FixedBackend", "FloatBackend", "SampleResult", "evaluate", "get_backend"]
+__all__ = [
+    "BACKENDS",
+    "Backend",
+    "BitTrueCheck",
+    "FixedBackend",
+    "FloatBackend",
+    "SampleResult",
+    "evaluate",
+    "evaluate_fixed",
+    "get_backend",
+]
 
 Arrays = dict[str, np.ndarray]
 
@@ -38,11 +48,15 @@ class SampleResult:
 class Backend(ABC):
     name: ClassVar[str]
     bit_true: ClassVar[bool] = True
+    #: Simulated hardware: the bit-true model runs beside it (:class:`BitTrueCheck`), counting the overflow
+    #: events that the hardware does not report and checking every sample bit for bit.
+    hardware: ClassVar[bool] = False
 
     def __init__(self, graph: Graph, n: int = 1, vcd: Path | None = None) -> None:
         self.graph = graph
         self.n = n
         self.events = Events()
+        self.check: BitTrueCheck | None = BitTrueCheck(graph, self.events) if self.hardware else None
         if vcd is not None and not self.supports_vcd:
             raise ValueError(f"the '{self.name}' backend simulates no hardware, so it cannot write a VCD file.")
         self.vcd = vcd
@@ -58,8 +72,13 @@ class Backend(ABC):
         """Drive the closed loop: ``sense`` gives the next sample's inputs (None: stop), ``apply`` takes results."""
         inputs = sense()
         while inputs is not None:
-            apply(self.compute(inputs))
+            res = self.compute(inputs)
+            if self.check is not None:
+                self.check.add(res)
+            apply(res)
             inputs = sense()
+        if self.check is not None:
+            self.check.flush()
 
     @abstractmethod
     def compute(self, inputs: Arrays) -> SampleResult: ...
@@ -118,6 +137,17 @@ def evaluate(graph: Graph, inputs: Arrays, states: dict[str, Arrays], step: Call
     return signals, new_states
 
 
+def evaluate_fixed(graph: Graph, raw_in: Arrays, states: dict[str, Arrays], events: Events):
+    """:func:`evaluate` with the bit-true faces: every signal and the new states; overflow events to ``events``."""
+
+    def resize_edge(v, src_fmt, e):
+        r = e.conn.resize
+        events.count(e.dst, overflows(v, src_fmt, r.format, r.rounding))
+        return resize(v, src_fmt, r.format, r.rounding, r.overflow)
+
+    return evaluate(graph, raw_in, states, lambda b, i, s: b.fixed_step(i, s, events), resize_edge)
+
+
 def _flat_state(states: dict[str, Arrays]) -> Arrays:
     return {f"{b}.{k}": np.asarray(v) for b, s in states.items() for k, v in s.items() if not k.startswith("_")}
 
@@ -161,24 +191,99 @@ class FixedBackend(Backend):
         super().__init__(graph, n, vcd)
         self.states = {name: b.fixed_state(n) for name, b in graph.blocks.items()}
 
-    def _resize_edge(self, v, src_fmt, e):
-        r = e.conn.resize
-        self.events.count(e.dst, overflows(v, src_fmt, r.format, r.rounding))
-        return resize(v, src_fmt, r.format, r.rounding, r.overflow)
-
     def compute(self, inputs: Arrays) -> SampleResult:
         raw_in = self.gateway_in(inputs)
-        signals, self.states = evaluate(
-            self.graph,
-            raw_in,
-            self.states,
-            lambda b, i, s: b.fixed_step(i, s, self.events),
-            self._resize_edge,
-        )
+        signals, self.states = evaluate_fixed(self.graph, raw_in, self.states, self.events)
         raw_out = {n: np.asarray(signals[p.source.source]) for n, p in self.graph.design.outputs.items()}
         return SampleResult(
             self.gateway_out(raw_out), raw_in, raw_out, _flat_state(self.states), self.graph.latency + 2
         )
+
+
+class BitTrueCheck:
+    """The bit-true model beside simulated hardware: the overflow events, and a bit-for-bit check of each sample.
+
+    Hardware reports no overflow events, so a backend's events would depend on whether it models or simulates.
+    Instead the hardware backends count them with the model, on exactly what the hardware saw: for sample k
+    the gateway inputs and the state before it (the hardware's state after sample k-1, the reset state before
+    sample 0). Then the model's outputs and new state must equal the hardware's, which is checked too.
+
+    Given the hardware's state, the samples are independent, so they are evaluated a chunk at a time as one
+    batch (the fixed backend's vectorised path, tested equal to single runs): a few µs per sample instead of
+    the millisecond of one scalar evaluation, which would cut the Verilator backend's speed by ten. A
+    hardware backend that reports only part of the state (the board's status) is checked sample by sample,
+    the rest of the state carried by the model.
+    """
+
+    def __init__(self, graph: Graph, events: Events, chunk: int = 512) -> None:
+        self.graph = graph
+        self.events = events
+        self.samples = 0
+        #: The first sample on which hardware and model differ: sample, column, hardware and model value.
+        self.divergence: dict[str, int | str] | None = None
+        self._keys = {b: [k for k in blk.fixed_state(1) if not k.startswith("_")] for b, blk in graph.blocks.items()}
+        # the state before the next pending sample; first the reset state, which the registers' inits are
+        self._state = {
+            b: {k: int(graph.blocks[b].fixed_state(1)[k][0]) for k in keys} for b, keys in self._keys.items()
+        }
+        self._chunk = chunk
+        self._pending: list[SampleResult] = []
+
+    def add(self, res: SampleResult) -> None:
+        """One sample of the hardware (raw inputs, outputs and state); evaluated when the chunk is full."""
+        self._pending.append(res)
+        if len(self._pending) >= self._chunk or not self._complete(res):
+            self.flush()
+
+    def _complete(self, res: SampleResult) -> bool:
+        return all(f"{b}.{k}" in res.state for b, keys in self._keys.items() for k in keys)
+
+    def flush(self) -> None:
+        """Evaluate the pending samples with the model, count their events and compare them."""
+        pending, self._pending = self._pending, []
+        if not pending:
+            return
+        g, n = self.graph, len(pending)
+        raw_in = {
+            name: np.array([int(r.inputs_raw[name][0]) for r in pending], dtype=np.int64) for name in g.design.inputs
+        }
+        states = {}
+        for b, blk in g.blocks.items():
+            st = blk.fixed_state(n)
+            for k in self._keys[b]:
+                before = [self._state[b][k]] + [int(r.state[f"{b}.{k}"][0]) for r in pending[:-1]]
+                st[k] = np.array(before, dtype=np.int64)
+            states[b] = st
+        signals, new = evaluate_fixed(g, raw_in, states, self.events)
+        columns = [
+            (f"out_{name}", signals[p.source.source], [r.outputs_raw[name] for r in pending])
+            for name, p in g.design.outputs.items()
+        ]
+        for b, keys in self._keys.items():
+            for k in keys:
+                hw = [r.state.get(f"{b}.{k}") for r in pending]
+                if hw[0] is not None:
+                    columns.append((f"state_{b}.{k}", new[b][k], hw))
+        if self.divergence is None:
+            first = None
+            for col, model, hw in columns:
+                hw_raw = np.array([int(v[0]) for v in hw], dtype=np.int64)
+                bad = np.flatnonzero(np.asarray(model, dtype=np.int64) != hw_raw)
+                if bad.size and (first is None or bad[0] < first[0]):
+                    first = (int(bad[0]), col, int(hw_raw[bad[0]]), int(np.asarray(model)[bad[0]]))
+            if first is not None:
+                k, col, hw_v, model_v = first
+                self.divergence = {"sample": self.samples + k, "column": col, "hardware": hw_v, "model": model_v}
+        last = pending[-1]
+        for b, keys in self._keys.items():
+            for k in keys:
+                v = last.state.get(f"{b}.{k}")
+                self._state[b][k] = int(v[0]) if v is not None else int(np.asarray(new[b][k])[-1])
+        self.samples += n
+
+    def report(self) -> dict[str, object]:
+        """For the summary: how many samples were checked, whether all agreed, and the first that did not."""
+        return {"samples": self.samples, "agree": self.divergence is None, "first_divergence": self.divergence}
 
 
 BACKENDS: dict[str, type[Backend]] = {"float": FloatBackend, "fixed": FixedBackend}

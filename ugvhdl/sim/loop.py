@@ -52,6 +52,8 @@ class MissionRun:
     arrived: np.ndarray | None = None
     events: dict[str, int] = field(default_factory=dict)
     ranges: dict[str, tuple[float, float]] = field(default_factory=dict)
+    #: Simulated hardware only: the bit-true model's check of every sample (:class:`.backends.BitTrueCheck`).
+    model_check: dict[str, Any] | None = None
 
     @property
     def waypoints_total(self) -> int:
@@ -78,6 +80,7 @@ class MissionRun:
             "batch": int(reached.shape[0]),
             "batch_completed": int(np.count_nonzero(arrived)),
             "overflow_events": dict(sorted(self.events.items())),
+            **({"bit_true_check": self.model_check} if self.model_check is not None else {}),
             "wall_s": round(self.wall_s, 3),
         }
 
@@ -154,6 +157,7 @@ def run_mission(
     run.waypoints_reached = waypoint + arrived.astype(np.int64)
     run.arrived = arrived
     run.events = dict(ctrl.events.counts)
+    run.model_check = ctrl.check.report() if ctrl.check is not None else None
     run.ranges = dict(getattr(ctrl, "ranges", {}))
     if progress is not None:
         progress(int(run.waypoints_reached[0]), run.waypoints_total, k * dt)

@@ -74,6 +74,7 @@ def simulation_wrapper(
 class VerilatorBackend(Backend):
     name = "verilator"
     supports_vcd = True
+    hardware = True
 
     def __init__(
         self,
