@@ -164,13 +164,17 @@ def test_constant_hardware_equals_model_and_reports_its_quantisation():
     assert got == [-5]
 
 
-def test_atan2_of_the_zero_vector_is_zero_on_every_face():
-    """A truck on its waypoint: atan2(0, 0) is 0 in float, bit-true and hardware (the CORDIC alone gave +1.74)."""
-    block = make_block("atan2", {"format": "angle", "iterations": 16, "width": 24}, {"y": S13_4, "x": S13_4})
+@pytest.mark.parametrize("iterations", [1, 2, 3, 4, 16])
+def test_atan2_of_the_zero_vector_is_zero_on_every_face(iterations):
+    """A truck on its waypoint: atan2(0, 0) is 0 in float, bit-true and hardware (the CORDIC alone gave +1.74);
+    the zero test sits in a different stage for short pipelines."""
+    params = {"format": "angle", "iterations": iterations, "width": 24}
+    block = make_block("atan2", params, {"y": S13_4, "x": S13_4})
     outs, _ = block.float_step({"x": np.array([0.0, -0.0, -0.0, 1.0]), "y": np.array([0.0, 0.0, -0.0, 0.0])}, {})
     assert outs["out"].tolist() == [0.0, 0.0, 0.0, 0.0]
     # the origin between its neighbours, so the pipeline carries the rule for one sample only
     vectors = {"x": np.array([1, 0, 0, -1, 0, 0]), "y": np.array([1, 0, 1, 0, 0, -1])}
     got = to_real(np.array(_agree(block, vectors)["out"]), S32_16)
     assert got[1] == got[4] == 0.0
-    np.testing.assert_allclose(got[[0, 2, 3, 5]], [math.pi / 4, math.pi / 2, math.pi, -math.pi / 2], atol=1e-3)
+    want = [math.pi / 4, math.pi / 2, math.pi, -math.pi / 2]
+    np.testing.assert_allclose(got[[0, 2, 3, 5]], want, atol=block.error_bound(1 / 16) + 1e-9)

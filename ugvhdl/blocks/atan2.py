@@ -14,11 +14,17 @@ atan2(0, 0) is defined as 0, on all three faces (and so on every backend). A tru
 has no bearing to steer by; 0 is what ``numpy.arctan2`` and C's ``atan2`` give for (+0, +0), so the float
 reference keeps its meaning, and it needs no state (the other candidate, the previous bearing, would add a
 register and a ``valid`` strobe to a stateless block). Without the rule, the micro-rotations of the zero
-vector all turn the same way and accumulate about +1.74 rad. The datapath tests it in its last stage: a vector
-the CORDIC sees as (0, 0) stays (0, 0) through every micro-rotation (x never decreases and a non-zero vector
-never maps to zero), so the zero test there costs no pipeline register. "Seen as (0, 0)" is exactly x = y = 0
-unless the inputs are shifted right into the datapath (``width`` too small for them), in which case vectors
-shorter than one datapath LSB in the positive quadrant count as zero too.
+vector all turn the same way and accumulate about +1.74 rad.
+
+The zero test is cheap: after the quadrant handling x >= 0, and each micro-rotation adds |y >> i| to x (at
+least 1 when y < 0), so x never decreases and x_1 = x_0 + |y_0|. For i >= 1, x_i = 0 therefore holds exactly
+for the zero vector. The stage two before the last tests x there into a one-bit flag that travels with its
+sample, and the last stage puts out 0 when the flag is set: a comparator and two flip-flops. (Not later: the
+last stage uses only the sign of y, so the low bits of the last x registers are dead and synthesis removes
+them; testing them would keep them. With fewer than three iterations the last stage tests x = y = 0.)
+"The zero vector" is what the CORDIC sees: exactly x = y = 0 unless the inputs are shifted right into the
+datapath (``width`` too small for them), in which case vectors shorter than one datapath LSB in the positive
+quadrant count as zero too.
 
 Worst-case angle error (:meth:`Atan2.error_bound`): the residual of the last micro-rotation, atan(2^-(n-1)),
 plus the rounding of the n table entries and of the output, plus the truncation of the shifted x/y values,
@@ -69,6 +75,13 @@ class Atan2(Block):
     def latency(self) -> int:
         return self.p["iterations"] + 2
 
+    @property
+    def _zero_stage(self) -> int:
+        """The stage that tests for the zero vector: i >= 1, and early enough that all of its x register is
+        live (the last stage uses only the sign of y, so the low bits of the x registers before it are dead)."""
+        last = self.p["iterations"] - 1
+        return last if last < 2 else max(1, last - 2)
+
     def error_bound(self, vector_length: float | np.ndarray) -> float | np.ndarray:
         """Worst-case |error| in radians for input vectors of the given length (in real units)."""
         n = self.p["iterations"]
@@ -102,8 +115,8 @@ class Atan2(Block):
         last = len(self.table) - 1
         zero = None
         for i, a in enumerate(self.table):
-            if i == last:  # the zero vector is still (0, 0) here: atan2(0, 0) := 0
-                zero = (x == 0) & (y == 0)
+            if i == self._zero_stage:  # atan2(0, 0) := 0 (see the module's docstring)
+                zero = (x == 0) & (y == 0) if i == last else x == 0
             up = y >= 0
             x, y, z = (
                 np.where(up, x + (y >> i), x - (y >> i)),
@@ -135,12 +148,22 @@ class Atan2(Block):
             z.eq(Mux(neg, Mux(ys >= 0, self.pi, -self.pi), 0)),
         ]
         last = len(self.table) - 1
+        zero = None
         for i, a in enumerate(self.table):
             up = y >= 0
             zn = Signal(signed(zw), name=f"z{i + 1}")
             step = Mux(up, z + a, z - a)
-            if i == last:  # the zero vector is still (0, 0) here: atan2(0, 0) := 0
+            if i == self._zero_stage == last:  # fewer than three iterations: test x = y = 0 right here
                 step = Mux((x == 0) & (y == 0), 0, step)
+            elif i == self._zero_stage:  # atan2(0, 0) := 0 (see the module's docstring)
+                zero = Signal(name=f"zero{i + 1}")
+                m.d.sync += zero.eq(x == 0)
+            elif i == last:
+                step = Mux(zero, 0, step)
+            elif zero is not None:  # the flag travels with its sample
+                zero_next = Signal(name=f"zero{i + 1}")
+                m.d.sync += zero_next.eq(zero)
+                zero = zero_next
             m.d.sync += zn.eq(step)
             if i < last:  # the last stage only needs the angle
                 xn, yn = Signal(signed(w), name=f"x{i + 1}"), Signal(signed(w), name=f"y{i + 1}")
