@@ -154,10 +154,10 @@ class Atan2(Block):
             zn = Signal(signed(zw), name=f"z{i + 1}")
             step = Mux(up, z + a, z - a)
             if i == self._zero_stage == last:  # fewer than three iterations: test x = y = 0 right here
-                step = Mux((x == 0) & (y == 0), 0, step)
+                step = Mux(~(x.any() | y.any()), 0, step)
             elif i == self._zero_stage:  # atan2(0, 0) := 0 (see the module's docstring)
                 zero = Signal(name=f"zero{i + 1}")
-                m.d.sync += zero.eq(x == 0)
+                m.d.sync += zero.eq(~x.any())  # not "x == 0": Verilator lints the "!x" it becomes
             elif i == last:
                 step = Mux(zero, 0, step)
             elif zero is not None:  # the flag travels with its sample
