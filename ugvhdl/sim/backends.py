@@ -209,8 +209,8 @@ class BitTrueCheck:
     sample 0). Then the model's outputs and new state must equal the hardware's, which is checked too.
 
     Given the hardware's state, the samples are independent, so they are evaluated a chunk at a time as one
-    batch (the fixed backend's vectorised path, tested equal to single runs): a few µs per sample instead of
-    the millisecond of one scalar evaluation, which would cut the Verilator backend's speed by ten. A
+    batch (the fixed backend's vectorised path, tested equal to single runs): about 10 µs per sample instead
+    of the millisecond of one scalar evaluation, which would cut the Verilator backend's speed tenfold. A
     hardware backend that reports only part of the state (the board's status) is checked sample by sample,
     the rest of the state carried by the model.
     """
