@@ -457,3 +457,22 @@ def test_a_vcd_below_a_file_and_a_symlinked_output_are_refused_before_any_work(t
     assert (target / "data").read_text() == "keep"  # --force replaced the link, not what it points to
     assert (tmp_path / "link").is_dir() and not (tmp_path / "link").is_symlink()
     assert sorted(p.name for p in tmp_path.iterdir()) == ["afile", "link", "target"]
+
+
+def test_simulate_reports_hardware_that_disagrees_with_the_bit_true_model(tmp_path, monkeypatch):
+    from ugvhdl.sim.loop import MissionRun
+
+    summary = MissionRun.summary
+
+    def disagreeing(self):
+        s = summary(self)
+        bad = {"sample": 7, "column": "out_steering", "hardware": 5, "model": 6}
+        return {**s, "bit_true_check": {"samples": s["samples"], "agree": False, "first_divergence": bad}}
+
+    monkeypatch.setattr(MissionRun, "summary", disagreeing)
+    r = run(*SIM, "-o", str(tmp_path / "o"))
+    assert r.exit_code == 4
+    assert r.stderr == (
+        "error: the fixed hardware and the bit-true model disagree from sample 7 on: out_steering is 5 in the "
+        "hardware and 6 in the model; this is a bug in ugvhdl (summary.json records it).\n"
+    )

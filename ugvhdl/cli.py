@@ -267,6 +267,16 @@ def simulate(
         f"{s['sim_time_s']:.1f} s simulated ({s['samples']} samples, {s['cycles']} cycles) in {s['wall_s']:.2f} s; "
         f"wrote {folder}"
     )
+    check = s.get("bit_true_check")
+    if check is not None and not check["agree"]:
+        d = check["first_divergence"]
+        click.echo(
+            f"error: the {backend} hardware and the bit-true model disagree from sample {d['sample']} on: "
+            f"{d['column']} is {d['hardware']} in the hardware and {d['model']} in the model; this is a bug in "
+            "ugvhdl (summary.json records it).",
+            err=True,
+        )
+        raise SystemExit(4)
     if not s["completed"]:
         raise SystemExit(3)
 

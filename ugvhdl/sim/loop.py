@@ -56,6 +56,8 @@ class MissionRun:
     events: dict[str, int] = field(default_factory=dict)
     ranges: dict[str, tuple[float, float]] = field(default_factory=dict)
     diverged_s: float | None = None  # when the closed loop overflowed float64 (and the run stopped), if it did
+    #: Simulated hardware only: the bit-true model's check of every sample (:class:`.backends.BitTrueCheck`).
+    model_check: dict[str, Any] | None = None
 
     @property
     def waypoints_total(self) -> int:
@@ -83,6 +85,7 @@ class MissionRun:
             "batch_completed": int(np.count_nonzero(arrived)),
             "overflow_events": dict(sorted(self.events.items())),
             "diverged_at_s": self.diverged_s,
+            **({"bit_true_check": self.model_check} if self.model_check is not None else {}),
             "wall_s": round(self.wall_s, 3),
         }
 
@@ -187,6 +190,7 @@ def run_mission(
     run.waypoints_reached = waypoint + arrived.astype(np.int64)
     run.arrived = arrived
     run.events = dict(ctrl.events.counts)
+    run.model_check = ctrl.check.report() if ctrl.check is not None else None
     run.ranges = dict(getattr(ctrl, "ranges", {}))
     if progress is not None:
         progress(int(run.waypoints_reached[0]), run.waypoints_total, k * dt)
