@@ -55,29 +55,30 @@ class DelayParam:
 
 @dataclass(frozen=True)
 class Device:
-    """A part as the resource report sees it: capacities and the yosys ``synth_xilinx`` family."""
+    """A part as the resource report sees it: its family and what it has of each resource.
+
+    ``capacity`` is keyed like the family's resource report (``slices``, ``luts``, ``ffs``, ``mults``,
+    ``brams`` for the Xilinx parts; ``lcs``, ``dsps``, ``ebrs`` … for the open families); each key also
+    reads as an attribute (``device.luts``).
+    """
 
     name: str
     family: str
     family_name: str
     speeds: tuple[str, ...]
-    slices: Capacity
-    luts: Capacity
-    ffs: Capacity
-    mults: Capacity
-    brams: Capacity
+    capacity: Mapping[str, Capacity]
     note: str = ""
+
+    def __getattr__(self, key: str) -> Capacity:
+        caps = self.__dict__.get("capacity", {})
+        if key in caps:
+            return caps[key]
+        raise AttributeError(f"Device {self.__dict__.get('name')!r} has no attribute or capacity {key!r}.")
 
     def to_json(self) -> dict:
         caps = {
             key: {"value": cap.value, "source": cap.source, "assumption": cap.assumption}
-            for key, cap in (
-                ("slices", self.slices),
-                ("luts", self.luts),
-                ("ffs", self.ffs),
-                ("mults", self.mults),
-                ("brams", self.brams),
-            )
+            for key, cap in self.capacity.items()
         }
         return {
             "name": self.name,
@@ -145,11 +146,13 @@ DEVICES: dict[str, Device] = {
         family="xc2vp",
         family_name="Virtex-II Pro",
         speeds=("-7",),
-        slices=Capacity(13_696, _DS083_T1 + " (slices)" + _DS083_UNVERIFIED, True),
-        luts=Capacity(27_392, _DS083_T1 + " (13,696 slices x 2 LUT4, " + _SLICE + ")" + _DS083_UNVERIFIED, True),
-        ffs=Capacity(27_392, _DS083_T1 + " (13,696 slices x 2 FF, " + _SLICE + ")" + _DS083_UNVERIFIED, True),
-        mults=Capacity(136, _DS083_T1 + " (18 x 18 multiplier blocks)" + _DS083_UNVERIFIED, True),
-        brams=Capacity(136, _DS083_T1 + " (18 Kb block SelectRAM, 2,448 Kb)" + _DS083_UNVERIFIED, True),
+        capacity=dict(
+            slices=Capacity(13_696, _DS083_T1 + " (slices)" + _DS083_UNVERIFIED, True),
+            luts=Capacity(27_392, _DS083_T1 + " (13,696 slices x 2 LUT4, " + _SLICE + ")" + _DS083_UNVERIFIED, True),
+            ffs=Capacity(27_392, _DS083_T1 + " (13,696 slices x 2 FF, " + _SLICE + ")" + _DS083_UNVERIFIED, True),
+            mults=Capacity(136, _DS083_T1 + " (18 x 18 multiplier blocks)" + _DS083_UNVERIFIED, True),
+            brams=Capacity(136, _DS083_T1 + " (18 Kb block SelectRAM, 2,448 Kb)" + _DS083_UNVERIFIED, True),
+        ),
         note="XUP Virtex-II Pro board (thesis target): XC2VP30-7FF896.",
     ),
     "xc3s1400an": Device(
@@ -157,11 +160,13 @@ DEVICES: dict[str, Device] = {
         family="xc3sa",
         family_name="Spartan-3A/3AN",
         speeds=("-4", "-5"),
-        slices=Capacity(11_264, _DS557_T2 + " (slices)", False),
-        luts=Capacity(22_528, _DS557_T2 + " (11,264 slices x 2 LUT4, " + _SLICE + ")", False),
-        ffs=Capacity(22_528, _DS557_T2 + " (11,264 slices x 2 FF, " + _SLICE + ")", False),
-        mults=Capacity(32, _DS557_T2 + " (dedicated 18 x 18 multipliers)", False),
-        brams=Capacity(32, _DS557_T2 + " (576 Kb block RAM = 32 x 18 Kb)", False),
+        capacity=dict(
+            slices=Capacity(11_264, _DS557_T2 + " (slices)", False),
+            luts=Capacity(22_528, _DS557_T2 + " (11,264 slices x 2 LUT4, " + _SLICE + ")", False),
+            ffs=Capacity(22_528, _DS557_T2 + " (11,264 slices x 2 FF, " + _SLICE + ")", False),
+            mults=Capacity(32, _DS557_T2 + " (dedicated 18 x 18 multipliers)", False),
+            brams=Capacity(32, _DS557_T2 + " (576 Kb block RAM = 32 x 18 Kb)", False),
+        ),
         note="Spartan-3AN, e.g. XC3S1400AN-4FGG676C.",
     ),
     "xc3s700an": Device(
@@ -169,11 +174,13 @@ DEVICES: dict[str, Device] = {
         family="xc3sa",
         family_name="Spartan-3A/3AN",
         speeds=("-4", "-5"),
-        slices=Capacity(5_888, _DS557_T2 + " (slices)", False),
-        luts=Capacity(11_776, _DS557_T2 + " (5,888 slices x 2 LUT4, " + _SLICE + ")", False),
-        ffs=Capacity(11_776, _DS557_T2 + " (5,888 slices x 2 FF, " + _SLICE + ")", False),
-        mults=Capacity(20, _DS557_T2 + " (dedicated 18 x 18 multipliers)", False),
-        brams=Capacity(20, _DS557_T2 + " (360 Kb block RAM = 20 x 18 Kb)", False),
+        capacity=dict(
+            slices=Capacity(5_888, _DS557_T2 + " (slices)", False),
+            luts=Capacity(11_776, _DS557_T2 + " (5,888 slices x 2 LUT4, " + _SLICE + ")", False),
+            ffs=Capacity(11_776, _DS557_T2 + " (5,888 slices x 2 FF, " + _SLICE + ")", False),
+            mults=Capacity(20, _DS557_T2 + " (dedicated 18 x 18 multipliers)", False),
+            brams=Capacity(20, _DS557_T2 + " (360 Kb block RAM = 20 x 18 Kb)", False),
+        ),
         note=(
             "Spartan-3AN Starter Kit part (XC3S700AN-4FGG484, UG334; the kit user guide was not reachable "
             "here, the part and package are those listed for the kit in the same device database)."
@@ -181,24 +188,33 @@ DEVICES: dict[str, Device] = {
     ),
 }
 
-#: The default device of each yosys ``synth_xilinx -family``.
-FAMILIES: dict[str, str] = {"xc2vp": "xc2vp30", "xc3sa": "xc3s1400an"}
+#: The default device of each family (the Xilinx ones are yosys ``synth_xilinx -family`` values).
+FAMILIES: dict[str, str] = {"xc2vp": "xc2vp30", "xc3sa": "xc3s1400an", "ice40": "ice40up5k", "ecp5": "lfe5u-85f"}
+
+
+def _all_devices() -> dict[str, Device]:
+    """The Xilinx devices above and those of the open families (``ice40.py``, ``ecp5.py``)."""
+    from .family import family, family_names
+
+    found = dict(DEVICES)
+    for fam in family_names():
+        found.update(family(fam).devices)
+    return found
 
 
 def device(name: str) -> Device:
-    """The device named ``name`` (``xc2vp30``, ``xc3s1400an``, ``xc3s700an``) or a family's default device."""
+    """The device named ``name`` (``xc2vp30``, ``xc3s1400an``, ``ice40up5k`` …) or a family's default device."""
+    known_devices = _all_devices()
     key = name.strip().lower()
     if key in FAMILIES:
         key = FAMILIES[key]
-    # Accept full part names such as xc2vp30-7ff896 or xc3s1400an-4fgg676c.
-    if key not in DEVICES:
-        base = key.split("-")[0]
-        if base in DEVICES:
-            key = base
-    if key not in DEVICES:
-        known = ", ".join(sorted(DEVICES) + sorted(FAMILIES))
+    # Accept full part names such as xc2vp30-7ff896, xc3s1400an-4fgg676c or lfe5u-85f-6bg381c.
+    while key not in known_devices and "-" in key:
+        key = key.rsplit("-", 1)[0]
+    if key not in known_devices:
+        known = ", ".join(sorted(known_devices) + sorted(FAMILIES))
         raise ValueError(f"Unknown device {name!r}; known devices and families are: {known}.")
-    return DEVICES[key]
+    return known_devices[key]
 
 
 # ---------------------------------------------------------------------------------------------------------
@@ -344,23 +360,38 @@ def _norm_speed(speed: str | int) -> str:
     return text
 
 
+def _family_of(name: str) -> str:
+    fam = name.strip().lower()
+    if fam in DEVICES:
+        return DEVICES[fam].family
+    return fam
+
+
 def speed_grades(family: str) -> tuple[str, ...]:
-    """The speed grades that have a delay table for ``family`` (``xc2vp`` or ``xc3sa``)."""
-    return tuple(sorted(speed for fam, speed in _TABLES if fam == family))
+    """The speed grades that have a delay table for ``family`` (``xc2vp``, ``xc3sa``, ``ice40``, ``ecp5``)."""
+    fam = _family_of(family)
+    if any(f == fam for f, _ in _TABLES):
+        return tuple(sorted(speed for f, speed in _TABLES if f == fam))
+    from .family import family as get_family
+
+    return get_family(fam).speed_grades()
 
 
 def delay_table(family: str, speed: str | int) -> DelayTable:
     """The delay table of ``family`` at speed grade ``speed`` (``-7``, ``"-4"``, ``5`` …)."""
-    fam = family.strip().lower()
-    if fam in DEVICES:
-        fam = DEVICES[fam].family
+    from .family import family as get_family
+    from .family import family_names
+
+    fam = _family_of(family)
     sg = _norm_speed(speed)
-    if (fam, sg) not in _TABLES:
-        families = sorted({f for f, _ in _TABLES})
-        if fam not in families:
-            raise ValueError(f"No delay table for family {family!r}; known families are: {', '.join(families)}.")
+    if (fam, sg) in _TABLES:
+        return _TABLES[(fam, sg)]
+    families = sorted({f for f, _ in _TABLES} | set(family_names()))
+    if fam not in families:
+        raise ValueError(f"No delay table for family {family!r}; known families are: {', '.join(families)}.")
+    grades = speed_grades(fam)
+    if sg not in grades:
         raise ValueError(
-            f"No delay table for speed grade {sg} of family {fam}; known speed grades are: "
-            f"{', '.join(speed_grades(fam))}."
+            f"No delay table for speed grade {sg} of family {fam}; known speed grades are: {', '.join(grades)}."
         )
-    return _TABLES[(fam, sg)]
+    return get_family(fam).delay_table(sg)

@@ -20,7 +20,9 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from .devices import DelayTable, delay_table
-from .synth import Cell, Netlist, display_name
+from .family import CellTiming, Family
+from .family import family as fam_of
+from .synth import Netlist, display_name
 
 __all__ = [
     "Advice",
@@ -138,164 +140,18 @@ class TimingReport:
 
 
 # ---------------------------------------------------------------------------------------------------------
-# Cell timing models
-# ---------------------------------------------------------------------------------------------------------
-
-# INV is yosys' operand inversion in front of the carry logic; in a slice it is a LUT1 and is timed as one.
-_LUTS = ("LUT1", "LUT2", "LUT3", "LUT4", "INV")
-_SYNC_SR_FFS = ("FDR", "FDRE", "FDS", "FDSE", "FDRS", "FDRSE", "FDR_1", "FDRE_1", "FDS_1", "FDSE_1")
-_CLOCK_PINS = {"C", "CLK", "WCLK", "CLKA", "CLKB", "G"}
-_PACKABLE_INTO_FF = (*_LUTS, "XORCY", "MUXF5", "MUXF6", "MUXF7", "MUXF8")
-
-
-@dataclass
-class _Model:
-    arcs: list[tuple[str, str, float, str, str]] = field(default_factory=list)  # in, out, ns, param, kind
-    launches: dict[str, tuple[float, str, str]] = field(default_factory=dict)  # out -> ns, param, kind
-    captures: dict[str, tuple[float, str]] = field(default_factory=dict)  # in -> setup ns, param
-    constant: bool = False
-    unknown: bool = False
-
-
-def _param_int(cell: Cell, name: str, default: int = 0) -> int:
-    text = cell.parameters.get(name)
-    if text is None:
-        return default
-    text = text.strip()
-    try:
-        return int(text, 2) if text and set(text) <= {"0", "1"} and len(text) > 1 else int(text)
-    except ValueError:
-        return default
-
-
-def _inputs(cell: Cell) -> list[str]:
-    return [p for p, d in cell.port_directions.items() if d == "input" and p not in _CLOCK_PINS]
-
-
-def _outputs(cell: Cell) -> list[str]:
-    return [p for p, d in cell.port_directions.items() if d == "output"]
-
-
-def _model(cell: Cell, t: DelayTable) -> _Model:
-    """The timing arcs of one primitive (pin names as in yosys' Xilinx cell library)."""
-    typ = cell.type
-    m = _Model()
-    if typ in ("GND", "VCC"):
-        m.constant = True
-    elif typ in _LUTS:
-        m.arcs = [(p, "O", t.ns("Tilo"), "Tilo", "logic") for p in _inputs(cell)]
-    elif typ == "BUF":
-        m.arcs = [("I", "O", 0.0, "0", "logic")]
-    elif typ == "MUXF5":
-        m.arcs = [(p, "O", t.ns("Tif5"), "Tif5", "logic") for p in ("I0", "I1", "S")]
-    elif typ in ("MUXF6", "MUXF7", "MUXF8"):
-        m.arcs = [(p, "O", t.ns("Tifx"), "Tifx", "logic") for p in ("I0", "I1", "S")]
-    elif typ == "MUXCY":
-        op = t.ns("Topcyf") - t.ns("Tilo")
-        m.arcs = [
-            ("CI", "O", t.ns("Tbyp") / 2, "Tbyp/2", "carry"),
-            ("S", "O", op, "Topcyf-Tilo", "carry"),
-            ("DI", "O", op, "Topcyf-Tilo", "carry"),
-        ]
-    elif typ == "XORCY":
-        m.arcs = [
-            ("CI", "O", t.ns("Txor_ci"), "Txor_ci", "carry"),
-            ("LI", "O", t.ns("Txor_li"), "Txor_li", "carry"),
-        ]
-    elif typ == "MULT_AND":
-        m.arcs = [(p, "LO", t.ns("Tilo"), "Tilo", "logic") for p in ("I0", "I1")]
-    elif typ.startswith(("FD", "LD")):
-        for out in _outputs(cell):
-            m.launches[out] = (t.ns("Tcko"), "Tcko", "launch")
-        for pin in _inputs(cell):
-            if pin == "D":
-                m.captures[pin] = (t.ns("Tdick"), "Tdick")
-            elif pin in ("CE", "GE"):
-                m.captures[pin] = (t.ns("Tceck"), "Tceck")
-            elif pin in ("R", "S") and typ in _SYNC_SR_FFS:
-                m.captures[pin] = (t.ns("Tsrck"), "Tsrck")
-            # CLR/PRE are asynchronous: not timed (recovery/removal are out of scope).
-    elif typ == "MULT18X18":
-        m.arcs = [(p, "P", t.ns("Tmult"), "Tmult", "mult") for p in ("A", "B")]
-    elif typ == "MULT18X18S":
-        m.launches["P"] = (t.ns("Tmult_cko_p"), "Tmult_cko_p", "mult")
-        for pin in ("A", "B"):
-            m.captures[pin] = (t.ns("Tmult_su_p"), "Tmult_su_p")
-        m.captures["CE"] = (t.ns("Tceck"), "Tceck")
-        m.captures["R"] = (t.ns("Tsrck"), "Tsrck")
-    elif typ == "MULT18X18SIO":
-        preg = _param_int(cell, "PREG", 1)
-        for pin, reg in (("A", _param_int(cell, "AREG", 1)), ("B", _param_int(cell, "BREG", 1))):
-            if reg:
-                m.captures[pin] = (t.ns("Tmult_su_in"), "Tmult_su_in")
-                if not preg:
-                    m.launches["P"] = (t.ns("Tmult_cko_in"), "Tmult_cko_in", "mult")
-            elif preg:
-                m.captures[pin] = (t.ns("Tmult_su_p"), "Tmult_su_p")
-            else:
-                m.arcs.append((pin, "P", t.ns("Tmult"), "Tmult", "mult"))
-        if preg:
-            m.launches["P"] = (t.ns("Tmult_cko_p"), "Tmult_cko_p", "mult")
-        for pin in _inputs(cell):
-            if pin.startswith("CE"):
-                m.captures[pin] = (t.ns("Tceck"), "Tceck")
-            elif pin.startswith("RST"):
-                m.captures[pin] = (t.ns("Tsrck"), "Tsrck")
-    elif typ.startswith("RAMB16"):
-        for out in _outputs(cell):
-            m.launches[out] = (t.ns("Tbcko"), "Tbcko", "memory")
-        for pin in _inputs(cell):
-            m.captures[pin] = (t.ns("Tbdck"), "Tbdck")
-    elif typ.startswith(("SRL16", "SRLC16")):
-        for out in _outputs(cell):
-            m.launches[out] = (t.ns("Tshcko"), "Tshcko", "memory")
-        for pin in _inputs(cell):
-            if re.fullmatch(r"A\d", pin):
-                m.arcs += [(pin, out, t.ns("Tilo"), "Tilo", "memory") for out in _outputs(cell)]
-            elif pin == "CE":
-                m.captures[pin] = (t.ns("Tceck"), "Tceck")
-            else:
-                m.captures[pin] = (t.ns("Tdick"), "Tdick")
-    elif re.fullmatch(r"(RAM|ROM)\d+X\d+[SD]?(_1)?", typ):
-        for out in _outputs(cell):
-            if typ.startswith("RAM"):
-                m.launches[out] = (t.ns("Tshcko"), "Tshcko", "memory")
-        for pin in _inputs(cell):
-            if re.fullmatch(r"(A|DPRA)\d*", pin):
-                m.arcs += [(pin, out, t.ns("Tilo"), "Tilo", "memory") for out in _outputs(cell)]
-            else:
-                m.captures[pin] = (t.ns("Tdick"), "Tdick")
-    else:
-        m.unknown = True
-        m.arcs = [(i, o, t.ns("Tilo"), "Tilo (unknown cell)", "logic") for i in _inputs(cell) for o in _outputs(cell)]
-    return m
-
-
-# ---------------------------------------------------------------------------------------------------------
 # The graph
 # ---------------------------------------------------------------------------------------------------------
 
 _Load = tuple[str, str, int]  # (cell name or "<port>", pin or port name, bit index)
 
 
-def _dedicated(drv: Cell, drv_pin: str, load: Cell, load_pin: str) -> bool:
-    """True for connections on dedicated wires inside a slice or along the carry/F5/FX chains."""
-    dt, lt = drv.type, load.type
-    if dt == "MUXCY" and lt in ("MUXCY", "XORCY") and load_pin == "CI":
-        return True
-    if dt in _LUTS and ((lt == "MUXCY" and load_pin == "S") or (lt == "XORCY" and load_pin == "LI")):
-        return True
-    if dt in _LUTS and lt == "MUXF5" and load_pin in ("I0", "I1"):
-        return True
-    chain = {"MUXF5": "MUXF6", "MUXF6": "MUXF7", "MUXF7": "MUXF8"}
-    return chain.get(dt) == lt and load_pin in ("I0", "I1")
-
-
 class _Graph:
-    def __init__(self, netlist: Netlist, table: DelayTable) -> None:
+    def __init__(self, netlist: Netlist, table: DelayTable, fam: Family) -> None:
         self.netlist = netlist
         self.table = table
-        self.models: dict[str, _Model] = {}
+        self.family = fam
+        self.models: dict[str, CellTiming] = {}
         self.drivers: dict[int, tuple[str, str, int]] = {}
         self.loads: dict[int, list[_Load]] = {}
         self.warnings: list[str] = []
@@ -303,7 +159,7 @@ class _Graph:
         for name, cell in netlist.cells.items():
             if cell.type.startswith("$"):
                 continue
-            model = _model(cell, table)
+            model = fam.cell_timing(cell, table)
             self.models[name] = model
             if model.unknown:
                 unknown[cell.type] = unknown.get(cell.type, 0) + 1
@@ -314,7 +170,7 @@ class _Graph:
                         continue
                     if direction == "output":
                         self.drivers[bit] = (name, pin, idx)
-                    elif pin not in _CLOCK_PINS:
+                    elif pin not in fam.clock_pins:
                         self.loads.setdefault(bit, []).append((name, pin, idx))
         for pname, port in netlist.ports.items():
             for idx, bit in enumerate(port["bits"]):
@@ -337,12 +193,14 @@ class _Graph:
             drv = self.drivers.get(bit)
             if drv is None or drv[0] == "<port>":
                 continue
-            if self.netlist.cells[drv[0]].type not in _PACKABLE_INTO_FF:
+            if self.netlist.cells[drv[0]].type not in self.family.packable_into_ff:
                 continue
             ffs = sorted(
                 name
                 for name, pin, _ in lds
-                if name != "<port>" and pin == "D" and self.netlist.cells[name].type.startswith(("FD", "LD"))
+                if name != "<port>"
+                and pin in self.family.ff_data_pins
+                and self.family.is_register(self.netlist.cells[name].type)
             )
             if ffs:
                 packed.add((bit, ffs[0]))
@@ -353,9 +211,9 @@ class _Graph:
         if drv is None or drv[0] == "<port>" or load[0] == "<port>":
             return False
         dcell, lcell = self.netlist.cells[drv[0]], self.netlist.cells[load[0]]
-        if (bit, load[0]) in self._packed and load[1] == "D":
+        if (bit, load[0]) in self._packed and load[1] in self.family.ff_data_pins:
             return True
-        return _dedicated(dcell, drv[1], lcell, load[1])
+        return self.family.dedicated(dcell, drv[1], lcell, load[1])
 
     def net_delay(self, bit: int, load: _Load) -> tuple[float, int, bool]:
         """(delay, routed fanout, dedicated) of the connection from ``bit``'s driver to ``load``."""
@@ -520,7 +378,7 @@ def _endpoint_label(g: _Graph, name: str, pin: str, idx: int) -> str:
         width = len(g.netlist.ports[pin]["bits"])
         return display_name(pin) if width == 1 else f"{display_name(pin)}[{idx}]"
     cell = g.netlist.cells[name]
-    for out in ("Q", "P", "O"):
+    for out in g.family.label_pins:
         bits = cell.connections.get(out)
         if bits and isinstance(bits[0], int) and cell.port_directions.get(out) == "output":
             if out == "P" and pin in ("A", "B"):
@@ -558,7 +416,7 @@ def analyze(
     if netlist.family != family:
         raise ValueError(f"The netlist was synthesised for {netlist.family}, not for {family}.")
     table = delay_table(family, speed)
-    g = _Graph(netlist, table)
+    g = _Graph(netlist, table, fam_of(netlist.family))
     g.compute()
     ends = g.endpoints()
 
