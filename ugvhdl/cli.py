@@ -330,7 +330,8 @@ def build(
             else "no timed path"
         )
         click.echo(
-            f"  {name}: {timing}, {t['luts']} LUTs, {t['ffs']} FFs, {t['mults']} MULT18X18, ~{t['slices_est']} slices"
+            f"  {name}: {timing}, {t['luts']} LUTs, {t['ffs']} FFs, {t['mults']} {t['mult_unit']}, "
+            f"~{t['slices_est']} {t['packed_unit']}"
         )
 
 

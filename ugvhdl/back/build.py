@@ -17,6 +17,7 @@ from typing import Any
 
 from ..ir import Graph
 from .devices import device
+from .family import family
 from .synth import Netlist, resources, synthesize
 from .timing import TimingReport, advise, analyze, histogram_png, histogram_text
 from .verilog import controller_verilog
@@ -29,6 +30,7 @@ __all__ = [
     "estimate",
     "owner_of",
     "resource_lines",
+    "resource_summary",
     "timing_json",
     "timing_lines",
 ]
@@ -38,7 +40,7 @@ __all__ = [
 class Target:
     name: str
     device: str
-    family: str  # yosys synth_xilinx -family
+    family: str  # the device family (ugvhdl.back.family): xc2vp, xc3sa, ice40, ecp5
     speed: str
     board: str  # where this part sits in the thesis
 
@@ -59,6 +61,8 @@ TARGETS: dict[str, Target] = {
         Target("xc3s1400an-4", "xc3s1400an", "xc3sa", "-4", "UGV autopilot, Spartan-3AN XC3S1400AN (the target)"),
         Target("xc3s1400an-5", "xc3s1400an", "xc3sa", "-5", "UGV autopilot, faster speed grade"),
         Target("xc3s700an-4", "xc3s700an", "xc3sa", "-4", "Spartan-3AN Starter Kit"),
+        Target("ice40up5k-sg48", "ice40up5k", "ice40", "up5k", "iCEBreaker, iCE40UP5K-SG48 (open tool chain)"),
+        Target("lfe5u-85f-6", "lfe5u-85f", "ecp5", "-6", "ULX3S, ECP5 LFE5U-85F-6BG381C (open tool chain)"),
     )
 }
 DEFAULT_TARGETS = ("xc2vp30-7", "xc3s1400an-4", "xc3s1400an-5")
@@ -101,15 +105,29 @@ def timing_json(
 
 
 def resource_lines(res: dict[str, Any]) -> list[str]:
-    """The resource part of a report.txt (shared by core and board reports)."""
+    """The resource part of a report.txt (shared by core and board reports), in the family's terms."""
     lines = []
     util = res.get("utilization", {})
-    for key in ("luts", "ffs", "slices_est", "mults", "brams"):
+    for key in family(res["family"]).resource_keys:
         share = util.get(key)
         pct = f"  ({100 * share:.2f} % of {res['device']})" if isinstance(share, int | float) else ""
         lines.append(f"  {key:<11}{res.get(key)}{pct}")
     lines.append("  cells: " + ", ".join(f"{k} {v}" for k, v in sorted(res["cells"].items())))
     return lines
+
+
+def resource_summary(res: dict[str, Any]) -> dict[str, Any]:
+    """LUTs, flip-flops, hard multipliers and packed logic units of a resource report, with the family's
+    names for the last two (``MULT18X18``/``SB_MAC16``/``MULT18X18D``, ``slices``/``LCs``)."""
+    fam = family(res["family"])
+    return {
+        "luts": res["luts"],
+        "ffs": res["ffs"],
+        "mults": res[fam.mult_key],
+        "mult_unit": fam.mult_unit,
+        "slices_est": res[fam.packed_key],
+        "packed_unit": fam.packed_unit,
+    }
 
 
 def timing_lines(timing: dict[str, Any], clock_hz: float) -> list[str]:
@@ -135,7 +153,8 @@ def _report_text(graph: Graph, target: Target, res: dict[str, Any], timing: dict
         f"  {target.board}",
         f"  clock {d.clock_hz / 1e6:g} MHz, {graph.latency + 2} cycles from start to done",
         "",
-        "Resources (synth_xilinx, out of context; slices are an estimate)",
+        f"Resources ({family(target.family).synth_pass}, out of context; "
+        f"{family(target.family).packed_unit} are an estimate)",
         *resource_lines(res),
         "",
         "Timing estimate (pre-place-and-route; see docs/timing-model.md)",
@@ -166,7 +185,7 @@ def estimate(
     for tname in targets:
         t = TARGETS[tname]
         if t.family not in netlists:
-            say(f"synthesising for {t.family} (yosys synth_xilinx)")
+            say(f"synthesising for {t.family} (yosys {family(t.family).synth_pass})")
             netlists[t.family] = synthesize(verilog, top, t.family)
         net = netlists[t.family]
         say(f"timing estimate for {t.name}")
@@ -222,9 +241,6 @@ def build(
             "fmax_mhz": timing["fmax_mhz"],
             "worst_slack_ns": timing["worst_slack_ns"],
             "meets_clock": timing["meets_clock"],
-            "luts": res["luts"],
-            "ffs": res["ffs"],
-            "mults": res["mults"],
-            "slices_est": res["slices_est"],
+            **resource_summary(res),
         }
     return summary

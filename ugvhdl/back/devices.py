@@ -389,6 +389,8 @@ def delay_table(family: str, speed: str | int) -> DelayTable:
     families = sorted({f for f, _ in _TABLES} | set(family_names()))
     if fam not in families:
         raise ValueError(f"No delay table for family {family!r}; known families are: {', '.join(families)}.")
+    if not any(f == fam for f, _ in _TABLES):
+        sg = get_family(fam).norm_speed(speed)
     grades = speed_grades(fam)
     if sg not in grades:
         raise ValueError(

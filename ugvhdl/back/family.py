@@ -102,6 +102,10 @@ class Family(ABC):
 
     # -- timing ------------------------------------------------------------------------------------------
 
+    def norm_speed(self, speed: str | int) -> str:
+        """A speed grade as the delay tables name it (``7`` -> ``-7``)."""
+        return norm_speed(speed)
+
     @abstractmethod
     def speed_grades(self) -> tuple[str, ...]:
         """The speed grades with a delay table."""
