@@ -51,12 +51,15 @@ def _graph(design, mission: str | None):
 @contextlib.contextmanager
 def _tool_errors() -> Iterator[None]:
     """A failing external tool (yosys) ends the command with its message, not a traceback."""
+    from .back.pnr import PlaceRouteError
     from .back.synth import SynthesisError
 
     try:
         yield
     except SynthesisError as exc:
         raise click.ClickException(f"synthesis failed: {exc}") from None
+    except PlaceRouteError as exc:
+        raise click.ClickException(f"place and route failed: {exc}") from None
 
 
 class _Progress:
@@ -246,13 +249,18 @@ def compare(run_a: str, run_b: str, design_path: str | None, out: str | None) ->
     "targets",
     multiple=True,
     help="Device and speed grade (repeatable): xc2vp30-7 (XUP board), xc3s1400an-4/-5 (autopilot), "
-    "xc3s700an-4 (Spartan-3AN Starter Kit) [xc2vp30-7, xc3s1400an-4, xc3s1400an-5].",
+    "xc3s700an-4 (Spartan-3AN Starter Kit), ice40up5k-sg48 (iCEBreaker), lfe5u-85f-6 (ULX3S) "
+    "[xc2vp30-7, xc3s1400an-4, xc3s1400an-5].",
 )
 @click.option("--mission", "-m", help="Mission whose waypoints fill the planner's ROM [the design's first].")
 @click.option("--out", "-o", type=click.Path(file_okay=False), help="Output folder [build/DESIGN].")
 @click.option("--no-synth", is_flag=True, help="Write the Verilog and the resolved design only (no yosys run).")
 @click.option("--paths", default=10, show_default=True, help="How many worst timing paths to report.")
-@click.option("--board", help="Also write the ISE project of a board: xup_v2p, s3an_starter, ugv_autopilot.")
+@click.option(
+    "--board",
+    help="Also build a board: the ISE project of xup_v2p, s3an_starter, ugv_autopilot; the routed bitstream of "
+    "icebreaker, ulx3s.",
+)
 @click.option("--pins", type=click.Path(dir_okay=False), help="Pin file of the board (ugv_autopilot only).")
 @click.option("--baud", type=float, default=115200, show_default=True, help="Baud rate of the board's link.")
 @click.option(
@@ -442,6 +450,9 @@ def _board_check(check, graph, board: str, pins: str | None, baud: float, strobe
 
 
 def _echo_board(folder: Path, b: dict) -> None:
+    if b.get("routed"):
+        _echo_open_board(folder, b)
+        return
     click.echo(
         f"  board {b['board']} ({b['part']}): {folder / b['folder']}: ISE project (top.v, top.ucf, top.prj, "
         f"top.xst, build_top.sh), board.json; {b['board_clock_hz'] / 1e6:g} MHz board clock, "
@@ -456,6 +467,27 @@ def _echo_board(folder: Path, b: dict) -> None:
             f"MHz, slack {b['worst_slack_ns']:+.3f} ns), {b['luts']} LUTs, {b['ffs']} FFs, {b['mults']} MULT18X18, "
             f"~{b['slices_est']} slices"
         )
+
+
+def _echo_open_board(folder: Path, b: dict) -> None:
+    """The summary of a board placed and routed with the open tool chain."""
+    files = f"{b['bitstream']}, program.sh, report.json" if "bitstream" in b else "the Amaranth build plan"
+    click.echo(
+        f"  board {b['board']} ({b['part']}): {folder / b['folder']}: {files}, board.json; "
+        f"{b['board_clock_hz'] / 1e6:g} MHz board clock, "
+        f"{b['baud']:g} baud (divisor {b['uart_divisor']}), strobe '{b['strobe']}'"
+    )
+    for note in b["notes"]:
+        click.echo(f"  note: {note}")
+    if "bitstream" in b:
+        verdict = "meets" if b["meets_clock"] else "FAILS"
+        used = ", ".join(f"{k} {v['used']}/{v['available']}" for k, v in b["routed_utilization"].items())
+        click.echo(
+            f"  board top on {b['target']}, routed: Fmax {b['fmax_mhz']:.1f} MHz ({verdict} "
+            f"{b['board_clock_hz'] / 1e6:g} MHz, slack {b['worst_slack_ns']:+.3f} ns; estimate "
+            f"{b['fmax_estimate_mhz']:.1f} MHz); {used}"
+        )
+        click.echo(f"  program the board with: sh {folder / b['folder'] / 'program.sh'}  ({b['program']})")
 
 
 @cli.command()

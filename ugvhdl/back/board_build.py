@@ -1,11 +1,16 @@
-"""The ISE project of a board build: the board top (controller core + UART link) on one of ``boards/``.
+"""The board build: the board top (controller core + UART link) on one of ``boards/``.
 
-Amaranth's build plan of the board gives ``top.v``, ``top.ucf`` (pins and the board clock's PERIOD),
-``top.prj``, ``top.xst`` and ``build_top.sh``/``.bat`` (xst, ngdbuild, map, par, trce, bitgen). Beside them
-go ``board.json`` (the board clock, the UART divisor, the sample divider, both frame layouts), a
-``report.json``/``report.txt`` with the resources and the timing estimate of the whole top for the board's
-device (the same synthesis and timing model as ``ugvhdl build``'s per-target reports) and ``README.txt``
-with the ISE and HIL steps.
+Xilinx boards: Amaranth's build plan of the board gives ``top.v``, ``top.ucf`` (pins and the board clock's
+PERIOD), ``top.prj``, ``top.xst`` and ``build_top.sh``/``.bat`` (xst, ngdbuild, map, par, trce, bitgen); the
+part cannot be placed and routed with open tools, so ``report.json`` holds the estimate.
+
+Lattice boards (iCEBreaker, ULX3S): the top is synthesised, placed and routed with nextpnr and packed into
+the bitstream (``top.bin``/``top.bit``) right here; ``report.json`` carries the routed timing
+(``timing.source: "nextpnr"``) and nextpnr's utilisation beside the estimate of the same netlist
+(``timing_estimate``, ``resources``), and ``program.sh`` the command that loads the board (not run).
+
+Beside them go ``board.json`` (the board clock, the UART divisor, the sample divider, both frame layouts)
+and ``README.txt`` with the tool and HIL steps.
 
 The board clock is not the design's ``clock_hz``: the controller's timing is in cycles, so it runs at any
 clock, but the UART divisor and the sample-period divider are computed from the board's own clock, and
@@ -26,8 +31,10 @@ from ..ir import Graph
 from ..link.frame import FrameCodec
 from ..rtl.board import DEFAULT_BAUD, FLAG_RESTART, STROBES, BoardTop, sample_cycles
 from ..rtl.uart import baud_divisor
-from .build import TARGETS, owner_of, resource_lines, timing_json, timing_lines
+from .build import TARGETS, owner_of, resource_lines, resource_summary, timing_json, timing_lines
 from .devices import device
+from .family import family
+from .pnr import routed_timing, routed_utilization
 from .synth import resources, synthesize
 from .timing import advise, analyze, histogram_text
 
@@ -48,7 +55,7 @@ def board_platform(board: str, pins: str | os.PathLike | None = None):
 
 def board_target(platform) -> str:
     """The ``ugvhdl build`` target of the board's device and speed grade (``xc3s700an-4``, …)."""
-    name = f"{platform.device}-{platform.speed}"
+    name = getattr(platform, "ugvhdl_target", None) or f"{platform.device}-{platform.speed}"
     if name not in TARGETS:
         raise BoardError(f"The board's device {name} has no timing model; known targets: {', '.join(TARGETS)}.")
     return name
@@ -113,9 +120,10 @@ def _facts(graph: Graph, board: str, platform, top: BoardTop) -> dict[str, Any]:
     leds = {str(i): f"waypoint index bit {i}" for i in range(core.n_leds - 1)}
     if core.n_leds:
         leds[str(core.n_leds - 1)] = "link error (sticky; a sensor frame was dropped)"
+    speed = getattr(platform, "speed", None)
     return {
         "board": board,
-        "part": f"{platform.device}{platform.package}-{platform.speed}",
+        "part": f"{platform.device}{platform.package}" + (f"-{speed}" if speed else ""),
         "target": board_target(platform),
         "family": platform.family,
         "yosys_family": platform.yosys_family,
@@ -166,6 +174,31 @@ def _readme(graph: Graph, facts: dict[str, Any], pins: str | None) -> str:
     return "\n".join(lines) + "\n"
 
 
+def _readme_open(graph: Graph, facts: dict[str, Any], platform) -> str:
+    d = graph.design
+    design = d.path if not Path(d.path).is_absolute() else Path(d.path).name  # no paths of this machine
+    fam = family(platform.yosys_family)
+    lines = [
+        f"ugvhdl board build: design '{d.name}' (mission ROM '{graph.mission.name}') on {facts['board']}",
+        f"part {facts['part']}, board clock {facts['board_clock_hz'] / 1e6:g} MHz, "
+        f"{facts['baud']:g} baud (divisor {facts['uart_divisor']}), sample strobe '{facts['strobe']}'",
+        "",
+        *facts["notes"],
+        *([""] if facts["notes"] else []),
+        f"Built here with the open tool chain: yosys {fam.synth_pass} -> {fam.pnr_tool} -> {platform.bitstream}",
+        "(report.json: the routed timing and utilisation, and the estimate of the same netlist).",
+        f"Program the board: sh program.sh      ({platform.program_command}; not run by ugvhdl)",
+        "Amaranth's own build script for the same top (yosys, nextpnr, packer on the PATH): sh build_top.sh",
+        "",
+        "Hardware in the loop, with the board on a serial port:",
+        f"  ugvhdl hil {design} --mission {graph.mission.name} --port /dev/ttyUSB0 --baud {facts['baud']:g}",
+        "",
+        f"(this build: ugvhdl build {design} --mission {graph.mission.name} --board {facts['board']} "
+        f"--baud {facts['baud']:g})",
+    ]
+    return "\n".join(lines) + "\n"
+
+
 def _report_text(graph: Graph, facts: dict[str, Any], res: dict[str, Any], timing: dict[str, Any]) -> str:
     lines = [
         f"ugvhdl board report: design '{graph.design.name}' on {facts['board']} ({facts['target']})",
@@ -202,18 +235,32 @@ def board_build(
     platform = board_platform(board, pins)
     top = BoardTop.for_platform(graph, platform, baud=baud, strobe=strobe)
     facts = _facts(graph, board, platform, top)
+    fam = family(platform.yosys_family)
+    routed = fam.pnr_tool is not None
     say(f"board project for {board} (Amaranth build plan)")
-    plan = platform.build(top, name=_TOP, do_build=False, emit_src=False)
+    extra = {"debug_verilog": True} if routed else {}
+    plan = platform.build(top, name=_TOP, do_build=False, emit_src=False, **extra)
     out.mkdir(parents=True, exist_ok=True)
     for name, content in sorted(plan.files.items()):
         data = content.encode() if isinstance(content, str) else content
         (out / name).write_bytes(data)
     os.chmod(out / f"build_{_TOP}.sh", 0o755)
     (out / "board.json").write_text(json.dumps(facts, indent=2, sort_keys=True) + "\n")
-    (out / "README.txt").write_text(_readme(graph, facts, None if pins is None else Path(pins).name))
-    summary: dict[str, Any] = {"board": board, "folder": out.name, "files": sorted(plan.files), **facts}
+    if routed:
+        (out / "README.txt").write_text(_readme_open(graph, facts, platform))
+    else:
+        (out / "README.txt").write_text(_readme(graph, facts, None if pins is None else Path(pins).name))
+    summary: dict[str, Any] = {
+        "board": board,
+        "folder": out.name,
+        "files": sorted(plan.files),
+        "routed": routed,
+        **facts,
+    }
     if not synth:
         return summary
+    if routed:
+        return _open_board(graph, out, platform, plan, facts, summary, n_paths, say)
     say(f"synthesising the board top for {facts['yosys_family']} (yosys synth_xilinx)")
     net = synthesize(plan.files[f"{_TOP}.v"], _TOP, platform.yosys_family)
     res = resources(net, device(platform.device))
@@ -246,3 +293,139 @@ def board_build(
         meets_clock=timing["meets_clock"],
     )
     return summary
+
+
+def _with_blocks(graph: Graph, timing: dict[str, Any]) -> dict[str, Any]:
+    """The routed paths with the design block (and line) of their end and start, as the estimate's."""
+    paths = []
+    for p in timing["paths"]:
+        block, line = _owner(graph, p["end"])
+        start_block, start_line = _owner(graph, p["start"])
+        paths.append({**p, "block": block, "line": line, "start_block": start_block, "start_line": start_line})
+    return {**timing, "paths": paths}
+
+
+def _open_board(graph, out: Path, platform, plan, facts, summary, n_paths: int, say) -> dict[str, Any]:
+    """Synthesis, the estimate, nextpnr and the bitstream of a board with an open tool chain."""
+    import tempfile
+
+    fam = family(platform.yosys_family)
+    target = TARGETS[facts["target"]]
+    dev = device(target.device)
+    period = 1e9 / facts["board_clock_hz"]
+    constraints = next(n for n in sorted(plan.files) if n.endswith((".pcf", ".lpf")))
+    with tempfile.TemporaryDirectory(prefix="ugvhdl-pnr-") as tmp:
+        work = Path(tmp)
+        say(f"synthesising the board top for {fam.name} (yosys {fam.synth_pass})")
+        net = synthesize(plan.files[f"{_TOP}.debug.v"], _TOP, fam.name, workdir=work)
+        res = resources(net, dev)
+        rep = analyze(net, fam.name, target.speed, period, n_paths)
+        estimate = {**timing_json(graph, rep, _owner), "source": "estimate"}
+        (work / constraints).write_text(plan.files[constraints])
+        say(f"placing and routing the board top ({fam.pnr_tool})")
+        run = fam.place_and_route(work, dev, platform.package, constraints)
+        (out / run.bitstream).write_bytes((work / run.bitstream).read_bytes())
+    untimed = fam.pnr_untimed_through
+    timing = routed_timing(
+        run.report,
+        net,
+        period,
+        is_register=fam.is_register,
+        data_pins=fam.ff_data_pins,
+        n_paths=n_paths,
+        untimed_through_ns=None if untimed is None else rep.delay_model["params"][untimed]["value_ns"],
+    )
+    timing = _with_blocks(graph, timing)
+    routed_util = routed_utilization(run.report)
+    guidance = advise(rep.paths[0], lambda r: _owner(graph, r)[0], clock_period_ns=period) if rep.paths else None
+    program = platform.program_command
+    (out / "program.sh").write_text(
+        f"#!/bin/sh\n# Loads {run.bitstream} into the {facts['board']} board ({facts['part']}); ugvhdl never runs it.\n"
+        f'cd "$(dirname "$0")" && exec {program}\n'
+    )
+    os.chmod(out / "program.sh", 0o755)
+    report = {
+        "target": {**target.to_json(), "board": facts["board"]},
+        "design": graph.design.name,
+        "mission": graph.mission.name,
+        "clock_mhz": facts["board_clock_hz"] / 1e6,
+        "latency_cycles": facts["latency_cycles"],
+        "resources": res,
+        "resources_routed": routed_util,
+        "timing": timing,
+        "timing_estimate": estimate,
+        "estimate_error": _estimate_error(estimate, timing, res, routed_util, fam),
+        "guidance": guidance.to_json() if guidance else None,
+        "bitstream": run.bitstream,
+        "program": program,
+        "tools": list(run.tools),
+        "notes": facts["notes"],
+    }
+    (out / "report.json").write_text(json.dumps(report, indent=2, sort_keys=True) + "\n")
+    (out / "report.txt").write_text(_open_report_text(graph, facts, report, rep))
+    (out / "synth.log").write_text(net.log)
+    (out / "nextpnr.log").write_text(run.log)
+    (out / "nextpnr.json").write_text(json.dumps(run.report, indent=1, sort_keys=True) + "\n")
+    summary.update(
+        **resource_summary(res),
+        fmax_mhz=timing["fmax_mhz"],
+        fmax_estimate_mhz=estimate["fmax_mhz"],
+        worst_slack_ns=timing["worst_slack_ns"],
+        meets_clock=timing["meets_clock"],
+        bitstream=run.bitstream,
+        program=program,
+        routed_utilization=routed_util,
+    )
+    return summary
+
+
+#: nextpnr's cell type that holds the family's packed logic unit (for the estimate's error).
+_ROUTED_UNITS = {"ice40": ("lcs_est", "ICESTORM_LC"), "ecp5": ("luts", "TRELLIS_COMB")}
+
+
+def _estimate_error(estimate: dict, timing: dict, res: dict, util: dict, fam) -> dict[str, Any]:
+    """How far the estimate is from the routed result: Fmax and the packed logic units."""
+    out: dict[str, Any] = {}
+    if estimate["fmax_mhz"] and timing["fmax_mhz"]:
+        out["fmax_estimate_mhz"] = estimate["fmax_mhz"]
+        out["fmax_routed_mhz"] = timing["fmax_mhz"]
+        out["fmax_error_percent"] = round(100 * (estimate["fmax_mhz"] / timing["fmax_mhz"] - 1), 2)
+    key, cell = _ROUTED_UNITS.get(fam.name, (None, None))
+    if key and cell in util:
+        out[f"{key}_estimate"] = res[key]
+        out[f"{key}_routed"] = util[cell]["used"]
+        out[f"{key}_routed_cell"] = cell
+        out[f"{key}_error_percent"] = round(100 * (res[key] / util[cell]["used"] - 1), 2)
+    return out
+
+
+def _open_report_text(graph: Graph, facts: dict[str, Any], report: dict[str, Any], rep) -> str:
+    timing, est, err = report["timing"], report["timing_estimate"], report["estimate_error"]
+    lines = [
+        f"ugvhdl board report: design '{graph.design.name}' on {facts['board']} ({facts['target']})",
+        "  the whole board top: controller core, UART link, strobe logic, I/O buffers",
+        f"  board clock {facts['board_clock_hz'] / 1e6:g} MHz; bitstream {report['bitstream']} "
+        f"(program: {report['program']})",
+        "",
+        f"Routed utilisation ({', '.join(report['tools'])})",
+        *(
+            f"  {k:<14}{v['used']:>6} of {v['available']:<6} ({100 * v['used'] / v['available']:.1f} %)"
+            for k, v in report["resources_routed"].items()
+        ),
+        "",
+        "Routed timing (nextpnr)",
+        *timing_lines(timing, facts["board_clock_hz"]),
+        *(f"  warning: {w}" for w in timing.get("warnings", [])),
+        "",
+        f"Resources before place and route ({family(report['resources']['family']).synth_pass}; packing estimated)",
+        *resource_lines(report["resources"]),
+        "",
+        "Timing estimate of the same netlist (pre-place-and-route; see docs/timing-model.md)",
+        *timing_lines(est, facts["board_clock_hz"]),
+        "",
+        "Estimate against routed: " + ", ".join(f"{k} {v}" for k, v in sorted(err.items())),
+        "",
+        "Histogram of endpoint path delays (estimate)",
+        histogram_text(rep),
+    ]
+    return "\n".join(lines).rstrip() + "\n"

@@ -15,13 +15,25 @@ import re
 from abc import ABC, abstractmethod
 from collections.abc import Mapping
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import TYPE_CHECKING, Any, ClassVar
 
 if TYPE_CHECKING:
     from .devices import DelayTable, Device
     from .synth import Cell, Netlist
 
-__all__ = ["CellTiming", "Family", "family", "family_names", "register_family"]
+__all__ = ["CellTiming", "Family", "RoutedRun", "family", "family_names", "register_family"]
+
+
+@dataclass(frozen=True)
+class RoutedRun:
+    """What a place-and-route step leaves: nextpnr's report, its log (without run times), the name of the
+    bitstream file in the work folder, and the tools that ran."""
+
+    report: dict[str, Any]
+    log: str
+    bitstream: str
+    tools: tuple[str, ...]
 
 
 @dataclass
@@ -78,6 +90,8 @@ class Family(ABC):
     packed_unit: ClassVar[str] = "slices"
     #: The place-and-route tool of the family, or None where there is no open one.
     pnr_tool: ClassVar[str | None] = None
+    #: The delay-table symbol of a cell the place-and-route tool does not time through (or None).
+    pnr_untimed_through: ClassVar[str | None] = None
 
     # -- synthesis ---------------------------------------------------------------------------------------
 
@@ -121,6 +135,13 @@ class Family(ABC):
     def dedicated(self, drv: Cell, drv_pin: str, load: Cell, load_pin: str) -> bool:
         """True for a connection on a dedicated wire (inside a logic element or along a chain): no net delay."""
         return False
+
+    # -- place and route ---------------------------------------------------------------------------------
+
+    def place_and_route(self, workdir: Path, device: Device, package: str, constraints: str) -> RoutedRun:
+        """Place and route ``workdir/netlist.json`` (yosys' JSON of the top) with the pin ``constraints``
+        file in ``workdir``, and pack the bitstream. Families without an open tool raise ``NotImplementedError``."""
+        raise NotImplementedError(f"There is no open place and route for {self.title} ({self.name}).")
 
     def __repr__(self) -> str:
         return f"<family {self.name}>"
