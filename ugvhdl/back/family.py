@@ -22,7 +22,10 @@ if TYPE_CHECKING:
     from .devices import DelayTable, Device
     from .synth import Cell, Netlist
 
-__all__ = ["CellTiming", "Family", "RoutedRun", "family", "family_names", "register_family"]
+__all__ = ["DEFAULT_FAMILY", "CellTiming", "Family", "RoutedRun", "family", "family_names", "register_family"]
+
+#: The family of the thesis' part (XC2VP30): the defaults that depend on a family (the gain width) are its.
+DEFAULT_FAMILY = "xc2vp"
 
 
 @dataclass(frozen=True)

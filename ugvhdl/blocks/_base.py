@@ -37,7 +37,16 @@ from ..fixed import (
 from ..spec.design import BlockSpec, Design, MissionSpec
 from ..spec.schema import Choice, Field, FormatRef
 
-__all__ = ["Block", "Events", "Signals", "auto_gain_format", "const_raw", "output_resize_params", "register"]
+__all__ = [
+    "Block",
+    "Events",
+    "Signals",
+    "auto_gain_format",
+    "const_raw",
+    "default_gain_width",
+    "output_resize_params",
+    "register",
+]
 
 Signals = dict[str, Any]  # port name -> numpy array (float or raw integers)
 
@@ -63,10 +72,19 @@ def output_resize_params(default_overflow: str = "wrap") -> dict[str, Field]:
     }
 
 
-def auto_gain_format(value: float, width: int = 18) -> Format:
+def default_gain_width() -> int:
+    """The width of a gain whose format the design leaves open: one operand of the hard multiplier of the
+    thesis' family (Virtex-II Pro, MULT18X18: 18 bits); the family table in ``ugvhdl.back.family`` owns it."""
+    from ..back.family import DEFAULT_FAMILY, family
+
+    return family(DEFAULT_FAMILY).mult_width
+
+
+def auto_gain_format(value: float, width: int) -> Format:
     """The signed ``width``-bit format with the most fractional bits that holds ``value``.
 
-    18 bits is the input width of the Virtex-II Pro and Spartan-3 hard multipliers.
+    ``width`` is the operand width of the target family's hard multiplier (``Block.gain_width``), so that a
+    gain fills one multiplier input: 18 bits on Virtex-II Pro, Spartan-3 and ECP5, 16 on iCE40's SB_MAC16.
     """
     frac = width - 1
     while frac > 0:
@@ -88,8 +106,10 @@ class Block(ABC):
     #: Short words for the timing guidance: what the block's hardware is made of.
     OPERATION: ClassVar[str] = "logic"
 
-    def __init__(self, spec: BlockSpec, design: Design, mission: MissionSpec) -> None:
+    def __init__(self, spec: BlockSpec, design: Design, mission: MissionSpec, gain_width: int | None = None) -> None:
         self.spec = spec
+        #: Bits of a gain whose format the design leaves open (the family's multiplier operand width).
+        self.gain_width = default_gain_width() if gain_width is None else gain_width
         self.name = spec.name
         self.p = spec.params
         self.design = design

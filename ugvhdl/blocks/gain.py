@@ -19,7 +19,7 @@ class Gain(Block):
 
     def infer(self, in_formats):
         self.in_formats = dict(in_formats)
-        self.kfmt = self.p["gain_format"] or auto_gain_format(self.p["gain"])
+        self.kfmt = self.p["gain_format"] or auto_gain_format(self.p["gain"], self.gain_width)
         self.k = self.constant("gain", self.p["gain"], self.kfmt, "gain")
         self.product_format = in_formats["in"].mul_result(self.kfmt)
         self.out_formats = {"out": self.p["format"] or self.product_format}

@@ -26,7 +26,7 @@ class PController(Block):
     def infer(self, in_formats):
         self.in_formats = dict(in_formats)
         fmt = self.p["format"]
-        self.kfmt = self.p["gain_format"] or auto_gain_format(self.p["kp"])
+        self.kfmt = self.p["gain_format"] or auto_gain_format(self.p["kp"], self.gain_width)
         self.kp = self.constant("kp", self.p["kp"], self.kfmt)
         self.limit = limit_raw(self, fmt)
         self.product_format = fmt.mul_result(self.kfmt)

@@ -41,8 +41,8 @@ class PIController(Block):
         self.in_formats = dict(in_formats)
         fmt = self.p["format"]
         self.acc_fmt = self.p["acc_format"] or fmt
-        self.kp_fmt = self.p["kp_format"] or auto_gain_format(self.p["kp"])
-        self.ki_fmt = self.p["ki_format"] or auto_gain_format(self.p["ki"])
+        self.kp_fmt = self.p["kp_format"] or auto_gain_format(self.p["kp"], self.gain_width)
+        self.ki_fmt = self.p["ki_format"] or auto_gain_format(self.p["ki"], self.gain_width)
         self.kp = self.constant("kp", self.p["kp"], self.kp_fmt)
         self.ki = self.constant("ki", self.p["ki"], self.ki_fmt)
         self.out_formats = {"out": fmt}

@@ -156,8 +156,12 @@ def _format_label(design: Design, fmt: Format, written: str | None) -> str:
     return f"'{name}' ({fmt})" if name != str(fmt) else str(fmt)
 
 
-def build_graph(design: Design, mission: str | None = None) -> Graph:
-    """Run the passes for one mission (the planner's waypoint ROM); the default is the design's first mission."""
+def build_graph(design: Design, mission: str | None = None, *, family: str | None = None) -> Graph:
+    """Run the passes for one mission (the planner's waypoint ROM); the default is the design's first mission.
+
+    ``family`` (``ugvhdl.back.family``) sets the width of the gains whose format the design leaves open to
+    that family's multiplier operand (iCE40: 16 bits); the default is the thesis' family (18 bits).
+    """
     if mission is None:
         mission = next(iter(design.missions))
     if mission not in design.missions:
@@ -167,7 +171,12 @@ def build_graph(design: Design, mission: str | None = None) -> Graph:
     edges = _edges(design)
     order = _order(design, edges)
     specs = {b.name: b for b in design.blocks}
-    blocks = {name: BLOCK_TYPES[specs[name].type](specs[name], design, ms) for name in order}
+    gain_width = None
+    if family is not None:
+        from ..back.family import family as get_family
+
+        gain_width = get_family(family).mult_width
+    blocks = {name: BLOCK_TYPES[specs[name].type](specs[name], design, ms, gain_width) for name in order}
 
     formats: dict[str, Format] = {name: p.format for name, p in design.inputs.items()}
     errors: list[DesignError] = []
