@@ -68,7 +68,7 @@ class Blinker(Elaboratable):
 
 
 def test_registry_names_and_unknown_board():
-    assert set(BOARDS) == {"xup_v2p", "s3an_starter", "ugv_autopilot"}
+    assert set(BOARDS) == {"xup_v2p", "s3an_starter", "ugv_autopilot", "icebreaker", "ulx3s"}
     assert get_board("xup_v2p") is boards.XupV2PPlatform
     with pytest.raises(BoardError) as info:
         get_board("basys3")

@@ -103,5 +103,8 @@ def test_no_synth_build_and_atomic_failure(tmp_path, monkeypatch):
 def test_unknown_target_is_a_clear_error(tmp_path):
     result = CliRunner().invoke(cli, ["build", "designs/rc_truck.yaml", "-t", "xc7a35t", "--out", str(tmp_path / "x")])
     assert result.exit_code == 2
-    assert "unknown target 'xc7a35t'; known: xc2vp30-7, xc3s1400an-4, xc3s1400an-5, xc3s700an-4." in result.output
+    assert (
+        "unknown target 'xc7a35t'; known: xc2vp30-7, xc3s1400an-4, xc3s1400an-5, xc3s700an-4, ice40up5k-sg48, "
+        "lfe5u-85f-6." in result.output
+    )
     shutil.rmtree(tmp_path, ignore_errors=True)

@@ -15,6 +15,7 @@ import re
 from abc import ABC, abstractmethod
 from collections.abc import Mapping
 from dataclasses import dataclass, field
+from importlib import import_module
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, ClassVar
 
@@ -235,7 +236,10 @@ def register_family(fam: Family) -> Family:
 
 def _load() -> None:
     if not _FAMILIES:
-        from . import ecp5, ice40, xilinx  # noqa: F401  (each registers its families)
+        # Each module registers its families; the thesis' Xilinx families first, then the open ones.
+        import_module(f"{__package__}.xilinx")
+        import_module(f"{__package__}.ice40")
+        import_module(f"{__package__}.ecp5")
 
 
 def family(name: str) -> Family:
