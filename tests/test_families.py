@@ -291,6 +291,14 @@ def test_bitstreams_of_both_open_boards(tmp_path):
     assert err["lcs_est_routed"] == r["resources_routed"]["ICESTORM_LC"]["used"]
     assert abs(err["lcs_est_error_percent"]) < 10
     assert (folder / "program.sh").read_text().endswith("exec iceprog top.bin\n")
+    # Placement, routing, the bitstream and the logs are deterministic.
+    result = _board("designs/rc_truck_proposed.yaml", "icebreaker", tmp_path / "again")
+    assert result.exit_code == 0, result.output
+    again = tmp_path / "again" / "icebreaker"
+    files = sorted(p.name for p in folder.iterdir())
+    assert files == sorted(p.name for p in again.iterdir()) and "nextpnr.log" in files
+    for name in files:
+        assert (folder / name).read_bytes() == (again / name).read_bytes(), name
 
 
 def r_blocks(design: str) -> set[str]:

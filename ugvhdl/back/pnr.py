@@ -64,7 +64,8 @@ def run_tool(tool: Tool, argv: list[str], cwd: Path, *, log: str | None = None, 
 
 
 _FIT = re.compile(r"^Info:\s+(\w+):\s+(\d+)/\s*(\d+)\s+(\d+)%", re.M)
-_VOLATILE = re.compile(r"(\btime\b|\d+(\.\d+)?\s*s\b|Checksum|Program finished)", re.I)
+# Run times in nextpnr's log: "... time 1.2s", the router's progress table (its last columns are seconds).
+_VOLATILE = re.compile(r"(\btime\b|\d+(\.\d+)?\s*s\b|Checksum|Program finished|^Info:\s+\d+\s*\|.*\|\s*$)", re.I)
 
 
 def nextpnr(tool: Tool, argv: list[str], workdir: Path, device: str) -> tuple[dict[str, Any], str]:
