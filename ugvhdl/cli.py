@@ -291,7 +291,9 @@ def build(
                             timing (Fmax, worst slack, worst paths mapped to design blocks and lines)
     OUT/TARGET/report.txt   the same for people, with guidance for the worst path and a delay histogram
     OUT/BOARD/              with --board: the ISE project of the board top (top.v, top.ucf, top.prj, top.xst,
-                            build_top.sh), board.json, and report.json/.txt of the whole top on that device
+                            build_top.sh), board.json, and report.json/.txt of the whole top on that device;
+                            for icebreaker/ulx3s the routed bitstream (top.bin/top.bit), program.sh and the
+                            routed timing (nextpnr) beside the estimate in report.json
     """
     from ._files import atomic_dir
     from .back.build import DEFAULT_TARGETS, TARGETS

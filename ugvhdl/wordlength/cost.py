@@ -287,17 +287,18 @@ def calibrate(
 def synthesis_figures(graph: Graph, targets: tuple[str, ...]) -> dict[str, dict[str, Any]]:
     """Real figures per target (``xc3s1400an-4`` …): yosys synth_xilinx once per family, resources and the
     timing estimate per speed grade, as ``ugvhdl build`` reports them."""
-    from ..back.build import estimate
+    from ..back.build import estimate, resource_summary
     from ..back.verilog import controller_verilog
 
     out: dict[str, dict[str, Any]] = {}
     period = 1e9 / graph.design.clock_hz
     for t, _net, res, rep in estimate(controller_verilog(graph), graph.design.name, targets, period, 1):
+        used = resource_summary(res)  # hard multipliers and packed units in any family's terms
         out[t.name] = {
-            "luts": res["luts"],
-            "ffs": res["ffs"],
-            "mults": res["mults"],
-            "slices_est": res["slices_est"],
+            "luts": used["luts"],
+            "ffs": used["ffs"],
+            "mults": used["mults"],
+            "slices_est": used["slices_est"],
             "fmax_mhz": round(rep.fmax_mhz, 1) if rep.fmax_mhz is not None else None,
             "worst_slack_ns": round(rep.worst_slack_ns, 3) if rep.worst_slack_ns is not None else None,
         }
