@@ -255,6 +255,45 @@ def test_a_design_that_does_not_fit_says_so(tmp_path):
 # ---------------------------------------------------------------------------------------------------------
 
 
+def test_open_board_project_without_synthesis(tmp_path):
+    out = tmp_path / "b"
+    result = CliRunner().invoke(
+        cli, ["build", "designs/rc_truck.yaml", "--board", "icebreaker", "--no-synth", "-o", str(out)]
+    )
+    assert result.exit_code == 0, result.output
+    folder = out / "icebreaker"
+    assert sorted(p.name for p in folder.iterdir()) == [
+        "README.txt",
+        "board.json",
+        "build_top.bat",
+        "build_top.json",
+        "build_top.sh",
+        "top.debug.v",
+        "top.il",
+        "top.pcf",
+        "top.ys",
+    ]
+    assert (
+        "Not built (--no-synth): without it, ugvhdl places and routes this top into top.bin."
+        in (folder / "README.txt").read_text()
+    )
+    pcf = (folder / "top.pcf").read_text()
+    assert (
+        "set_io uart_0__rx__io 6" in pcf
+        and "set_io uart_0__tx__io 9" in pcf
+        and "set_frequency clk12_0__io 12.0" in pcf
+    )
+    assert sum(1 for line in pcf.splitlines() if line.startswith("set_io led_")) == 7
+    facts = json.loads((folder / "board.json").read_text())
+    assert (facts["target"], facts["yosys_family"], facts["board_clock_hz"], facts["uart_divisor"]) == (
+        "ice40up5k-sg48",
+        "ice40",
+        12e6,
+        104,
+    )
+    assert f"board icebreaker (iCE40UP5KSG48): {folder}: the Amaranth build plan, board.json; 12 MHz" in result.output
+
+
 def _board(design: str, board: str, out: Path):
     return CliRunner().invoke(cli, ["build", design, "--board", board, "-t", "xc2vp30-7", "--out", str(out)])
 

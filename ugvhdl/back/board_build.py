@@ -174,7 +174,7 @@ def _readme(graph: Graph, facts: dict[str, Any], pins: str | None) -> str:
     return "\n".join(lines) + "\n"
 
 
-def _readme_open(graph: Graph, facts: dict[str, Any], platform) -> str:
+def _readme_open(graph: Graph, facts: dict[str, Any], platform, built: bool) -> str:
     d = graph.design
     design = d.path if not Path(d.path).is_absolute() else Path(d.path).name  # no paths of this machine
     fam = family(platform.yosys_family)
@@ -185,9 +185,15 @@ def _readme_open(graph: Graph, facts: dict[str, Any], platform) -> str:
         "",
         *facts["notes"],
         *([""] if facts["notes"] else []),
-        f"Built here with the open tool chain: yosys {fam.synth_pass} -> {fam.pnr_tool} -> {platform.bitstream}",
-        "(report.json: the routed timing and utilisation, and the estimate of the same netlist).",
-        f"Program the board: sh program.sh      ({platform.program_command}; not run by ugvhdl)",
+        *(
+            [
+                f"Built here with the open tools: yosys {fam.synth_pass} -> {fam.pnr_tool} -> {platform.bitstream}",
+                "(report.json: the routed timing and utilisation, and the estimate of the same netlist).",
+                f"Program the board: sh program.sh      ({platform.program_command}; not run by ugvhdl)",
+            ]
+            if built
+            else [f"Not built (--no-synth): without it, ugvhdl places and routes this top into {platform.bitstream}."]
+        ),
         "Amaranth's own build script for the same top (yosys, nextpnr, packer on the PATH): sh build_top.sh",
         "",
         "Hardware in the loop, with the board on a serial port:",
@@ -247,7 +253,7 @@ def board_build(
     os.chmod(out / f"build_{_TOP}.sh", 0o755)
     (out / "board.json").write_text(json.dumps(facts, indent=2, sort_keys=True) + "\n")
     if routed:
-        (out / "README.txt").write_text(_readme_open(graph, facts, platform))
+        (out / "README.txt").write_text(_readme_open(graph, facts, platform, synth))
     else:
         (out / "README.txt").write_text(_readme(graph, facts, None if pins is None else Path(pins).name))
     summary: dict[str, Any] = {
