@@ -111,9 +111,8 @@ def test_ice40_resources_and_timing(ice40):
         assert p.delay_ns == pytest.approx(sum(s.delay_ns for s in p.steps), abs=1e-9)
     mult = next(p for p in rep.paths if p.end.startswith("mul18"))
     assert "Tmac" in [s.param for s in mult.steps]  # the multiplier path goes through a MAC
-    # The sum register drives the port add32_s; the port's name wins on iCE40 (its flip-flop cells are renamed
-    # after the register snapshot, so the declared name "add32.s" is not matched, unlike on Xilinx).
-    add = next(p for p in rep.paths if p.end == "add32_s" and p.start == "add32.rb")
+    # The registers keep their declared names (the flip-flop cells are not renamed by autoname).
+    add = next(p for p in rep.paths if p.end == "add32.s" and p.start == "add32.rb")
     t = delay_table("ice40", "up5k")
     carries = [s for s in add.steps if s.param == "Tcarry_ci"]
     assert len(carries) >= 20 and all(s.delay_ns == t.ns("Tcarry_ci") for s in carries)

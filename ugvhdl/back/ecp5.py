@@ -137,6 +137,11 @@ class Ecp5Family(Family):
     def synth_command(self, top: str, run: str) -> str:
         return f"synth_ecp5 -top {top} -run {run}"
 
+    def finish_commands(self, top: str) -> list[str]:
+        """The pass up to its ``check`` label, then its checks without ``autoname``: autoname would rename
+        the flip-flop cells after their nets, and the register names are matched by cell name."""
+        return [self.synth_command(top, "map_luts:check"), "hierarchy -check", "check -noinit", "blackbox =A:whitebox"]
+
     @property
     def devices(self) -> Mapping[str, Device]:
         return _DEVICES

@@ -103,6 +103,10 @@ class Family(ABC):
     def synth_command(self, top: str, run: str) -> str:
         """The yosys synthesis command for ``top`` restricted to the labels ``run`` (``from:to``)."""
 
+    def finish_commands(self, top: str) -> list[str]:
+        """The yosys commands after the snapshot before LUT mapping: the rest of the synthesis pass."""
+        return [self.synth_command(top, "map_luts:")]
+
     def is_register(self, cell_type: str) -> bool:
         """True for the family's flip-flops and latches."""
         return cell_type.startswith(self.register_prefixes)

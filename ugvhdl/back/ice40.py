@@ -146,6 +146,11 @@ class Ice40Family(Family):
     def synth_command(self, top: str, run: str) -> str:
         return f"synth_ice40 -top {top} -device u -dsp -run {run}"
 
+    def finish_commands(self, top: str) -> list[str]:
+        """The pass up to its ``check`` label, then its checks without ``autoname``: autoname would rename
+        the flip-flop cells after their nets, and the register names are matched by cell name."""
+        return [self.synth_command(top, "map_luts:check"), "hierarchy -check", "check -noinit", "blackbox =A:whitebox"]
+
     def norm_speed(self, speed: str | int) -> str:
         return str(speed).strip().lstrip("-") or "up5k"
 

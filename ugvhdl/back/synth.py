@@ -161,7 +161,7 @@ def _script(top: str, fam: Family) -> str:
             f"select {top}",
             "write_json -selected pre.json",
             "select -clear",
-            fam.synth_command(top, "map_luts:"),
+            *fam.finish_commands(top),
             f"select {top}",
             "tee -q -o stat.txt stat",
             "write_json -selected netlist.json",
