@@ -39,7 +39,6 @@ class UgvhdlXilinxPlatform(XilinxPlatform):
     #: ``synth_xilinx -family`` value for Yosys.
     yosys_family: ClassVar[str]
     #: Primitive totals of the device, for utilisation shares (data-sheet values, see each board).
-    device_totals: ClassVar[dict[str, int]]
     #: True if the board is constructed from a user-supplied pin file.
     needs_pin_file: ClassVar[bool] = False
 

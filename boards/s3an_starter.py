@@ -34,7 +34,6 @@ class S3ANStarterPlatform(UgvhdlXilinxPlatform):
     yosys_family = "xc3sa"
     # DS557 (Spartan-3AN data sheet), XC3S700AN: 5,888 slices (2 LUT4 + 2 FF each), 20 18x18
     # multipliers, 20 18 Kb block RAMs.
-    device_totals = {"slices": 5888, "luts": 11776, "ffs": 11776, "mults": 20, "brams": 20}
 
     resources = [
         Resource("clk50", 0, Pins("E12", dir="i"), Attrs(IOSTANDARD="LVCMOS33"), Clock(50e6)),

@@ -278,7 +278,6 @@ class UgvAutopilotPlatform(UgvhdlXilinxPlatform):
     needs_pin_file = True
     # DS557 (Spartan-3AN data sheet), XC3S1400AN: 11,264 slices (2 LUT4 + 2 FF each), 32 18x18
     # multipliers, 32 18 Kb block RAMs (the thesis: 11,264 slices, 32 multipliers, 576K block RAM).
-    device_totals = {"slices": 11264, "luts": 22528, "ffs": 22528, "mults": 32, "brams": 32}
     resources = []
     connectors = []
 

@@ -42,7 +42,6 @@ class XupV2PPlatform(UgvhdlXilinxPlatform):
     yosys_family = "xc2vp"
     # DS083 (Virtex-II Pro data sheet), XC2VP30: 13,696 slices (2 LUT4 + 2 FF each), 136 18x18
     # multipliers, 136 18 Kb block RAMs. (The thesis prints 13,969 slices, a digit swap.)
-    device_totals = {"slices": 13696, "luts": 27392, "ffs": 27392, "mults": 136, "brams": 136}
 
     resources = [
         Resource("clk100", 0, Pins("AJ15", dir="i"), Attrs(IOSTANDARD="LVCMOS25"), Clock(100e6)),

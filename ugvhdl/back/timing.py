@@ -533,10 +533,7 @@ def histogram_text(report: TimingReport, width: int = 50) -> str:
 
 
 def histogram_png(report: TimingReport, path: str | Path) -> Path:
-    """Write the endpoint-delay histogram as a PNG (matplotlib, Agg backend); returns the path."""
-    import matplotlib
-
-    matplotlib.use("Agg", force=True)
+    """Write the endpoint-delay histogram as a PNG; returns the path (a Figure, no pyplot: no global backend)."""
     from matplotlib.figure import Figure
 
     out = Path(path)

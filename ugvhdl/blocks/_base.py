@@ -108,7 +108,6 @@ class Block(ABC):
     #: Inputs that must arrive in the format named by this parameter (a mismatch needs an explicit resize).
     INPUT_FORMAT_PARAM: ClassVar[str | None] = None
     #: Short words for the timing guidance: what the block's hardware is made of.
-    OPERATION: ClassVar[str] = "logic"
 
     def __init__(self, spec: BlockSpec, design: Design, mission: MissionSpec, gain_width: int | None = None) -> None:
         self.spec = spec
@@ -247,9 +246,3 @@ def register(m: Module, v: FixedValue, name: str, init: int = 0) -> FixedValue:
 def const_raw(fmt: Format, raw: int) -> FixedValue:
     """A constant given by its raw integer (exact at any width, unlike a float)."""
     return FixedValue(fmt, Const(raw, signed(fmt.width) if fmt.signed else unsigned(fmt.width)))
-
-
-def register_raw(m: Module, v: Value, name: str) -> Value:
-    s = Signal(v.shape(), name=name)
-    m.d.sync += s.eq(v)
-    return s

@@ -9,7 +9,6 @@ from ._base import Block, output_resize_params, register
 class _AddSub(Block):
     INPUTS = ("a", "b")
     PARAMS = output_resize_params()
-    OPERATION = "adder"
     _model = staticmethod(add)
 
     def infer(self, in_formats):

@@ -51,7 +51,6 @@ class Atan2(Block):
         "iterations": Integer(minimum=1, maximum=48, default=16),
         "width": Integer(minimum=8, maximum=64, default=24),
     }
-    OPERATION = "CORDIC"
 
     def infer(self, in_formats):
         self.in_formats = dict(in_formats)

@@ -11,7 +11,6 @@ from ._base import Block, const_raw
 class Constant(Block):
     TYPE = "constant"
     PARAMS = {"value": Number(), "format": FormatRef()}
-    OPERATION = "constant"
 
     def infer(self, in_formats):
         fmt = self.p["format"]

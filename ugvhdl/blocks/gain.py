@@ -15,7 +15,6 @@ class Gain(Block):
         "gain_format": FormatRef(required=False, default=None),
         **output_resize_params(),
     }
-    OPERATION = "multiplier"
 
     def infer(self, in_formats):
         self.in_formats = dict(in_formats)

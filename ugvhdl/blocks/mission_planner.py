@@ -25,7 +25,6 @@ class MissionPlanner(Block):
     STATE = ("index", "arrived")
     PARAMS = {"format": FormatRef(), "threshold": Number(positive=True, maximum=1e6)}
     INPUT_FORMAT_PARAM = "format"
-    OPERATION = "comparator"
 
     def infer(self, in_formats):
         from ..fixed import Format

@@ -21,7 +21,6 @@ class PController(Block):
         "rounding": Choice(*(r.value for r in Rounding), default="truncate"),
     }
     INPUT_FORMAT_PARAM = "format"
-    OPERATION = "multiplier"
 
     def infer(self, in_formats):
         self.in_formats = dict(in_formats)

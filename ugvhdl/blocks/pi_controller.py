@@ -33,7 +33,6 @@ class PIController(Block):
         "overflow": Choice(*(o.value for o in Overflow), default="saturate"),
     }
     INPUT_FORMAT_PARAM = "format"
-    OPERATION = "multiplier"
 
     @property
     def trapezoidal(self) -> bool:

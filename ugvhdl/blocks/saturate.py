@@ -35,7 +35,6 @@ class Saturate(Block):
     TYPE = "saturate"
     INPUTS = ("in",)
     PARAMS = {"limit": Number(positive=True, angle=True)}
-    OPERATION = "comparator"
 
     def infer(self, in_formats):
         self.in_formats = dict(in_formats)

@@ -23,7 +23,6 @@ class WrapAngle(Block):
         "rounding": Choice(*(r.value for r in Rounding), default="truncate"),
         "overflow": Choice(*(o.value for o in Overflow), default="saturate"),
     }
-    OPERATION = "adder"
 
     def infer(self, in_formats):
         self.in_formats = dict(in_formats)

@@ -46,7 +46,6 @@ class Graph:
     start: dict[str, int]  # cycle at which each block's inputs are valid
     latency: int  # cycles from the input registers to the output registers
     min_interval: int = 1  # cycles from one start strobe to the earliest next one (start to done)
-    notes: list[str] = field(default_factory=list)
     #: Warnings and notes of the blocks (constants that lost their value, gains given per second), in file order.
     remarks: list[DesignWarning] = field(default_factory=list)
 

@@ -92,14 +92,12 @@ def summary(res: CampaignResult, graph: Graph, backend: str, seed: int, vary: di
 
 
 def _plots(res: CampaignResult, graph: Graph, out: Path, drawn: list[str]) -> None:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    from matplotlib.figure import Figure
 
     rows = res.rows
     m = graph.mission
-    fig, ax = plt.subplots(figsize=(7, 6))
+    fig = Figure(figsize=(7, 6))
+    ax = fig.subplots()
     for r in sorted(rows, key=lambda r: not r.completed):  # the failed runs on top
         if len(r.path):
             ax.plot(r.path[:, 0], r.path[:, 1], lw=0.5, alpha=0.35, color="tab:blue" if r.completed else "tab:red")
@@ -112,21 +110,21 @@ def _plots(res: CampaignResult, graph: Graph, out: Path, drawn: list[str]) -> No
     ax.set_title(f"{shown} of '{m.name}' (red: not completed)")
     ax.legend(loc="best")
     fig.savefig(out / "paths.png", dpi=110, metadata=_META)
-    plt.close(fig)
 
-    fig, axes = plt.subplots(2, 2, figsize=(9, 7))
+    fig = Figure(figsize=(9, 7))
+    axes = fig.subplots(2, 2)
     for ax, f in zip(axes.flat, FIGURES, strict=True):
         ax.hist([getattr(r, f) for r in rows], bins=30, color="tab:blue")
         ax.set_xlabel(f.replace("_m", " (m)").replace("_", " "))
         ax.set_ylabel("runs")
     fig.tight_layout()
     fig.savefig(out / "histograms.png", dpi=110, metadata=_META)
-    plt.close(fig)
 
     for name in drawn:
         v = np.array([r.drawn[name] for r in rows])
         ok = np.array([r.completed for r in rows], dtype=float)
-        fig, ax = plt.subplots(figsize=(6, 4))
+        fig = Figure(figsize=(6, 4))
+        ax = fig.subplots()
         ax.plot(v, ok, "|", color="tab:gray", ms=12, label="runs (1: completed)")
         edges = np.unique(np.quantile(v, np.linspace(0, 1, 11)))
         if len(edges) > 1:
@@ -140,7 +138,6 @@ def _plots(res: CampaignResult, graph: Graph, out: Path, drawn: list[str]) -> No
         ax.legend(loc="best")
         fig.tight_layout()
         fig.savefig(out / f"success_vs_{name}.png", dpi=110, metadata=_META)
-        plt.close(fig)
 
 
 def write_campaign(

@@ -16,10 +16,7 @@ import math
 from pathlib import Path
 from typing import Any
 
-import matplotlib
-
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt
+from matplotlib.figure import Figure
 
 from .output import Run, RunError, RunErrors, design_fingerprint, load_run
 
@@ -223,7 +220,8 @@ def _before_switch(run: Run, err: list[float]) -> float:
 
 
 def _plots(out: Path, na: str, nb: str, ra: Run, rb: Run, ea, eb, dev) -> None:
-    fig, axes = plt.subplots(2, 2, figsize=(9, 6.5))
+    fig = Figure(figsize=(9, 6.5))
+    axes = fig.subplots(2, 2)
     for col, (name, run, err) in enumerate(((na, ra, ea), (nb, rb, eb))):
         axes[0][col].plot(run.data["x"], err, ".", ms=1.5)
         axes[0][col].set_xlabel("X (m)")
@@ -237,9 +235,9 @@ def _plots(out: Path, na: str, nb: str, ra: Run, rb: Run, ea, eb, dev) -> None:
         ax.grid(True, lw=0.3)
     fig.tight_layout()
     fig.savefig(out / "error_xy.png", dpi=100, metadata=_META)
-    plt.close(fig)
 
-    fig, (a1, a2) = plt.subplots(1, 2, figsize=(9, 3.6))
+    fig = Figure(figsize=(9, 3.6))
+    a1, a2 = fig.subplots(1, 2)
     a1.plot(sorted(ea, reverse=True), lw=1.0, label=na)
     a1.plot(sorted(eb, reverse=True), lw=1.0, ls="--", label=nb)
     a1.set_xlabel("sample (sorted)")
@@ -254,4 +252,3 @@ def _plots(out: Path, na: str, nb: str, ra: Run, rb: Run, ea, eb, dev) -> None:
         ax.grid(True, lw=0.3)
     fig.tight_layout()
     fig.savefig(out / "error_sorted.png", dpi=100, metadata=_META)
-    plt.close(fig)

@@ -4,10 +4,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-import matplotlib
-
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt
+from matplotlib.figure import Figure
 
 from .loop import MissionRun
 
@@ -33,7 +30,8 @@ def plot_run(run: MissionRun, out: Path) -> None:
     rows = run.rows
     t = [r["time"] for r in rows]
     m = run.graph.mission
-    fig, ax = plt.subplots(figsize=(6.4, 5.6))
+    fig = Figure(figsize=(6.4, 5.6))
+    ax = fig.subplots()
     ax.plot([r["x"] for r in rows], [r["y"] for r in rows], lw=1.2, label="truck")
     ax.plot(m.x, m.y, "o--", ms=5, lw=0.6, color="tab:red", label="waypoints")
     for i, (x, y) in enumerate(zip(m.x, m.y, strict=True)):
@@ -46,9 +44,9 @@ def plot_run(run: MissionRun, out: Path) -> None:
     ax.set_title(f"{run.graph.design.name}: mission '{m.name}', backend {run.backend}")
     fig.tight_layout()
     fig.savefig(out / "trajectory.png", dpi=110, metadata=_META)
-    plt.close(fig)
 
-    fig, (a1, a2) = plt.subplots(2, 1, figsize=(6.4, 5.0), sharex=True)
+    fig = Figure(figsize=(6.4, 5.0))
+    a1, a2 = fig.subplots(2, 1, sharex=True)
     a1.plot(t, [r["v"] for r in rows], lw=1.0, label="velocity")
     sp = speed_setpoint(run)
     if sp is not None:
@@ -64,4 +62,3 @@ def plot_run(run: MissionRun, out: Path) -> None:
     fig.suptitle(f"mission '{m.name}', backend {run.backend}")
     fig.tight_layout()
     fig.savefig(out / "velocity.png", dpi=110, metadata=_META)
-    plt.close(fig)

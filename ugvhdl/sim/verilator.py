@@ -814,7 +814,6 @@ class VerilatorModel:
         self._inputs.pop(clock, None)
         self._index = {p.name: i for i, p in enumerate(self.ports)}
         self._dirty = False
-        self._vcd_open = False
 
     # -- internals --------------------------------------------------------------------------------
 
@@ -929,14 +928,12 @@ class VerilatorModel:
         path.parent.mkdir(parents=True, exist_ok=True)
         if self._lib.ugv_open_vcd(self._handle(), os.fsencode(path)) < 0:
             raise VerilatorError(f"Opening the VCD file {path} failed: {self._lib.ugv_error().decode()}")
-        self._vcd_open = True
 
     def close_vcd(self) -> None:
         """Write the final state and close the VCD file."""
         if not self.trace:
             raise RuntimeError("VCD output needs a model compiled with compile_model(..., trace=True).")
         self._check(self._lib.ugv_close_vcd(self._handle()), "close_vcd()")
-        self._vcd_open = False
 
     def close(self) -> None:
         """Destroy the model instance (closing any VCD). The shared library stays loaded."""
