@@ -233,6 +233,8 @@ import sys
 from pathlib import Path
 
 def run(argv):
+    if argv == ["--version"]:  # the warm-up (ugvhdl.back._yowasp)
+        return 0
     log = argv[argv.index("--log") + 1]
     Path(log).write_text("Info: Device utilisation:\\nInfo: \\t         ICESTORM_LC:    6619/   5280   125%\\n"
                          "Info: \\t        ICESTORM_DSP:       6/      8    75%\\n"

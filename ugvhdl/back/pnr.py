@@ -1,11 +1,11 @@
 """Place and route with nextpnr (the YoWASP WebAssembly builds on PyPI), its routed timing, and bitstreams.
 
 The family says which tools to run and with which options (:meth:`Family.place_and_route`); this module
-runs them (:func:`run_tool`, one function for every YoWASP tool, so that a file lock or a retry can wrap
-all of them in one place) and turns nextpnr's ``--report`` JSON into the ``timing`` object of report.json:
-the same shape as the estimate's, with ``source: "nextpnr"``, the routed Fmax of the clock, and the worst
-paths with their start and end registers named as the design names them, as far as the names survive
-packing (the cells nextpnr reports are the netlist's, so a flip-flop cell maps back to its register).
+runs them (:func:`run_tool`, through :mod:`ugvhdl.back._yowasp`, which warms each tool once under a file
+lock and runs a tool killed by a signal once more) and turns nextpnr's ``--report`` JSON into the ``timing``
+object of report.json: the same shape as the estimate's, with ``source: "nextpnr"``, the routed Fmax of the
+clock, and the worst paths with their start and end registers named as the design names them, as far as the
+names survive packing (the cells nextpnr reports are the netlist's, so a flip-flop cell maps back to its register).
 """
 
 from __future__ import annotations
@@ -13,12 +13,12 @@ from __future__ import annotations
 import json
 import re
 import subprocess
-import sys
 from collections.abc import Callable
-from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from . import _yowasp
+from ._yowasp import Tool
 from .synth import Netlist
 
 __all__ = ["PlaceRouteError", "Tool", "routed_timing", "routed_utilization", "run_tool"]
@@ -31,36 +31,25 @@ class PlaceRouteError(RuntimeError):
     """nextpnr or a bitstream packer failed; the message says why (the design does not fit, …)."""
 
 
-@dataclass(frozen=True)
-class Tool:
-    """A YoWASP tool: its name for people and the Python function that runs it (``module.function``)."""
-
-    name: str
-    module: str
-    function: str
-
-
 def run_tool(tool: Tool, argv: list[str], cwd: Path, *, log: str | None = None, timeout: float = _TIMEOUT_S) -> str:
     """Run ``tool`` with ``argv`` in ``cwd`` as a child process; returns its output (stdout + stderr).
 
-    ``log`` names a log file the tool writes in ``cwd``: its last lines go into the error message. A
-    failure raises :class:`PlaceRouteError` with the exit status (a signal death is named as such).
+    The first run of each tool in a process is warmed under a lock and a signal death is run once more
+    (:mod:`ugvhdl.back._yowasp`). ``log`` names a log file the tool writes in ``cwd``: its last lines go into
+    the error message. A failure raises :class:`PlaceRouteError` with the exit status or the signal's name.
     """
-    code = f"import sys, {tool.module}; sys.exit({tool.module}.{tool.function}(sys.argv[1:]))"
-    cmd = [sys.executable, "-c", code, *argv]
     try:
-        proc = subprocess.run(cmd, cwd=cwd, capture_output=True, text=True, timeout=timeout, check=False)
+        proc = _yowasp.run(tool, argv, cwd, timeout=timeout)
     except subprocess.TimeoutExpired as exc:
         raise PlaceRouteError(f"{tool.name} did not finish within {timeout:g} s.") from exc
-    output = proc.stdout + proc.stderr
-    if proc.returncode != 0:
+    except _yowasp.ToolFailure as exc:
+        output = exc.proc.stdout + exc.proc.stderr
         text = (cwd / log).read_text() if log and (cwd / log).exists() else output
         errors = [line for line in text.splitlines() if line.startswith("ERROR")]
         tail = "\n".join(text.splitlines()[-15:])
-        status = f"signal {-proc.returncode}" if proc.returncode < 0 else f"exit code {proc.returncode}"
         first = f" {errors[0]}" if errors else ""
-        raise PlaceRouteError(f"{tool.name} failed ({status}).{first}\nLast lines of its log:\n{tail}")
-    return output
+        raise PlaceRouteError(f"{exc}.{first}\nLast lines of its log:\n{tail}") from None
+    return proc.stdout + proc.stderr
 
 
 _FIT = re.compile(r"^Info:\s+(\w+):\s+(\d+)/\s*(\d+)\s+(\d+)%", re.M)
