@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import csv
 import json
+import os
 import shutil
 from pathlib import Path
 
@@ -525,9 +526,17 @@ DAMAGE = {
         lambda run: (run / "trace.csv").unlink(),
         "{run}: error: the folder has no file trace.csv; it is not a run of ugvhdl simulate or hil.",
     ),
+    "a trace that is a named pipe (it was read without end)": (
+        lambda run: ((run / "trace.csv").unlink(), os.mkfifo(run / "trace.csv")),
+        "{run}: error: '{run}/trace.csv' is a named pipe (FIFO), not a run's trace.csv.",
+    ),
+    "a trace that is /dev/zero (it was read without end)": (
+        lambda run: ((run / "trace.csv").unlink(), (run / "trace.csv").symlink_to("/dev/zero")),
+        "{run}: error: '{run}/trace.csv' is a character device, not a run's trace.csv.",
+    ),
     "a trace that is a folder": (
         lambda run: ((run / "trace.csv").unlink(), (run / "trace.csv").mkdir()),
-        "{run}: error: the folder has no file trace.csv; it is not a run of ugvhdl simulate or hil.",
+        "{run}: error: '{run}/trace.csv' is a folder, not a run's trace.csv.",
     ),
 }
 

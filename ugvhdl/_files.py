@@ -45,6 +45,8 @@ MANIFEST = ".ugvhdl-output.json"
 _MARKER = ".ugvhdl-partial.json"
 _TEMP = re.compile(r"\..*\.ugvhdl-(\d+)-[0-9a-f]{8}\.tmp", re.DOTALL)
 #: Errors of the file system that an OSError without a file name can only be about: the output being written.
+#: The longest path the system takes, with its terminating NUL (Linux: 4096).
+_PATH_MAX = 4096
 _STORAGE = {errno.ENOSPC, errno.EDQUOT, errno.EFBIG, errno.EROFS, errno.EIO}
 
 
@@ -109,12 +111,17 @@ def write_atomic(path: Path, data: str | bytes, *, inputs: Iterable[Path | str] 
 def check_file_target(path: Path, inputs: Iterable[Path | str] = ()) -> None:
     """Refuse a file to write that is a folder or one of the command's ``inputs`` (before any work is done)."""
     path = Path(path)
+    with _checking(path):
+        _check_file_target(path, inputs)
+
+
+def _check_file_target(path: Path, inputs: Iterable[Path | str]) -> None:
+    _check_name_lengths(path)
     if path.is_dir():
         raise OutputError(f"cannot write {path}: it is a folder.")
     for p in inputs:
         if _same(path, Path(p)):
             raise OutputError(f"cannot write {path}: this command reads that file.")
-    _check_name_lengths(path)
     _first_existing_is_folder(path.parent, path)
 
 
@@ -149,8 +156,29 @@ def remove_stale(parent: Path) -> list[Path]:
 # -- checks ------------------------------------------------------------------------------------------------------
 
 
+@contextlib.contextmanager
+def _checking(target: Path) -> Iterator[None]:
+    """The checks of a target look at the file system (``stat``); an error there (a path too long, a folder
+    that may not be searched) is said of the target, not raised as a traceback."""
+    try:
+        yield
+    except OSError as exc:
+        raise OutputError(f"cannot write {_shown(target)}: {exc.strerror or exc}.") from None
+
+
+def _shown(path: Path) -> str:
+    """``path`` for a message: a very long one is cut in the middle."""
+    text = str(path)
+    return text if len(text) <= 200 else f"{text[:100]}...{text[-60:]}"
+
+
 def _check_folder_target(out: Path, force: bool, inputs: tuple[Path, ...]) -> None:
     """Raise OutputError if ``out`` may not become the output folder; touches nothing."""
+    with _checking(out):
+        _check_folder_target_on_disk(out, force, inputs)
+
+
+def _check_folder_target_on_disk(out: Path, force: bool, inputs: tuple[Path, ...]) -> None:
     here = Path.cwd()
     why = None
     if _same(out, here):
@@ -246,6 +274,11 @@ def _foreign(folder: Path) -> list[str] | None:
 
 
 def _check_name_lengths(path: Path) -> None:
+    size = len(os.fsencode(str(path)))
+    if size >= _PATH_MAX:
+        raise OutputError(
+            f"cannot write {_shown(path)}: the path has {size} bytes; a path may have at most {_PATH_MAX - 1}."
+        )
     limit = 255
     for part in path.parts:
         if len(os.fsencode(part)) > limit:

@@ -21,6 +21,7 @@ __all__ = [
     "MARGIN",
     "MAX_FRAC",
     "MULT_WEIGHT",
+    "OUT_DIR",
     "PATHS",
     "RETRIES",
     "SCHEDULER",
@@ -88,3 +89,20 @@ class Address(click.ParamType):
 SCHEDULER = Address()
 #: Local worker processes of the word-length sweep (the pool also refuses more than the machine's cores).
 WORKERS = click.IntRange(1, 1024)
+
+
+class OutFolder(click.Path):
+    """An output folder (``--out``): an empty name is refused, not taken for the default folder (an empty
+    shell variable, ``-o "$OUT"``, would otherwise write somewhere the user did not name)."""
+
+    def __init__(self) -> None:
+        super().__init__(file_okay=False)
+
+    def convert(self, value: Any, param: click.Parameter | None, ctx: click.Context | None) -> Any:
+        if isinstance(value, str | bytes) and not value:
+            self.fail("the folder name is empty; name a folder.", param, ctx)
+        return super().convert(value, param, ctx)
+
+
+#: The output folder of every command that writes one.
+OUT_DIR = OutFolder()

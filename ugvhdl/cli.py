@@ -101,8 +101,19 @@ class _Terminated(KeyboardInterrupt):
 _MAIN_PID = os.getpid()
 
 
+_SIGTERM_SEEN = False
+
+
+def _interrupted_code() -> int:
+    """The exit code of an interrupted command: 143 after SIGTERM, 130 after Ctrl-C, also where the command
+    caught the interruption to write what it had (montecarlo, wordlength)."""
+    return 143 if _SIGTERM_SEEN else 130
+
+
 def _on_sigterm(signum: int, frame: object) -> None:
+    global _SIGTERM_SEEN
     signal.signal(signal.SIGTERM, signal.SIG_DFL)  # a second SIGTERM ends the process at once
+    _SIGTERM_SEEN = True
     if os.getpid() != _MAIN_PID:  # a forked child: die as it would have without us
         os.kill(os.getpid(), signal.SIGTERM)
         return
@@ -197,7 +208,7 @@ def check(design: str) -> None:
     help="float: float64 reference; fixed: bit-true integer model; amaranth: the RTL in Amaranth's simulator, "
     "cycle by cycle; verilator: the generated Verilog compiled with Verilator.",
 )
-@click.option("--out", "-o", type=click.Path(file_okay=False), help="Output folder [build/sim/DESIGN-MISSION-BACKEND].")
+@click.option("--out", "-o", type=opt.OUT_DIR, help="Output folder [build/sim/DESIGN-MISSION-BACKEND].")
 @click.option(
     "--vcd", type=click.Path(dir_okay=False), help="Write the waveform of every simulated cycle (amaranth, verilator)."
 )
@@ -275,9 +286,7 @@ def simulate(
 @click.argument("run_a", type=click.Path(file_okay=False, exists=True))
 @click.argument("run_b", type=click.Path(file_okay=False, exists=True))
 @click.option("--design", "design_path", type=click.Path(dir_okay=False), help="Design of the runs (for waypoints).")
-@click.option(
-    "--out", "-o", type=click.Path(file_okay=False), help="Folder for compare.json and plots [RUN_B/compare]."
-)
+@click.option("--out", "-o", type=opt.OUT_DIR, help="Folder for compare.json and plots [RUN_B/compare].")
 @_force
 def compare(run_a: str, run_b: str, design_path: str | None, out: str | None, force: bool) -> None:
     """Compare two simulation folders: bit-exactness, first divergent sample, path deviation, error plots.
@@ -349,7 +358,7 @@ def compare(run_a: str, run_b: str, design_path: str | None, out: str | None, fo
     "xc3s700an-4 (Spartan-3AN Starter Kit) [xc2vp30-7, xc3s1400an-4, xc3s1400an-5].",
 )
 @click.option("--mission", "-m", help="Mission whose waypoints fill the planner's ROM [the design's first].")
-@click.option("--out", "-o", type=click.Path(file_okay=False), help="Output folder [build/DESIGN].")
+@click.option("--out", "-o", type=opt.OUT_DIR, help="Output folder [build/DESIGN].")
 @click.option("--no-synth", is_flag=True, help="Write the Verilog and the resolved design only (no yosys run).")
 @click.option("--paths", type=opt.PATHS, default=10, show_default=True, help="How many worst timing paths to report.")
 @click.option("--board", help="Also write the ISE project of a board: xup_v2p, s3an_starter, ugv_autopilot.")
@@ -459,7 +468,7 @@ def build(
 )
 @click.option("--timeout", type=opt.TIMEOUT, default=0.25, show_default=True, help="Seconds to wait for a response.")
 @click.option("--retries", type=opt.RETRIES, default=8, show_default=True, help="Resends of a frame before giving up.")
-@click.option("--out", "-o", type=click.Path(file_okay=False), help="Output folder [build/sim/DESIGN-MISSION-hil].")
+@click.option("--out", "-o", type=opt.OUT_DIR, help="Output folder [build/sim/DESIGN-MISSION-hil].")
 @click.option("--time-limit", type=opt.TIME_LIMIT, help="Give up after this much simulated time (s) [from the design].")
 @click.option("--no-plots", is_flag=True, help="Skip the PNG plots.")
 @click.option(
@@ -586,7 +595,7 @@ def _echo_board(folder: Path, b: dict) -> None:
 @click.option(
     "--tolerance", type=opt.TOLERANCE, default=0.5, show_default=True, help="Largest distance (m) from the float path."
 )
-@click.option("--out", "-o", required=True, type=click.Path(file_okay=False), help="Output folder.")
+@click.option("--out", "-o", required=True, type=opt.OUT_DIR, help="Output folder.")
 @click.option(
     "--margin", type=opt.MARGIN, default=1.25, show_default=True, help="Integer bits hold this many times the range."
 )
@@ -633,7 +642,7 @@ def wordlength(
     OUT/wordlength.json  ranges, overflow risks, formats old/new, error budget, cost before/after, every run
     OUT/report.md        the same for people: before/after table, error budget, overflow risks
 
-    Ctrl-C stops the sweep and writes the best proposal found so far (exit code 130).
+    Ctrl-C stops the sweep and writes the best proposal found so far (exit code 130; 143 after SIGTERM).
     """
     from .wordlength import SearchConfig, SweepProgress, default_model, propose, write_outputs
 
@@ -676,13 +685,13 @@ def wordlength(
     except KeyboardInterrupt:
         progress.close()
         click.echo("wordlength: interrupted before any candidate was evaluated; nothing written.", err=True)
-        raise SystemExit(130) from None
+        raise SystemExit(_interrupted_code()) from None
     for o in prop.overflow_original:
         click.echo(f"overflow risk in {design}: {o.message()}")
     s = prop.search
     if prop.text is None:
         click.echo(f"wordlength: no proposal: {s.message}; wrote {out}")
-        raise SystemExit(130 if prop.interrupted else 3)
+        raise SystemExit(_interrupted_code() if prop.interrupted else 3)
     syn = prop.synthesis
     if syn.get("before") and syn.get("after"):
         t = next(iter(syn["before"]))
@@ -698,7 +707,7 @@ def wordlength(
     )
     if prop.interrupted:
         click.echo(f"wordlength: interrupted; skipped: {', '.join(prop.skipped) or 'nothing'}", err=True)
-        raise SystemExit(130)
+        raise SystemExit(_interrupted_code())
     if not prop.ok:
         raise SystemExit(3)
 
@@ -726,7 +735,7 @@ def wordlength(
     help="Vary a truck parameter or the initial pose (x0, y0, heading0, velocity0), repeatable: M=±20%, "
     "R=U(0.4,0.6), x0=N(0,1), heading0=±5deg; replaces the design's 'uncertainty' entry of that name.",
 )
-@click.option("--out", "-o", type=click.Path(file_okay=False), help="Output folder [build/mc/DESIGN-MISSION-BACKEND].")
+@click.option("--out", "-o", type=opt.OUT_DIR, help="Output folder [build/mc/DESIGN-MISSION-BACKEND].")
 @click.option(
     "--time-limit", type=opt.TIME_LIMIT, help="Give up a run after this much simulated time (s) [from the design]."
 )
@@ -759,7 +768,7 @@ def montecarlo(
     OUT/paths.png, OUT/histograms.png, OUT/success_vs_NAME.png
 
     Run r depends on the seed and r only, so fixed and verilator give identical rows. Ctrl-C writes the runs
-    finished so far (exit code 130).
+    finished so far (exit code 130; 143 after SIGTERM).
     """
     from .montecarlo import merge_vary, parse_vary, run_campaign, write_campaign
     from .sim.verilator import VerilatorError
@@ -803,7 +812,7 @@ def montecarlo(
             status.close()
         if res is None or (res.interrupted and not res.rows):
             click.echo("montecarlo: interrupted before any run finished; nothing written.", err=True)
-            raise SystemExit(130)
+            raise SystemExit(_interrupted_code())
         texts = {k: v.text for k, v in dists.items()}
         s = write_campaign(res, g, tmp, backend, seed, texts, plots=not no_plots)
     lo, hi = s["success_rate_ci95"]
@@ -814,7 +823,7 @@ def montecarlo(
     )
     if res.interrupted:
         click.echo(f"montecarlo: interrupted; {s['runs']} of {runs} runs written.", err=True)
-        raise SystemExit(130)
+        raise SystemExit(_interrupted_code())
 
 
 def main() -> None:

@@ -20,7 +20,7 @@ from typing import Any
 
 from ..blocks import BLOCK_TYPES, Block
 from ..errors import DesignError, DesignErrors, DesignWarning, Location
-from ..fixed import Format
+from ..fixed import Format, Overflow
 from ..spec.design import Connection, Design, MissionSpec
 
 __all__ = ["Edge", "Graph", "build_graph"]
@@ -158,6 +158,33 @@ def _format_label(design: Design, fmt: Format, written: str | None) -> str:
     return f"'{name}' ({fmt})" if name != str(fmt) else str(fmt)
 
 
+def _initial_outside(design: Design) -> list[DesignWarning]:
+    """A truck that starts where its position or speed does not fit the input's format is sensed at the end of
+    the format (the gateway saturates, or wraps) until it is back in range: a warning at the initial value."""
+    out = []
+    plant = design.root.value.get("plant")
+    initial = plant.value.get("initial") if plant is not None and isinstance(plant.value, dict) else None
+    for name in ("x", "y", "velocity"):  # the heading is wrapped to (-pi, pi] before its gateway
+        port, v = design.inputs.get(name), design.plant.initial.get(name)
+        if port is None or v is None or port.format.min_real <= v <= port.format.max_real:
+            continue
+        node = initial.value.get(name) if initial is not None and isinstance(initial.value, dict) else None
+        fmt = port.format
+        if port.overflow is Overflow.SATURATE:
+            reads = f"reads {fmt.min_real if v < fmt.min_real else fmt.max_real:g}"
+        else:
+            reads = "reads a wrapped value"
+        out.append(
+            DesignWarning(
+                f"the truck starts at {name} = {v:g}, outside the format of input '{name}', "
+                f"{_format_label(design, fmt, port.format_text)}: {fmt.min_real:g} to {fmt.max_real:g}; the "
+                f"controller {reads} until the truck is back in range.",
+                node.loc if node is not None else (plant.loc if plant is not None else None),
+            )
+        )
+    return out
+
+
 def build_graph(design: Design, mission: str | None = None) -> Graph:
     """Run the passes for one mission (the planner's waypoint ROM); the default is the design's first mission."""
     if mission is None:
@@ -260,6 +287,7 @@ def build_graph(design: Design, mission: str | None = None) -> Graph:
             ]
         )
     remarks = sorted(
-        (r for b in blocks.values() for r in b.remarks), key=lambda r: (r.loc or Location("", 0, 0), r.message)
+        [*(r for b in blocks.values() for r in b.remarks), *_initial_outside(design)],
+        key=lambda r: (r.loc or Location("", 0, 0), r.message),
     )
     return Graph(design, ms, blocks, balanced, formats, start, latency, latency + 2, remarks=remarks)

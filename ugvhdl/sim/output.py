@@ -11,6 +11,7 @@ import hashlib
 import io
 import json
 import math
+import os
 import re
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -141,12 +142,19 @@ _INT = re.compile(r"-?[0-9]+")
 _FLOAT = re.compile(r"[-+]?(?:[0-9]+\.?[0-9]*|\.[0-9]+)(?:[eE][-+]?[0-9]+)?")
 
 
+#: A run's trace.csv of a day-long mission at 1 ms is about 30 GB; nothing larger is a run's file.
+_MAX_RUN_FILE_BYTES = 1 << 36
+
+
 def _text(path: Path) -> str:
     """The file as UTF-8 text; a byte that is not UTF-8 is reported at its line."""
-    try:
-        data = path.read_bytes()
-    except OSError as exc:
-        raise RunError(str(path), None, f"cannot be read: {exc.strerror or exc}.") from None
+    from .._read import InputFileError, read_input_file
+
+    try:  # a FIFO or a device in the place of a run's file is refused, not read (without end)
+        data = read_input_file(path, f"run's {path.name}", limit=_MAX_RUN_FILE_BYTES)
+    except InputFileError as exc:
+        raise RunError(str(path.parent), None, str(exc)) from None
+    data = data.removeprefix(b"\xef\xbb\xbf")  # a BOM that an editor added
     try:
         return data.decode("utf-8")
     except UnicodeDecodeError as exc:
@@ -310,7 +318,7 @@ def load_run(folder: Path | str) -> Run:
     summary_path, trace_path = folder / "summary.json", folder / "trace.csv"
     if not folder.is_dir():
         raise RunErrors([RunError(str(folder), None, "is not a folder.")])
-    missing = [p.name for p in (summary_path, trace_path) if not p.is_file()]
+    missing = [p.name for p in (summary_path, trace_path) if not os.path.lexists(p)]
     if missing:
         what = " and no file ".join(missing)
         raise RunErrors(
