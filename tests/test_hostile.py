@@ -18,7 +18,7 @@ from click.testing import CliRunner
 import ugvhdl.cli
 from ugvhdl.cli import cli
 
-DESIGN = "designs/rc_truck.yaml"
+DESIGN = str(Path(__file__).parent.parent / "designs" / "rc_truck.yaml")
 DEEP = "/".join(["a" * 200] * 25)  # 5024 bytes: longer than a path may be (4095)
 
 
@@ -36,20 +36,18 @@ def _run(*args: str):
 )
 def test_an_output_path_too_long_is_a_message(tmp_path, monkeypatch, command):
     monkeypatch.chdir(tmp_path)
-    shutil.copytree(Path(__file__).parent.parent / "designs", tmp_path / "designs")
     res = _run(*command, "-o", DEEP)
     assert res.exit_code == 1, res.output
     assert res.exception is None or isinstance(res.exception, SystemExit)
     assert res.stderr == (
         f"Error: cannot write {DEEP[:100]}...{DEEP[-60:]}: the path has 5024 bytes; a path may have at most 4095.\n"
     )
-    assert sorted(p.name for p in tmp_path.iterdir()) == ["designs"]
+    assert list(tmp_path.iterdir()) == []
 
 
 def test_a_vcd_path_too_long_is_a_usage_error(tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)
-    design = Path(__file__).parent.parent / DESIGN
-    res = _run("simulate", str(design), "-b", "amaranth", "--vcd", DEEP + "/w.vcd", "-o", "out")
+    res = _run("simulate", DESIGN, "-b", "amaranth", "--vcd", DEEP + "/w.vcd", "-o", "out")
     assert res.exit_code == 2, res.output
     assert res.stderr.endswith(
         f"Error: Invalid value for --vcd: cannot write {DEEP[:100]}...{(DEEP + '/w.vcd')[-60:]}: the path has "
@@ -76,7 +74,7 @@ def test_compare_refuses_an_empty_output_folder_name(tmp_path):
 
 
 def _design_with(tmp_path: Path, old: str, new: str) -> Path:
-    text = (Path(__file__).parent.parent / DESIGN).read_text()
+    text = Path(DESIGN).read_text()
     assert old in text
     path = tmp_path / "d.yaml"
     path.write_text(text.replace(old, new, 1))
@@ -163,3 +161,55 @@ def test_a_broken_pipe_is_no_traceback(tmp_path):
     p.wait(60)
     assert "Traceback" not in err and "Exception ignored" not in err, err
     assert p.returncode == 1
+
+
+def _simulate_vcd(tmp_path: Path, vcd: str, out: str = "out"):
+    return _run("simulate", DESIGN, "-b", "amaranth", "--time-limit", "0.2", "--no-plots", "--vcd", vcd, "-o", out)
+
+
+def test_a_vcd_onto_a_device_or_pipe_never_replaces_it(tmp_path):
+    """The VCD is written by renaming a new file over the old: ``--vcd /dev/null`` (as root) replaced /dev/null
+    itself with a regular file. Tested on a FIFO, which the old code replaced the same way."""
+    fifo = tmp_path / "fifo"
+    os.mkfifo(fifo)
+    res = _simulate_vcd(tmp_path, str(fifo), str(tmp_path / "out"))
+    assert res.exit_code == 2, res.output
+    assert res.stderr.endswith(
+        f"Error: Invalid value for --vcd: cannot write {fifo}: it is a named pipe (FIFO), which ugvhdl does not "
+        "replace; name a file.\n"
+    )
+    assert fifo.is_fifo()
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["fifo"]
+
+
+def test_a_vcd_device_is_refused_before_any_work():
+    from ugvhdl._files import OutputError, check_file_target
+
+    with pytest.raises(OutputError) as exc:
+        check_file_target(Path(os.devnull))
+    assert str(exc.value) == (
+        f"cannot write {os.devnull}: it is a character device, which ugvhdl does not replace; name a file."
+    )
+
+
+@pytest.mark.parametrize("name", ["trace.csv", "summary.json"])
+def test_a_vcd_in_the_place_of_a_run_file_is_refused(tmp_path, monkeypatch, name):
+    """``--vcd OUT/trace.csv -o OUT``: the run's trace silently replaced the VCD the user asked for."""
+    monkeypatch.chdir(tmp_path)
+    res = _simulate_vcd(tmp_path, f"out/{name}")
+    assert res.exit_code == 2, res.output
+    assert res.stderr.endswith(
+        f"Error: Invalid value for --vcd: 'out/{name}' is the place of the run's own {name}; name another file.\n"
+    )
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_a_vcd_in_the_place_of_the_manifest_is_refused(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    res = _simulate_vcd(tmp_path, "out/.ugvhdl-output.json")
+    assert res.exit_code == 2, res.output
+    assert res.stderr.endswith(
+        "Error: Invalid value for --vcd: 'out/.ugvhdl-output.json' is the output folder's manifest; name another "
+        "file.\n"
+    )
+    assert list(tmp_path.iterdir()) == []

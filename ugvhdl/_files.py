@@ -28,9 +28,12 @@ import secrets
 import shutil
 import signal
 import socket
+import stat
 import threading
 from collections.abc import Iterable, Iterator
 from pathlib import Path
+
+from ._read import file_kind
 
 try:
     import fcntl
@@ -119,6 +122,13 @@ def _check_file_target(path: Path, inputs: Iterable[Path | str]) -> None:
     _check_name_lengths(path)
     if path.is_dir():
         raise OutputError(f"cannot write {path}: it is a folder.")
+    if os.path.lexists(path):
+        mode = os.lstat(path).st_mode
+        if not (stat.S_ISREG(mode) or stat.S_ISLNK(mode)):
+            # the file is written by renaming a new one over it: that would replace /dev/null itself
+            raise OutputError(
+                f"cannot write {path}: it is {file_kind(mode)}, which ugvhdl does not replace; name a file."
+            )
     for p in inputs:
         if _same(path, Path(p)):
             raise OutputError(f"cannot write {path}: this command reads that file.")

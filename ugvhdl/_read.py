@@ -13,7 +13,7 @@ from pathlib import Path
 
 from .limits import MAX_INPUT_BYTES
 
-__all__ = ["InputFileError", "read_input_file"]
+__all__ = ["InputFileError", "file_kind", "read_input_file"]
 
 _KINDS = (
     (stat.S_ISDIR, "a folder"),
@@ -22,6 +22,11 @@ _KINDS = (
     (stat.S_ISBLK, "a block device"),
     (stat.S_ISSOCK, "a socket"),
 )
+
+
+def file_kind(mode: int) -> str:
+    """What a file that is not a regular one is, for a message: "a named pipe (FIFO)", "a folder", ..."""
+    return next((kind for test, kind in _KINDS if test(mode)), "not a regular file")
 
 
 class InputFileError(OSError):
@@ -43,8 +48,7 @@ def read_input_file(path: Path | str, what: str = "design file", limit: int = MA
     try:
         st = os.fstat(fd)
         if not stat.S_ISREG(st.st_mode):
-            kind = next((kind for test, kind in _KINDS if test(st.st_mode)), "not a regular file")
-            raise InputFileError(f"'{p}' is {kind}, not a {what}.")
+            raise InputFileError(f"'{p}' is {file_kind(st.st_mode)}, not a {what}.")
         too_big = f"a {what} may be at most {limit / 1e6:g} MB"
         if st.st_size > limit:
             raise InputFileError(f"the {what} '{p}' is {st.st_size / 1e6:.1f} MB; {too_big}.")

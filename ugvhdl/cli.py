@@ -231,7 +231,7 @@ def simulate(
     integers for the bit-true backends), OUT/summary.json and plots of the path and the speed. A --vcd path inside
     OUT is written into the new OUT.
     """
-    from ._files import OutputError, check_file_target, write_atomic
+    from ._files import MANIFEST, OutputError, check_file_target, write_atomic
     from .sim import run_mission, write_run
     from .sim.verilator import VerilatorError
 
@@ -249,6 +249,10 @@ def simulate(
             raise click.BadParameter(f"'{vcd}' is the output folder itself; name a file.", param_hint="--vcd")
         if real_folder in real_vcd.parents:
             vcd_in = real_vcd.relative_to(real_folder)
+            if vcd_in.as_posix() == MANIFEST:
+                raise click.BadParameter(
+                    f"'{vcd}' is the output folder's manifest; name another file.", param_hint="--vcd"
+                )
         else:
             try:
                 check_file_target(Path(vcd), inputs=[design])
@@ -256,9 +260,7 @@ def simulate(
                 raise click.BadParameter(str(exc), param_hint="--vcd") from None
     progress = _Progress(f"{g.mission.name} [{backend}]")
     with _output(folder, "simulate", force, reads=(design,)) as tmp:
-        tmp_vcd = None if vcd is None else tmp / (vcd_in or "_wave.vcd")
-        if tmp_vcd is not None:
-            tmp_vcd.parent.mkdir(parents=True, exist_ok=True)
+        tmp_vcd = None if vcd is None else tmp / ".ugvhdl-wave.vcd"  # moved into place after the run's files
         try:
             run = run_mission(g, backend, time_limit=time_limit, vcd=tmp_vcd, progress=progress)
         except VerilatorError as exc:
@@ -269,6 +271,13 @@ def simulate(
         if tmp_vcd is not None and vcd_in is None:
             write_atomic(Path(vcd), tmp_vcd.read_bytes(), inputs=[design])
             tmp_vcd.unlink()
+        elif tmp_vcd is not None:
+            if os.path.lexists(tmp / vcd_in):  # the run wrote a file of that name: neither may replace the other
+                raise click.BadParameter(
+                    f"'{vcd}' is the place of the run's own {vcd_in.as_posix()}; name another file.", param_hint="--vcd"
+                )
+            (tmp / vcd_in).parent.mkdir(parents=True, exist_ok=True)
+            os.replace(tmp_vcd, tmp / vcd_in)
     s = run.summary()
     status = "completed" if s["completed"] else "NOT completed"
     if s["diverged_at_s"] is not None:
