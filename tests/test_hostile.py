@@ -213,3 +213,22 @@ def test_a_vcd_in_the_place_of_the_manifest_is_refused(tmp_path, monkeypatch):
         "file.\n"
     )
     assert list(tmp_path.iterdir()) == []
+
+
+@pytest.mark.parametrize(
+    "vary, reach",
+    [
+        ("x0=N(0,1e300)", "'N(0,1e300)' lets 'x0' reach -6e+300 (within 6 standard deviations)"),
+        ("y0=U(-200,0)", "'U(-200,0)' lets 'y0' reach -200"),
+    ],
+)
+def test_a_start_the_controller_cannot_sense_is_a_usage_error(tmp_path, vary, reach):
+    """x0=N(0,1e300) flew, overflowed the distances to inf and ended in a traceback of the histogram plot."""
+    res = _run("montecarlo", DESIGN, "-n", "2", "--time-limit", "1", "-o", str(tmp_path / "mc"), "--vary", vary)
+    assert res.exit_code == 2, res.output
+    state = vary[0]
+    assert res.stderr.endswith(
+        f"Error: Invalid value for --vary: {reach}, outside the format of input '{state}', 'position' (s12.4): "
+        "-128 to 127.938; the controller could not sense such a start.\n"
+    )
+    assert list(tmp_path.iterdir()) == []

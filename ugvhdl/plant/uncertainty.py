@@ -128,15 +128,34 @@ def varied_names() -> tuple[str, ...]:
     return (*TruckParams.names(), *POSE_NAMES)
 
 
-def check_distribution(name: str, dist: Distribution, params: Mapping[str, float], initial: Mapping[str, float]):
-    """None, or why ``dist`` cannot vary ``name`` of a truck with these nominal values (a sentence)."""
+def check_distribution(
+    name: str,
+    dist: Distribution,
+    params: Mapping[str, float],
+    initial: Mapping[str, float],
+    sensed: Mapping[str, tuple[str, float, float]] | None = None,
+):
+    """None, or why ``dist`` cannot vary ``name`` of a truck with these nominal values (a sentence).
+
+    ``sensed`` gives, for a pose name, the input's format and its range (``"x": ("'position' (s12.4)", -128,
+    127.9375)``): a start the controller cannot sense is refused (x0=N(0,1e300) overflowed the figures)."""
     if name not in varied_names():
         return None  # the caller reports unknown names with its own hint
+    spread = " (within 6 standard deviations)" if dist.kind == "normal" else ""
     if name in POSE_NAMES:
-        return None
+        state = POSE_NAMES[name]
+        if sensed is None or state not in sensed:
+            return None
+        label, fmin, fmax = sensed[state]
+        lo, hi = dist.bounds(initial[state])
+        if fmin <= lo and hi <= fmax:
+            return None
+        return (
+            f"'{dist.text}' lets '{name}' reach {lo if lo < fmin else hi:g}{spread}, outside the format of input "
+            f"'{state}', {label}: {fmin:g} to {fmax:g}; the controller could not sense such a start."
+        )
     lo, hi = dist.bounds(params[name])
     if lo <= 0:
-        spread = " (within 6 standard deviations)" if dist.kind == "normal" else ""
         return f"'{dist.text}' lets truck parameter '{name}' reach {lo:g}{spread}; it must stay positive."
     if name == "steer_limit" and hi >= math.pi / 2:
         return f"'{dist.text}' lets 'steer_limit' reach {math.degrees(hi):g} deg; it must stay below 90 deg."
