@@ -232,3 +232,15 @@ def test_a_start_the_controller_cannot_sense_is_a_usage_error(tmp_path, vary, re
         "-128 to 127.938; the controller could not sense such a start.\n"
     )
     assert list(tmp_path.iterdir()) == []
+
+
+def test_a_design_start_distribution_the_controller_cannot_sense_is_a_located_error(tmp_path):
+    path = tmp_path / "d.yaml"
+    path.write_text(Path(DESIGN).read_text() + "uncertainty:\n  x0: N(0, 1e300)\n")
+    res = _run("check", str(path))
+    assert res.exit_code == 1, res.output
+    assert res.stderr == (
+        f"{path}:112:7: error: 'uncertainty.x0': 'N(0, 1e300)' lets 'x0' reach -6e+300 (within 6 standard "
+        "deviations), outside the format of input 'x', 'position' (s12.4): -128 to 127.938; the controller could "
+        "not sense such a start.\n1 error found.\n"
+    )

@@ -7,6 +7,7 @@ from collections.abc import Iterable
 from ..plant.uncertainty import Distribution, check_distribution, parse_distribution, varied_names
 from ..spec import Design
 from ..spec.schema import did_you_mean, one_of
+from ..spec.sensing import sensed_ranges
 
 __all__ = ["merge_vary", "parse_vary"]
 
@@ -33,26 +34,13 @@ def parse_vary(texts: Iterable[str], design: Design) -> dict[str, Distribution]:
         except ValueError as exc:
             problems.append(str(exc))
             continue
-        why = check_distribution(name, d, design.plant.params, design.plant.initial, _sensed(design))
+        why = check_distribution(name, d, design.plant.params, design.plant.initial, sensed_ranges(design.inputs))
         if why is not None:
             problems.append(why)
             continue
         out[name] = d
     if problems:
         raise ValueError(" ".join(problems))
-    return out
-
-
-def _sensed(design: Design) -> dict[str, tuple[str, float, float]]:
-    """The format and range of each input that senses a pose value (heading excepted: it is wrapped)."""
-    out = {}
-    for state in ("x", "y", "velocity"):
-        port = design.inputs.get(state)
-        if port is not None:
-            fmt = port.format
-            name = design.format_name(fmt, port.format_text)
-            label = f"'{name}' ({fmt})" if name != str(fmt) else str(fmt)
-            out[state] = (label, fmt.min_real, fmt.max_real)
     return out
 
 

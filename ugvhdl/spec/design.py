@@ -764,7 +764,7 @@ def parse_design(root: Node, path: str, text: str = "") -> Design:
     sensors = (
         check_sensors(sensors_node, ctx, INPUT_PORTS, top.get("sample_period")) if sensors_node is not None else {}
     )
-    uncertainty = check_uncertainty(uncertainty_node, ctx, plant) if uncertainty_node is not None else {}
+    uncertainty = check_uncertainty(uncertainty_node, ctx, plant, inputs) if uncertainty_node is not None else {}
     if ctx.errors:
         raise DesignErrors(ctx.errors)
     assert plant is not None

@@ -27,7 +27,7 @@ from ..errors import Location
 from ._yaml import Node
 from .schema import INVALID, Context, Number, Record, describe, did_you_mean, one_of
 
-__all__ = ["SensorSpec", "check_sensors", "check_uncertainty"]
+__all__ = ["SensorSpec", "check_sensors", "check_uncertainty", "sensed_ranges"]
 
 
 @dataclass(frozen=True)
@@ -108,9 +108,22 @@ def _hint(name: str, options: tuple[str, ...], noun: str) -> str:
     return hint if hint != "." else f"; the {noun} are {one_of(options, word='and')}."
 
 
-def check_uncertainty(node: Node, ctx: Context, plant: Any) -> dict[str, Any]:
+def sensed_ranges(inputs: dict[str, Any]) -> dict[str, tuple[str, float, float]]:
+    """For each input that senses a pose value, its format for a message and its range: a varied start must
+    stay where the controller can sense it (the heading is wrapped, so it is not limited)."""
+    out = {}
+    for state in ("x", "y", "velocity"):
+        port = inputs.get(state)
+        if port is not None:
+            fmt, text = port.format, port.format_text
+            out[state] = (f"'{text}' ({fmt})" if text and text != str(fmt) else str(fmt), fmt.min_real, fmt.max_real)
+    return out
+
+
+def check_uncertainty(node: Node, ctx: Context, plant: Any, inputs: dict[str, Any] | None = None) -> dict[str, Any]:
     """The distributions of ``node`` (the value of ``uncertainty:``) by name; ``plant`` is the checked
-    PlantSpec (None when it was wrong: then the nominal values cannot be checked against the ranges)."""
+    PlantSpec (None when it was wrong: then the nominal values cannot be checked against the ranges), ``inputs``
+    the checked input gateways (a varied start must fit their formats)."""
     from ..plant.uncertainty import check_distribution, parse_distribution, varied_names
 
     names = varied_names()
@@ -140,7 +153,7 @@ def check_uncertainty(node: Node, ctx: Context, plant: Any) -> dict[str, Any]:
             ctx.error(f"'uncertainty.{name}': {exc}", dnode.loc)
             continue
         if plant is not None:
-            why = check_distribution(name, dist, plant.params, plant.initial)
+            why = check_distribution(name, dist, plant.params, plant.initial, sensed_ranges(inputs or {}))
             if why is not None:
                 ctx.error(f"'uncertainty.{name}': {why}", dnode.loc)
                 continue
