@@ -244,3 +244,25 @@ def test_a_design_start_distribution_the_controller_cannot_sense_is_a_located_er
         "deviations), outside the format of input 'x', 'position' (s12.4): -128 to 127.938; the controller could "
         "not sense such a start.\n1 error found.\n"
     )
+
+
+def test_a_command_started_with_stderr_closed_still_runs(tmp_path):
+    """``ugvhdl simulate D 2>&-``: sys.stderr is None, and the status line crashed on ``None.isatty()``."""
+    env = dict(os.environ, PYTHONPATH=str(Path(__file__).parent.parent))
+    out = tmp_path / "out"
+    p = subprocess.run(
+        [
+            "sh",
+            "-c",
+            'exec "$0" -m ugvhdl simulate "$1" --time-limit 1 --no-plots -o "$2" 2>&-',
+            sys.executable,
+            DESIGN,
+            str(out),
+        ],
+        env=env,
+        stdout=subprocess.PIPE,
+        timeout=120,
+    )
+    assert p.returncode == 3, p.stdout  # the mission is not completed in 1 s
+    assert p.stdout.decode().startswith("star [float]: NOT completed: 0/6 waypoints in 1.0 s simulated")
+    assert (out / "trace.csv").is_file()

@@ -18,8 +18,8 @@ class StatusLine:
     """``show`` rewrites the status line (terminals only); ``log`` prints a line that stays, everywhere."""
 
     def __init__(self, stream: TextIO | None = None, tty: bool | None = None) -> None:
-        self.stream = stream or sys.stderr
-        self.tty = self.stream.isatty() if tty is None else tty
+        self.stream = stream or sys.stderr  # None when the command was started with stderr closed (2>&-)
+        self.tty = (self.stream is not None and self.stream.isatty()) if tty is None else tty
         self._open = False
 
     def show(self, text: str) -> None:
@@ -29,6 +29,8 @@ class StatusLine:
             self._open = True
 
     def log(self, text: str) -> None:
+        if self.stream is None:
+            return
         self.stream.write(("\r" if self.tty else "") + text + "\n")
         self.stream.flush()
         self._open = False

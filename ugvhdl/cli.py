@@ -150,7 +150,8 @@ class _Progress:
 
 def _say():
     """Step messages of a long command, on a terminal only."""
-    return (lambda msg: click.echo(f"  {msg} ...", err=True)) if sys.stderr.isatty() else None
+    tty = sys.stderr is not None and sys.stderr.isatty()  # None: started with stderr closed
+    return (lambda msg: click.echo(f"  {msg} ...", err=True)) if tty else None
 
 
 @click.group(cls=_Cli, context_settings={"help_option_names": ["-h", "--help"]})
