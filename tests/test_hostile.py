@@ -266,3 +266,25 @@ def test_a_command_started_with_stderr_closed_still_runs(tmp_path):
     assert p.returncode == 3, p.stdout  # the mission is not completed in 1 s
     assert p.stdout.decode().startswith("star [float]: NOT completed: 0/6 waypoints in 1.0 s simulated")
     assert (out / "trace.csv").is_file()
+
+
+def test_an_input_no_block_reads_is_a_located_warning(tmp_path):
+    """``dy = y_sp - x`` by a slip of the pen: the controller never reads y, and check said ok."""
+    path = _design_with(tmp_path, "    inputs: {x: x, y: y}", "    inputs: {x: x, y: x}")
+    path.write_text(path.read_text().replace("inputs: {a: planner.y_sp, b: y}", "inputs: {a: planner.y_sp, b: x}"))
+    res = _run("check", str(path))
+    assert res.exit_code == 0, res.output
+    assert res.stderr == f"{path}:49:3: warning: input 'y' is read by no block or output; the controller ignores it.\n"
+
+
+def test_a_block_that_drives_nothing_is_a_located_warning(tmp_path):
+    path = _design_with(
+        tmp_path,
+        "  motor_voltage: {from: speed_ctl, format: control}",
+        "  motor_voltage: {from: velocity, format: control}",
+    )
+    res = _run("check", str(path))
+    assert res.exit_code == 0, res.output
+    assert res.stderr == (
+        f"{path}:104:5: warning: block 'speed_ctl' drives no block and no output; its result is not used.\n"
+    )

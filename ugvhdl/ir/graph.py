@@ -158,6 +158,23 @@ def _format_label(design: Design, fmt: Format, written: str | None) -> str:
     return f"'{name}' ({fmt})" if name != str(fmt) else str(fmt)
 
 
+def _unused(design: Design, edges: list[Edge]) -> list[DesignWarning]:
+    """An input that no block reads, or a block whose outputs go nowhere, is most likely a wrong connection
+    (``dy = y_sp - x``): the design still works, so a warning."""
+    read = {e.src.split(".")[0] for e in edges}
+    out = [
+        DesignWarning(f"input '{name}' is read by no block or output; the controller ignores it.", p.loc)
+        for name, p in design.inputs.items()
+        if name not in read
+    ]
+    out += [
+        DesignWarning(f"block '{b.name}' drives no block and no output; its result is not used.", b.loc)
+        for b in design.blocks
+        if b.name not in read
+    ]
+    return out
+
+
 def _initial_outside(design: Design) -> list[DesignWarning]:
     """A truck that starts where its position or speed does not fit the input's format is sensed at the end of
     the format (the gateway saturates, or wraps) until it is back in range: a warning at the initial value."""
@@ -287,7 +304,7 @@ def build_graph(design: Design, mission: str | None = None) -> Graph:
             ]
         )
     remarks = sorted(
-        [*(r for b in blocks.values() for r in b.remarks), *_initial_outside(design)],
+        [*(r for b in blocks.values() for r in b.remarks), *_initial_outside(design), *_unused(design, edges)],
         key=lambda r: (r.loc or Location("", 0, 0), r.message),
     )
     return Graph(design, ms, blocks, balanced, formats, start, latency, latency + 2, remarks=remarks)
