@@ -104,8 +104,19 @@ class _Terminated(KeyboardInterrupt):
 _MAIN_PID = os.getpid()
 
 
+_SIGTERM_SEEN = False
+
+
+def _interrupted_code() -> int:
+    """The exit code of an interrupted command: 143 after SIGTERM, 130 after Ctrl-C, also where the command
+    caught the interruption to write what it had (montecarlo, wordlength)."""
+    return 143 if _SIGTERM_SEEN else 130
+
+
 def _on_sigterm(signum: int, frame: object) -> None:
+    global _SIGTERM_SEEN
     signal.signal(signal.SIGTERM, signal.SIG_DFL)  # a second SIGTERM ends the process at once
+    _SIGTERM_SEEN = True
     if os.getpid() != _MAIN_PID:  # a forked child: die as it would have without us
         os.kill(os.getpid(), signal.SIGTERM)
         return
@@ -142,7 +153,8 @@ class _Progress:
 
 def _say():
     """Step messages of a long command, on a terminal only."""
-    return (lambda msg: click.echo(f"  {msg} ...", err=True)) if sys.stderr.isatty() else None
+    tty = sys.stderr is not None and sys.stderr.isatty()  # None: started with stderr closed
+    return (lambda msg: click.echo(f"  {msg} ...", err=True)) if tty else None
 
 
 @click.group(cls=_Cli, context_settings={"help_option_names": ["-h", "--help"]})
@@ -200,7 +212,7 @@ def check(design: str) -> None:
     help="float: float64 reference; fixed: bit-true integer model; amaranth: the RTL in Amaranth's simulator, "
     "cycle by cycle; verilator: the generated Verilog compiled with Verilator.",
 )
-@click.option("--out", "-o", type=click.Path(file_okay=False), help="Output folder [build/sim/DESIGN-MISSION-BACKEND].")
+@click.option("--out", "-o", type=opt.OUT_DIR, help="Output folder [build/sim/DESIGN-MISSION-BACKEND].")
 @click.option(
     "--vcd", type=click.Path(dir_okay=False), help="Write the waveform of every simulated cycle (amaranth, verilator)."
 )
@@ -223,7 +235,7 @@ def simulate(
     integers for the bit-true backends), OUT/summary.json and plots of the path and the speed. A --vcd path inside
     OUT is written into the new OUT.
     """
-    from ._files import OutputError, check_file_target, write_atomic
+    from ._files import MANIFEST, OutputError, check_file_target, write_atomic
     from .sim import run_mission, write_run
     from .sim.verilator import VerilatorError
 
@@ -241,6 +253,10 @@ def simulate(
             raise click.BadParameter(f"'{vcd}' is the output folder itself; name a file.", param_hint="--vcd")
         if real_folder in real_vcd.parents:
             vcd_in = real_vcd.relative_to(real_folder)
+            if vcd_in.as_posix() == MANIFEST:
+                raise click.BadParameter(
+                    f"'{vcd}' is the output folder's manifest; name another file.", param_hint="--vcd"
+                )
         else:
             try:
                 check_file_target(Path(vcd), inputs=[design])
@@ -248,9 +264,7 @@ def simulate(
                 raise click.BadParameter(str(exc), param_hint="--vcd") from None
     progress = _Progress(f"{g.mission.name} [{backend}]")
     with _output(folder, "simulate", force, reads=(design,)) as tmp:
-        tmp_vcd = None if vcd is None else tmp / (vcd_in or "_wave.vcd")
-        if tmp_vcd is not None:
-            tmp_vcd.parent.mkdir(parents=True, exist_ok=True)
+        tmp_vcd = None if vcd is None else tmp / ".ugvhdl-wave.vcd"  # moved into place after the run's files
         try:
             run = run_mission(g, backend, time_limit=time_limit, vcd=tmp_vcd, progress=progress)
         except VerilatorError as exc:
@@ -261,6 +275,13 @@ def simulate(
         if tmp_vcd is not None and vcd_in is None:
             write_atomic(Path(vcd), tmp_vcd.read_bytes(), inputs=[design])
             tmp_vcd.unlink()
+        elif tmp_vcd is not None:
+            if os.path.lexists(tmp / vcd_in):  # the run wrote a file of that name: neither may replace the other
+                raise click.BadParameter(
+                    f"'{vcd}' is the place of the run's own {vcd_in.as_posix()}; name another file.", param_hint="--vcd"
+                )
+            (tmp / vcd_in).parent.mkdir(parents=True, exist_ok=True)
+            os.replace(tmp_vcd, tmp / vcd_in)
     s = run.summary()
     status = "completed" if s["completed"] else "NOT completed"
     if s["diverged_at_s"] is not None:
@@ -288,9 +309,7 @@ def simulate(
 @click.argument("run_a", type=click.Path(file_okay=False, exists=True))
 @click.argument("run_b", type=click.Path(file_okay=False, exists=True))
 @click.option("--design", "design_path", type=click.Path(dir_okay=False), help="Design of the runs (for waypoints).")
-@click.option(
-    "--out", "-o", type=click.Path(file_okay=False), help="Folder for compare.json and plots [RUN_B/compare]."
-)
+@click.option("--out", "-o", type=opt.OUT_DIR, help="Folder for compare.json and plots [RUN_B/compare].")
 @_force
 def compare(run_a: str, run_b: str, design_path: str | None, out: str | None, force: bool) -> None:
     """Compare two simulation folders: bit-exactness, first divergent sample, path deviation, error plots.
@@ -363,7 +382,7 @@ def compare(run_a: str, run_b: str, design_path: str | None, out: str | None, fo
     "[xc2vp30-7, xc3s1400an-4, xc3s1400an-5].",
 )
 @click.option("--mission", "-m", help="Mission whose waypoints fill the planner's ROM [the design's first].")
-@click.option("--out", "-o", type=click.Path(file_okay=False), help="Output folder [build/DESIGN].")
+@click.option("--out", "-o", type=opt.OUT_DIR, help="Output folder [build/DESIGN].")
 @click.option("--no-synth", is_flag=True, help="Write the Verilog and the resolved design only (no yosys run).")
 @click.option("--paths", type=opt.PATHS, default=10, show_default=True, help="How many worst timing paths to report.")
 @click.option(
@@ -480,7 +499,7 @@ def build(
 )
 @click.option("--timeout", type=opt.TIMEOUT, default=0.25, show_default=True, help="Seconds to wait for a response.")
 @click.option("--retries", type=opt.RETRIES, default=8, show_default=True, help="Resends of a frame before giving up.")
-@click.option("--out", "-o", type=click.Path(file_okay=False), help="Output folder [build/sim/DESIGN-MISSION-hil].")
+@click.option("--out", "-o", type=opt.OUT_DIR, help="Output folder [build/sim/DESIGN-MISSION-hil].")
 @click.option("--time-limit", type=opt.TIME_LIMIT, help="Give up after this much simulated time (s) [from the design].")
 @click.option("--no-plots", is_flag=True, help="Skip the PNG plots.")
 @click.option(
@@ -631,7 +650,7 @@ def _echo_open_board(folder: Path, b: dict) -> None:
 @click.option(
     "--tolerance", type=opt.TOLERANCE, default=0.5, show_default=True, help="Largest distance (m) from the float path."
 )
-@click.option("--out", "-o", required=True, type=click.Path(file_okay=False), help="Output folder.")
+@click.option("--out", "-o", required=True, type=opt.OUT_DIR, help="Output folder.")
 @click.option(
     "--margin", type=opt.MARGIN, default=1.25, show_default=True, help="Integer bits hold this many times the range."
 )
@@ -678,7 +697,7 @@ def wordlength(
     OUT/wordlength.json  ranges, overflow risks, formats old/new, error budget, cost before/after, every run
     OUT/report.md        the same for people: before/after table, error budget, overflow risks
 
-    Ctrl-C stops the sweep and writes the best proposal found so far (exit code 130).
+    Ctrl-C stops the sweep and writes the best proposal found so far (exit code 130; 143 after SIGTERM).
     """
     from .wordlength import SearchConfig, SweepProgress, default_model, propose, write_outputs
 
@@ -721,13 +740,13 @@ def wordlength(
     except KeyboardInterrupt:
         progress.close()
         click.echo("wordlength: interrupted before any candidate was evaluated; nothing written.", err=True)
-        raise SystemExit(130) from None
+        raise SystemExit(_interrupted_code()) from None
     for o in prop.overflow_original:
         click.echo(f"overflow risk in {design}: {o.message()}")
     s = prop.search
     if prop.text is None:
         click.echo(f"wordlength: no proposal: {s.message}; wrote {out}")
-        raise SystemExit(130 if prop.interrupted else 3)
+        raise SystemExit(_interrupted_code() if prop.interrupted else 3)
     syn = prop.synthesis
     if syn.get("before") and syn.get("after"):
         t = next(iter(syn["before"]))
@@ -743,7 +762,7 @@ def wordlength(
     )
     if prop.interrupted:
         click.echo(f"wordlength: interrupted; skipped: {', '.join(prop.skipped) or 'nothing'}", err=True)
-        raise SystemExit(130)
+        raise SystemExit(_interrupted_code())
     if not prop.ok:
         raise SystemExit(3)
 
@@ -771,7 +790,7 @@ def wordlength(
     help="Vary a truck parameter or the initial pose (x0, y0, heading0, velocity0), repeatable: M=±20%, "
     "R=U(0.4,0.6), x0=N(0,1), heading0=±5deg; replaces the design's 'uncertainty' entry of that name.",
 )
-@click.option("--out", "-o", type=click.Path(file_okay=False), help="Output folder [build/mc/DESIGN-MISSION-BACKEND].")
+@click.option("--out", "-o", type=opt.OUT_DIR, help="Output folder [build/mc/DESIGN-MISSION-BACKEND].")
 @click.option(
     "--time-limit", type=opt.TIME_LIMIT, help="Give up a run after this much simulated time (s) [from the design]."
 )
@@ -804,7 +823,7 @@ def montecarlo(
     OUT/paths.png, OUT/histograms.png, OUT/success_vs_NAME.png
 
     Run r depends on the seed and r only, so fixed and verilator give identical rows. Ctrl-C writes the runs
-    finished so far (exit code 130).
+    finished so far (exit code 130; 143 after SIGTERM).
     """
     from .montecarlo import merge_vary, parse_vary, run_campaign, write_campaign
     from .sim.verilator import VerilatorError
@@ -848,7 +867,7 @@ def montecarlo(
             status.close()
         if res is None or (res.interrupted and not res.rows):
             click.echo("montecarlo: interrupted before any run finished; nothing written.", err=True)
-            raise SystemExit(130)
+            raise SystemExit(_interrupted_code())
         texts = {k: v.text for k, v in dists.items()}
         s = write_campaign(res, g, tmp, backend, seed, texts, plots=not no_plots)
     lo, hi = s["success_rate_ci95"]
@@ -859,7 +878,7 @@ def montecarlo(
     )
     if res.interrupted:
         click.echo(f"montecarlo: interrupted; {s['runs']} of {runs} runs written.", err=True)
-        raise SystemExit(130)
+        raise SystemExit(_interrupted_code())
 
 
 def main() -> None:

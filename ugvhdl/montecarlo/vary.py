@@ -7,6 +7,7 @@ from collections.abc import Iterable
 from ..plant.uncertainty import Distribution, check_distribution, parse_distribution, varied_names
 from ..spec import Design
 from ..spec.schema import did_you_mean, one_of
+from ..spec.sensing import sensed_ranges
 
 __all__ = ["merge_vary", "parse_vary"]
 
@@ -33,7 +34,7 @@ def parse_vary(texts: Iterable[str], design: Design) -> dict[str, Distribution]:
         except ValueError as exc:
             problems.append(str(exc))
             continue
-        why = check_distribution(name, d, design.plant.params, design.plant.initial)
+        why = check_distribution(name, d, design.plant.params, design.plant.initial, sensed_ranges(design.inputs))
         if why is not None:
             problems.append(why)
             continue
