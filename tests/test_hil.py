@@ -227,6 +227,9 @@ def test_hil_whole_star_mission_matches_fixed(graph, board, fixed_star):
     assert s["completed"] and s["waypoints_reached"] == s["waypoints_total"] == 6
     assert run.samples == fixed_star.samples
     assert_same_as_fixed(run, fixed_star)
+    # the bit-true model beside the board counts the same saturations as the fixed backend and agrees
+    assert s["overflow_events"] == fixed_star.summary()["overflow_events"] == {"heading_ctl.out": 20}
+    assert s["bit_true_check"] == {"samples": run.samples, "agree": True, "first_divergence": None}
 
 
 @pytest.mark.slow

@@ -69,6 +69,7 @@ class HilBackend(Backend):
     """
 
     name = "hil"
+    hardware = True  # the bit-true model beside the board counts the overflow events and checks every sample
 
     def __init__(
         self,

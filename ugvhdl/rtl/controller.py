@@ -71,6 +71,22 @@ class BlockHardware(Elaboratable):
         return m
 
 
+def block_delays(graph: Graph, name: str) -> dict[str, int]:
+    """The balancing registers in front of each input port of block ``name``."""
+    return {e.dst.split(".")[1]: e.delay for e in graph.inputs_of(name)}
+
+
+def block_hardware(graph: Graph, name: str, expose_state: bool) -> BlockHardware:
+    """The hardware of block ``name`` with its balancing registers, as the controller instantiates it."""
+    edges = {e.dst.split(".")[1]: e for e in graph.inputs_of(name)}
+    return BlockHardware(
+        graph.blocks[name],
+        block_delays(graph, name),
+        {p: graph.edge_format(e) for p, e in edges.items()},
+        expose_state=expose_state,
+    )
+
+
 class ControllerTop(Elaboratable):
     """The controller core of a design (for one mission's waypoint ROM)."""
 
@@ -91,15 +107,9 @@ class ControllerTop(Elaboratable):
                 "waypoint": Signal(b.state_formats["index"].width, name="waypoint"),
                 "arrived": Signal(name="arrived"),
             }
-        self.hw: dict[str, BlockHardware] = {}
-        for name, block in graph.blocks.items():
-            edges = {e.dst.split(".")[1]: e for e in graph.inputs_of(name)}
-            self.hw[name] = BlockHardware(
-                block,
-                {p: e.delay for p, e in edges.items()},
-                {p: graph.edge_format(e) for p, e in edges.items()},
-                expose_state=expose_state or name == graph.planner,
-            )
+        self.hw: dict[str, BlockHardware] = {
+            name: block_hardware(graph, name, expose_state or name == graph.planner) for name in graph.blocks
+        }
 
     @property
     def cycles_to_done(self) -> int:

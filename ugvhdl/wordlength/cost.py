@@ -75,17 +75,15 @@ def rtl_features(graph: Graph) -> dict[str, float]:
     formats, balancing delays, waypoints), so that a search, which changes a few blocks per candidate, converts
     only those; the top level (input, valid, output and balancing registers) is counted from the graph.
     """
-    from ..rtl.controller import ControllerTop
+    from ..rtl.controller import block_delays, block_hardware
 
-    top = ControllerTop(graph, expose_state=False)
-    top._MustUse__silence = True  # only its blocks are converted (Amaranth would warn about an unused top)
     f = dict.fromkeys((*FEATURES, "ffs", "mults"), 0.0)
-    for name, hw in top.hw.items():
-        hw._MustUse__silence = True
-        key = _signature(graph, name, hw)
+    for name in graph.blocks:
+        expose = name == graph.planner  # the controller exposes only the planner's state (its status ports)
+        key = _signature(graph, name, block_delays(graph, name), expose)
         feats = _BLOCK_FEATURES.get(key)
-        if feats is None:
-            feats = _block_features(hw)
+        if feats is None:  # only a block that is converted is built (an unused Elaboratable would be warned of)
+            feats = _block_features(block_hardware(graph, name, expose))
             if len(_BLOCK_FEATURES) > 4096:
                 _BLOCK_FEATURES.clear()
             _BLOCK_FEATURES[key] = feats
@@ -106,12 +104,12 @@ def rtl_features(graph: Graph) -> dict[str, float]:
 _BLOCK_FEATURES: dict[str, dict[str, float]] = {}
 
 
-def _signature(graph: Graph, name: str, hw: Any) -> str:
-    b = hw.block
+def _signature(graph: Graph, name: str, delays: dict[str, int], expose_state: bool) -> str:
+    b = graph.blocks[name]
     params = sorted((k, str(v)) for k, v in b.p.items())
     rom = (tuple(b.mission.x), tuple(b.mission.y)) if b.TYPE == "mission_planner" else ()
     ins = sorted((p, str(f)) for p, f in graph.blocks[name].in_formats.items())
-    return repr((b.TYPE, params, ins, sorted(hw.delays.items()), rom, hw.expose_state))
+    return repr((b.TYPE, params, ins, sorted(delays.items()), rom, expose_state))
 
 
 def _block_features(hw: Any) -> dict[str, float]:
