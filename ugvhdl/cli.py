@@ -137,6 +137,20 @@ class _Cli(click.Group):
             raise SystemExit(143 if term else 130) from None
 
 
+def _bit_true_verdict(summary: dict, what: str, meaning: str) -> None:
+    """Exit 4 when the hardware and the bit-true model run beside it disagreed on a sample (summary.json keeps
+    the first divergence): the outputs are written, but the run does not stand for the design."""
+    check = summary.get("bit_true_check")
+    if check is not None and not check["agree"]:
+        d = check["first_divergence"]
+        click.echo(
+            f"error: {what} and the bit-true model disagree from sample {d['sample']} on: {d['column']} is "
+            f"{d['hardware']} in the hardware and {d['model']} in the model; {meaning} (summary.json records it).",
+            err=True,
+        )
+        raise SystemExit(4)
+
+
 class _Progress:
     """The mission's status line on a terminal; silent in logs (CI), where only the result line is printed."""
 
@@ -291,16 +305,7 @@ def simulate(
         f"{s['sim_time_s']:.1f} s simulated ({s['samples']} samples, {s['cycles']} cycles) in {s['wall_s']:.2f} s; "
         f"wrote {folder}"
     )
-    check = s.get("bit_true_check")
-    if check is not None and not check["agree"]:
-        d = check["first_divergence"]
-        click.echo(
-            f"error: the {backend} hardware and the bit-true model disagree from sample {d['sample']} on: "
-            f"{d['column']} is {d['hardware']} in the hardware and {d['model']} in the model; this is a bug in "
-            "ugvhdl (summary.json records it).",
-            err=True,
-        )
-        raise SystemExit(4)
+    _bit_true_verdict(s, f"the {backend} hardware", "this is a bug in ugvhdl")
     if not s["completed"]:
         raise SystemExit(3)
 
@@ -577,6 +582,7 @@ def hil(
         f"  link: {link['frames_sent']} frames sent, {link['resends']} resent, {link['damaged_responses']} damaged "
         f"responses, {link['board_link_errors']} frames dropped by the board"
     )
+    _bit_true_verdict(s, "the board", "the board runs another design or word lengths, or its hardware is faulty")
     if not s["completed"]:
         raise SystemExit(3)
 
