@@ -4,6 +4,7 @@ every way of splitting a campaign gives the same run for the same seed."""
 from __future__ import annotations
 
 import csv
+import io
 import json
 import math
 import re
@@ -254,6 +255,41 @@ def test_no_sensors_no_change():
     seen = []
     run_mission(g, "fixed", trucks=trucks, time_limit=20.0, record=False, monitor=lambda k, s, *_: seen.append(s.x))
     assert [r["x"] for r in one.rows] == [float(x[2]) for x in seen]
+
+
+def test_one_diverging_truck_stops_alone():
+    """Truck 1 of the batch has 1e-4 kg (its speed loop runs out of float64 at 8.1 s, as a single truck does
+    in test_plant): it stops there, not completed and diverged, while trucks 0 and 2 fly on to the end."""
+    from ugvhdl.montecarlo.campaign import Metrics
+
+    g = build_graph(load_design(RC_TRUCK), "star")
+    d = g.design
+    trucks = sample_trucks(d.plant.params, d.plant.initial, {}, 0, range(3))
+    trucks.params[1] = TruckParams.from_mapping({**d.plant.params, "M": 1.0e-4})
+    metrics = Metrics(g, trucks)
+    seen = []
+
+    def monitor(k, state, *rest):
+        seen.append(state.x.copy())
+        metrics(k, state, *rest)
+
+    run = run_mission(g, "float", trucks=trucks, time_limit=200.0, record=False, monitor=monitor)
+    metrics.finish(run)
+    assert np.isnan(run.diverged[0]) and run.diverged[1] == 8.1 and np.isnan(run.diverged[2])
+    assert run.arrived.tolist() == [True, False, True] and run.samples > 1000
+    s = run.summary()
+    assert (s["diverged_at_s"], s["batch_diverged"], s["batch_completed"], s["completed"]) == (None, 1, 2, True)
+    alone = run_mission(g, "float", time_limit=200.0)
+    assert [r["x"] for r in alone.rows] == [float(x[0]) for x in seen][: len(alone.rows)]  # truck 0 as alone
+    assert all(np.isfinite(x).all() for x in seen) and len({float(x[1]) for x in seen[81:]}) == 1  # frozen
+    rows = metrics.rows(range(3), trucks.drawn)
+    assert [(r.completed, r.diverged, r.samples) for r in rows] == [
+        (True, False, alone.samples),
+        (False, True, 81),
+        (True, False, alone.samples),
+    ]
+    csv_rows = list(csv.DictReader(io.StringIO(runs_csv(rows, []))))
+    assert [(r["completed"], r["diverged"]) for r in csv_rows] == [("1", "0"), ("0", "1"), ("1", "0")]
 
 
 def test_montecarlo_command(tmp_path):

@@ -726,7 +726,7 @@ def montecarlo(
     """Fly a mission RUNS times with sampled trucks and sensors: will the controller still complete it?
 
     \b
-    OUT/runs.csv          one row per run: the sampled values, completed, waypoints reached, samples,
+    OUT/runs.csv          one row per run: the sampled values, completed, diverged, waypoints reached, samples,
                           max/rms distance to the waypoint and cross-track error, saturation counts
     OUT/summary.json      runs, completed, success_rate with its 95 % Wilson interval, error percentiles
     OUT/paths.png, OUT/histograms.png, OUT/success_vs_NAME.png

@@ -6,7 +6,8 @@ simulated as one numpy batch (``float``, ``fixed``), one Verilator model per tru
 processes, and each gives the same row for run *r*; ``fixed`` and ``verilator`` give identical rows.
 
 A run's figures stop at the sample in which its truck reached the last waypoint, also in a batch whose other
-trucks drive on.
+trucks drive on, or at the sample in which it diverged (its loop left float64's range: it has not completed,
+and the batch's other trucks drive on).
 """
 
 from __future__ import annotations
@@ -22,7 +23,7 @@ import numpy as np
 
 from ..ir import Graph
 from ..plant.uncertainty import Distribution, TruckSample, sample_trucks
-from ..sim.loop import run_mission
+from ..sim.loop import MissionRun, run_mission
 
 __all__ = ["CampaignResult", "Metrics", "RunRow", "run_campaign", "simulate_runs"]
 
@@ -40,6 +41,7 @@ class RunRow:
     run: int
     drawn: dict[str, float]
     completed: bool
+    diverged: bool
     waypoints_reached: int
     samples: int
     max_dist_m: float
@@ -64,6 +66,7 @@ class Metrics:
         self.planner = graph.planner
         self.total = len(m.x)
         self.done = np.zeros(n, dtype=bool)
+        self.diverged = np.zeros(n, dtype=bool)
         self.samples = np.zeros(n, dtype=np.int64)
         self.reached = np.zeros(n, dtype=np.int64)
         self.max_d = np.zeros(n)
@@ -75,7 +78,9 @@ class Metrics:
         self.paths: list[np.ndarray] = []  # (n, 2) points every PATH_STRIDE samples, NaN once a truck is done
         self.k = 0
 
-    def __call__(self, k: int, state, sensed, res, waypoint: np.ndarray, arrived: np.ndarray) -> None:
+    def __call__(
+        self, k: int, state, sensed, res, waypoint: np.ndarray, arrived: np.ndarray, diverged: np.ndarray
+    ) -> None:
         active = ~self.done
         x, y = state.x, state.y
         wp = np.minimum(waypoint, self.total - 1)
@@ -104,8 +109,15 @@ class Metrics:
             self.reached = np.where(active, index + arrived, self.reached)
         if k % PATH_STRIDE == 0:
             self.paths.append(np.where(active[:, None], np.stack([x, y], axis=1), np.nan))
-        self.done |= arrived
+        self.diverged |= diverged & ~self.done & ~arrived
+        self.done |= arrived | diverged
         self.k = k + 1
+
+    def finish(self, run: MissionRun) -> None:
+        """Take the divergences the monitor did not see: those of a last sample with nothing to hold."""
+        late = ~self.done & ~np.isnan(run.diverged) if run.diverged is not None else np.zeros_like(self.done)
+        self.diverged |= late
+        self.done |= late
 
     def rows(self, runs: Sequence[int], drawn: Mapping[str, np.ndarray], only_done: bool = False) -> list[RunRow]:
         """One row per truck (with ``only_done``: the trucks that have finished, for an interrupted batch)."""
@@ -120,7 +132,8 @@ class Metrics:
                 RunRow(
                     int(r),
                     {k: float(v[j]) for k, v in drawn.items()},
-                    bool(self.done[j]),
+                    bool(self.done[j] and not self.diverged[j]),
+                    bool(self.diverged[j]),
                     int(self.reached[j]),
                     int(self.samples[j]),
                     float(self.max_d[j]),
@@ -180,11 +193,12 @@ def simulate_runs(
             on_sample(metrics)
 
     try:
-        run_mission(
+        run = run_mission(
             graph, ctrl, trucks=trucks, seed=seed, runs=runs, record=False, time_limit=time_limit, monitor=monitor
         )
     except KeyboardInterrupt:
         return ChunkResult(metrics.rows(runs, trucks.drawn, only_done=True), True, metrics.k * trucks.n)
+    metrics.finish(run)
     rows = metrics.rows(runs, trucks.drawn)
     try:
         for row in rows:
@@ -208,10 +222,11 @@ def _one_by_one(graph, seed, runs, vary, time_limit, on_run) -> ChunkResult:
             trucks = sample_trucks(p.params, p.initial, vary, seed, [r])
             metrics = Metrics(graph, trucks)
             ctrl = VerilatorBackend(graph, verilog=verilog)
-            run_mission(
+            run = run_mission(
                 graph, ctrl, trucks=trucks, seed=seed, runs=[r], record=False, time_limit=time_limit, monitor=metrics
             )
             ctrl.model.close()
+            metrics.finish(run)
             (row,) = metrics.rows([r], trucks.drawn)
             rows.append(row)
             samples += metrics.k

@@ -36,13 +36,26 @@ def wilson(successes: int, n: int, z: float = 1.959963984540054) -> tuple[float,
 def runs_csv(rows: list[RunRow], drawn: list[str]) -> str:
     buf = io.StringIO()
     w = csv.writer(buf, lineterminator="\n")
-    w.writerow(["run", *drawn, "completed", "waypoints_reached", "samples", *FIGURES, "sat_inputs", "steer_at_limit"])
+    w.writerow(
+        [
+            "run",
+            *drawn,
+            "completed",
+            "diverged",
+            "waypoints_reached",
+            "samples",
+            *FIGURES,
+            "sat_inputs",
+            "steer_at_limit",
+        ]
+    )
     for r in rows:
         w.writerow(
             [
                 r.run,
                 *(repr(r.drawn[k]) for k in drawn),
                 int(r.completed),
+                int(r.diverged),
                 r.waypoints_reached,
                 r.samples,
                 *(repr(getattr(r, f)) for f in FIGURES),
@@ -68,6 +81,7 @@ def summary(res: CampaignResult, graph: Graph, backend: str, seed: int, vary: di
         "runs_requested": res.runs_requested,
         "interrupted": res.interrupted,
         "completed": done,
+        "diverged": sum(r.diverged for r in rows),
         "success_rate": done / len(rows) if rows else None,
         "success_rate_ci95": [lo, hi],
         "vary": vary,

@@ -2,8 +2,11 @@
 
 Each sample the plant state is sensed (the heading wrapped to (-π, π], as a compass gives it), the controller
 computes, and its outputs are held over the sample period while the plant advances exactly (zero-order hold).
-The loop stops when every truck has reached its last waypoint, when the time limit has passed, or when an
-unstable loop has run the truck's state or the controller's outputs out of float64 (``diverged_at_s``).
+The loop stops when every truck has reached its last waypoint or diverged, or when the time limit has passed.
+A truck *diverges* when an unstable loop runs its state or its controller's outputs out of float64: that truck
+stops there (its state, waypoint and arrival are frozen, and it has not arrived unless it had before), and the
+other trucks of the batch drive on, so one absurd sampled truck does not end a Monte Carlo batch. A single truck
+thus ends its run where it diverged (``diverged_at_s``).
 """
 
 from __future__ import annotations
@@ -26,6 +29,7 @@ from .sensors import SensorBank
 __all__ = ["MissionRun", "run_mission", "wrap_pi"]
 
 PLANT_COLUMNS = ("x", "y", "psi", "v", "i", "omega", "dist")
+_STATE_FIELDS = ("i", "omega", "v", "x", "y", "psi", "dist")  # TruckState's order
 
 
 def _native(x: Any) -> Any:
@@ -55,7 +59,8 @@ class MissionRun:
     arrived: np.ndarray | None = None
     events: dict[str, int] = field(default_factory=dict)
     ranges: dict[str, tuple[float, float]] = field(default_factory=dict)
-    diverged_s: float | None = None  # when the closed loop overflowed float64 (and the run stopped), if it did
+    diverged_s: float | None = None  # when truck 0's loop overflowed float64 (and it stopped), if it did
+    diverged: np.ndarray | None = None  # per truck: when it diverged (s), NaN if it did not
 
     @property
     def waypoints_total(self) -> int:
@@ -81,6 +86,7 @@ class MissionRun:
             "final_position": [last.get("x"), last.get("y")],
             "batch": int(reached.shape[0]),
             "batch_completed": int(np.count_nonzero(arrived)),
+            "batch_diverged": int(np.count_nonzero(~np.isnan(self.diverged))) if self.diverged is not None else 0,
             "overflow_events": dict(sorted(self.events.items())),
             "diverged_at_s": self.diverged_s,
             "wall_s": round(self.wall_s, 3),
@@ -105,8 +111,9 @@ def run_mission(
 
     ``trucks`` gives each truck of the batch its own parameters and initial pose (else the design's). The
     design's sensors draw from ``seed`` and the trucks' run numbers ``runs`` (default 0..n-1).
-    ``monitor(k, state, sensed, result, waypoint, arrived)`` sees every sample: the plant state and the
-    waypoint index the sample started with, the sensed values, the controller's result and who has arrived.
+    ``monitor(k, state, sensed, result, waypoint, arrived, diverged)`` sees every sample: the plant state and
+    the waypoint index the sample started with, the sensed values, the controller's result, who has arrived and
+    who has diverged (a truck is seen in the sample it diverged in, with the last state it had in range).
     """
     design = graph.design
     dt = design.sample_period
@@ -127,6 +134,8 @@ def run_mission(
     run = MissionRun(ctrl.name, graph.mission.name, graph)
     waypoint = np.zeros(n, dtype=np.int64)
     arrived = np.zeros(n, dtype=bool)
+    dead = np.zeros(n, dtype=bool)  # the trucks that have diverged: frozen from then on
+    diverged = np.full(n, np.nan)
     k = 0
     t0 = time.perf_counter()
     last_report = [t0]
@@ -135,20 +144,29 @@ def run_mission(
 
     def sense() -> Arrays | None:
         nonlocal sensed
-        if k >= max_samples or arrived.all() or run.diverged_s is not None:
+        if k >= max_samples or (arrived | dead).all():
             return None
         sensed = {"x": state.x, "y": state.y, "heading": wrap_pi(state.psi), "velocity": state.v}
         if sensors is not None:
             sensed = sensors.apply(k, sensed)
         return sensed
 
+    def diverge(bad: np.ndarray, at: float) -> None:
+        diverged[bad & ~dead] = round(at, 9)
+        dead[:] |= bad
+
     def apply(res: SampleResult) -> None:
         nonlocal state, k, waypoint, arrived
         volts, steer = res.outputs["motor_voltage"], res.outputs["steering"]
+        was_dead = dead.copy() if dead.any() else None
         if not (np.isfinite(volts).all() and np.isfinite(steer).all()):
-            run.diverged_s = round(k * dt, 9)  # the controller overflowed: there is nothing to hold
-            return
-        if record:
+            # the controller overflowed: there is nothing to hold for these trucks
+            diverge(~(np.isfinite(volts) & np.isfinite(steer)), k * dt)
+            if dead.all():
+                return
+        if dead.any():  # the frozen trucks are stepped with zero outputs, then put back where they were
+            volts, steer = np.where(dead, 0.0, volts), np.where(dead, 0.0, steer)
+        if record and not dead[0]:
             row: dict[str, Any] = {"sample": k, "time": round(k * dt, 9)}
             row.update({c: float(getattr(state, c)[0]) for c in PLANT_COLUMNS})
             # raw integers where the backend is bit-true, real values for the float reference
@@ -168,24 +186,34 @@ def run_mission(
         before, at = state, waypoint
         state = plant.step(state, volts, steer)
         if not all(np.isfinite(getattr(state, c)).all() for c in PLANT_COLUMNS):
-            run.diverged_s = round((k + 1) * dt, 9)  # an unstable loop ran the truck's state out of float64
+            # an unstable loop ran these trucks' state out of float64
+            finite = np.logical_and.reduce([np.isfinite(getattr(state, c)) for c in PLANT_COLUMNS])
+            diverge(~finite, (k + 1) * dt)
+        if dead.any():
+            state = TruckState(*(np.where(dead, getattr(before, c), getattr(state, c)) for c in _STATE_FIELDS))
         run.cycles += res.cycles
         if planner is not None:
-            waypoint = np.asarray(res.state[f"{planner}.index"]).astype(np.int64)
-            arrived = np.asarray(res.state[f"{planner}.arrived"]).astype(bool)
+            new_wp = np.asarray(res.state[f"{planner}.index"]).astype(np.int64)
+            new_arr = np.asarray(res.state[f"{planner}.arrived"]).astype(bool)
+            if was_dead is not None:  # a frozen truck keeps the status it had (from inputs still in range)
+                new_wp, new_arr = np.where(was_dead, waypoint, new_wp), np.where(was_dead, arrived, new_arr)
+            waypoint, arrived = new_wp, new_arr
         if monitor is not None:
-            monitor(k, before, sensed, res, at, arrived)
+            monitor(k, before, sensed, res, at, arrived, dead)
         k += 1
         now = time.perf_counter()
         if progress is not None and now - last_report[0] > 0.25:
             last_report[0] = now
             progress(int(waypoint[0]) + int(arrived[0]), run.waypoints_total, k * dt)
 
-    ctrl.run(sense, apply)
+    with np.errstate(over="ignore", invalid="ignore"):  # a diverging truck is detected and stopped, not warned of
+        ctrl.run(sense, apply)
     run.wall_s = time.perf_counter() - t0
     run.samples = k
     run.waypoints_reached = waypoint + arrived.astype(np.int64)
     run.arrived = arrived
+    run.diverged = diverged
+    run.diverged_s = None if math.isnan(diverged[0]) else float(diverged[0])
     run.events = dict(ctrl.events.counts)
     run.ranges = dict(getattr(ctrl, "ranges", {}))
     if progress is not None:
