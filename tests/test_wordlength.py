@@ -27,6 +27,7 @@ from ugvhdl.sim import run_mission
 from ugvhdl.spec import parse_design_text
 from ugvhdl.wordlength import (
     BudgetPoint,
+    CampaignCriterion,
     DaskPool,
     LocalPool,
     SearchConfig,
@@ -37,7 +38,9 @@ from ugvhdl.wordlength import (
     calibrate,
     default_model,
     error_budget,
+    evaluate_campaign,
     evaluate_candidate,
+    fly_campaign,
     int_bits_for,
     record_ranges,
     rtl_features,
@@ -254,6 +257,71 @@ def test_candidate_verdicts(tiny, tiny_refs):
     assert not inv["valid"] and "does not fit the planner's format" in inv["error"]
 
 
+# --- the Monte Carlo criterion --------------------------------------------------------------------------------
+
+MC_SENSED = """sensors:
+  x: {noise: 0.3}
+  y: {noise: 0.3}
+  heading: {noise: 2 deg}
+uncertainty:
+  M: ±20%
+  x0: N(0, 0.5)
+
+formats:"""
+MC = CampaignCriterion(6, 0.8, 3)  # 5 of 6 runs needed
+
+
+@pytest.fixture(scope="module")
+def mc_tiny(tmp_path_factory) -> Path:
+    """The tiny design with noisy sensors, uncertain trucks and a 6 s time limit (its runs take 3.2-4.1 s)."""
+    t = tiny_text().replace("\n\nformats:", "\n\n" + MC_SENSED, 1)
+    p = tmp_path_factory.mktemp("wlmc") / "mc_tiny.yaml"
+    p.write_text(re.sub(r"^time_limit: [\d.]+", "time_limit: 6.0", t, flags=re.M))
+    return p
+
+
+def test_campaign_criterion_decides(mc_tiny):
+    text = mc_tiny.read_text()
+    d = parse_design_text(text, str(mc_tiny))
+    twins = {m: fly_campaign(build_graph(d, m), "float", MC, keep_xy=True) for m in d.missions}
+    assert [(c.completed, xy.shape) for c, xy in twins.values()] == [(6, (6, 41, 2)), (6, (6, 37, 2))]
+    refs = {m: xy for m, (_, xy) in twins.items()}
+
+    def judge(txt: str, tolerance: float) -> list[tuple]:
+        v = evaluate_campaign(txt, str(mc_tiny), refs, tolerance, MC, early_stop=False)
+        return [v["ok"], v["progress"], *((c["completed"], c["succeeded"]) for c in v["campaigns"])]
+
+    assert judge(text, 0.5) == [True, 1.0, (6, 6), (6, 6)]
+    # 4 fractional bits of control: every truck still gets there, but most stray from their float twins.
+    c4 = replaced(text, ("control: s32.16", "control: s32.4"))
+    assert judge(c4, 0.5) == [False, 0.4, (6, 2), (6, 3)]
+    assert judge(c4, math.inf) == [True, 1.0, (6, 6), (6, 6)]  # an infinite tolerance judges completion alone
+    # None: whole volts drive the truck at half speed, and no run arrives within the 6 s.
+    c0 = replaced(text, ("control: s32.16", "control: s32.0"))
+    assert judge(c0, math.inf) == [False, 0.0, (0, 0), (0, 0)]
+    v = evaluate_campaign(c0, str(mc_tiny), refs, math.inf, MC)
+    assert len(v["campaigns"]) == 1 and v["max_deviation_m"] > 1  # the first failed mission ends the evaluation
+    assert v == {**evaluate_campaign(c0, str(mc_tiny), refs, math.inf, MC), "wall_s": v["wall_s"]}  # same trucks
+
+
+@pytest.mark.parametrize(
+    ("args", "message"),
+    [
+        ((0, 0.9, 0), "The number of Monte Carlo runs must be a whole number of at least 1, not 0."),
+        ((5, math.nan, 0), "The least success rate must be a number above 0 and at most 1, not nan."),
+        ((5, 0.0, 0), "The least success rate must be a number above 0 and at most 1, not 0.0."),
+        ((5, 1.5, -1), "The least success rate must be a number above 0 and at most 1, not 1.5. "
+         "The seed must be a whole number of at least 0, not -1."),
+    ],
+)  # fmt: skip
+def test_campaign_criterion_is_checked(args, message):
+    with pytest.raises(ValueError) as e:
+        CampaignCriterion(*args)
+    assert str(e.value) == message
+    assert (CampaignCriterion(100, 0.99).required, CampaignCriterion(7, 0.5).required) == (99, 4)
+    assert CampaignCriterion(3, 1).required == 3
+
+
 # --- the error budget -----------------------------------------------------------------------------------------
 
 
@@ -435,6 +503,65 @@ def test_cli_user_mistakes(tiny, tmp_path):
     assert r.exit_code == 1 and "the design has no mission 'nowhere'; it has hook, back." in r.output
     r = run(cli, ["wordlength", str(tiny), "--tolerance", "0", "--out", str(tmp_path / "o")])
     assert r.exit_code == 2 and "--tolerance" in r.output
+    assert not (tmp_path / "o").exists()
+
+
+def test_cli_searches_by_the_monte_carlo_criterion(mc_tiny, tmp_path):
+    out = tmp_path / "out"
+    r = CliRunner().invoke(
+        cli,
+        ["wordlength", str(mc_tiny), "-m", "hook", "--runs", "6", "--min-success", "0.8", "--seed", "3",
+         "--out", str(out), "--no-synth", "--no-amaranth", "--workers", "1", "--no-split", "--no-params",
+         "--max-frac", "8"],
+    )  # fmt: skip
+    assert r.exit_code == 0, r.output
+    assert (
+        "Monte Carlo runs completed within 0.5 m of their float twins: hook 6/6 (float 6 completed) (at least 5 "
+        "needed)" in r.output
+    )
+    j = json.loads((out / "wordlength.json").read_text())
+    assert j["config"]["criterion"] == "montecarlo"
+    assert j["config"]["montecarlo"] == {"runs": 6, "min_success": 0.8, "seed": 3, "required": 5}
+    assert {k["name"]: k["new"] for k in j["knobs"]} == {"position": "s7.2", "angle": "s5.2", "control": "s13.7"}
+    mc = j["montecarlo"]
+    assert (mc["float"]["hook"]["completed"], mc["proposal"]["hook"]["succeeded"]) == (6, 6)
+    assert mc["original"]["hook"]["ok"] and j["ok"]
+    # The criterion decided the search: each one-bit-smaller neighbour of the proposal was flown and failed it.
+    seen = {tuple(sorted(e["formats"].items())): e for e in j["evaluations"]}
+    best = {"position": "s7.2", "angle": "s5.2", "control": "s13.7"}
+    for name, fewer in (("position", "s6.1"), ("angle", "s4.1"), ("control", "s12.6")):
+        down = seen[tuple(sorted({**best, name: fewer}.items()))]
+        assert not down["ok"] and down["succeeded"]["hook"] < 5
+    assert seen[tuple(sorted(best.items()))]["succeeded"] == {"hook": 6}
+    proposed = (out / "proposed.yaml").read_text()
+    assert proposed.startswith(
+        "# wordlength: formats proposed by 'ugvhdl wordlength' for the missions hook, each completing at least 5 "
+        "of 6 Monte Carlo runs (seed 3)\n# within 0.5 m of their float twins"
+    )
+    report = (out / "report.md").read_text()
+    assert "Monte Carlo criterion: at least 5 of 6 runs per mission (seed 3) completed and within 0.5 m" in report
+    assert "| Monte Carlo runs completed within the tolerance (fixed) (float: hook 6/6) |" in report
+
+
+@pytest.mark.parametrize(
+    ("args", "message"),
+    [
+        (["--runs", "5", "--min-success", "nan"],
+         "Invalid value for --min-success: must be a share of the runs, above 0 and at most 1."),
+        (["--runs", "5", "--min-success", "0"],
+         "Invalid value for --min-success: must be a share of the runs, above 0 and at most 1."),
+        (["--runs", "5", "--min-success", "1.01"],
+         "Invalid value for --min-success: must be a share of the runs, above 0 and at most 1."),
+        (["--runs", "0"], "Invalid value for '--runs': 0 is not in the range x>=1."),
+        (["--min-success", "0.9"], "--min-success and --seed need --runs (the Monte Carlo criterion's runs per "
+         "mission)."),
+        (["--runs", "5", "--seed", "-1"], "Invalid value for '--seed': -1 is not in the range x>=0."),
+    ],
+)  # fmt: skip
+def test_cli_monte_carlo_criterion_mistakes(mc_tiny, tmp_path, args, message):
+    r = CliRunner().invoke(cli, ["wordlength", str(mc_tiny), "--out", str(tmp_path / "o"), *args])
+    assert r.exit_code == 2
+    assert message in " ".join(r.output.split()), r.output
     assert not (tmp_path / "o").exists()
 
 

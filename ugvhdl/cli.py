@@ -581,6 +581,15 @@ def _echo_board(folder: Path, b: dict) -> None:
 @click.option(
     "--max-frac", type=int, default=16, show_default=True, help="Fractional bits of the high-precision start."
 )
+@click.option(
+    "--runs",
+    "mc_runs",
+    type=click.IntRange(min=1),
+    help="Judge candidates by Monte Carlo instead of the tolerance: this many runs per mission with the design's "
+    "sensors and uncertainty, on the fixed backend.",
+)
+@click.option("--min-success", type=float, help="With --runs: the least share of runs to complete [0.99].")
+@click.option("--seed", type=click.IntRange(min=0), help="With --runs: the seed of every candidate's campaign [0].")
 @_force
 def wordlength(
     design: str,
@@ -596,10 +605,14 @@ def wordlength(
     no_amaranth: bool,
     mult_weight: float,
     max_frac: int,
+    mc_runs: int | None,
+    min_success: float | None,
+    seed: int | None,
     force: bool,
 ) -> None:
     """Search the fixed-point formats of DESIGN: the cheapest word lengths with which the truck still reaches
-    every waypoint and stays within TOLERANCE of the float path (chapter 7's missing tool).
+    every waypoint and stays within TOLERANCE of the float path (chapter 7's missing tool), or with --runs:
+    with which at least MIN_SUCCESS of a Monte Carlo campaign's runs complete every mission.
 
     \b
     OUT/proposed.yaml    the design with the new formats, each change commented
@@ -616,6 +629,15 @@ def wordlength(
         raise click.BadParameter("must be at least 1 (no headroom).", param_hint="--margin")
     if workers < 1:
         raise click.BadParameter("must be at least 1.", param_hint="--workers")
+    criterion = None
+    if mc_runs is None and (min_success is not None or seed is not None):
+        raise click.UsageError("--min-success and --seed need --runs (the Monte Carlo criterion's runs per mission).")
+    if mc_runs is not None:
+        from .wordlength.evaluate import CampaignCriterion
+
+        if min_success is not None and not (0 < min_success <= 1):  # NaN too
+            raise click.BadParameter("must be a share of the runs, above 0 and at most 1.", param_hint="--min-success")
+        criterion = CampaignCriterion(mc_runs, 0.99 if min_success is None else min_success, seed or 0)
     d = _load(design)
     for m in missions:
         if m not in d.missions:
@@ -628,6 +650,7 @@ def wordlength(
         max_frac=max_frac,
         split=not no_split,
         params=not no_params,
+        campaign=criterion,
     )
     progress = SweepProgress()
     try:
@@ -671,9 +694,21 @@ def wordlength(
         cost = f"~{prop.estimates['before']['luts']:.0f} -> ~{prop.estimates['after']['luts']:.0f} LUTs (model)"
     dev = max((r.max_deviation_m for ms in prop.verification.values() for r in ms.values()), default=float("nan"))
     verdict = "passes" if prop.ok else "does NOT pass"
+    if criterion is not None:
+        flt = prop.campaigns.get("float", {})
+        done = ", ".join(
+            f"{m} {c.succeeded}/{c.runs}" + (f" (float {flt[m].completed} completed)" if m in flt else "")
+            for m, c in prop.campaigns.get("proposal", {}).items()
+        )
+        judged = (
+            f"Monte Carlo runs completed within {tolerance:g} m of their float twins: {done} "
+            f"(at least {criterion.required} needed)"
+        )
+    else:
+        judged = f"largest deviation {dev:.3f} m (tolerance {tolerance:g} m)"
     click.echo(
-        f"wordlength: proposal {verdict}: {cost}; largest deviation {dev:.3f} m (tolerance {tolerance:g} m); "
-        f"{len(s.evaluations)} evaluations on {prop.pool}; wrote {out}"
+        f"wordlength: proposal {verdict}: {cost}; {judged}; {len(s.evaluations)} evaluations on {prop.pool}; "
+        f"wrote {out}"
     )
     if prop.interrupted:
         click.echo(f"wordlength: interrupted; skipped: {', '.join(prop.skipped) or 'nothing'}", err=True)

@@ -51,6 +51,7 @@ class RunRow:
     sat_inputs: int
     steer_at_limit: int
     path: np.ndarray = field(repr=False, default_factory=lambda: np.zeros((0, 2)))
+    max_deviation_m: float = math.nan  # from its reference path, where the batch was given references
 
 
 class Metrics:
@@ -77,6 +78,23 @@ class Metrics:
         self.sat_steer = np.zeros(n, dtype=np.int64)
         self.paths: list[np.ndarray] = []  # (n, 2) points every PATH_STRIDE samples, NaN once a truck is done
         self.k = 0
+        self.xy: list[np.ndarray] | None = None  # with keep_xy(): (n, 2) every sample, NaN once a truck is done
+        self.ref: np.ndarray | None = None  # with compare_with(): (n, K, 2) reference paths, NaN after their end
+        self.dev = np.zeros(n)
+
+    def keep_xy(self) -> None:
+        """Keep every sample's position (the reference paths of a word-length campaign)."""
+        self.xy = []
+
+    def compare_with(self, ref: np.ndarray) -> None:
+        """Track each truck's largest distance from its reference path ``ref[j]`` (n, K, 2, NaN after its end),
+        over the samples both have."""
+        self.ref = ref
+
+    def xy_array(self) -> np.ndarray:
+        """The kept positions as (n, samples, 2), NaN where a truck was done."""
+        n = len(self.done)
+        return np.stack(self.xy, axis=1) if self.xy else np.zeros((n, 0, 2))
 
     def __call__(
         self, k: int, state, sensed, res, waypoint: np.ndarray, arrived: np.ndarray, diverged: np.ndarray
@@ -109,6 +127,11 @@ class Metrics:
             self.reached = np.where(active, index + arrived, self.reached)
         if k % PATH_STRIDE == 0:
             self.paths.append(np.where(active[:, None], np.stack([x, y], axis=1), np.nan))
+        if self.xy is not None:
+            self.xy.append(np.where(active[:, None], np.stack([x, y], axis=1), np.nan))
+        if self.ref is not None and k < self.ref.shape[1]:
+            dd = np.hypot(x - self.ref[:, k, 0], y - self.ref[:, k, 1])
+            self.dev = np.where(active & ~np.isnan(dd), np.maximum(self.dev, dd), self.dev)
         self.diverged |= diverged & ~self.done & ~arrived
         self.done |= arrived | diverged
         self.k = k + 1
@@ -143,6 +166,7 @@ class Metrics:
                     int(self.sat_in[j]),
                     int(self.sat_steer[j]),
                     p[~np.isnan(p[:, 0])],
+                    float(self.dev[j]) if self.ref is not None else math.nan,
                 )
             )
         return out
@@ -153,6 +177,7 @@ class ChunkResult:
     rows: list[RunRow]
     interrupted: bool = False
     truck_samples: int = 0  # samples simulated, summed over trucks (those of a batch after arrival too)
+    xy: np.ndarray | None = None  # with keep_xy: every truck's position per sample (n, samples, 2)
 
 
 def simulate_runs(
@@ -167,11 +192,14 @@ def simulate_runs(
     on_sample: Callable[[Metrics], None] | None = None,
     one_by_one: bool = False,
     verilog: str | None = None,
+    keep_xy: bool = False,
+    reference: np.ndarray | None = None,
 ) -> ChunkResult:
     """Simulate the runs ``runs`` as one batch: numpy arrays on ``float``/``fixed``, a batch of Verilated
     models inside the C++ harness on ``verilator`` (``one_by_one``: one closed loop per truck instead).
 
-    A Ctrl-C returns the runs finished so far, marked ``interrupted``.
+    ``keep_xy`` keeps every run's path sample by sample; ``reference`` (such paths, one per run) gives each row
+    its largest distance from its reference. A Ctrl-C returns the runs finished so far, marked ``interrupted``.
     """
     p = graph.design.plant
     if backend == "verilator" and one_by_one:
@@ -183,6 +211,10 @@ def simulate_runs(
 
         ctrl = VerilatorBatchBackend(graph, trucks.n, verilog=verilog)
     metrics = Metrics(graph, trucks)
+    if keep_xy:
+        metrics.keep_xy()
+    if reference is not None:
+        metrics.compare_with(reference)
     last = [time.perf_counter()]
 
     def monitor(*args: Any) -> None:
@@ -206,7 +238,7 @@ def simulate_runs(
                 on_run(row)
     except KeyboardInterrupt:  # every run of the batch has finished: keep them all
         return ChunkResult(rows, True, metrics.k * trucks.n)
-    return ChunkResult(rows, False, metrics.k * trucks.n)
+    return ChunkResult(rows, False, metrics.k * trucks.n, metrics.xy_array() if keep_xy else None)
 
 
 def _one_by_one(graph, seed, runs, vary, time_limit, on_run) -> ChunkResult:

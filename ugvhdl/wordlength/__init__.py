@@ -11,7 +11,16 @@ amaranth backends, an error budget) and :func:`write_outputs` writes ``proposed.
 from .budget import BudgetEntry, BudgetPoint, error_budget
 from .cost import CostEstimate, CostModel, calibrate, default_model, rtl_features, synthesis_figures
 from .edit import YamlEditor
-from .evaluate import MissionResult, Verdict, evaluate_candidate, fly
+from .evaluate import (
+    CampaignCriterion,
+    CampaignOutcome,
+    MissionResult,
+    Verdict,
+    evaluate_campaign,
+    evaluate_candidate,
+    fly,
+    fly_campaign,
+)
 from .knobs import Knob, SearchSpace, Use
 from .pool import DaskPool, LocalPool, Pool, SerialPool, make_pool
 from .progress import SweepProgress
@@ -25,6 +34,8 @@ __all__ = [
     "DEFAULT_TARGETS",
     "BudgetEntry",
     "BudgetPoint",
+    "CampaignCriterion",
+    "CampaignOutcome",
     "CostEstimate",
     "CostModel",
     "DaskPool",
@@ -51,8 +62,10 @@ __all__ = [
     "calibrate",
     "default_model",
     "error_budget",
+    "evaluate_campaign",
     "evaluate_candidate",
     "fly",
+    "fly_campaign",
     "int_bits_for",
     "make_pool",
     "propose",

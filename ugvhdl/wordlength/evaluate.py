@@ -1,12 +1,21 @@
-"""One candidate, judged: its design text flown on the bit-true backend over every mission.
+"""One candidate, judged: its design text flown on the bit-true backend, by one of two criteria.
 
-A candidate passes when, in every mission, the truck reaches every waypoint and its position stays within the
-tolerance of the float run at every sample that both runs have (the runs start identically; the shorter one
-sets the comparison, and both must complete). A run that leaves the tolerance is stopped there: the rest of
-the mission cannot make it pass, and the sample where it failed still says how far it got.
+*Tolerance* (:func:`evaluate_candidate`, the default): a candidate passes when, in every mission, the truck
+reaches every waypoint and its position stays within the tolerance of the float run at every sample that both
+runs have (the runs start identically; the shorter one sets the comparison, and both must complete). A run
+that leaves the tolerance is stopped there: the rest of the mission cannot make it pass, and the sample where
+it failed still says how far it got.
 
-:func:`evaluate_candidate` is what the worker processes (local or on a Dask cluster) run; it takes and returns
-plain data only, so that it pickles cheaply.
+*Monte Carlo* (:func:`evaluate_campaign`, with a :class:`CampaignCriterion`): the same rule, per run of a
+campaign. The candidate flies ``runs`` missions per mission on the bit-true backend, with the design's
+``sensors:`` and ``uncertainty:`` and the criterion's seed, so every candidate flies the same trucks with the
+same sensor readings as the float campaign flown once before the search. Run *r* *succeeds* when it completes
+within the design's time limit and stays within the tolerance of float run *r* (its twin: the same truck, the
+same noise, the same dropouts) at every sample both have; the candidate passes when, in every mission, at least
+``ceil(min_success * runs)`` runs succeed. An infinite tolerance judges completion alone.
+
+Both are what the worker processes (local or on a Dask cluster) run; they take and return plain data only, so
+that they pickle cheaply.
 """
 
 from __future__ import annotations
@@ -25,7 +34,76 @@ from ..sim import get_backend, run_mission
 from ..sim.backends import Arrays, SampleResult
 from ..spec import parse_design_text
 
-__all__ = ["MissionResult", "Verdict", "deviation", "evaluate_candidate", "fly"]
+__all__ = [
+    "CampaignCriterion",
+    "CampaignOutcome",
+    "MissionResult",
+    "Verdict",
+    "deviation",
+    "evaluate_campaign",
+    "evaluate_candidate",
+    "fly",
+    "fly_campaign",
+]
+
+
+@dataclass(frozen=True)
+class CampaignCriterion:
+    """The Monte Carlo criterion: ``runs`` sampled missions per mission, at least ``min_success`` of them
+    completed, every candidate on the trucks and sensor readings of ``seed``."""
+
+    runs: int
+    min_success: float
+    seed: int = 0
+
+    def __post_init__(self) -> None:
+        why = []
+        if isinstance(self.runs, bool) or not isinstance(self.runs, int) or self.runs < 1:
+            why.append(f"The number of Monte Carlo runs must be a whole number of at least 1, not {self.runs!r}.")
+        ms = self.min_success
+        if isinstance(ms, bool) or not isinstance(ms, int | float) or not (0 < ms <= 1):  # NaN fails too
+            why.append(f"The least success rate must be a number above 0 and at most 1, not {ms!r}.")
+        if isinstance(self.seed, bool) or not isinstance(self.seed, int) or self.seed < 0:
+            why.append(f"The seed must be a whole number of at least 0, not {self.seed!r}.")
+        if why:
+            raise ValueError(" ".join(why))
+
+    @property
+    def required(self) -> int:
+        """The completed runs a mission's campaign needs (the tiny slack absorbs 0.99 * 100 = 98.99999…)."""
+        return max(1, math.ceil(self.min_success * self.runs - 1e-9))
+
+    def to_json(self) -> dict[str, Any]:
+        return {"runs": self.runs, "min_success": self.min_success, "seed": self.seed, "required": self.required}
+
+
+@dataclass
+class CampaignOutcome:
+    """One mission's campaign: how many of its runs completed (and diverged), and how far off they were."""
+
+    mission: str
+    runs: int
+    completed: int
+    succeeded: int  # completed and within the tolerance of the float twin
+    required: int
+    diverged: int = 0
+    max_deviation_m: float | None = None  # the largest distance of a run from its float twin (None: no twin)
+    max_xtrack_p95_m: float = 0.0
+    truck_samples: int = 0
+
+    @property
+    def ok(self) -> bool:
+        return self.succeeded >= self.required
+
+    @property
+    def success_rate(self) -> float:
+        return self.succeeded / self.runs if self.runs else 0.0
+
+    def describe(self) -> str:
+        return (
+            f"{self.mission}: {self.succeeded} of {self.runs} runs completed within the tolerance "
+            f"({self.completed} completed), {self.required} needed"
+        )
 
 
 @dataclass
@@ -54,14 +132,19 @@ class Verdict:
     error: str | None = None
     missions: list[MissionResult] = field(default_factory=list)
     wall_s: float = 0.0
+    campaigns: list[CampaignOutcome] = field(default_factory=list)  # the Monte Carlo criterion's instead
 
     @property
     def max_deviation_m(self) -> float:
-        return max((m.max_deviation_m for m in self.missions), default=math.inf)
+        devs = [m.max_deviation_m for m in self.missions] + [c.max_deviation_m or 0.0 for c in self.campaigns]
+        return max(devs, default=math.inf)
 
     @property
     def progress(self) -> float:
-        """How far the worst mission got within the tolerance, as a share of its float run (1: all the way)."""
+        """How far the worst mission got within the tolerance, as a share of its float run (1: all the way);
+        under the Monte Carlo criterion, the worst mission's completed runs as a share of those it needs."""
+        if self.valid and self.campaigns:
+            return min(min(c.succeeded / c.required, 1.0) for c in self.campaigns)
         if not self.valid or not self.missions:
             return 0.0
         shares = [1.0 if m.stopped_at is None else m.stopped_at / max(m.reference_samples, 1) for m in self.missions]
@@ -69,14 +152,23 @@ class Verdict:
 
     def to_json(self) -> dict[str, Any]:
         d = asdict(self)
-        d["max_deviation_m"] = self.max_deviation_m if self.valid else None
+        d["max_deviation_m"] = self.max_deviation_m if self.valid and (self.missions or self.campaigns) else None
         d["progress"] = self.progress
         return d
 
     @classmethod
     def from_json(cls, d: dict[str, Any]) -> Verdict:
         ms = [MissionResult(**m) for m in d.get("missions", [])]
-        return cls(d["valid"], d["ok"], d.get("error"), ms, d.get("wall_s", 0.0))
+        cs = [CampaignOutcome(**c) for c in d.get("campaigns", [])]
+        return cls(d["valid"], d["ok"], d.get("error"), ms, d.get("wall_s", 0.0), cs)
+
+    def why_not(self) -> str:
+        """Why it failed, in a few words (for the search's messages)."""
+        if self.error:
+            return self.error
+        if self.campaigns:
+            return "; ".join(c.describe() for c in self.campaigns if not c.ok) or "every campaign passed"
+        return f"largest deviation {self.max_deviation_m:.3f} m"
 
 
 def deviation(a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -185,3 +277,68 @@ def evaluate_candidate(
             break  # one failed mission fails the candidate
     ok = len(results) == len(graphs) and all(r.ok for r in results)
     return Verdict(True, ok, None, results, time.perf_counter() - t0).to_json()
+
+
+def fly_campaign(
+    graph: Graph,
+    backend: str,
+    criterion: CampaignCriterion,
+    tolerance: float = math.inf,
+    reference: np.ndarray | None = None,
+    keep_xy: bool = False,
+) -> tuple[CampaignOutcome, np.ndarray | None]:
+    """One mission's Monte Carlo campaign on a backend (one numpy batch; the design's sensors and uncertainty):
+    its outcome against the float twins ``reference`` (every run's path, see ``simulate_runs``) and, with
+    ``keep_xy``, its own paths (to be the reference)."""
+    from ..montecarlo import simulate_runs
+
+    res = simulate_runs(
+        graph,
+        backend,
+        criterion.seed,
+        range(criterion.runs),
+        graph.design.uncertainty,
+        keep_xy=keep_xy,
+        reference=reference,
+    )
+    rows = res.rows
+    within = [r.completed and (reference is None or r.max_deviation_m <= tolerance) for r in rows]
+    outcome = CampaignOutcome(
+        graph.mission.name,
+        len(rows),
+        sum(r.completed for r in rows),
+        sum(within),
+        criterion.required,
+        sum(r.diverged for r in rows),
+        round(max(r.max_deviation_m for r in rows), 6) if reference is not None and rows else None,
+        round(float(np.percentile([r.max_xtrack_m for r in rows], 95)), 6) if rows else 0.0,
+        sum(r.samples for r in rows),
+    )
+    return outcome, res.xy
+
+
+def evaluate_campaign(
+    text: str,
+    file: str,
+    references: dict[str, np.ndarray],
+    tolerance: float,
+    criterion: CampaignCriterion,
+    early_stop: bool = True,
+    backend: str = "fixed",
+) -> dict[str, Any]:
+    """Build the candidate's design and fly its Monte Carlo campaign on every mission of ``references``
+    (mission -> the float campaign's paths): the alternative to :func:`evaluate_candidate`."""
+    t0 = time.perf_counter()
+    try:
+        design = parse_design_text(text, file)
+        graphs = {m: build_graph(design, m) for m in references}
+    except (DesignError, DesignErrors) as exc:
+        return Verdict(False, False, str(exc), wall_s=time.perf_counter() - t0).to_json()
+    outcomes = []
+    for m, g in graphs.items():
+        c, _ = fly_campaign(g, backend, criterion, tolerance, references[m])
+        outcomes.append(c)
+        if not c.ok and early_stop:
+            break  # one failed mission fails the candidate
+    ok = len(outcomes) == len(graphs) and all(c.ok for c in outcomes)
+    return Verdict(True, ok, None, [], time.perf_counter() - t0, outcomes).to_json()

@@ -4,7 +4,9 @@ After the search (:mod:`.search`) the proposal is
 
 * chosen among the few cheapest passing candidates by real synthesis (the cost model ranks, yosys decides);
 * flown again over whole missions, without early stop, on the fixed backend and on the amaranth simulation of
-  its RTL (which must agree with the fixed backend bit for bit);
+  its RTL (which must agree with the fixed backend bit for bit); under the Monte Carlo criterion its campaign
+  (and those of the float design and of the design as given, on the same trucks) is what decides, the whole
+  missions only show the deviations and the bit-exactness;
 * budgeted: the error of each format alone (:mod:`.budget`);
 * synthesised for every target, as is the design's own word lengths, for the before/after table;
 * written as the user's design text with the new formats and comments (``proposed.yaml``), loaded back and
@@ -26,7 +28,7 @@ from ..ir import Graph
 from ..spec import parse_design_text
 from .budget import BudgetEntry, BudgetPoint, error_budget
 from .cost import CostModel, default_model, rtl_features, synthesis_figures
-from .evaluate import MissionResult, fly
+from .evaluate import CampaignOutcome, MissionResult, fly, fly_campaign
 from .knobs import Knob, build_all
 from .pool import Pool, make_pool
 from .ranges import OverflowRisk, RangeLog, record_ranges
@@ -60,6 +62,7 @@ class Proposal:
     estimates: dict[str, dict[str, float]] = field(default_factory=dict)  # before/after -> model estimate
     refinement: list[dict[str, Any]] = field(default_factory=list)  # synthesised finalists
     skipped: list[str] = field(default_factory=list)
+    campaigns: dict[str, dict[str, CampaignOutcome]] = field(default_factory=dict)  # float/original/proposal
     interrupted: bool = False
     timing: dict[str, float] = field(default_factory=dict)
 
@@ -69,9 +72,13 @@ class Proposal:
 
     @property
     def ok(self) -> bool:
-        """A proposal exists, and every verification that ran passed."""
+        """A proposal exists, and every verification that ran passed (under the Monte Carlo criterion: its
+        campaign passed and amaranth equals fixed)."""
         if self.text is None:
             return False
+        if self.search.config.campaign is not None:
+            mine = self.campaigns.get("proposal", {})
+            return bool(mine) and all(c.ok for c in mine.values()) and all(self.bit_exact.values())
         runs = [r for ms in self.verification.values() for r in ms.values()]
         return all(r.ok for r in runs) and all(self.bit_exact.values())
 
@@ -105,11 +112,17 @@ def _notes(search: WordlengthSearch, a: Assignment) -> tuple[dict[str, str], lis
                 else:
                     notes[u.label] = f"wordlength: was '{u.follows}' ({u.format}); {why}"
     cfg = search.config
+    mc = cfg.campaign
     header = [
         "wordlength: formats proposed by 'ugvhdl wordlength' for the missions "
         + ", ".join(cfg.missions or ())
-        + f" with a tolerance of {cfg.tolerance:g} m",
-        f"from the float path (integer bits from the float ranges x{cfg.margin:g}); lines marked 'wordlength:' were",
+        + (
+            f", each completing at least {mc.required} of {mc.runs} Monte Carlo runs (seed {mc.seed})"
+            if mc
+            else f" with a tolerance of {cfg.tolerance:g} m"
+        ),
+        (f"within {cfg.tolerance:g} m of their float twins" if mc else "from the float path")
+        + f" (integer bits from the float ranges x{cfg.margin:g}); lines marked 'wordlength:' were",
         "changed, see wordlength.json and report.md beside this file.",
         "",
     ]
@@ -187,6 +200,18 @@ def propose(
             prop.original_runs[m] = fly(g, "fixed", refs[m], config.tolerance, early_stop=False)[0]
 
     _interruptible(prop, "original runs", original_runs)
+    mc = config.campaign
+    if mc is not None:
+        prop.campaigns["float"] = dict(result.float_campaigns)
+
+        def original_campaigns() -> None:
+            say({"phase": f"Monte Carlo campaign of the original design ({mc.runs} runs per mission)"})
+            prop.campaigns["original"] = {
+                m: fly_campaign(g, "fixed", mc, config.tolerance, search.campaign_refs[m])[0]
+                for m, g in original_graphs.items()
+            }
+
+        _interruptible(prop, "original campaigns", original_campaigns)
     prop.budget_original = (
         _interruptible(
             prop, "budget of the original", lambda: error_budget(original_graphs, refs, _budget_points(search))
@@ -234,6 +259,8 @@ def propose(
         chosen = _interruptible(prop, "synthesis of the finalists", refine) or chosen
     a = chosen.assignment
     prop.assignment = a
+    if mc is not None:  # the chosen candidate's own campaign (same seed: a rerun gives the same outcome)
+        prop.campaigns["proposal"] = {c.mission: c for c in chosen.verdict.campaigns}
     notes, header = _notes(search, a)
     proposed = search.text(a, notes=notes, header=header)
     # Load it back: the commented text must give exactly the formats that were evaluated.

@@ -10,7 +10,7 @@ import json
 from pathlib import Path
 from typing import Any
 
-from .evaluate import MissionResult
+from .evaluate import CampaignOutcome, MissionResult
 from .proposal import Proposal
 
 __all__ = ["before_after_table", "budget_table", "report_json", "report_markdown", "write_outputs"]
@@ -30,6 +30,20 @@ def _mission_json(r: MissionResult) -> dict[str, Any]:
         "first_sample_beyond_tolerance": r.stopped_at,
         "overflow_events": r.overflow_events,
         "ok": r.ok,
+    }
+
+
+def _campaign_json(c: CampaignOutcome) -> dict[str, Any]:
+    return {
+        "runs": c.runs,
+        "completed": c.completed,
+        "succeeded": c.succeeded,
+        "required": c.required,
+        "success_rate": round(c.success_rate, 6),
+        "diverged": c.diverged,
+        "max_deviation_m": c.max_deviation_m,
+        "max_xtrack_p95_m": c.max_xtrack_p95_m,
+        "ok": c.ok,
     }
 
 
@@ -87,6 +101,7 @@ def report_json(p: Proposal) -> dict[str, Any]:
             "proposal": {b: {m: _mission_json(r) for m, r in ms.items()} for b, ms in p.verification.items()},
             "amaranth_equals_fixed": p.bit_exact,
         },
+        "montecarlo": {w: {m: _campaign_json(c) for m, c in cs.items()} for w, cs in p.campaigns.items()} or None,
         "error_budget": {
             "method": "float64 run with only this format quantised (its block run bit-true if its word-length "
             "parameters were searched); error = largest distance from the float path; share = error / sum",
@@ -154,6 +169,10 @@ def _fmt_reached(runs: dict[str, MissionResult]) -> str:
     return ", ".join(f"{m} {r.waypoints_reached}/{r.waypoints_total}" for m, r in runs.items())
 
 
+def _fmt_campaigns(cs: dict[str, CampaignOutcome]) -> str:
+    return ", ".join(f"{m} {c.succeeded}/{c.runs} ({c.completed} completed)" for m, c in cs.items()) or "-"
+
+
 def before_after_table(p: Proposal) -> str:
     """The before/after table in Markdown (real synthesis figures, whole-mission runs)."""
     knobs = p.knobs
@@ -175,6 +194,16 @@ def before_after_table(p: Proposal) -> str:
     if "amaranth" in p.verification:
         rows.append(("waypoints reached (amaranth)", "-", _fmt_reached(p.verification["amaranth"])))
     rows.append(("max deviation from float, m", _fmt_dev(p.original_runs), _fmt_dev(fixed)))
+    if p.campaigns:
+        flt = p.campaigns.get("float", {})
+        ref = " (float: " + ", ".join(f"{m} {c.completed}/{c.runs}" for m, c in flt.items()) + ")" if flt else ""
+        rows.append(
+            (
+                f"Monte Carlo runs completed within the tolerance (fixed){ref}",
+                _fmt_campaigns(p.campaigns.get("original", {})),
+                _fmt_campaigns(p.campaigns.get("proposal", {})),
+            )
+        )
     lines = ["| | design as given | proposal |", "|---|---|---|"]
     lines += [f"| {r[0]} | {r[1]} | {r[2]} |" for r in rows]
     return "\n".join(lines) + "\n"
@@ -205,11 +234,18 @@ def budget_table(p: Proposal) -> str:
 def report_markdown(p: Proposal) -> str:
     s = p.search
     cfg = s.config
+    mc = cfg.campaign
+    criterion = (
+        f"Monte Carlo criterion: at least {mc.required} of {mc.runs} runs per mission (seed {mc.seed}) completed "
+        f"and within {cfg.tolerance:g} m of their float twins"
+        if mc
+        else f"tolerance {cfg.tolerance:g} m from the float path"
+    )
     out = [
         f"# Word lengths of {p.path}",
         "",
-        f"Missions {', '.join(cfg.missions or ())}; tolerance {cfg.tolerance:g} m from the float path; integer "
-        f"bits from the float ranges x{cfg.margin:g}; {len(s.evaluations)} bit-true evaluations on {p.pool}.",
+        f"Missions {', '.join(cfg.missions or ())}; {criterion}; integer bits from the float ranges "
+        f"x{cfg.margin:g}; {len(s.evaluations)} bit-true evaluations on {p.pool}.",
         "",
     ]
     if p.interrupted:
@@ -218,7 +254,8 @@ def report_markdown(p: Proposal) -> str:
         out += [f"**No proposal**: {s.message}.", ""]
     verdict = "passes" if p.ok else "does NOT pass"
     if p.text is not None:
-        out += [f"The proposal {verdict} every check that ran (waypoints, tolerance, amaranth = fixed).", ""]
+        checks = "Monte Carlo campaign" if mc else "waypoints, tolerance"
+        out += [f"The proposal {verdict} every check that ran ({checks}, amaranth = fixed).", ""]
     out += ["## Before and after", "", before_after_table(p)]
     if p.budget:
         out += ["## Quantisation error budget", "", "Error with only that format quantised (float64 elsewhere).", ""]

@@ -14,8 +14,10 @@ Steps (every candidate is an independent bit-true run, evaluated in batches on a
 5. *descend* — while some single bit can go, remove the one that saves the most cost and still passes.
 
 The objective is the calibrated cost model's ``luts + mult_weight * mults`` (:mod:`.cost`); a candidate passes
-as :mod:`.evaluate` says. A Ctrl-C (KeyboardInterrupt) stops the search between results: what was found so far
-is kept and the result says ``interrupted``.
+as :mod:`.evaluate` says: within the tolerance of the float path on every mission, or, with
+``SearchConfig.campaign``, by the Monte Carlo criterion (enough runs of its campaign completed). A Ctrl-C
+(KeyboardInterrupt) stops the search between results: what was found so far is kept and the result says
+``interrupted``.
 """
 
 from __future__ import annotations
@@ -29,7 +31,7 @@ from ..errors import DesignError, DesignErrors
 from ..ir import Graph, build_graph
 from ..spec import parse_design_text
 from .cost import CostEstimate, CostModel, rtl_features
-from .evaluate import Verdict, evaluate_candidate
+from .evaluate import CampaignCriterion, CampaignOutcome, Verdict, evaluate_campaign, evaluate_candidate, fly_campaign
 from .knobs import Knob, SearchSpace, build_all, design_errors
 from .pool import Pool, SerialPool
 from .ranges import DEFAULT_MARGIN, RangeLog, int_bits_for, record_ranges
@@ -48,6 +50,7 @@ class SearchConfig:
     split: bool = True  # give coupled groups of uses their own formats
     params: bool = True  # search the block word-length parameters (CORDIC width, iterations)
     early_stop: bool = True
+    campaign: CampaignCriterion | None = None  # the Monte Carlo criterion instead of the tolerance
 
     def to_json(self) -> dict[str, Any]:
         return {
@@ -57,6 +60,8 @@ class SearchConfig:
             "max_frac": self.max_frac,
             "split": self.split,
             "params": self.params,
+            "criterion": "montecarlo" if self.campaign else "tolerance",
+            "montecarlo": self.campaign.to_json() if self.campaign else None,
         }
 
 
@@ -74,7 +79,8 @@ class Evaluation:
             "ok": self.verdict.ok,
             "valid": self.verdict.valid,
             "error": self.verdict.error,
-            "max_deviation_m": round(self.verdict.max_deviation_m, 6) if self.verdict.valid else None,
+            "max_deviation_m": round(self.verdict.max_deviation_m, 6) if self.verdict.missions else None,
+            "succeeded": {c.mission: c.succeeded for c in self.verdict.campaigns} or None,
             "progress": round(self.verdict.progress, 4),
             "cost": self.cost.to_json() if self.cost else None,
         }
@@ -95,6 +101,7 @@ class SearchResult:
     message: str = ""
     wall_s: float = 0.0
     phases: dict[str, float] = field(default_factory=dict)
+    float_campaigns: dict[str, CampaignOutcome] = field(default_factory=dict)  # the float reference, if any
 
 
 class _Stop(Exception):
@@ -135,6 +142,7 @@ class WordlengthSearch:
         self.evaluations: list[Evaluation] = []
         self.phase = ""
         self._round = (0, 0)
+        self.campaign_refs: dict[str, Any] = {}  # mission -> the float campaign's paths (Monte Carlo criterion)
 
     # --- preparation ----------------------------------------------------------------------------------------
 
@@ -162,7 +170,13 @@ class WordlengthSearch:
         self._set_levels()
         self._repair_int_bits()
         self._set_levels()
-        return SearchResult(self.config, knobs, log, original, original_ib)
+        result = SearchResult(self.config, knobs, log, original, original_ib)
+        if self.config.campaign is not None:  # what the float design achieves on the same trucks
+            for m, g in graphs.items():
+                outcome, xy = fly_campaign(g, "float", self.config.campaign, keep_xy=True)
+                result.float_campaigns[m] = outcome
+                self.campaign_refs[m] = xy
+        return result
 
     def _set_levels(self) -> None:
         for k in self.knobs:
@@ -230,13 +244,11 @@ class WordlengthSearch:
         for a in candidates:
             if _key(a) not in self._cache and all(_key(a) != _key(t) for t in todo):
                 todo.append(a)
-        calls = [
-            (self.text(a), self.space.file, self.refs, self.config.tolerance, self.config.early_stop) for a in todo
-        ]
+        fn, calls = self._jobs(todo)
         done = 0
         self._round = (0, len(todo))
         try:
-            for i, res in self.pool.map_unordered(evaluate_candidate, calls):
+            for i, res in self.pool.map_unordered(fn, calls):
                 a = todo[i]
                 verdict = Verdict.from_json(res)
                 # Costs only where they are compared: passing candidates (failing steps of 'combine' ask later).
@@ -250,6 +262,16 @@ class WordlengthSearch:
             self.pool.cancel()
             raise _Stop() from None
         return [self._cache[_key(a)] for a in candidates]
+
+    def _jobs(self, todo: list[Assignment]) -> tuple[Callable[..., dict[str, Any]], list[tuple]]:
+        """The evaluator of the configured criterion and its calls, one per candidate."""
+        cfg, file = self.config, self.space.file
+        if cfg.campaign is not None:
+            refs = self.campaign_refs
+            return evaluate_campaign, [
+                (self.text(a), file, refs, cfg.tolerance, cfg.campaign, cfg.early_stop) for a in todo
+            ]
+        return evaluate_candidate, [(self.text(a), file, self.refs, cfg.tolerance, cfg.early_stop) for a in todo]
 
     def _report(self, ev: Evaluation | None) -> None:
         best = self.best
@@ -304,10 +326,10 @@ class WordlengthSearch:
         result.high = high
         (ev,) = self._timed(result, "high", lambda: self.evaluate([high]))
         if not ev.verdict.ok:
-            why = ev.verdict.error or f"largest deviation {ev.verdict.max_deviation_m:.3f} m"
+            what = "the least success rate, the sensors" if self.config.campaign else "the tolerance"
             result.message = (
-                f"even at high precision the design does not pass ({why}); no word length can: check the "
-                "tolerance, the missions and the blocks' own precision (gains, CORDIC)"
+                f"even at high precision the design does not pass ({ev.verdict.why_not()}); no word length can: "
+                f"check {what}, the missions and the blocks' own precision (gains, CORDIC)"
             )
             return
         floors = self._timed(result, "floor", lambda: self._floors(high))
