@@ -700,10 +700,8 @@ def wordlength(
             f"{m} {c.succeeded}/{c.runs}" + (f" (float {flt[m].completed} completed)" if m in flt else "")
             for m, c in prop.campaigns.get("proposal", {}).items()
         )
-        judged = (
-            f"Monte Carlo runs completed within {tolerance:g} m of their float twins: {done} "
-            f"(at least {criterion.required} needed)"
-        )
+        twins = f" within {tolerance:g} m of their float twins" if tolerance < float("inf") else ""
+        judged = f"Monte Carlo runs completed{twins}: {done} (at least {criterion.required} needed)"
     else:
         judged = f"largest deviation {dev:.3f} m (tolerance {tolerance:g} m)"
     click.echo(

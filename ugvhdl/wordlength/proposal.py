@@ -17,6 +17,7 @@ A Ctrl-C at any point keeps what is done: the steps not reached are listed as sk
 
 from __future__ import annotations
 
+import math
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -121,7 +122,11 @@ def _notes(search: WordlengthSearch, a: Assignment) -> tuple[dict[str, str], lis
             if mc
             else f" with a tolerance of {cfg.tolerance:g} m"
         ),
-        (f"within {cfg.tolerance:g} m of their float twins" if mc else "from the float path")
+        (
+            (f"within {cfg.tolerance:g} m of their float twins" if mc else "from the float path")
+            if math.isfinite(cfg.tolerance)
+            else "(no tolerance)"
+        )
         + f" (integer bits from the float ranges x{cfg.margin:g}); lines marked 'wordlength:' were",
         "changed, see wordlength.json and report.md beside this file.",
         "",

@@ -7,6 +7,7 @@ same files (evaluations are listed in a fixed order, not in the order the worker
 from __future__ import annotations
 
 import json
+import math
 from pathlib import Path
 from typing import Any
 
@@ -236,8 +237,8 @@ def report_markdown(p: Proposal) -> str:
     cfg = s.config
     mc = cfg.campaign
     criterion = (
-        f"Monte Carlo criterion: at least {mc.required} of {mc.runs} runs per mission (seed {mc.seed}) completed "
-        f"and within {cfg.tolerance:g} m of their float twins"
+        f"Monte Carlo criterion: at least {mc.required} of {mc.runs} runs per mission (seed {mc.seed}) completed"
+        + (f" and within {cfg.tolerance:g} m of their float twins" if math.isfinite(cfg.tolerance) else "")
         if mc
         else f"tolerance {cfg.tolerance:g} m from the float path"
     )
