@@ -296,6 +296,10 @@ def test_campaign_criterion_decides(mc_tiny):
     c4 = replaced(text, ("control: s32.16", "control: s32.4"))
     assert judge(c4, 0.5) == [False, 0.4, (6, 2), (6, 3)]
     assert judge(c4, math.inf) == [True, 1.0, (6, 6), (6, 6)]  # an infinite tolerance judges completion alone
+    early = evaluate_campaign(c4, str(mc_tiny), refs, 0.5, MC)[
+        "campaigns"
+    ]  # 2 runs strayed by sample 23: it cannot pass
+    assert len(early) == 1 and (early[0]["stopped_at"], early[0]["completed"]) == (23, 0)
     # None: whole volts drive the truck at half speed, and no run arrives within the 6 s.
     c0 = replaced(text, ("control: s32.16", "control: s32.0"))
     assert judge(c0, math.inf) == [False, 0.0, (0, 0), (0, 0)]

@@ -81,15 +81,18 @@ class Metrics:
         self.xy: list[np.ndarray] | None = None  # with keep_xy(): (n, 2) every sample, NaN once a truck is done
         self.ref: np.ndarray | None = None  # with compare_with(): (n, K, 2) reference paths, NaN after their end
         self.dev = np.zeros(n)
+        self.tolerance = math.inf
+        self.strayed = np.zeros(n, dtype=bool)  # went farther than the tolerance from the reference
 
     def keep_xy(self) -> None:
         """Keep every sample's position (the reference paths of a word-length campaign)."""
         self.xy = []
 
-    def compare_with(self, ref: np.ndarray) -> None:
+    def compare_with(self, ref: np.ndarray, tolerance: float = math.inf) -> None:
         """Track each truck's largest distance from its reference path ``ref[j]`` (n, K, 2, NaN after its end),
-        over the samples both have."""
+        over the samples both have, and which trucks went beyond ``tolerance``."""
         self.ref = ref
+        self.tolerance = tolerance
 
     def xy_array(self) -> np.ndarray:
         """The kept positions as (n, samples, 2), NaN where a truck was done."""
@@ -132,6 +135,7 @@ class Metrics:
         if self.ref is not None and k < self.ref.shape[1]:
             dd = np.hypot(x - self.ref[:, k, 0], y - self.ref[:, k, 1])
             self.dev = np.where(active & ~np.isnan(dd), np.maximum(self.dev, dd), self.dev)
+            self.strayed |= self.dev > self.tolerance
         self.diverged |= diverged & ~self.done & ~arrived
         self.done |= arrived | diverged
         self.k = k + 1
@@ -178,6 +182,11 @@ class ChunkResult:
     interrupted: bool = False
     truck_samples: int = 0  # samples simulated, summed over trucks (those of a batch after arrival too)
     xy: np.ndarray | None = None  # with keep_xy: every truck's position per sample (n, samples, 2)
+    stopped_at: int | None = None  # the sample at which ``stop_when`` ended the batch
+
+
+class _StopBatch(Exception):
+    """Raised by the monitor when ``stop_when`` says the batch need not fly on."""
 
 
 def simulate_runs(
@@ -194,12 +203,16 @@ def simulate_runs(
     verilog: str | None = None,
     keep_xy: bool = False,
     reference: np.ndarray | None = None,
+    tolerance: float = math.inf,
+    stop_when: Callable[[Metrics], bool] | None = None,
 ) -> ChunkResult:
     """Simulate the runs ``runs`` as one batch: numpy arrays on ``float``/``fixed``, a batch of Verilated
     models inside the C++ harness on ``verilator`` (``one_by_one``: one closed loop per truck instead).
 
     ``keep_xy`` keeps every run's path sample by sample; ``reference`` (such paths, one per run) gives each row
-    its largest distance from its reference. A Ctrl-C returns the runs finished so far, marked ``interrupted``.
+    its largest distance from its reference (and ``Metrics.strayed`` beyond ``tolerance``). ``stop_when(metrics)``
+    is asked after every sample: true ends the batch there (its unfinished runs are rows not completed, and
+    ``stopped_at`` says where). A Ctrl-C returns the runs finished so far, marked ``interrupted``.
     """
     p = graph.design.plant
     if backend == "verilator" and one_by_one:
@@ -214,23 +227,29 @@ def simulate_runs(
     if keep_xy:
         metrics.keep_xy()
     if reference is not None:
-        metrics.compare_with(reference)
+        metrics.compare_with(reference, tolerance)
     last = [time.perf_counter()]
 
     def monitor(*args: Any) -> None:
         metrics(*args)
+        if stop_when is not None and not metrics.done.all() and stop_when(metrics):
+            raise _StopBatch
         now = time.perf_counter()
         if on_sample is not None and now - last[0] > 0.25:
             last[0] = now
             on_sample(metrics)
 
+    stopped_at = None
     try:
         run = run_mission(
             graph, ctrl, trucks=trucks, seed=seed, runs=runs, record=False, time_limit=time_limit, monitor=monitor
         )
     except KeyboardInterrupt:
         return ChunkResult(metrics.rows(runs, trucks.drawn, only_done=True), True, metrics.k * trucks.n)
-    metrics.finish(run)
+    except _StopBatch:
+        stopped_at = metrics.k
+    else:
+        metrics.finish(run)
     rows = metrics.rows(runs, trucks.drawn)
     try:
         for row in rows:
@@ -238,7 +257,7 @@ def simulate_runs(
                 on_run(row)
     except KeyboardInterrupt:  # every run of the batch has finished: keep them all
         return ChunkResult(rows, True, metrics.k * trucks.n)
-    return ChunkResult(rows, False, metrics.k * trucks.n, metrics.xy_array() if keep_xy else None)
+    return ChunkResult(rows, False, metrics.k * trucks.n, metrics.xy_array() if keep_xy else None, stopped_at)
 
 
 def _one_by_one(graph, seed, runs, vary, time_limit, on_run) -> ChunkResult:

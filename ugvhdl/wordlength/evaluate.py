@@ -90,10 +90,11 @@ class CampaignOutcome:
     max_deviation_m: float | None = None  # the largest distance of a run from its float twin (None: no twin)
     max_xtrack_p95_m: float = 0.0
     truck_samples: int = 0
+    stopped_at: int | None = None  # the sample where too many runs had failed for it to pass (early stop)
 
     @property
     def ok(self) -> bool:
-        return self.succeeded >= self.required
+        return self.succeeded >= self.required and self.stopped_at is None
 
     @property
     def success_rate(self) -> float:
@@ -286,11 +287,19 @@ def fly_campaign(
     tolerance: float = math.inf,
     reference: np.ndarray | None = None,
     keep_xy: bool = False,
+    early_stop: bool = False,
 ) -> tuple[CampaignOutcome, np.ndarray | None]:
     """One mission's Monte Carlo campaign on a backend (one numpy batch; the design's sensors and uncertainty):
     its outcome against the float twins ``reference`` (every run's path, see ``simulate_runs``) and, with
-    ``keep_xy``, its own paths (to be the reference)."""
+    ``keep_xy``, its own paths (to be the reference). With ``early_stop`` the batch ends at the first sample
+    at which more runs have strayed beyond the tolerance or diverged than the criterion allows: the campaign
+    cannot pass any more, and its counts are those of that sample."""
     from ..montecarlo import simulate_runs
+
+    allowed = criterion.runs - criterion.required
+
+    def hopeless(m: Any) -> bool:
+        return int(np.count_nonzero(m.strayed | m.diverged)) > allowed
 
     res = simulate_runs(
         graph,
@@ -300,6 +309,8 @@ def fly_campaign(
         graph.design.uncertainty,
         keep_xy=keep_xy,
         reference=reference,
+        tolerance=tolerance,
+        stop_when=hopeless if early_stop else None,
     )
     rows = res.rows
     within = [r.completed and (reference is None or r.max_deviation_m <= tolerance) for r in rows]
@@ -313,6 +324,7 @@ def fly_campaign(
         round(max(r.max_deviation_m for r in rows), 6) if reference is not None and rows else None,
         round(float(np.percentile([r.max_xtrack_m for r in rows], 95)), 6) if rows else 0.0,
         sum(r.samples for r in rows),
+        res.stopped_at,
     )
     return outcome, res.xy
 
@@ -336,7 +348,7 @@ def evaluate_campaign(
         return Verdict(False, False, str(exc), wall_s=time.perf_counter() - t0).to_json()
     outcomes = []
     for m, g in graphs.items():
-        c, _ = fly_campaign(g, backend, criterion, tolerance, references[m])
+        c, _ = fly_campaign(g, backend, criterion, tolerance, references[m], early_stop=early_stop)
         outcomes.append(c)
         if not c.ok and early_stop:
             break  # one failed mission fails the candidate
