@@ -2,9 +2,10 @@
 
 Python makes one ctypes call per sample for the whole batch: the raw inputs of every truck go in as one int64
 array, and for each model the harness sets them, pulses ``start``, clocks until ``done`` and reads the outputs
-and the planner's status ports back into one int64 array. The gateways and the plant work on the batch's
-arrays as they do for ``fixed``, so a truck here follows bit for bit the path it follows in the bit-true
-model and in a single-truck Verilator run.
+and the planner's status ports back into one int64 array. After the reset, the harness calls the model's root
+eval function directly (where this Verilator names it so), skipping ``eval_step``'s per-call bookkeeping. The
+gateways and the plant work on the batch's arrays as they do for ``fixed``, so a truck here follows bit for bit
+the path it follows in the bit-true model and in a single-truck Verilator run.
 """
 
 from __future__ import annotations
@@ -25,8 +26,30 @@ __all__ = ["VerilatorBatchBackend"]
 _BATCH_CPP = r"""
 // ugvhdl.sim.verilated_batch: many instances of the model, stepped one controller sample per call.
 #include <vector>
+#include "@PREFIX@___024root.h"
+// The model's root eval, called without eval_step()'s per-call bookkeeping (deleting SystemVerilog class
+// objects, flushing the multi-threaded message queue: the generated controller has neither); about 1/4 of
+// the time per clock cycle. Weak: a Verilator that names it otherwise leaves it null and eval() is used.
+extern void @PREFIX@___024root___eval(@PREFIX@___024root* vlSelf) __attribute__((weak));
 namespace {
 struct Batch { std::vector<Model*> models; };
+
+// After the first eval() (reset, which also initialises the model).
+inline void eval_fast(Model* m) {
+    if (&@PREFIX@___024root___eval) {
+        @PREFIX@___024root___eval(m->top->rootp);
+    } else {
+        m->top->eval();
+    }
+}
+
+inline void cycle_fast(Model* m) {
+    m->top->clk = 1;
+    eval_fast(m);
+    m->top->clk = 0;
+    eval_fast(m);
+    ++m->cycles;
+}
 
 inline uint64_t width_mask(int w) { return w >= 64 ? ~0ULL : ((1ULL << w) - 1); }
 inline void put(const PortRef& p, int64_t v, int w) {
@@ -85,9 +108,9 @@ UGV_API int64_t ugv_batch_step(void* h, int nin, const int* in_port, const int* 
             Model* m = b->models[j];
             for (int i = 0; i < nin; ++i) put(m->ports[in_port[i]], in[j * nin + i], in_width[i]);
             put(m->ports[start], 1, 1);
-            cycle(m);
+            cycle_fast(m);
             put(m->ports[start], 0, 1);
-            m->top->eval();
+            eval_fast(m);
             const PortRef d = m->ports[done];
             uint64_t k = 0;
             for (;; ++k) {
@@ -95,7 +118,7 @@ UGV_API int64_t ugv_batch_step(void* h, int nin, const int* in_port, const int* 
                 std::memcpy(&v, d.addr, 1);
                 if (v & 1) break;
                 if (k == max_cycles) return -2;
-                cycle(m);
+                cycle_fast(m);
             }
             if (j == 0) first = static_cast<int64_t>(k + 1);
             for (int o = 0; o < nout; ++o) out[j * nout + o] = take(m->ports[out_port[o]], out_width[o], out_signed[o]);
