@@ -535,7 +535,7 @@ def test_cli_searches_by_the_monte_carlo_criterion(mc_tiny, tmp_path):
     best = {"position": "s7.2", "angle": "s5.2", "control": "s13.7"}
     for name, fewer in (("position", "s6.1"), ("angle", "s4.1"), ("control", "s12.6")):
         down = seen[tuple(sorted({**best, name: fewer}.items()))]
-        assert not down["ok"] and down["succeeded"]["hook"] < 5
+        assert not down["ok"] and down["succeeded"]["hook"] < 5 and down["stopped_at"]["hook"] is not None
     assert seen[tuple(sorted(best.items()))]["succeeded"] == {"hook": 6}
     proposed = (out / "proposed.yaml").read_text()
     assert proposed.startswith(

@@ -81,6 +81,7 @@ class Evaluation:
             "error": self.verdict.error,
             "max_deviation_m": round(self.verdict.max_deviation_m, 6) if self.verdict.missions else None,
             "succeeded": {c.mission: c.succeeded for c in self.verdict.campaigns} or None,
+            "stopped_at": {c.mission: c.stopped_at for c in self.verdict.campaigns} or None,
             "progress": round(self.verdict.progress, 4),
             "cost": self.cost.to_json() if self.cost else None,
         }
