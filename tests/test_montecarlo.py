@@ -319,6 +319,23 @@ def test_montecarlo_command(tmp_path):
     ]
 
 
+def test_montecarlo_a_diverging_run_ends_alone(tmp_path):
+    """Seed 5 draws 0.025 kg for run 5: its float loop leaves float64 at sample 224, the 11 others fly on."""
+    out = tmp_path / "out"
+    r = CliRunner().invoke(
+        cli,
+        ["montecarlo", str(RC_TRUCK), "-b", "float", "--runs", "12", "--seed", "5", "--time-limit", "30",
+         "--vary", "M=U(0.0001, 1.2)", "--no-plots", "-o", str(out)],
+    )  # fmt: skip
+    assert r.exit_code == 0, r.output
+    rows = list(csv.DictReader((out / "runs.csv").open()))
+    assert [(row["run"], row["completed"], row["samples"]) for row in rows if row["diverged"] == "1"] == [
+        ("5", "0", "224")
+    ]
+    assert all(row["samples"] == "300" for row in rows if row["run"] != "5")
+    assert json.loads((out / "summary.json").read_text())["diverged"] == 1
+
+
 def test_montecarlo_bad_vary_is_a_usage_error(tmp_path):
     r = CliRunner().invoke(cli, ["montecarlo", str(RC_TRUCK), "--vary", "M=±200%", "-o", str(tmp_path / "o")])
     assert r.exit_code == 2
