@@ -585,8 +585,8 @@ def _echo_board(folder: Path, b: dict) -> None:
     "--runs",
     "mc_runs",
     type=click.IntRange(min=1),
-    help="Judge candidates by Monte Carlo instead of the tolerance: this many runs per mission with the design's "
-    "sensors and uncertainty, on the fixed backend.",
+    help="Judge candidates by a Monte Carlo campaign instead: this many runs per mission with the design's sensors "
+    "and uncertainty on the fixed backend, each to complete within TOLERANCE of its float twin.",
 )
 @click.option("--min-success", type=float, help="With --runs: the least share of runs to complete [0.99].")
 @click.option("--seed", type=click.IntRange(min=0), help="With --runs: the seed of every candidate's campaign [0].")
@@ -612,7 +612,7 @@ def wordlength(
 ) -> None:
     """Search the fixed-point formats of DESIGN: the cheapest word lengths with which the truck still reaches
     every waypoint and stays within TOLERANCE of the float path (chapter 7's missing tool), or with --runs:
-    with which at least MIN_SUCCESS of a Monte Carlo campaign's runs complete every mission.
+    with which at least MIN_SUCCESS of a Monte Carlo campaign's runs do so (docs/wordlength.md).
 
     \b
     OUT/proposed.yaml    the design with the new formats, each change commented
