@@ -33,6 +33,7 @@ from ugvhdl.wordlength import (
     SearchConfig,
     SearchSpace,
     SerialPool,
+    Verdict,
     WordlengthSearch,
     YamlEditor,
     calibrate,
@@ -296,10 +297,12 @@ def test_campaign_criterion_decides(mc_tiny):
     c4 = replaced(text, ("control: s32.16", "control: s32.4"))
     assert judge(c4, 0.5) == [False, 0.4, (6, 2), (6, 3)]
     assert judge(c4, math.inf) == [True, 1.0, (6, 6), (6, 6)]  # an infinite tolerance judges completion alone
-    early = evaluate_campaign(c4, str(mc_tiny), refs, 0.5, MC)[
-        "campaigns"
-    ]  # 2 runs strayed by sample 23: it cannot pass
-    assert len(early) == 1 and (early[0]["stopped_at"], early[0]["completed"]) == (23, 0)
+    early = evaluate_campaign(c4, str(mc_tiny), refs, 0.5, MC)  # 2 runs strayed by sample 23: it cannot pass
+    (c,) = early["campaigns"]
+    assert (c["stopped_at"], c["failed"], c["completed"]) == (23, 2, 0)
+    assert Verdict.from_json(early).why_not() == (
+        "hook: by sample 23, 2 of 6 runs had strayed beyond the tolerance or diverged, more than the 1 allowed"
+    )
     # None: whole volts drive the truck at half speed, and no run arrives within the 6 s.
     c0 = replaced(text, ("control: s32.16", "control: s32.0"))
     assert judge(c0, math.inf) == [False, 0.0, (0, 0), (0, 0)]

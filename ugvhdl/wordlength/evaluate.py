@@ -91,6 +91,7 @@ class CampaignOutcome:
     max_xtrack_p95_m: float = 0.0
     truck_samples: int = 0
     stopped_at: int | None = None  # the sample where too many runs had failed for it to pass (early stop)
+    failed: int = 0  # runs that strayed beyond the tolerance or diverged (by ``stopped_at``, if it stopped)
 
     @property
     def ok(self) -> bool:
@@ -101,6 +102,11 @@ class CampaignOutcome:
         return self.succeeded / self.runs if self.runs else 0.0
 
     def describe(self) -> str:
+        if self.stopped_at is not None:
+            return (
+                f"{self.mission}: by sample {self.stopped_at}, {self.failed} of {self.runs} runs had strayed beyond "
+                f"the tolerance or diverged, more than the {self.runs - self.required} allowed"
+            )
         return (
             f"{self.mission}: {self.succeeded} of {self.runs} runs completed within the tolerance "
             f"({self.completed} completed), {self.required} needed"
@@ -325,6 +331,7 @@ def fly_campaign(
         round(float(np.percentile([r.max_xtrack_m for r in rows], 95)), 6) if rows else 0.0,
         sum(r.samples for r in rows),
         res.stopped_at,
+        sum(r.diverged or (reference is not None and r.max_deviation_m > tolerance) for r in rows),
     )
     return outcome, res.xy
 

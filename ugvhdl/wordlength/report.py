@@ -42,6 +42,7 @@ def _campaign_json(c: CampaignOutcome) -> dict[str, Any]:
         "required": c.required,
         "success_rate": round(c.success_rate, 6),
         "diverged": c.diverged,
+        "failed": c.failed,
         "max_deviation_m": c.max_deviation_m,
         "max_xtrack_p95_m": c.max_xtrack_p95_m,
         "ok": c.ok,
