@@ -327,7 +327,12 @@ class WordlengthSearch:
         result.high = high
         (ev,) = self._timed(result, "high", lambda: self.evaluate([high]))
         if not ev.verdict.ok:
-            what = "the least success rate, the sensors" if self.config.campaign else "the tolerance"
+            what = (
+                "the tolerance (noisy sensors can take a run far from its float twin; --tolerance inf judges "
+                "completion alone), the least success rate"
+                if self.config.campaign
+                else "the tolerance"
+            )
             result.message = (
                 f"even at high precision the design does not pass ({ev.verdict.why_not()}); no word length can: "
                 f"check {what}, the missions and the blocks' own precision (gains, CORDIC)"
