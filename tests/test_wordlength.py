@@ -550,6 +550,22 @@ def test_cli_searches_by_the_monte_carlo_criterion(mc_tiny, tmp_path):
     assert "| Monte Carlo runs completed within the tolerance (fixed) (float: hook 6/6) |" in report
 
 
+def test_cli_campaign_that_cannot_pass_at_high_precision(mc_tiny, tmp_path):
+    out = tmp_path / "out"
+    r = CliRunner().invoke(
+        cli,
+        ["wordlength", str(mc_tiny), "-m", "hook", "--runs", "6", "--min-success", "0.8", "--seed", "3",
+         "--tolerance", "1e-9", "--out", str(out), "--no-synth", "--no-amaranth", "--workers", "1"],
+    )  # fmt: skip
+    assert r.exit_code == 3, r.output
+    assert (
+        "wordlength: no proposal: even at high precision the design does not pass (hook: by sample 2, 6 of 6 runs "
+        "had strayed beyond the tolerance or diverged, more than the 1 allowed); no word length can: check the "
+        "tolerance (noisy sensors can take a run far from its float twin; --tolerance inf judges completion alone), "
+        f"the least success rate, the missions and the blocks' own precision (gains, CORDIC); wrote {out}"
+    ) in r.output
+
+
 @pytest.mark.parametrize(
     ("args", "message"),
     [
