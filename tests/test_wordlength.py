@@ -413,6 +413,26 @@ def test_search_finds_a_cheaper_passing_proposal_that_no_single_bit_less_passes(
     assert next(k for k in r.knobs if k.name == "position").int_bits == 5
 
 
+def test_ctrl_c_in_a_campaign_stops_the_search(mc_tiny, monkeypatch):
+    """A Ctrl-C inside a candidate's campaign ends the search (the campaign does not pass it off as a result)."""
+    import ugvhdl.montecarlo.campaign as campaign
+
+    calls = []
+    fly = campaign.run_mission
+
+    def interrupted_third(*args, **kw):
+        calls.append(1)
+        if len(calls) == 3:  # the float campaign, the high-precision start, then the first floor candidate
+            raise KeyboardInterrupt
+        return fly(*args, **kw)
+
+    monkeypatch.setattr(campaign, "run_mission", interrupted_third)
+    config = SearchConfig(**{**vars(SMALL), "campaign": MC})
+    r = WordlengthSearch(mc_tiny.read_text(), str(mc_tiny), config, default_model(), SerialPool()).run()
+    assert r.interrupted and len(calls) == 3
+    assert [e.phase for e in r.evaluations] == ["high"] and r.best.verdict.ok
+
+
 def test_ctrl_c_keeps_the_results_so_far(tiny):
     seen = []
 

@@ -318,6 +318,8 @@ def fly_campaign(
         tolerance=tolerance,
         stop_when=hopeless if early_stop else None,
     )
+    if res.interrupted:  # simulate_runs keeps a campaign's finished runs; a candidate is judged whole or not
+        raise KeyboardInterrupt
     rows = res.rows
     within = [r.completed and (reference is None or r.max_deviation_m <= tolerance) for r in rows]
     outcome = CampaignOutcome(
