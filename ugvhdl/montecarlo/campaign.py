@@ -6,7 +6,8 @@ simulated as one numpy batch (``float``, ``fixed``), one Verilator model per tru
 processes, and each gives the same row for run *r*; ``fixed`` and ``verilator`` give identical rows.
 
 A run's figures stop at the sample in which its truck reached the last waypoint, also in a batch whose other
-trucks drive on.
+trucks drive on, or at the sample in which it diverged (its loop left float64's range: it has not completed,
+and the batch's other trucks drive on).
 """
 
 from __future__ import annotations
@@ -22,7 +23,7 @@ import numpy as np
 
 from ..ir import Graph
 from ..plant.uncertainty import Distribution, TruckSample, sample_trucks
-from ..sim.loop import run_mission
+from ..sim.loop import MissionRun, run_mission
 
 __all__ = ["CampaignResult", "Metrics", "RunRow", "run_campaign", "simulate_runs"]
 
@@ -40,6 +41,7 @@ class RunRow:
     run: int
     drawn: dict[str, float]
     completed: bool
+    diverged: bool
     waypoints_reached: int
     samples: int
     max_dist_m: float
@@ -49,6 +51,7 @@ class RunRow:
     sat_inputs: int
     steer_at_limit: int
     path: np.ndarray = field(repr=False, default_factory=lambda: np.zeros((0, 2)))
+    max_deviation_m: float = math.nan  # from its reference path, where the batch was given references
 
 
 class Metrics:
@@ -64,6 +67,7 @@ class Metrics:
         self.planner = graph.planner
         self.total = len(m.x)
         self.done = np.zeros(n, dtype=bool)
+        self.diverged = np.zeros(n, dtype=bool)
         self.samples = np.zeros(n, dtype=np.int64)
         self.reached = np.zeros(n, dtype=np.int64)
         self.max_d = np.zeros(n)
@@ -74,8 +78,30 @@ class Metrics:
         self.sat_steer = np.zeros(n, dtype=np.int64)
         self.paths: list[np.ndarray] = []  # (n, 2) points every PATH_STRIDE samples, NaN once a truck is done
         self.k = 0
+        self.xy: list[np.ndarray] | None = None  # with keep_xy(): (n, 2) every sample, NaN once a truck is done
+        self.ref: np.ndarray | None = None  # with compare_with(): (n, K, 2) reference paths, NaN after their end
+        self.dev = np.zeros(n)
+        self.tolerance = math.inf
+        self.strayed = np.zeros(n, dtype=bool)  # went farther than the tolerance from the reference
 
-    def __call__(self, k: int, state, sensed, res, waypoint: np.ndarray, arrived: np.ndarray) -> None:
+    def keep_xy(self) -> None:
+        """Keep every sample's position (the reference paths of a word-length campaign)."""
+        self.xy = []
+
+    def compare_with(self, ref: np.ndarray, tolerance: float = math.inf) -> None:
+        """Track each truck's largest distance from its reference path ``ref[j]`` (n, K, 2, NaN after its end),
+        over the samples both have, and which trucks went beyond ``tolerance``."""
+        self.ref = ref
+        self.tolerance = tolerance
+
+    def xy_array(self) -> np.ndarray:
+        """The kept positions as (n, samples, 2), NaN where a truck was done."""
+        n = len(self.done)
+        return np.stack(self.xy, axis=1) if self.xy else np.zeros((n, 0, 2))
+
+    def __call__(
+        self, k: int, state, sensed, res, waypoint: np.ndarray, arrived: np.ndarray, diverged: np.ndarray
+    ) -> None:
         active = ~self.done
         x, y = state.x, state.y
         wp = np.minimum(waypoint, self.total - 1)
@@ -104,8 +130,21 @@ class Metrics:
             self.reached = np.where(active, index + arrived, self.reached)
         if k % PATH_STRIDE == 0:
             self.paths.append(np.where(active[:, None], np.stack([x, y], axis=1), np.nan))
-        self.done |= arrived
+        if self.xy is not None:
+            self.xy.append(np.where(active[:, None], np.stack([x, y], axis=1), np.nan))
+        if self.ref is not None and k < self.ref.shape[1]:
+            dd = np.hypot(x - self.ref[:, k, 0], y - self.ref[:, k, 1])
+            self.dev = np.where(active & ~np.isnan(dd), np.maximum(self.dev, dd), self.dev)
+            self.strayed |= self.dev > self.tolerance
+        self.diverged |= diverged & ~self.done & ~arrived
+        self.done |= arrived | diverged
         self.k = k + 1
+
+    def finish(self, run: MissionRun) -> None:
+        """Take the divergences the monitor did not see: those of a last sample with nothing to hold."""
+        late = ~self.done & ~np.isnan(run.diverged) if run.diverged is not None else np.zeros_like(self.done)
+        self.diverged |= late
+        self.done |= late
 
     def rows(self, runs: Sequence[int], drawn: Mapping[str, np.ndarray], only_done: bool = False) -> list[RunRow]:
         """One row per truck (with ``only_done``: the trucks that have finished, for an interrupted batch)."""
@@ -120,7 +159,8 @@ class Metrics:
                 RunRow(
                     int(r),
                     {k: float(v[j]) for k, v in drawn.items()},
-                    bool(self.done[j]),
+                    bool(self.done[j] and not self.diverged[j]),
+                    bool(self.diverged[j]),
                     int(self.reached[j]),
                     int(self.samples[j]),
                     float(self.max_d[j]),
@@ -130,6 +170,7 @@ class Metrics:
                     int(self.sat_in[j]),
                     int(self.sat_steer[j]),
                     p[~np.isnan(p[:, 0])],
+                    float(self.dev[j]) if self.ref is not None else math.nan,
                 )
             )
         return out
@@ -140,6 +181,12 @@ class ChunkResult:
     rows: list[RunRow]
     interrupted: bool = False
     truck_samples: int = 0  # samples simulated, summed over trucks (those of a batch after arrival too)
+    xy: np.ndarray | None = None  # with keep_xy: every truck's position per sample (n, samples, 2)
+    stopped_at: int | None = None  # the sample at which ``stop_when`` ended the batch
+
+
+class _StopBatch(Exception):
+    """Raised by the monitor when ``stop_when`` says the batch need not fly on."""
 
 
 def simulate_runs(
@@ -154,11 +201,18 @@ def simulate_runs(
     on_sample: Callable[[Metrics], None] | None = None,
     one_by_one: bool = False,
     verilog: str | None = None,
+    keep_xy: bool = False,
+    reference: np.ndarray | None = None,
+    tolerance: float = math.inf,
+    stop_when: Callable[[Metrics], bool] | None = None,
 ) -> ChunkResult:
     """Simulate the runs ``runs`` as one batch: numpy arrays on ``float``/``fixed``, a batch of Verilated
     models inside the C++ harness on ``verilator`` (``one_by_one``: one closed loop per truck instead).
 
-    A Ctrl-C returns the runs finished so far, marked ``interrupted``.
+    ``keep_xy`` keeps every run's path sample by sample; ``reference`` (such paths, one per run) gives each row
+    its largest distance from its reference (and ``Metrics.strayed`` beyond ``tolerance``). ``stop_when(metrics)``
+    is asked after every sample: true ends the batch there (its unfinished runs are rows not completed, and
+    ``stopped_at`` says where). A Ctrl-C returns the runs finished so far, marked ``interrupted``.
     """
     p = graph.design.plant
     if backend == "verilator" and one_by_one:
@@ -170,21 +224,32 @@ def simulate_runs(
 
         ctrl = VerilatorBatchBackend(graph, trucks.n, verilog=verilog)
     metrics = Metrics(graph, trucks)
+    if keep_xy:
+        metrics.keep_xy()
+    if reference is not None:
+        metrics.compare_with(reference, tolerance)
     last = [time.perf_counter()]
 
     def monitor(*args: Any) -> None:
         metrics(*args)
+        if stop_when is not None and not metrics.done.all() and stop_when(metrics):
+            raise _StopBatch
         now = time.perf_counter()
         if on_sample is not None and now - last[0] > 0.25:
             last[0] = now
             on_sample(metrics)
 
+    stopped_at = None
     try:
-        run_mission(
+        run = run_mission(
             graph, ctrl, trucks=trucks, seed=seed, runs=runs, record=False, time_limit=time_limit, monitor=monitor
         )
     except KeyboardInterrupt:
         return ChunkResult(metrics.rows(runs, trucks.drawn, only_done=True), True, metrics.k * trucks.n)
+    except _StopBatch:
+        stopped_at = metrics.k
+    else:
+        metrics.finish(run)
     rows = metrics.rows(runs, trucks.drawn)
     try:
         for row in rows:
@@ -192,7 +257,7 @@ def simulate_runs(
                 on_run(row)
     except KeyboardInterrupt:  # every run of the batch has finished: keep them all
         return ChunkResult(rows, True, metrics.k * trucks.n)
-    return ChunkResult(rows, False, metrics.k * trucks.n)
+    return ChunkResult(rows, False, metrics.k * trucks.n, metrics.xy_array() if keep_xy else None, stopped_at)
 
 
 def _one_by_one(graph, seed, runs, vary, time_limit, on_run) -> ChunkResult:
@@ -208,10 +273,11 @@ def _one_by_one(graph, seed, runs, vary, time_limit, on_run) -> ChunkResult:
             trucks = sample_trucks(p.params, p.initial, vary, seed, [r])
             metrics = Metrics(graph, trucks)
             ctrl = VerilatorBackend(graph, verilog=verilog)
-            run_mission(
+            run = run_mission(
                 graph, ctrl, trucks=trucks, seed=seed, runs=[r], record=False, time_limit=time_limit, monitor=metrics
             )
             ctrl.model.close()
+            metrics.finish(run)
             (row,) = metrics.rows([r], trucks.drawn)
             rows.append(row)
             samples += metrics.k
