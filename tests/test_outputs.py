@@ -476,3 +476,29 @@ def test_simulate_reports_hardware_that_disagrees_with_the_bit_true_model(tmp_pa
         "error: the fixed hardware and the bit-true model disagree from sample 7 on: out_steering is 5 in the "
         "hardware and 6 in the model; this is a bug in ugvhdl (summary.json records it).\n"
     )
+
+
+def test_a_signal_during_the_swap_waits_for_its_end_even_when_another_thread_receives_it():
+    import os
+    import signal
+    import threading
+    import time
+
+    from ugvhdl import _files
+
+    done, go = [], threading.Event()
+
+    def sender() -> None:  # a thread started before the swap, as a pool's or a progress line's is
+        go.wait()
+        os.kill(os.getpid(), signal.SIGINT)
+
+    t = threading.Thread(target=sender)
+    t.start()
+    with pytest.raises(KeyboardInterrupt):
+        with _files._signals_deferred():
+            go.set()
+            t.join()
+            time.sleep(0.05)  # the handler would run here, in the middle of the renames
+            done.append("renames finished")
+    assert done == ["renames finished"]
+    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler

@@ -460,12 +460,20 @@ def _locked(parent: Path, name: str) -> Iterator[None]:
 
 @contextlib.contextmanager
 def _signals_deferred() -> Iterator[None]:
-    """Hold Ctrl-C and SIGTERM back for the few renames of a swap (they are delivered right after)."""
-    if not hasattr(signal, "pthread_sigmask") or threading.current_thread() is not threading.main_thread():
+    """Hold Ctrl-C and SIGTERM back for the few renames of a swap; one that came meanwhile is sent again right
+    after, to the handlers the command had. Python-level handlers, not a signal mask: a mask covers only this
+    thread, and a signal that another thread (a worker pool's, a progress line's) receives still runs its
+    Python handler here."""
+    if threading.current_thread() is not threading.main_thread():
         yield
         return
-    old = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT, signal.SIGTERM})
+    pending: list[int] = []
+    held = (signal.SIGINT, signal.SIGTERM)
+    old = {s: signal.signal(s, lambda signum, frame: pending.append(signum)) for s in held}
     try:
         yield
     finally:
-        signal.pthread_sigmask(signal.SIG_SETMASK, old)
+        for s, handler in old.items():
+            signal.signal(s, signal.SIG_DFL if handler is None else handler)
+        if pending:
+            os.kill(os.getpid(), pending[0])
