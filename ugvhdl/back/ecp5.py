@@ -10,12 +10,12 @@ which the estimate takes the max).
 
 from __future__ import annotations
 
-from collections.abc import Mapping
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
+from ._lattice import LatticeFamily
 from .devices import Capacity, DelayParam, DelayTable, Device
-from .family import CellTiming, Family, RoutedRun, drivers, inputs, outputs, param_str, pin_bus, register_family
+from .family import CellTiming, RoutedRun, drivers, inputs, outputs, param_str, pin_bus, register_family
 
 if TYPE_CHECKING:
     from .synth import Cell, Netlist
@@ -112,7 +112,7 @@ _CLOCK_PINS = frozenset({"CLK", "WCK", "CLKA", "CLKB", "CLK0", "CLK1", "CLK2", "
 _LUT_UNITS = {"LUT4": 1, "CCU2C": 2, "TRELLIS_DPR16X4": 4}
 
 
-class Ecp5Family(Family):
+class Ecp5Family(LatticeFamily):
     """ECP5 as ``synth_ecp5`` maps it."""
 
     name = "ecp5"
@@ -132,25 +132,12 @@ class Ecp5Family(Family):
     resource_keys = ("luts", "ffs", "slices_est", "dsps", "ebrs")
     mult_key = "dsps"
     mult_unit = "MULT18X18D"
+    _devices = _DEVICES
+    _tables = _TABLES
     pnr_tool = "nextpnr-ecp5"
 
     def synth_command(self, top: str, run: str) -> str:
         return f"synth_ecp5 -top {top} -run {run}"
-
-    def finish_commands(self, top: str) -> list[str]:
-        """The pass up to its ``check`` label, then its checks without ``autoname``: autoname would rename
-        the flip-flop cells after their nets, and the register names are matched by cell name."""
-        return [self.synth_command(top, "map_luts:check"), "hierarchy -check", "check -noinit", "blackbox =A:whitebox"]
-
-    @property
-    def devices(self) -> Mapping[str, Device]:
-        return _DEVICES
-
-    def speed_grades(self) -> tuple[str, ...]:
-        return tuple(sorted(_TABLES))
-
-    def delay_table(self, speed: str) -> DelayTable:
-        return _TABLES[self.norm_speed(speed)]
 
     # -- resources ---------------------------------------------------------------------------------------
 

@@ -10,12 +10,12 @@ extracted from the vendor's timing library), taken as nextpnr's chip database do
 
 from __future__ import annotations
 
-from collections.abc import Mapping
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
+from ._lattice import LatticeFamily
 from .devices import Capacity, DelayParam, DelayTable, Device
-from .family import CellTiming, Family, RoutedRun, drivers, inputs, outputs, param_int, register_family
+from .family import CellTiming, RoutedRun, drivers, inputs, outputs, param_int, register_family
 
 if TYPE_CHECKING:
     from .synth import Cell, Netlist
@@ -119,7 +119,7 @@ _CLOCK_PINS = frozenset({"C", "CLK", "RCLK", "WCLK", "INPUT_CLK", "OUTPUT_CLK"})
 _LUT_ARC = {"I0": "Tlut0", "I1": "Tlut1", "I2": "Tlut2", "I3": "Tlut3"}
 
 
-class Ice40Family(Family):
+class Ice40Family(LatticeFamily):
     """iCE40 UltraPlus as ``synth_ice40 -device u -dsp`` maps it."""
 
     name = "ice40"
@@ -140,29 +140,16 @@ class Ice40Family(Family):
     packed_key = "lcs_est"
     mult_unit = "SB_MAC16"
     packed_unit = "LCs"
+    _devices = _DEVICES
+    _tables = _TABLES
     pnr_tool = "nextpnr-ice40"
     pnr_untimed_through = "Tmac"
 
     def synth_command(self, top: str, run: str) -> str:
         return f"synth_ice40 -top {top} -device u -dsp -run {run}"
 
-    def finish_commands(self, top: str) -> list[str]:
-        """The pass up to its ``check`` label, then its checks without ``autoname``: autoname would rename
-        the flip-flop cells after their nets, and the register names are matched by cell name."""
-        return [self.synth_command(top, "map_luts:check"), "hierarchy -check", "check -noinit", "blackbox =A:whitebox"]
-
     def norm_speed(self, speed: str | int) -> str:
         return str(speed).strip().lstrip("-") or "up5k"
-
-    @property
-    def devices(self) -> Mapping[str, Device]:
-        return _DEVICES
-
-    def speed_grades(self) -> tuple[str, ...]:
-        return tuple(sorted(_TABLES))
-
-    def delay_table(self, speed: str) -> DelayTable:
-        return _TABLES[self.norm_speed(speed)]
 
     # -- resources ---------------------------------------------------------------------------------------
 

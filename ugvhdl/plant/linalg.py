@@ -69,16 +69,21 @@ def _pade13(a: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return u, v
 
 
-def expm(a: np.ndarray) -> np.ndarray:
-    """Return exp(a) for a real square matrix ``a`` (float64)."""
-    a = _checked(a)
-    n = a.shape[0]
-    if n == 0:
-        return np.zeros((0, 0))
+def _scaled_pade13(a: np.ndarray) -> tuple[np.ndarray, np.ndarray, int]:
+    """The [13/13] Padé terms U, V of ``a / 2**s`` and the squarings ``s`` that undo the scaling."""
     s = squarings(a)
     if s:
         a = a / 2.0**s
     u, v = _pade13(a)
+    return u, v, s
+
+
+def expm(a: np.ndarray) -> np.ndarray:
+    """Return exp(a) for a real square matrix ``a`` (float64)."""
+    a = _checked(a)
+    if a.shape[0] == 0:
+        return np.zeros((0, 0))
+    u, v, s = _scaled_pade13(a)
     r = np.linalg.solve(v - u, v + u)
     for _ in range(s):
         r = r @ r
@@ -92,13 +97,9 @@ def expm_minus_identity(a: np.ndarray) -> np.ndarray:
     and exact zeros of the structure (a zero column or row of ``a``) stay exact zeros through the squarings.
     """
     a = _checked(a)
-    n = a.shape[0]
-    if n == 0:
+    if a.shape[0] == 0:
         return np.zeros((0, 0))
-    s = squarings(a)
-    if s:
-        a = a / 2.0**s
-    u, v = _pade13(a)
+    u, v, s = _scaled_pade13(a)
     f = np.linalg.solve(v - u, 2.0 * u)
     for _ in range(s):
         f = f @ f + 2.0 * f

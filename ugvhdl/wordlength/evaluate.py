@@ -22,7 +22,7 @@ from __future__ import annotations
 
 import math
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from dataclasses import asdict, dataclass, field
 from typing import Any
 
@@ -269,6 +269,15 @@ def fly(
     return res, be
 
 
+def _candidate_graphs(text: str, file: str, missions: Mapping[str, Any]) -> dict[str, Graph] | str:
+    """The candidate design's graph of each mission, or why it does not build."""
+    try:
+        design = parse_design_text(text, file)
+        return {m: build_graph(design, m) for m in missions}
+    except (DesignError, DesignErrors) as exc:
+        return str(exc)
+
+
 def evaluate_candidate(
     text: str,
     file: str,
@@ -279,11 +288,9 @@ def evaluate_candidate(
 ) -> dict[str, Any]:
     """Build the candidate's design and fly every mission of ``references`` (mission -> float path)."""
     t0 = time.perf_counter()
-    try:
-        design = parse_design_text(text, file)
-        graphs = {m: build_graph(design, m) for m in references}
-    except (DesignError, DesignErrors) as exc:
-        return Verdict(False, False, str(exc), wall_s=time.perf_counter() - t0).to_json()
+    graphs = _candidate_graphs(text, file, references)
+    if isinstance(graphs, str):  # the candidate's design does not build
+        return Verdict(False, False, graphs, wall_s=time.perf_counter() - t0).to_json()
     results = []
     for m, g in graphs.items():
         res, _ = fly(g, backend, references[m], tolerance, early_stop=early_stop)
@@ -358,11 +365,9 @@ def evaluate_campaign(
     """Build the candidate's design and fly its Monte Carlo campaign on every mission of ``references``
     (mission -> the float campaign's paths): the alternative to :func:`evaluate_candidate`."""
     t0 = time.perf_counter()
-    try:
-        design = parse_design_text(text, file)
-        graphs = {m: build_graph(design, m) for m in references}
-    except (DesignError, DesignErrors) as exc:
-        return Verdict(False, False, str(exc), wall_s=time.perf_counter() - t0).to_json()
+    graphs = _candidate_graphs(text, file, references)
+    if isinstance(graphs, str):  # the candidate's design does not build
+        return Verdict(False, False, graphs, wall_s=time.perf_counter() - t0).to_json()
     outcomes = []
     for m, g in graphs.items():
         c, _ = fly_campaign(g, backend, criterion, tolerance, references[m], early_stop=early_stop)
