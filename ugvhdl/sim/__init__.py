@@ -2,7 +2,7 @@
 
 from .backends import BACKENDS, Backend, FixedBackend, FloatBackend, SampleResult, get_backend
 from .loop import MissionRun, run_mission, wrap_pi
-from .output import Run, RunError, RunErrors, design_fingerprint, load_run, read_trace, write_run
+from .output import Run, RunError, RunErrors, design_fingerprint, load_run, write_run
 
 __all__ = [
     "BACKENDS",
@@ -17,7 +17,6 @@ __all__ = [
     "design_fingerprint",
     "get_backend",
     "load_run",
-    "read_trace",
     "run_mission",
     "wrap_pi",
     "write_run",

@@ -20,7 +20,7 @@ from typing import Any
 
 from .loop import MissionRun
 
-__all__ = ["Run", "RunError", "RunErrors", "design_fingerprint", "load_run", "read_trace", "write_run"]
+__all__ = ["Run", "RunError", "RunErrors", "design_fingerprint", "load_run", "write_run"]
 
 #: The backends whose trace holds raw integers (``hil`` is the hardware on a board).
 BIT_TRUE_BACKENDS = ("fixed", "amaranth", "verilator", "hil")
@@ -45,12 +45,6 @@ def trace_csv(run: MissionRun) -> str:
     for r in run.rows:
         w.writerow([_fmt(r[c]) for c in cols])
     return buf.getvalue()
-
-
-def read_trace(path: Path) -> list[dict[str, str]]:
-    """The rows of a trace as text, unchecked (``load_run`` checks and types them)."""
-    with open(path, newline="") as f:
-        return list(csv.DictReader(f))
 
 
 def design_fingerprint(design: Any) -> str:
