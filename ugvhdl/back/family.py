@@ -13,20 +13,33 @@ from __future__ import annotations
 
 import re
 from abc import ABC, abstractmethod
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from importlib import import_module
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, ClassVar
 
 if TYPE_CHECKING:
+    from ..ops import Op
     from .devices import DelayTable, Device
     from .synth import Cell, Netlist
 
-__all__ = ["DEFAULT_FAMILY", "CellTiming", "Family", "RoutedRun", "family", "family_names", "register_family"]
+__all__ = [
+    "DEFAULT_FAMILY",
+    "DEFAULT_SPEED",
+    "CellTiming",
+    "Family",
+    "OpDelays",
+    "RoutedRun",
+    "family",
+    "family_names",
+    "register_family",
+]
 
 #: The family of the thesis' part (XC2VP30): the defaults that depend on a family (the gain width) are its.
 DEFAULT_FAMILY = "xc2vp"
+#: Its speed grade on the XUP board: the default schedule is made for it.
+DEFAULT_SPEED = "-7"
 
 
 @dataclass(frozen=True)
@@ -38,6 +51,20 @@ class RoutedRun:
     log: str
     bitstream: str
     tools: tuple[str, ...]
+
+
+@dataclass(frozen=True)
+class OpDelays:
+    """What the scheduler needs to know of a family's timing: the delay of one operation, and the budget of
+    logic delay in one clock period after the register overheads (clock to out, setup, a margin for routing)."""
+
+    delay: Callable[[Op], float]
+    overhead_ns: float
+    #: Share of the clock period that the estimate may fill (the rest is left for routing it cannot see).
+    fill: float = 0.8
+
+    def budget_ns(self, period_ns: float) -> float:
+        return period_ns * self.fill - self.overhead_ns
 
 
 @dataclass
@@ -143,6 +170,13 @@ class Family(ABC):
     def dedicated(self, drv: Cell, drv_pin: str, load: Cell, load_pin: str) -> bool:
         """True for a connection on a dedicated wire (inside a logic element or along a chain): no net delay."""
         return False
+
+    def op_delays(self, speed: str) -> OpDelays:
+        """The delay of each datapath operation before mapping, for the scheduling pass (``ugvhdl.ops``).
+
+        Families without a model raise ``NotImplementedError``; the graph then schedules for the thesis'
+        family."""
+        raise NotImplementedError(f"There is no operation delay model for {self.title} ({self.name}).")
 
     # -- place and route ---------------------------------------------------------------------------------
 

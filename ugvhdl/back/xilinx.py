@@ -15,9 +15,10 @@ from collections.abc import Mapping
 from typing import TYPE_CHECKING, Any
 
 from .devices import _TABLES, DEVICES, DelayTable, Device
-from .family import CellTiming, Family, drivers, inputs, outputs, param_int, register_family
+from .family import CellTiming, Family, OpDelays, drivers, inputs, outputs, param_int, register_family
 
 if TYPE_CHECKING:
+    from ..ops import Op
     from .synth import Cell, Netlist
 
 __all__ = ["ELEMENTS_PER_SLICE", "XilinxFamily"]
@@ -175,6 +176,45 @@ class XilinxFamily(Family):
 
     def delay_table(self, speed: str) -> DelayTable:
         return _TABLES[(self.name, speed)]
+
+    def op_delays(self, speed: str) -> OpDelays:
+        """Operations as the mapped netlist builds them: an add, subtract or comparison is a carry chain
+        (``Topcyf`` into the chain, ``Tbyp`` per slice of two bits, ``Txor_ci`` out), a multiplexer or a gate
+        one LUT, a product the MULT18X18 (plus the adder that joins partial products when an operand is wider
+        than 18 bits), a saturation two LUT levels and a multiplexer; every op output drives one net. Shifts,
+        truncations that cannot overflow and constants are wires."""
+        t = self.delay_table(self.norm_speed(speed))
+        net = t.ns("net_base") + t.ns("net_log2fo")
+        lut = t.ns("Tilo") + net
+
+        def carry(width: int) -> float:
+            return t.ns("Topcyf") + width * t.ns("Tbyp") / 2 + t.ns("Txor_ci") + net
+
+        def delay(o: Op) -> float:
+            k = o.kind
+            if k in ("add", "sub", "neg"):
+                return carry(o.fmt.width)
+            if k == "compare":
+                a, b = o.args
+                if b.kind == "const" and b.attrs["raw"] == 0 and o.attrs["op"] in ("<", ">="):
+                    return 0.0  # the sign bit
+                return carry(max(a.fmt.width, b.fmt.width))
+            if k == "resize":
+                src, dst = o.args[0].fmt, o.fmt
+                d = carry(src.width) if src.frac > dst.frac and o.attrs["rounding"] != "truncate" else 0.0
+                if o.attrs["overflow"] == "saturate" and dst.int_bits < src.int_bits + (d > 0):
+                    d += 3 * lut
+                return d
+            if k in ("select", "and", "or", "not"):
+                return lut
+            if k == "mul":
+                wide = max(a.fmt.width for a in o.args) > self.mult_width
+                return t.ns("Tmult") + net + (carry(o.fmt.width) if wide else 0.0)
+            if k == "rom":
+                return lut + t.ns("Tif5") + t.ns("Tifx")
+            return 0.0  # inputs, state, constants, shifts, pass-throughs
+
+        return OpDelays(delay, t.ns("Tcko") + t.ns("Tdick") + net)
 
     def cell_timing(self, cell: Cell, table: DelayTable) -> CellTiming:
         """The timing arcs of one primitive (pin names as in yosys' Xilinx cell library)."""

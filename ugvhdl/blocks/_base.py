@@ -1,15 +1,17 @@
-"""What every block type provides: its parameters, its formats, and its three faces.
+"""What every block type provides: its parameters, its formats, and one datapath.
 
-A block is written once per type and gives
+A block type is one class: its parameters (schema fields), its format rules and constants (``infer``) and its
+arithmetic, written once as a :class:`~ugvhdl.ops.Datapath` of fixed-point operations (``build``). The three
+faces every backend uses come from that one description, here and nowhere else:
 
-* ``float_step`` — the reference behaviour in float64 (the thesis' Simulink level);
-* ``fixed_step`` — the bit-true behaviour on raw integers (:mod:`ugvhdl.fixed`'s model);
-* ``elaborate`` — the Amaranth hardware, whose outputs appear ``latency`` cycles after its inputs.
+* ``float_step`` — the float64 reference (the thesis' Simulink level), :class:`~ugvhdl.ops.FloatModel`;
+* ``fixed_step`` — the bit-true model on raw integers, :class:`~ugvhdl.ops.FixedModel`;
+* ``elaborate`` — the Amaranth hardware, scheduled for the clock by :func:`~ugvhdl.ops.schedule` (its
+  outputs appear ``latency`` cycles after its inputs) and built by :func:`~ugvhdl.ops.emit`.
 
-All three work on one sample at a time for a batch of trucks (numpy arrays of shape ``(n,)``). State
-(integrators, the waypoint index) is updated once per sample; in hardware, in the cycle where ``valid`` is high.
-The hardware is a pipeline: every value at cycle *t* is computed from register values of earlier cycles, so
-a block never needs its inputs held, and stateful blocks only act on ``valid``.
+All work on one sample at a time for a batch of trucks (numpy arrays of shape ``(n,)``). State (integrators,
+the waypoint index) is updated once per sample; in hardware, in the cycle where the block's ``valid`` strobe
+(delayed to the cycle its next value is ready) is high. A block type registers itself by subclassing.
 """
 
 from __future__ import annotations
@@ -20,33 +22,23 @@ from collections.abc import Mapping
 from typing import Any, ClassVar
 
 import numpy as np
-from amaranth.hdl import Const, Module, Signal, Value, signed, unsigned
+from amaranth.hdl import Module, Value
 
 from ..errors import DesignError, DesignNote, DesignWarning, Location
-from ..fixed import (
-    Fixed,
-    FixedValue,
-    Format,
-    FormatError,
-    Overflow,
-    Rounding,
-    overflows,
-    quantize_constant,
-    resize,
-)
+from ..fixed import FixedValue, Format, FormatError, Overflow, Rounding, quantize_constant
+from ..ops import Datapath, FixedModel, FloatModel, Schedule, Val, emit, schedule
 from ..spec.design import BlockSpec, Design, MissionSpec
 from ..spec.schema import Choice, Field, FormatRef, rate_text
 
 __all__ = [
+    "BLOCK_TYPES",
     "QUANTISATION_WARNING",
     "Block",
     "Events",
     "Signals",
     "auto_gain_format",
-    "const_raw",
     "default_gain_width",
     "output_resize_params",
-    "register",
 ]
 
 Signals = dict[str, Any]  # port name -> numpy array (float or raw integers)
@@ -99,6 +91,10 @@ def auto_gain_format(value: float, width: int) -> Format:
     return Format(True, width, 0)
 
 
+#: Every block type by its ``type:`` in the design; a subclass with a ``TYPE`` registers itself.
+BLOCK_TYPES: dict[str, type[Block]] = {}
+
+
 class Block(ABC):
     TYPE: ClassVar[str]
     INPUTS: ClassVar[tuple[str, ...]] = ()
@@ -107,12 +103,38 @@ class Block(ABC):
     PARAMS: ClassVar[Mapping[str, Field]] = {}
     #: Inputs that must arrive in the format named by this parameter (a mismatch needs an explicit resize).
     INPUT_FORMAT_PARAM: ClassVar[str | None] = None
-    #: Short words for the timing guidance: what the block's hardware is made of.
+    #: What the controller top and the loop need to find: ``"planner"`` for the block whose state says which
+    #: waypoint the truck is heading for (``index``, ``arrived``).
+    ROLE: ClassVar[str | None] = None
+    #: Integer parameters that are word lengths, searched downward by ``ugvhdl wordlength``.
+    WORDLENGTH_PARAMS: ClassVar[tuple[str, ...]] = ()
+    #: Format parameters the design may leave out, and the parameter whose format they then follow; the
+    #: word-length search may write them out to give such a register its own format.
+    IMPLICIT_FORMATS: ClassVar[Mapping[str, str]] = {}
+    #: How a signal of this block is quantised when the error budget measures it alone (``rounding`` param
+    #: by default; constants and tables are rounded to nearest).
+    BUDGET_ROUNDING: ClassVar[Rounding | None] = None
 
-    def __init__(self, spec: BlockSpec, design: Design, mission: MissionSpec, gain_width: int | None = None) -> None:
+    def __init_subclass__(cls, **kwargs: Any) -> None:
+        super().__init_subclass__(**kwargs)
+        if "TYPE" in cls.__dict__:
+            if cls.TYPE in BLOCK_TYPES:
+                raise TypeError(f"Two block classes have the type '{cls.TYPE}'.")
+            BLOCK_TYPES[cls.TYPE] = cls
+
+    def __init__(
+        self,
+        spec: BlockSpec,
+        design: Design,
+        mission: MissionSpec,
+        gain_width: int | None = None,
+        family: str | None = None,
+    ) -> None:
         self.spec = spec
         #: Bits of a gain whose format the design leaves open (the family's multiplier operand width).
         self.gain_width = default_gain_width() if gain_width is None else gain_width
+        #: The family whose operation delays the schedule uses (the thesis' family by default).
+        self.family = family
         self.name = spec.name
         self.p = spec.params
         self.design = design
@@ -124,6 +146,8 @@ class Block(ABC):
         self.constants: dict[str, tuple[float, float, Format]] = {}
         #: Warnings and notes on the block's parameters, for the user (they do not stop the design).
         self.remarks: list[DesignWarning] = []
+        self._raws: dict[str, int] = {}
+        self._built: tuple[Any, ...] | None = None
 
     # --- locations and errors -----------------------------------------------------------------------------
 
@@ -156,6 +180,7 @@ class Block(ABC):
             raise self.error(f"its {name}: {exc}", param) from None
         q = raw * 2.0**-fmt.frac
         self.constants[name] = (value, q, fmt)
+        self._raws[name] = raw
         written = self.spec.param_text.get(param)
         if written is not None and rate_text(written):
             self.remarks.append(
@@ -176,7 +201,12 @@ class Block(ABC):
             self.warn(f"{lost}, {abs(q - value) / abs(value):.1%} off.", param)
         return raw
 
-    # --- formats and timing --------------------------------------------------------------------------------
+    def const(self, dp: Datapath, name: str) -> Val:
+        """The constant ``name`` quantised by :meth:`constant`, as an op (its float value: the one asked for)."""
+        value, _q, fmt = self.constants[name]
+        return dp.const(self._raws[name], fmt, real=value, name=name)
+
+    # --- formats ---------------------------------------------------------------------------------------------
 
     def required_input_formats(self) -> dict[str, Format]:
         if self.INPUT_FORMAT_PARAM is None:
@@ -187,62 +217,97 @@ class Block(ABC):
     def infer(self, in_formats: Mapping[str, Format]) -> dict[str, Format]:
         """Record the input formats and return the output formats; raise :class:`DesignError` if they don't suit."""
 
+    # --- the one description ---------------------------------------------------------------------------------
+
+    @abstractmethod
+    def build(self, dp: Datapath, ins: dict[str, Val]) -> None:
+        """Build the block's arithmetic into ``dp`` from its inputs: ``dp.output``, ``dp.state``/``dp.update``,
+        ``dp.count`` for overflow events. Called once, after :meth:`infer`."""
+
+    def resize_out(self, dp: Datapath, v: Val, port: str = "out") -> Val:
+        """Apply the block's own output resize (``format``/``rounding``/``overflow``), counting its overflows."""
+        dst = self.out_formats[port]
+        if dst == v.format:
+            return v
+        rnd, ovf = Rounding(self.p["rounding"]), Overflow(self.p["overflow"])
+        dp.count(f"{self.name}.{port}", v.overflows(dst, rnd))
+        return v.resize(dst, rnd, ovf).named(port)
+
+    def _faces(self) -> tuple[Datapath, Schedule, FloatModel, FixedModel]:
+        key = tuple(sorted(self.in_formats.items()))
+        if self._built is None or self._built[0] != key:
+            dp = Datapath(self.name)
+            self.build(dp, {p: dp.input(p, f) for p, f in self.in_formats.items()})
+            self._built = (key, dp, _schedule(self, dp), FloatModel(dp), FixedModel(dp))
+        return self._built[1:]
+
+    @property
+    def datapath(self) -> Datapath:
+        return self._faces()[0]
+
+    @property
+    def schedule(self) -> Schedule:
+        return self._faces()[1]
+
     @property
     def latency(self) -> int:
-        return 1
+        """Cycles from the block's (registered) inputs to its registered outputs."""
+        return self.schedule.latency
 
     @property
     def update_delay(self) -> int:
         """Cycles from the block's start until its state registers hold the new state."""
-        return 1
+        return self.schedule.update_delay
 
     # --- the three faces -----------------------------------------------------------------------------------
 
     def float_state(self, n: int) -> Signals:
-        return {}
+        st: Signals = {"_n": n}
+        for s in self.datapath.states.values():
+            st[s.name] = np.full(n, s.init, dtype=np.int64) if s.discrete else np.full(n, float(s.init))
+        return st
 
-    @abstractmethod
     def float_step(self, ins: Signals, state: Signals) -> tuple[Signals, Signals]:
         """The reference behaviour of one sample: outputs and the new state, in float64."""
+        n = _batch_size(ins, state)
+        outs, new = self._faces()[2].run(ins, state, n)
+        return outs, {"_n": n, **new}
 
     def fixed_state(self, n: int) -> Signals:
-        return {}
+        st: Signals = {"_n": n}
+        for s in self.datapath.states.values():
+            st[s.name] = np.full(n, s.init, dtype=np.int64 if s.fmt.width <= 62 else object)
+        return st
 
-    @abstractmethod
     def fixed_step(self, ins: Signals, state: Signals, events: Events) -> tuple[Signals, Signals]:
         """The bit-true behaviour of one sample on raw integers; overflow events go to ``events``."""
+        n = _batch_size(ins, state)
+        outs, new, masks = self._faces()[3].run(ins, state, n)
+        for signal, mask in masks.items():
+            events.count(signal, mask)
+        return outs, {"_n": n, **new}
 
-    @abstractmethod
     def elaborate(
         self, m: Module, ins: Mapping[str, FixedValue], valid: Value
     ) -> tuple[dict[str, FixedValue], dict[str, Value]]:
         """Build the hardware; returns the outputs (``latency`` cycles after ``ins``) and the state registers."""
-
-    # --- helpers shared by the block types ------------------------------------------------------------------
-
-    def resize_out(self, raw: Any, src: Format, events: Events, port: str = "out") -> Any:
-        """Apply the block's own output resize (``format``/``rounding``/``overflow``), if it has one."""
-        dst = self.out_formats[port]
-        if dst == src:
-            return raw
-        rnd, ovf = Rounding(self.p["rounding"]), Overflow(self.p["overflow"])
-        events.count(f"{self.name}.{port}", overflows(raw, src, dst, rnd))
-        return resize(raw, src, dst, rnd, ovf)
-
-    def hw_resize_out(self, v: FixedValue, port: str = "out") -> FixedValue:
-        dst = self.out_formats[port]
-        if dst == v.format:
-            return v
-        return v.resize(dst, Rounding(self.p["rounding"]), Overflow(self.p["overflow"]))
+        return emit(m, self.datapath, self.schedule, ins, valid)
 
 
-def register(m: Module, v: FixedValue, name: str, init: int = 0) -> FixedValue:
-    """A pipeline register of a fixed-point value."""
-    s = Signal(Fixed(v.format), name=name, init=init)
-    m.d.sync += s.eq(v)
-    return s
+def _batch_size(ins: Signals, state: Signals) -> int:
+    """Trucks in the batch: the state says so (a block without inputs), else the inputs do."""
+    if "_n" in state:
+        return state["_n"]
+    return len(np.asarray(next(iter(ins.values())))) if ins else 1
 
 
-def const_raw(fmt: Format, raw: int) -> FixedValue:
-    """A constant given by its raw integer (exact at any width, unlike a float)."""
-    return FixedValue(fmt, Const(raw, signed(fmt.width) if fmt.signed else unsigned(fmt.width)))
+def _schedule(block: Block, dp: Datapath) -> Schedule:
+    """The schedule for the block's family (the thesis' family where a family has no delay model)."""
+    from ..back.family import DEFAULT_FAMILY, DEFAULT_SPEED, family
+
+    fam = family(block.family or DEFAULT_FAMILY)
+    try:
+        timing = fam.op_delays(DEFAULT_SPEED if fam.name == DEFAULT_FAMILY else fam.speed_grades()[0])
+    except NotImplementedError:
+        timing = family(DEFAULT_FAMILY).op_delays(DEFAULT_SPEED)
+    return schedule(dp, timing.delay, timing.budget_ns(1e9 / block.design.clock_hz))

@@ -2,36 +2,23 @@
 
 from __future__ import annotations
 
-from ..fixed import add, sub
-from ._base import Block, output_resize_params, register
+from ._base import Block, output_resize_params
 
 
 class _AddSub(Block):
     INPUTS = ("a", "b")
     PARAMS = output_resize_params()
-    _model = staticmethod(add)
 
     def infer(self, in_formats):
         self.in_formats = dict(in_formats)
-        full = self._full()
+        fa, fb = in_formats["a"], in_formats["b"]
+        full = fa.add_result(fb) if self.TYPE == "add" else fa.sub_result(fb)
         self.out_formats = {"out": self.p["format"] or full}
         return self.out_formats
 
-    def _full(self):
-        fa, fb = self.in_formats["a"], self.in_formats["b"]
-        return fa.add_result(fb) if self.TYPE == "add" else fa.sub_result(fb)
-
-    def float_step(self, ins, state):
+    def build(self, dp, ins):
         a, b = ins["a"], ins["b"]
-        return {"out": a + b if self.TYPE == "add" else a - b}, state
-
-    def fixed_step(self, ins, state, events):
-        raw, fmt = self._model(ins["a"], self.in_formats["a"], ins["b"], self.in_formats["b"])
-        return {"out": self.resize_out(raw, fmt, events)}, state
-
-    def elaborate(self, m, ins, valid):
-        v = ins["a"] + ins["b"] if self.TYPE == "add" else ins["a"] - ins["b"]
-        return {"out": register(m, self.hw_resize_out(v), "out")}, {}
+        dp.output("out", self.resize_out(dp, (a + b if self.TYPE == "add" else a - b).named("sum")))
 
 
 class Add(_AddSub):
@@ -40,4 +27,3 @@ class Add(_AddSub):
 
 class Sub(_AddSub):
     TYPE = "sub"
-    _model = staticmethod(sub)

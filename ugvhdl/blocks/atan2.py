@@ -1,4 +1,4 @@
-"""atan2 by a CORDIC in vectoring mode, fully pipelined: one stage per iteration.
+"""atan2 by a CORDIC in vectoring mode: one micro-rotation per iteration, pipelined by the schedule.
 
 The float face is ``numpy.arctan2``; the bit-true and hardware faces run the same integer iterations:
 
@@ -18,10 +18,10 @@ vector all turn the same way and accumulate about +1.74 rad.
 
 The zero test is cheap: after the quadrant handling x >= 0, and each micro-rotation adds |y >> i| to x (at
 least 1 when y < 0), so x never decreases and x_1 = x_0 + |y_0|. For i >= 1, x_i = 0 therefore holds exactly
-for the zero vector. The stage two before the last tests x there into a one-bit flag that travels with its
-sample, and the last stage puts out 0 when the flag is set: a comparator and two flip-flops. (Not later: the
-last stage uses only the sign of y, so the low bits of the last x registers are dead and synthesis removes
-them; testing them would keep them. With fewer than three iterations the last stage tests x = y = 0.)
+for the zero vector. The iteration two before the last tests x there into a one-bit flag that travels with
+its sample, and the last iteration puts out 0 when the flag is set: a comparator and two flip-flops. (Not later: the
+last iteration uses only the sign of y, so the low bits of the last x registers are dead and synthesis removes
+them; testing them would keep them. With fewer than three iterations the last one tests x = y = 0.)
 "The zero vector" is what the CORDIC sees: exactly x = y = 0 unless the inputs are shifted right into the
 datapath (``width`` too small for them), in which case vectors shorter than one datapath LSB in the positive
 quadrant count as zero too.
@@ -36,11 +36,11 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from amaranth.hdl import Mux, Signal, signed
 
-from ..fixed import FixedValue, Format, Overflow, Rounding, resize
+from ..fixed import Format, Overflow, Rounding
+from ..ops import Val, select
 from ..spec.schema import FormatRef, Integer
-from ._base import Block, register
+from ._base import Block
 
 
 class Atan2(Block):
@@ -51,6 +51,7 @@ class Atan2(Block):
         "iterations": Integer(minimum=1, maximum=48, default=16),
         "width": Integer(minimum=8, maximum=64, default=24),
     }
+    WORDLENGTH_PARAMS = ("iterations", "width")
 
     def infer(self, in_formats):
         self.in_formats = dict(in_formats)
@@ -78,10 +79,6 @@ class Atan2(Block):
         return self.out_formats
 
     @property
-    def latency(self) -> int:
-        return self.p["iterations"] + 2
-
-    @property
     def _zero_stage(self) -> int:
         """The stage that tests for the zero vector: i >= 1, and early enough that all of its x register is
         live (the last stage uses only the sign of y, so the low bits of the x registers before it are dead)."""
@@ -99,85 +96,40 @@ class Atan2(Block):
             trunc = np.where(scaled > 0, (n + 2) * 2.0 / np.maximum(scaled, 1e-300), np.pi)
         return residual + table + trunc
 
-    # float ------------------------------------------------------------------------------------------------
+    def build(self, dp, ins):
+        w, zf = Format(True, self.p["width"], 0), self.z_fmt
 
-    def float_step(self, ins, state):
-        x, y = np.asarray(ins["x"], dtype=float), np.asarray(ins["y"], dtype=float)
-        # atan2(0, 0) := 0 for either sign of zero (IEEE gives ±π for x = -0)
-        return {"out": np.where((x == 0) & (y == 0), 0.0, np.arctan2(y, x))}, state
+        def scaled(v: Val, s: int) -> Val:  # the raw times 2**s, as an integer of the datapath
+            return v.shift(v.format.frac + s).resize(w)
 
-    # bit-true ---------------------------------------------------------------------------------------------
-
-    @staticmethod
-    def _shift(v, s: int):
-        return v << s if s >= 0 else v >> -s
-
-    def fixed_step(self, ins, state, events):
-        x = self._shift(np.asarray(ins["x"]).astype(np.int64), self.shift_x)
-        y = self._shift(np.asarray(ins["y"]).astype(np.int64), self.shift_y)
-        neg = x < 0
-        z = np.where(neg, np.where(y >= 0, self.pi, -self.pi), 0).astype(np.int64)
-        x, y = np.where(neg, -x, x), np.where(neg, -y, y)
+        zero = dp.const(0, w)
+        xs, ys = scaled(ins["x"], self.shift_x).named("xs"), scaled(ins["y"], self.shift_y).named("ys")
+        left = (xs < zero).named("left")  # x < 0: rotate by π
+        x = select(left, (-xs).resize(w), xs).named("x0")
+        y = select(left, (-ys).resize(w), ys).named("y0")
+        pi, minus_pi, z0 = dp.const(self.pi, zf), dp.const(-self.pi, zf), dp.const(0, zf)
+        z = select(left, select(ys >= zero, pi, minus_pi), z0).named("z0")
         last = len(self.table) - 1
-        zero = None
+        is_zero = None
         for i, a in enumerate(self.table):
             if i == self._zero_stage:  # atan2(0, 0) := 0 (see the module's docstring)
-                zero = (x == 0) & (y == 0) if i == last else x == 0
-            up = y >= 0
+                is_zero = ((x == zero) & (y == zero) if i == last else x == zero).named(f"zero{i + 1}")
+            up = (y >= zero).named(f"up{i}")
+            x_shifted, y_shifted = x.shift(-i).resize(w), y.shift(-i).resize(w)
+            angle = dp.const(a, zf)
             x, y, z = (
-                np.where(up, x + (y >> i), x - (y >> i)),
-                np.where(up, y - (x >> i), y + (x >> i)),
-                np.where(up, z + a, z - a),
+                select(up, x + y_shifted, x - y_shifted).resize(w).named(f"x{i + 1}"),
+                select(up, y - x_shifted, y + x_shifted).resize(w).named(f"y{i + 1}"),
+                select(up, z + angle, z - angle).resize(zf).named(f"z{i + 1}"),
             )
-        z = np.where(zero, 0, z)
-        out = resize(z, self.z_fmt, self.p["format"], Rounding.ROUND, Overflow.SATURATE)
-        return {"out": out}, state
+        assert is_zero is not None
+        z = select(is_zero, z0, z).named("angle")
+        angle = z.resize(self.p["format"], Rounding.ROUND, Overflow.SATURATE)
+        dp.output("out", dp.ideal(_atan2, angle, ins["y"], ins["x"]).named("out"))
 
-    # hardware ---------------------------------------------------------------------------------------------
 
-    def elaborate(self, m, ins, valid):
-        w = self.p["width"]
-        zw = self.z_fmt.width
-
-        def scaled(v: FixedValue, s: int):
-            raw = v.as_value().as_signed() if v.format.signed else v.as_value().as_unsigned()
-            return raw << s if s >= 0 else raw >> -s
-
-        xs, ys = scaled(ins["x"], self.shift_x), scaled(ins["y"], self.shift_y)
-        x = Signal(signed(w), name="x0")
-        y = Signal(signed(w), name="y0")
-        z = Signal(signed(zw), name="z0")
-        neg = xs < 0
-        m.d.sync += [
-            x.eq(Mux(neg, -xs, xs)),
-            y.eq(Mux(neg, -ys, ys)),
-            z.eq(Mux(neg, Mux(ys >= 0, self.pi, -self.pi), 0)),
-        ]
-        last = len(self.table) - 1
-        zero = None
-        for i, a in enumerate(self.table):
-            up = y >= 0
-            zn = Signal(signed(zw), name=f"z{i + 1}")
-            step = Mux(up, z + a, z - a)
-            if i == self._zero_stage == last:  # fewer than three iterations: test x = y = 0 right here
-                step = Mux(~(x.any() | y.any()), 0, step)
-            elif i == self._zero_stage:  # atan2(0, 0) := 0 (see the module's docstring)
-                zero = Signal(name=f"zero{i + 1}")
-                m.d.sync += zero.eq(~x.any())  # not "x == 0": Verilator lints the "!x" it becomes
-            elif i == last:
-                step = Mux(zero, 0, step)
-            elif zero is not None:  # the flag travels with its sample
-                zero_next = Signal(name=f"zero{i + 1}")
-                m.d.sync += zero_next.eq(zero)
-                zero = zero_next
-            m.d.sync += zn.eq(step)
-            if i < last:  # the last stage only needs the angle
-                xn, yn = Signal(signed(w), name=f"x{i + 1}"), Signal(signed(w), name=f"y{i + 1}")
-                m.d.sync += [
-                    xn.eq(Mux(up, x + (y >> i), x - (y >> i))),
-                    yn.eq(Mux(up, y - (x >> i), y + (x >> i))),
-                ]
-                x, y = xn, yn
-            z = zn
-        angle = FixedValue(self.z_fmt, z).resize(self.p["format"], Rounding.ROUND, Overflow.SATURATE)
-        return {"out": register(m, angle, "out")}, {}
+def _atan2(y: np.ndarray, x: np.ndarray) -> np.ndarray:
+    """The float reference: ``numpy.arctan2``, with atan2(0, 0) := 0 for either sign of zero (IEEE gives ±π
+    for x = -0)."""
+    x, y = np.asarray(x, dtype=float), np.asarray(y, dtype=float)
+    return np.where((x == 0) & (y == 0), 0.0, np.arctan2(y, x))

@@ -2,15 +2,15 @@
 
 from __future__ import annotations
 
-import numpy as np
-
+from ..fixed import Rounding
 from ..spec.schema import FormatRef, Number
-from ._base import Block, const_raw
+from ._base import Block
 
 
 class Constant(Block):
     TYPE = "constant"
     PARAMS = {"value": Number(), "format": FormatRef()}
+    BUDGET_ROUNDING = Rounding.ROUND
 
     def infer(self, in_formats):
         fmt = self.p["format"]
@@ -18,22 +18,5 @@ class Constant(Block):
         self.out_formats = {"out": fmt}
         return self.out_formats
 
-    @property
-    def latency(self) -> int:
-        return 0
-
-    def float_step(self, ins, state):
-        n = state["_n"]
-        return {"out": np.full(n, self.p["value"])}, state
-
-    def float_state(self, n):
-        return {"_n": n}
-
-    def fixed_state(self, n):
-        return {"_n": n}
-
-    def fixed_step(self, ins, state, events):
-        return {"out": np.full(state["_n"], self.raw, dtype=np.int64)}, state
-
-    def elaborate(self, m, ins, valid):
-        return {"out": const_raw(self.out_formats["out"], self.raw)}, {}
+    def build(self, dp, ins):
+        dp.output("out", self.const(dp, "value"))

@@ -2,9 +2,8 @@
 
 from __future__ import annotations
 
-from ..fixed import mul
 from ..spec.schema import FormatRef, Number
-from ._base import Block, auto_gain_format, const_raw, output_resize_params, register
+from ._base import Block, auto_gain_format, output_resize_params
 
 
 class Gain(Block):
@@ -24,17 +23,6 @@ class Gain(Block):
         self.out_formats = {"out": self.p["format"] or self.product_format}
         return self.out_formats
 
-    @property
-    def latency(self) -> int:
-        return 2
-
-    def float_step(self, ins, state):
-        return {"out": ins["in"] * self.p["gain"]}, state
-
-    def fixed_step(self, ins, state, events):
-        raw, fmt = mul(ins["in"], self.in_formats["in"], self.k, self.kfmt)
-        return {"out": self.resize_out(raw, fmt, events)}, state
-
-    def elaborate(self, m, ins, valid):
-        product = register(m, ins["in"] * const_raw(self.kfmt, self.k), "product")
-        return {"out": register(m, self.hw_resize_out(product), "out")}, {}
+    def build(self, dp, ins):
+        product = (ins["in"] * self.const(dp, "gain")).named("product")
+        dp.output("out", self.resize_out(dp, product))

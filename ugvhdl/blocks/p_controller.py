@@ -2,12 +2,10 @@
 
 from __future__ import annotations
 
-import numpy as np
-
-from ..fixed import Overflow, Rounding, mul, overflows, resize
+from ..fixed import Overflow, Rounding
 from ..spec.schema import Choice, FormatRef, Number
-from ._base import Block, auto_gain_format, const_raw, register
-from .saturate import clamp_hw, clamp_model, limit_raw
+from ._base import Block, auto_gain_format
+from .saturate import limit_raw, symmetric_clamp
 
 
 class PController(Block):
@@ -32,25 +30,9 @@ class PController(Block):
         self.out_formats = {"out": fmt}
         return self.out_formats
 
-    @property
-    def latency(self) -> int:
-        return 2
-
-    def float_step(self, ins, state):
-        lim = self.p["limit"]
-        return {"out": np.clip(self.p["kp"] * ins["in"], -lim, lim)}, state
-
-    def fixed_step(self, ins, state, events):
-        fmt = self.out_formats["out"]
-        prod, pf = mul(ins["in"], fmt, self.kp, self.kfmt)
-        rnd = Rounding(self.p["rounding"])
-        wrapped = overflows(prod, pf, fmt, rnd)
-        out, hit = clamp_model(resize(prod, pf, fmt, rnd, Overflow.SATURATE), self.limit)
-        events.count(f"{self.name}.out", np.asarray(wrapped) | hit)
-        return {"out": out}, state
-
-    def elaborate(self, m, ins, valid):
-        fmt = self.out_formats["out"]
-        product = register(m, ins["in"] * const_raw(self.kfmt, self.kp), "product")
-        scaled = product.resize(fmt, Rounding(self.p["rounding"]), Overflow.SATURATE)
-        return {"out": register(m, clamp_hw(scaled, self.limit), "out")}, {}
+    def build(self, dp, ins):
+        fmt, rnd = self.out_formats["out"], Rounding(self.p["rounding"])
+        product = (ins["in"] * self.const(dp, "kp")).named("product")
+        dp.count(f"{self.name}.out", product.overflows(fmt, rnd))
+        scaled = product.resize(fmt, rnd, Overflow.SATURATE).named("scaled")
+        dp.output("out", symmetric_clamp(self, dp, scaled))

@@ -2,33 +2,29 @@
 
 from __future__ import annotations
 
-import numpy as np
-
-from ..fixed import FixedValue, Format, select
+from ..fixed import Format
+from ..ops import Datapath, Val, clamp
 from ..spec.schema import Number
-from ._base import Block, const_raw, register
-
-
-def clamp_model(raw, limit_raw: int):
-    """Clamp raw integers to ±limit_raw (works for int64 and object arrays)."""
-    raw = np.asarray(raw)
-    hi = raw > limit_raw
-    lo = raw < -limit_raw
-    out = np.where(hi, limit_raw, np.where(lo, -limit_raw, raw))
-    return out.astype(raw.dtype), hi | lo
-
-
-def clamp_hw(v: FixedValue, limit_raw: int) -> FixedValue:
-    """Clamp to ±limit in the format of ``v`` (the limit is given raw in that format)."""
-    lim, neg = const_raw(v.format, limit_raw), const_raw(v.format, -limit_raw)
-    return select(v > lim, lim, select(v < neg, neg, v))
+from ._base import Block
 
 
 def limit_raw(block: Block, fmt: Format, param: str = "limit") -> int:
+    """The limit quantised into ``fmt``; a symmetric clamp needs its negative to fit too."""
     raw = block.constant(param, block.p[param], fmt, param, zero_means="the output is always 0")
     if -raw < fmt.min_raw:  # a symmetric clamp needs -limit too
         raise block.error(f"the limit {block.p[param]:g} must fit its negative in {fmt} too.", param)
     return raw
+
+
+def symmetric_clamp(block: Block, dp: Datapath, v: Val, param: str = "limit") -> Val:
+    """``v`` limited to ±the block's ``param`` (quantised in ``v``'s format); a limited sample is an overflow
+    event of the block's output."""
+    raw, fmt = block.limit, block.constants[param][2]
+    hi = dp.const(raw, fmt, real=block.p[param], name="limit")
+    lo = dp.const(-raw, fmt, real=-block.p[param], name="minus_limit")
+    out, hit = clamp(v, lo, hi)
+    dp.count(f"{block.name}.out", hit)
+    return out
 
 
 class Saturate(Block):
@@ -43,14 +39,5 @@ class Saturate(Block):
         self.out_formats = {"out": fmt}
         return self.out_formats
 
-    def float_step(self, ins, state):
-        lim = self.p["limit"]
-        return {"out": np.clip(ins["in"], -lim, lim)}, state
-
-    def fixed_step(self, ins, state, events):
-        out, hit = clamp_model(ins["in"], self.limit)
-        events.count(f"{self.name}.out", hit)
-        return {"out": out}, state
-
-    def elaborate(self, m, ins, valid):
-        return {"out": register(m, clamp_hw(ins["in"], self.limit), "out")}, {}
+    def build(self, dp, ins):
+        dp.output("out", symmetric_clamp(self, dp, ins["in"]))

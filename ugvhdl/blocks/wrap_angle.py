@@ -8,11 +8,10 @@ from __future__ import annotations
 
 import math
 
-import numpy as np
-
-from ..fixed import Overflow, Rounding, add, compare, quantize_constant
+from ..fixed import Overflow, Rounding, quantize_constant
+from ..ops import select
 from ..spec.schema import Choice, FormatRef
-from ._base import Block, const_raw, register
+from ._base import Block
 
 
 class WrapAngle(Block):
@@ -35,29 +34,11 @@ class WrapAngle(Block):
         self.out_formats = {"out": self.p["format"]}
         return self.out_formats
 
-    def float_step(self, ins, state):
-        e = ins["in"]
-        return {"out": np.where(e > np.pi, e - 2 * np.pi, np.where(e <= -np.pi, e + 2 * np.pi, e))}, state
-
-    def fixed_step(self, ins, state, events):
-        fin = self.in_formats["in"]
-        e = np.asarray(ins["in"])
-        hi = np.asarray(compare(">", e, fin, self.pi, fin))
-        lo = np.asarray(compare("<=", e, fin, -self.pi, fin))
-        corr = np.where(hi, -2 * self.pi, np.where(lo, 2 * self.pi, 0)).astype(np.int64)
-        raw, f = add(e, fin, corr, self.two_pi_fmt)
-        return {"out": self.resize_out(raw, f, events)}, state
-
-    def elaborate(self, m, ins, valid):
-        from ..fixed import select
-
-        e = ins["in"]
-        fin = self.in_formats["in"]
-        pi, mpi = const_raw(fin, self.pi), const_raw(fin, -self.pi)
-        two = self.two_pi_fmt
-        corr = select(
-            e > pi,
-            const_raw(two, -2 * self.pi),
-            select(e <= mpi, const_raw(two, 2 * self.pi), const_raw(two, 0)),
-        )
-        return {"out": register(m, self.hw_resize_out(e + corr), "out")}, {}
+    def build(self, dp, ins):
+        e, fin, two = ins["in"], self.in_formats["in"], self.two_pi_fmt
+        pi = dp.const(self.pi, fin, real=math.pi, name="pi")
+        minus_pi = dp.const(-self.pi, fin, real=-math.pi, name="minus_pi")
+        down = dp.const(-2 * self.pi, two, real=-2 * math.pi)
+        up = dp.const(2 * self.pi, two, real=2 * math.pi)
+        corr = select(e > pi, down, select(e <= minus_pi, up, dp.const(0, two))).named("correction")
+        dp.output("out", self.resize_out(dp, (e + corr).named("wrapped")))

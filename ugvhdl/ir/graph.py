@@ -52,7 +52,7 @@ class Graph:
     @functools.cached_property
     def planner(self) -> str | None:
         """The mission planner block, whose state says which waypoint the truck is heading for."""
-        return next((n for n, b in self.blocks.items() if b.TYPE == "mission_planner"), None)
+        return next((n for n, b in self.blocks.items() if b.ROLE == "planner"), None)
 
     def edge_format(self, e: Edge) -> Format:
         return e.conn.resize.format if e.conn.resize is not None else self.formats[e.src]
@@ -221,7 +221,7 @@ def build_graph(design: Design, mission: str | None = None, *, family: str | Non
         from ..back.family import family as get_family
 
         gain_width = get_family(family).mult_width
-    blocks = {name: BLOCK_TYPES[specs[name].type](specs[name], design, ms, gain_width) for name in order}
+    blocks = {name: BLOCK_TYPES[specs[name].type](specs[name], design, ms, gain_width, family) for name in order}
 
     formats: dict[str, Format] = {name: p.format for name, p in design.inputs.items()}
     errors: list[DesignError] = []

@@ -1,0 +1,26 @@
+"""The operation-level IR: a block's datapath as fixed-point operations, and the passes over it.
+
+``graph`` builds it (:class:`Datapath`, :class:`Val` with operators, :func:`select`, :func:`clamp`);
+``interpret`` runs it as the float64 reference and as the bit-true model; ``schedule`` places its registers
+for a clock; ``emit`` builds the scheduled datapath as Amaranth hardware.
+"""
+
+from .emit import emit
+from .graph import BIT, Datapath, Op, State, Val, clamp, select
+from .interpret import FixedModel, FloatModel
+from .schedule import Schedule, schedule
+
+__all__ = [
+    "BIT",
+    "Datapath",
+    "FixedModel",
+    "FloatModel",
+    "Op",
+    "Schedule",
+    "State",
+    "Val",
+    "clamp",
+    "emit",
+    "schedule",
+    "select",
+]

@@ -1,0 +1,134 @@
+"""The hardware interpreter: a scheduled datapath as Amaranth logic with its pipeline registers.
+
+Every op becomes the :class:`~ugvhdl.fixed.FixedValue` expression of its kind, in the cycle the schedule gives
+it; a value read ``k`` cycles later passes through ``k`` registers named after the op (``p_term``,
+``p_term_d2`` …), so its name survives into the Verilog, the VCD and the timing paths. The registers of a
+state's next value are the state register itself (it loads that value at the same edge and holds it until the
+next sample). Outputs end in registers named after their ports.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+
+from amaranth.hdl import Array, Const, Module, Signal, Value, signed, unsigned
+
+from ..fixed import Fixed, FixedValue, Format, select
+from .graph import BIT, Datapath, Op
+from .schedule import Schedule
+
+__all__ = ["emit"]
+
+
+def _const(fmt: Format, raw: int) -> FixedValue:
+    return FixedValue(fmt, Const(raw, signed(fmt.width) if fmt.signed else unsigned(fmt.width)))
+
+
+class _Emitter:
+    def __init__(self, m: Module, dp: Datapath, sched: Schedule, ins: Mapping[str, FixedValue], valid: Value):
+        self.m, self.dp, self.sched = m, dp, sched
+        self.ins = ins
+        self.now: dict[int, FixedValue] = {}  # op -> its value in its own cycle
+        self.chains: dict[int, list[FixedValue]] = {}  # op -> its value 0, 1, 2 … cycles later
+        self.states = {s.name: Signal(Fixed(s.fmt), name=s.name, init=s.init) for s in dp.states.values()}
+        self.valid = [valid]
+        self._state_of_next = {s.next.index: s.name for s in dp.states.values() if s.next is not None}
+
+    def valid_at(self, c: int) -> Value:
+        while len(self.valid) <= c:
+            v = Signal(name=f"valid{len(self.valid)}")
+            self.m.d.sync += v.eq(self.valid[-1])
+            self.valid.append(v)
+        return self.valid[c]
+
+    def at(self, o: Op, c: int) -> FixedValue:
+        """The value of ``o`` as seen in cycle ``c`` (registered as often as needed)."""
+        if o.kind == "const":
+            return self.now[o.index]
+        k = c - self.sched.cycle[o.index]
+        if k < 0:
+            raise AssertionError(f"op {o} is read in cycle {c}, before it is computed")
+        chain = self.chains.setdefault(o.index, [self.now[o.index]])
+        state = self._state_of_next.get(o.index)
+        while len(chain) <= k:
+            if state is not None:
+                chain.append(self.states[state])  # the state register holds the next value from here on
+                continue
+            n = len(chain)
+            reg = Signal(Fixed(o.fmt), name=o.name if n == 1 else f"{o.name}_d{n}", reset_less=n > 1)
+            self.m.d.sync += reg.eq(chain[-1])
+            chain.append(reg)
+        return chain[k]
+
+    def run(self) -> tuple[dict[str, FixedValue], dict[str, Signal]]:
+        for o in self.dp.live():
+            self.now[o.index] = self.value(o)
+        m, sched = self.m, self.sched
+        for s in self.dp.states.values():
+            if s.next is None:
+                continue
+            c = sched.update[s.name]
+            with m.If(self.valid_at(c)):
+                m.d.sync += self.states[s.name].eq(self.at(s.next, c))
+        outs: dict[str, FixedValue] = {}
+        for port, o in self.dp.outputs.items():
+            if o.kind == "const":
+                outs[port] = self.now[o.index]
+                continue
+            reg = Signal(Fixed(o.fmt), name=port)
+            m.d.sync += reg.eq(self.at(o, sched.latency - 1))
+            outs[port] = reg
+        return outs, {k: v.as_value() for k, v in self.states.items()}
+
+    def value(self, o: Op) -> FixedValue:
+        c = self.sched.cycle[o.index]
+        k = o.kind
+        if k == "input":
+            return self.ins[o.attrs["port"]]
+        if k == "const":
+            return _const(o.fmt, o.attrs["raw"])
+        if k == "state":
+            return self.states[o.attrs["state"]]
+        args = [self.at(a, c) for a in (o.args[:1] if k == "ideal" else o.args)]
+        if k == "add":
+            return args[0] + args[1]
+        if k == "sub":
+            return args[0] - args[1]
+        if k == "mul":
+            return args[0] * args[1]
+        if k == "neg":
+            return -args[0]
+        if k == "shift":
+            return args[0].shift(o.attrs["n"])
+        if k in ("ideal",):
+            return args[0]
+        if k == "resize":
+            return args[0].resize(o.fmt, o.attrs["rounding"], o.attrs["overflow"])
+        if k == "compare":
+            return FixedValue(BIT, args[0]._compare(args[1], o.attrs["op"]))
+        if k == "and":
+            return FixedValue(BIT, args[0].raw & args[1].raw)
+        if k == "or":
+            return FixedValue(BIT, args[0].raw | args[1].raw)
+        if k == "not":
+            return FixedValue(BIT, ~args[0].raw)
+        if k == "select":
+            return select(args[0].raw, args[1], args[2])
+        if k == "rom":
+            index = args[0]
+            table = list(o.attrs["table"])
+            # Padded to a power of two with the last entry: a full case statement.
+            table += table[-1:] * (2**index.format.width - len(table))
+            shape = signed(o.fmt.width) if o.fmt.signed else unsigned(o.fmt.width)
+            word = Signal(Fixed(o.fmt), name=o.name)
+            self.m.d.comb += word.as_value().eq(Array(Const(v, shape) for v in table)[index.raw])
+            return word
+        raise ValueError(f"The hardware has no rule for the op kind '{k}'.")
+
+
+def emit(
+    m: Module, dp: Datapath, sched: Schedule, ins: Mapping[str, FixedValue], valid: Value
+) -> tuple[dict[str, FixedValue], dict[str, Signal]]:
+    """Build ``dp`` into ``m``: the registered outputs and the state registers. ``valid`` is high in the
+    cycle in which the inputs belong to a new sample; state registers load only then (delayed to their cycle)."""
+    return _Emitter(m, dp, sched, ins, valid).run()

@@ -1,0 +1,73 @@
+"""Scheduling: in which clock cycle each operation of a datapath is computed, and so where the registers go.
+
+The pass chains operations into a cycle as long as their estimated delays fit the budget of one clock period
+(as soon as possible, in op order), and starts a new cycle where the next one would not fit: a pipeline
+register goes on every value that a later cycle reads. The delays come from the target family's delay table
+(the one the netlist timing estimate walks, ``Family.op_delays``), so the cut points follow the clock, not the
+block. Constants are wires and never registered; a state register is read in cycle 0 and written at the end
+of the cycle in which its next value is ready (one sample in flight at a time: the controller starts the next
+sample only after ``done``).
+
+The result is a :class:`Schedule`. It maps every op to a cycle and to a functional unit; the default binds
+every op to its own unit (fully parallel hardware). Resource sharing (several ops on one unit in different
+cycles) is a schedule with a coarser binding, for the same emitter.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+from .graph import Datapath, Op
+
+__all__ = ["Schedule", "schedule"]
+
+Delay = Callable[[Op], float]
+
+
+@dataclass
+class Schedule:
+    """Cycle of every live op (relative to the block's inputs), the block's latency and its state updates."""
+
+    cycle: dict[int, int]
+    #: Arrival time of each op's result within its cycle, in ns (for reports and for tuning the budget).
+    arrival: dict[int, float]
+    #: Cycles from the block's (registered) inputs to its (registered) outputs; 0 for a block of constants.
+    latency: int
+    #: State register -> the cycle whose end loads its next value.
+    update: dict[str, int]
+    #: Op -> functional unit (an op's own index when nothing is shared).
+    unit: dict[int, int] = field(default_factory=dict)
+    budget_ns: float = 0.0
+
+    @property
+    def update_delay(self) -> int:
+        """Cycles from the block's start until every state register holds its new value."""
+        return max((c + 1 for c in self.update.values()), default=1)
+
+
+def _timed_args(o: Op) -> tuple[Op, ...]:
+    """The arguments whose values the op's hardware uses (an ``ideal`` op only passes on its first)."""
+    return o.args[:1] if o.kind == "ideal" else o.args
+
+
+def schedule(dp: Datapath, delay: Delay, budget_ns: float) -> Schedule:
+    """As-soon-as-possible chaining of ``dp``'s live ops into cycles of ``budget_ns`` each."""
+    live = dp.live()
+    cycle: dict[int, int] = {}
+    arrival: dict[int, float] = {}
+    for o in live:
+        if o.kind in ("input", "state", "const"):
+            cycle[o.index], arrival[o.index] = 0, 0.0
+            continue
+        timed = [a for a in _timed_args(o) if a.kind != "const"]
+        c = max((cycle[a.index] for a in timed), default=0)
+        t = max((arrival[a.index] for a in timed if cycle[a.index] == c), default=0.0)
+        d = delay(o)
+        if t > 0 and t + d > budget_ns:  # does not fit behind its inputs: register them, start a new cycle
+            c, t = c + 1, 0.0
+        cycle[o.index], arrival[o.index] = c, t + d
+    timed_outputs = [o for o in dp.outputs.values() if o.kind != "const"]
+    latency = max((cycle[o.index] + 1 for o in timed_outputs), default=0)
+    update = {s.name: cycle[s.next.index] for s in dp.states.values() if s.next is not None}
+    return Schedule(cycle, arrival, latency, update, {o.index: o.index for o in live}, budget_ns)
