@@ -64,7 +64,7 @@ def schedule(dp: Datapath, delay: Delay, budget_ns: float) -> Schedule:
         c = max((cycle[a.index] for a in timed), default=0)
         t = max((arrival[a.index] for a in timed if cycle[a.index] == c), default=0.0)
         d = delay(o)
-        if t > 0 and t + d > budget_ns:  # does not fit behind its inputs: register them, start a new cycle
+        if d > 0 and t > 0 and t + d > budget_ns:  # does not fit behind its inputs: register them, next cycle
             c, t = c + 1, 0.0
         cycle[o.index], arrival[o.index] = c, t + d
     timed_outputs = [o for o in dp.outputs.values() if o.kind != "const"]
