@@ -3,7 +3,8 @@
 Python makes one ctypes call per sample for the whole batch: the raw inputs of every truck go in as one int64
 array, and for each model the harness sets them, pulses ``start``, clocks until ``done`` and reads the outputs
 and the planner's status ports back into one int64 array. After the reset, the harness calls the model's root
-eval function directly (where this Verilator names it so), skipping ``eval_step``'s per-call bookkeeping. The
+eval function directly (where this Verilator names it so), skipping ``eval_step``'s per-call bookkeeping. These
+entry points are ``harness/batch.cpp`` (package data), appended to the single-model harness. The
 gateways and the plant work on the batch's arrays as they do for ``fixed``, so a truck here follows bit for bit
 the path it follows in the bit-true model and in a single-truck Verilator run.
 """
@@ -19,114 +20,9 @@ import numpy as np
 from ..back.verilog import controller_ports, controller_verilog
 from ..ir import Graph
 from .backends import Arrays, Backend, SampleResult
-from .verilator import Port, VerilatorError, compile_model
+from .verilator import Port, VerilatorError, compile_model, harness_template
 
 __all__ = ["VerilatorBatchBackend"]
-
-_BATCH_CPP = r"""
-// ugvhdl.sim.verilated_batch: many instances of the model, stepped one controller sample per call.
-#include <vector>
-#include "@PREFIX@___024root.h"
-// The model's root eval, called without eval_step()'s per-call bookkeeping (deleting SystemVerilog class
-// objects, flushing the multi-threaded message queue: the generated controller has neither); about 1/4 of
-// the time per clock cycle. Weak: a Verilator that names it otherwise leaves it null and eval() is used.
-extern void @PREFIX@___024root___eval(@PREFIX@___024root* vlSelf) __attribute__((weak));
-namespace {
-struct Batch { std::vector<Model*> models; };
-
-// After the first eval() (reset, which also initialises the model).
-inline void eval_fast(Model* m) {
-    if (&@PREFIX@___024root___eval) {
-        @PREFIX@___024root___eval(m->top->rootp);
-    } else {
-        m->top->eval();
-    }
-}
-
-inline void cycle_fast(Model* m) {
-    m->top->clk = 1;
-    eval_fast(m);
-    m->top->clk = 0;
-    eval_fast(m);
-    ++m->cycles;
-}
-
-inline uint64_t width_mask(int w) { return w >= 64 ? ~0ULL : ((1ULL << w) - 1); }
-inline void put(const PortRef& p, int64_t v, int w) {
-    const uint64_t raw = static_cast<uint64_t>(v) & width_mask(w);
-    std::memcpy(p.addr, &raw, p.nbytes);
-}
-inline int64_t take(const PortRef& p, int w, int is_signed) {
-    uint64_t raw = 0;
-    std::memcpy(&raw, p.addr, p.nbytes);
-    const uint64_t mask = width_mask(w);
-    raw &= mask;
-    if (is_signed && w < 64 && ((raw >> (w - 1)) & 1ULL)) raw |= ~mask;
-    return static_cast<int64_t>(raw);
-}
-}  // namespace
-
-UGV_API void ugv_batch_destroy(void* h) {
-    Batch* b = static_cast<Batch*>(h);
-    for (Model* m : b->models) ugv_destroy(m);
-    delete b;
-}
-
-UGV_API void* ugv_batch_create(int n) {
-    Batch* b = new Batch;
-    for (int i = 0; i < n; ++i) {
-        void* m = ugv_create();
-        if (!m) { ugv_batch_destroy(b); return nullptr; }
-        b->models.push_back(static_cast<Model*>(m));
-    }
-    return b;
-}
-
-// Hold reset (port index `rst`) for one cycle in every model.
-UGV_API int ugv_batch_reset(void* h, int rst) {
-    Batch* b = static_cast<Batch*>(h);
-    GUARD(
-        for (Model* m : b->models) {
-            put(m->ports[rst], 1, 1);
-            cycle(m);
-            put(m->ports[rst], 0, 1);
-        }
-        return 0;
-    )
-}
-
-// One sample for every model: inputs in[j*nin + i] to port in_port[i]; start pulsed; clocked until `done`;
-// outputs out[j*nout + o] from port out_port[o]. Returns the cycles of the first model, -2 on a timeout.
-UGV_API int64_t ugv_batch_step(void* h, int nin, const int* in_port, const int* in_width, const int64_t* in,
-                               int nout, const int* out_port, const int* out_width, const int* out_signed,
-                               int64_t* out, int start, int done, uint64_t max_cycles) {
-    Batch* b = static_cast<Batch*>(h);
-    int64_t first = -1;
-    GUARD(
-        const int n = static_cast<int>(b->models.size());
-        for (int j = 0; j < n; ++j) {
-            Model* m = b->models[j];
-            for (int i = 0; i < nin; ++i) put(m->ports[in_port[i]], in[j * nin + i], in_width[i]);
-            put(m->ports[start], 1, 1);
-            cycle_fast(m);
-            put(m->ports[start], 0, 1);
-            eval_fast(m);
-            const PortRef d = m->ports[done];
-            uint64_t k = 0;
-            for (;; ++k) {
-                uint8_t v = 0;
-                std::memcpy(&v, d.addr, 1);
-                if (v & 1) break;
-                if (k == max_cycles) return -2;
-                cycle_fast(m);
-            }
-            if (j == 0) first = static_cast<int64_t>(k + 1);
-            for (int o = 0; o < nout; ++o) out[j * nout + o] = take(m->ports[out_port[o]], out_width[o], out_signed[o]);
-        }
-        return first;
-    )
-}
-"""
 
 
 class VerilatorBatchBackend(Backend):
@@ -149,7 +45,7 @@ class VerilatorBatchBackend(Backend):
         ports = [Port(nm, w, d, s) for nm, w, d, s in controller_ports(graph)]
         if any(p.width > 64 for p in ports):
             raise ValueError("the batch Verilator backend needs ports of at most 64 bits.")
-        model = compile_model(text, top, ports, progress=progress, extra_cpp=_BATCH_CPP)
+        model = compile_model(text, top, ports, progress=progress, extra_cpp=harness_template("batch.cpp"))
         self._model = model  # keeps the library loaded
         lib = model._lib
         vp, i32, i64, u64 = ctypes.c_void_p, ctypes.c_int, ctypes.c_int64, ctypes.c_uint64
