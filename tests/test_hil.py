@@ -155,7 +155,7 @@ def test_hil_over_a_pty_matches_fixed(graph, board, fixed_star):
     assert run.samples == 40 and run.backend == "hil"
     assert_same_as_fixed(run, fixed_star)
     assert hil.stats.resends == 0 and hil.stats.frames_sent == 40 and hil.stats.board_link_errors == 0
-    assert run.cycles == 40 * (graph.latency + 2)
+    assert run.cycles == 40 * graph.cycles_to_done
 
 
 def test_hil_through_a_faulty_link_matches_fixed(graph, board, fixed_star):

@@ -79,7 +79,7 @@ def test_amaranth_equals_fixed_bit_for_bit_over_the_whole_mission(mission):
     for a, b in zip(hw.rows, ref.rows, strict=True):
         assert [a[k] for k in keys] == [b[k] for k in keys], f"sample {a['sample']}"
     assert hw.summary()["completed"]
-    assert hw.cycles == hw.samples * (graph(mission).latency + 2)
+    assert hw.cycles == hw.samples * graph(mission).cycles_to_done
     # the same overflow events (counted by the bit-true model on what the hardware saw), and it agreed
     assert hw.summary()["overflow_events"] == ref.summary()["overflow_events"] != {}
     assert hw.summary()["bit_true_check"] == {"samples": ref.samples, "agree": True, "first_divergence": None}

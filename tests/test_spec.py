@@ -18,7 +18,7 @@ from hypothesis import strategies as st
 
 from ugvhdl.errors import DesignErrors, Location
 from ugvhdl.fixed import Format, Overflow, Rounding
-from ugvhdl.ir import build_graph
+from ugvhdl.ir import Ref, Sink, build_graph
 from ugvhdl.spec import load_design, parse_design_text, parse_yaml
 from ugvhdl.spec.schema import yaml11_float
 
@@ -1241,3 +1241,21 @@ def test_ki_per_second_flies_the_same_as_ki_per_sample(integration):
     assert a.samples == b.samples == 40
     assert a.rows == b.rows  # every raw integer and every plant value of every sample
     assert any(r["state_speed_ctl.acc"] != 0 for r in a.rows)  # the integrator is at work
+
+
+def test_signal_references_keep_their_text():
+    """Edges name their ends with typed references; the text (traces, reports, JSON) stays the same."""
+    assert Ref.parse("x") == Ref(None, "x") and Ref.parse("x").is_input and str(Ref(None, "x")) == "x"
+    assert Ref.parse("planner.x_sp") == Ref("planner", "x_sp") and str(Ref("planner", "x_sp")) == "planner.x_sp"
+    assert Sink.parse("output:speed") == Sink(None, "speed") and Sink(None, "speed").is_output
+    assert str(Sink(None, "speed")) == "output:speed" and str(Sink("dx", "a")) == "dx.a"
+    with pytest.raises(ValueError, match="neither a block input"):
+        Sink.parse("speed")
+    formats = {"planner.x_sp": 1}  # a reference indexes the maps keyed by signal name
+    assert formats[Ref("planner", "x_sp")] == 1 and Ref("dx", "a") != Sink("dx", "a")
+    g = build_graph(load_design(RC_TRUCK))
+    assert g.cycles_to_done == g.latency + 2 == g.min_interval
+    for e in g.edges:
+        assert Ref.parse(str(e.src)) == e.src and Sink.parse(str(e.dst)) == e.dst
+        assert e in (g.output_edges().values() if e.dst.is_output else g.inputs_of(e.dst.block))
+    assert set(g.output_edges()) == set(g.design.outputs)

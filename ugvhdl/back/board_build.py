@@ -104,7 +104,7 @@ def _facts(graph: Graph, board: str, platform, top: BoardTop) -> dict[str, Any]:
     d = graph.design
     core = top.core
     clk = core.clk_hz
-    latency = graph.latency + 2
+    latency = graph.cycles_to_done
     sensor, response = FrameCodec(core.rx_fields), FrameCodec(core.tx_fields)
     notes = []
     if clk != d.clock_hz:

@@ -151,7 +151,7 @@ def _report_text(graph: Graph, target: Target, res: dict[str, Any], timing: dict
     lines = [
         f"ugvhdl build report: design '{d.name}' (mission ROM '{graph.mission.name}') on {target.name}",
         f"  {target.board}",
-        f"  clock {d.clock_hz / 1e6:g} MHz, {graph.latency + 2} cycles from start to done",
+        f"  clock {d.clock_hz / 1e6:g} MHz, {graph.cycles_to_done} cycles from start to done",
         "",
         f"Resources ({family(target.family).synth_pass}, out of context; "
         f"{family(target.family).packed_unit} are an estimate)",
@@ -228,7 +228,7 @@ def build(
             "design": name,
             "mission": graph.mission.name,
             "clock_mhz": d.clock_hz / 1e6,
-            "latency_cycles": graph.latency + 2,
+            "latency_cycles": graph.cycles_to_done,
             "resources": res,
             "timing": timing,
             "guidance": advice.to_json() if advice else None,

@@ -139,7 +139,7 @@ class HilBackend(Backend):
             }
         self.stats.board_link_errors = frame.values["link_errors"]
         self._sample += 1
-        return SampleResult(self.gateway_out(raw_out), raw_in, raw_out, state, self.graph.latency + 2)
+        return SampleResult(self.gateway_out(raw_out), raw_in, raw_out, state, self.graph.cycles_to_done)
 
     def _transact(self, values: dict[str, int]) -> Frame:
         """Send one sample's frame until its response comes; HilError when the link is dead."""

@@ -23,15 +23,83 @@ from ..errors import DesignError, DesignErrors, DesignWarning, Location
 from ..fixed import Format, Overflow
 from ..spec.design import Connection, Design, MissionSpec
 
-__all__ = ["Edge", "Graph", "build_graph"]
+__all__ = ["Edge", "Graph", "Ref", "Sink", "build_graph"]
+
+
+class _ByText:
+    """Equality and hash by the text form, so a reference indexes the maps keyed by signal name."""
+
+    def __repr__(self) -> str:
+        return f"{type(self).__name__}({str(self)!r})"
+
+    def __eq__(self, other: object) -> bool:
+        if isinstance(other, (type(self), str)):
+            return str(self) == str(other)
+        return NotImplemented
+
+    def __hash__(self) -> int:
+        return hash(str(self))
+
+
+@dataclass(frozen=True, eq=False, repr=False)
+class Ref(_ByText):
+    """A signal of the graph: a design input (``block`` is None, text ``x``) or a block output (``planner.x_sp``).
+
+    The text is the contract (traces, reports and JSON name signals by it, and the signal maps such as
+    ``Graph.formats`` are keyed by it), so a ``Ref`` equals and hashes as its text: it indexes those maps
+    directly, and ``str()`` gives the name to write out.
+    """
+
+    block: str | None
+    port: str
+
+    @classmethod
+    def parse(cls, text: str) -> Ref:
+        """``x`` is a design input, ``planner.x_sp`` the output ``x_sp`` of block ``planner``."""
+        block, dot, port = text.partition(".")
+        return cls(block, port) if dot else cls(None, text)
+
+    @property
+    def is_input(self) -> bool:
+        """A design input (a gateway), valid from cycle 0."""
+        return self.block is None
+
+    def __str__(self) -> str:
+        return self.port if self.block is None else f"{self.block}.{self.port}"
+
+
+@dataclass(frozen=True, eq=False, repr=False)
+class Sink(_ByText):
+    """Where an edge ends: an input port of a block (text ``block.port``) or a design output (``block`` is None,
+    text ``output:name``). Like :class:`Ref`, it equals and hashes as its text."""
+
+    block: str | None
+    port: str
+
+    @classmethod
+    def parse(cls, text: str) -> Sink:
+        if text.startswith("output:"):
+            return cls(None, text.removeprefix("output:"))
+        block, dot, port = text.partition(".")
+        if not dot:
+            raise ValueError(f"'{text}' is neither a block input ('block.port') nor an output ('output:name').")
+        return cls(block, port)
+
+    @property
+    def is_output(self) -> bool:
+        """A design output rather than a block input."""
+        return self.block is None
+
+    def __str__(self) -> str:
+        return f"output:{self.port}" if self.block is None else f"{self.block}.{self.port}"
 
 
 @dataclass(frozen=True)
 class Edge:
-    """A connection from a signal (an input port or ``block.port``) into ``dst`` (``block.port`` or an output)."""
+    """A connection from a signal (a design input or a block output) into a block input or a design output."""
 
-    src: str
-    dst: str
+    src: Ref
+    dst: Sink
     conn: Connection
     delay: int = 0  # balancing registers inserted on this edge
 
@@ -45,9 +113,19 @@ class Graph:
     formats: dict[str, Format]  # every signal, before any connection resize
     start: dict[str, int]  # cycle at which each block's inputs are valid
     latency: int  # cycles from the input registers to the output registers
-    min_interval: int = 1  # cycles from one start strobe to the earliest next one (start to done)
     #: Warnings and notes of the blocks (constants that lost their value, gains given per second), in file order.
     remarks: list[DesignWarning] = field(default_factory=list)
+
+    @property
+    def cycles_to_done(self) -> int:
+        """Clock cycles from the start strobe to ``done``: the input registers, the datapath's latency, and the
+        output registers (which raise ``done``)."""
+        return self.latency + 2
+
+    @property
+    def min_interval(self) -> int:
+        """Cycles from one start strobe to the earliest next one: the controller takes no new sample before done."""
+        return self.cycles_to_done
 
     @functools.cached_property
     def planner(self) -> str | None:
@@ -58,17 +136,17 @@ class Graph:
         return e.conn.resize.format if e.conn.resize is not None else self.formats[e.src]
 
     def inputs_of(self, block: str) -> list[Edge]:
-        return [e for e in self.edges if e.dst.split(".")[0] == block and not e.dst.startswith("output:")]
+        return [e for e in self.edges if e.dst.block == block]
 
     def output_edges(self) -> dict[str, Edge]:
-        return {e.dst.removeprefix("output:"): e for e in self.edges if e.dst.startswith("output:")}
+        return {e.dst.port: e for e in self.edges if e.dst.is_output}
 
-    def ready(self, src: str) -> int:
+    def ready(self, src: Ref | str) -> int:
         """The cycle at which a signal is valid."""
-        if "." not in src:
+        ref = src if isinstance(src, Ref) else Ref.parse(src)
+        if ref.block is None:
             return 0
-        b = src.split(".")[0]
-        return self.start[b] + self.blocks[b].latency
+        return self.start[ref.block] + self.blocks[ref.block].latency
 
     def state_formats(self) -> dict[str, Format]:
         return {f"{b.name}.{k}": f for b in self.blocks.values() for k, f in b.state_formats.items()}
@@ -91,7 +169,7 @@ class Graph:
                 }
                 for name, b in self.blocks.items()
             },
-            "balancing": [{"from": e.src, "to": e.dst, "registers": e.delay} for e in self.edges if e.delay],
+            "balancing": [{"from": str(e.src), "to": str(e.dst), "registers": e.delay} for e in self.edges if e.delay],
         }
 
 
@@ -99,18 +177,18 @@ def _edges(design: Design) -> list[Edge]:
     edges = []
     for b in design.blocks:
         for port, c in b.inputs.items():
-            edges.append(Edge(c.source, f"{b.name}.{port}", c))
+            edges.append(Edge(Ref.parse(c.source), Sink(b.name, port), c))
     for name, p in design.outputs.items():
         assert p.source is not None
-        edges.append(Edge(p.source.source, f"output:{name}", p.source))
+        edges.append(Edge(Ref.parse(p.source.source), Sink(None, name), p.source))
     return edges
 
 
 def _order(design: Design, edges: list[Edge]) -> list[str]:
     deps: dict[str, set[str]] = {b.name: set() for b in design.blocks}
     for e in edges:
-        if "." in e.src and not e.dst.startswith("output:"):
-            deps[e.dst.split(".")[0]].add(e.src.split(".")[0])
+        if e.src.block is not None and e.dst.block is not None:
+            deps[e.dst.block].add(e.src.block)
     order: list[str] = []
     done: set[str] = set()
     pending = [b.name for b in design.blocks]
@@ -121,7 +199,7 @@ def _order(design: Design, edges: list[Edge]) -> list[str]:
             first = design.block(cycle[0])
             # cycle[k] reads cycle[k + 1] (and the last reads the first): report where cycle[0] reads cycle[1].
             feeder = cycle[1 % len(cycle)]
-            link = next(c for c in first.inputs.values() if c.source.split(".")[0] == feeder)
+            link = next(c for c in first.inputs.values() if Ref.parse(c.source).block == feeder)
             path = " -> ".join([*reversed(cycle), cycle[-1]])
             raise DesignErrors(
                 [
@@ -160,7 +238,7 @@ def _format_label(design: Design, fmt: Format, written: str | None) -> str:
 def _unused(design: Design, edges: list[Edge]) -> list[DesignWarning]:
     """An input that no block reads, or a block whose outputs go nowhere, is most likely a wrong connection
     (``dy = y_sp - x``): the design still works, so a warning."""
-    read = {e.src.split(".")[0] for e in edges}
+    read = {e.src.block if e.src.block is not None else e.src.port for e in edges}
     out = [
         DesignWarning(f"input '{name}' is read by no block or output; the controller ignores it.", p.loc)
         for name, p in design.inputs.items()
@@ -284,28 +362,26 @@ def build_graph(design: Design, mission: str | None = None, *, family: str | Non
 
     start: dict[str, int] = {}
 
-    def ready(src: str) -> int:
-        if "." not in src:
-            return 0
-        b = src.split(".")[0]
-        return start[b] + blocks[b].latency
+    def ready(src: Ref) -> int:
+        return 0 if src.block is None else start[src.block] + blocks[src.block].latency
 
     for name in order:
-        srcs = [c.source for c in specs[name].inputs.values()]
-        start[name] = max((ready(s) for s in srcs), default=0)
-    latency = max(ready(e.src) for e in edges if e.dst.startswith("output:"))
+        start[name] = max((ready(e.src) for e in edges if e.dst.block == name), default=0)
+    latency = max(ready(e.src) for e in edges if e.dst.is_output)
     # Every state register must hold its new value by the time ``done`` is raised.
     latency = max([latency, 1] + [start[n] + b.update_delay - 1 for n, b in blocks.items()])
     balanced = []
     for e in edges:
-        target = latency if e.dst.startswith("output:") else start[e.dst.split(".")[0]]
+        target = latency if e.dst.block is None else start[e.dst.block]
         balanced.append(Edge(e.src, e.dst, e.conn, target - ready(e.src)))
-    if design.cycles_per_sample < latency + 2:
+    graph = Graph(design, ms, blocks, balanced, formats, start, latency)
+    need = graph.cycles_to_done
+    if design.cycles_per_sample < need:
         node = design.root.value.get("sample_period")
         raise DesignErrors(
             [
                 DesignError(
-                    f"the controller needs {latency + 2} clock cycles from start to done, but a sample period of "
+                    f"the controller needs {need} clock cycles from start to done, but a sample period of "
                     f"{design.sample_period:g} s at {design.clock_hz:g} Hz has only {design.cycles_per_sample}.",
                     node.loc if node is not None else None,
                 )
@@ -315,4 +391,5 @@ def build_graph(design: Design, mission: str | None = None, *, family: str | Non
         [*(r for b in blocks.values() for r in b.remarks), *_initial_outside(design), *_unused(design, edges)],
         key=lambda r: (r.loc or Location("", 0, 0), r.message),
     )
-    return Graph(design, ms, blocks, balanced, formats, start, latency, latency + 2, remarks=remarks)
+    graph.remarks = remarks
+    return graph

@@ -124,10 +124,12 @@ class BoardCore(wiring.Component):
         self.sample_period_cycles = (
             sample_cycles(graph, clk_hz) if sample_period_cycles is None else int(sample_period_cycles)
         )
-        if self.sample_period_cycles < graph.latency + 4:
+        # Two cycles beyond start to done: ``go`` registers the strobe a cycle before ``start``, and
+        # ``computing`` clears a cycle after ``done``; the next strobe must come after both.
+        if self.sample_period_cycles < graph.cycles_to_done + 2:
             raise ValueError(
                 f"A sample period of {self.sample_period_cycles} cycles is shorter than the controller's "
-                f"latency ({graph.latency + 2} cycles)."
+                f"latency ({graph.cycles_to_done} cycles)."
             )
         self.rx_fields = sensor_fields(graph)
         self.tx_fields = response_fields(graph)

@@ -73,12 +73,12 @@ class BlockHardware(Elaboratable):
 
 def block_delays(graph: Graph, name: str) -> dict[str, int]:
     """The balancing registers in front of each input port of block ``name``."""
-    return {e.dst.split(".")[1]: e.delay for e in graph.inputs_of(name)}
+    return {e.dst.port: e.delay for e in graph.inputs_of(name)}
 
 
 def block_hardware(graph: Graph, name: str, expose_state: bool) -> BlockHardware:
     """The hardware of block ``name`` with its balancing registers, as the controller instantiates it."""
-    edges = {e.dst.split(".")[1]: e for e in graph.inputs_of(name)}
+    edges = {e.dst.port: e for e in graph.inputs_of(name)}
     return BlockHardware(
         graph.blocks[name],
         block_delays(graph, name),
@@ -113,7 +113,8 @@ class ControllerTop(Elaboratable):
 
     @property
     def cycles_to_done(self) -> int:
-        return self.graph.latency + 2
+        """Clock cycles from ``start`` to ``done``: the graph's."""
+        return self.graph.cycles_to_done
 
     def ports(self) -> list[Value]:
         return [
@@ -152,7 +153,7 @@ class ControllerTop(Elaboratable):
             if hw.block.STATE:  # only blocks with state act on valid
                 m.d.comb += hw.valid.eq(valid[g.start[name]])
             for e in g.inputs_of(name):
-                port = e.dst.split(".")[1]
+                port = e.dst.port
                 src = signals[e.src]
                 if e.conn.resize is not None:
                     r = e.conn.resize

@@ -130,7 +130,7 @@ def evaluate(graph: Graph, inputs: Arrays, states: dict[str, Arrays], step: Call
             v = signals[e.src]
             if e.conn.resize is not None:
                 v = resize_edge(v, graph.formats[e.src], e)
-            ins[e.dst.split(".")[1]] = v
+            ins[e.dst.port] = v
         outs, new_states[name] = step(block, ins, states[name])
         for port, v in outs.items():
             signals[f"{name}.{port}"] = v
@@ -142,7 +142,7 @@ def evaluate_fixed(graph: Graph, raw_in: Arrays, states: dict[str, Arrays], even
 
     def resize_edge(v, src_fmt, e):
         r = e.conn.resize
-        events.count(e.dst, overflows(v, src_fmt, r.format, r.rounding))
+        events.count(str(e.dst), overflows(v, src_fmt, r.format, r.rounding))
         return resize(v, src_fmt, r.format, r.rounding, r.overflow)
 
     return evaluate(graph, raw_in, states, lambda b, i, s: b.fixed_step(i, s, events), resize_edge)
@@ -196,7 +196,7 @@ class FixedBackend(Backend):
         signals, self.states = evaluate_fixed(self.graph, raw_in, self.states, self.events)
         raw_out = {n: np.asarray(signals[p.source.source]) for n, p in self.graph.design.outputs.items()}
         return SampleResult(
-            self.gateway_out(raw_out), raw_in, raw_out, _flat_state(self.states), self.graph.latency + 2
+            self.gateway_out(raw_out), raw_in, raw_out, _flat_state(self.states), self.graph.cycles_to_done
         )
 
 

@@ -80,7 +80,7 @@ class MissionRun:
             "design_path": g.design.path,
             "samples": self.samples,
             "cycles": self.cycles,
-            "cycles_per_sample": g.latency + 2,
+            "cycles_per_sample": g.cycles_to_done,
             "waypoints_total": self.waypoints_total,
             "waypoints_reached": int(reached[0]),
             "completed": bool(arrived[0]),

@@ -98,7 +98,8 @@ class VerilatorBackend(Backend):
             raise ValueError(f"the core's Verilog already has a module named {wrapper!r}.")
         self.model = compile_model(self.verilog + "\n" + text, wrapper, ports, trace=vcd is not None, progress=progress)
         self.free_run = free_run
-        self._limit = graph.latency + 4
+        # How long to wait for done before the model counts as hung: two cycles of slack past the expected.
+        self._limit = graph.cycles_to_done + 2
         self.model.reset()
         if vcd is not None:
             self.model.open_vcd(Path(vcd))

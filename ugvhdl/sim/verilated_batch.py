@@ -176,7 +176,8 @@ class VerilatorBatchBackend(Backend):
         self._out_w = arr([width[p] for p in self._outs])
         self._out_s = arr([int(signed[p]) for p in self._outs])
         self._start, self._done = index["start"], index["done"]
-        self._limit = graph.latency + 4
+        # How long to wait for done before the model counts as hung: two cycles of slack past the expected.
+        self._limit = graph.cycles_to_done + 2
         self._in = np.zeros((n, len(self._ins)), dtype=np.int64)
         self._out = np.zeros((n, len(self._outs)), dtype=np.int64)
         handle = lib.ugv_batch_create(n)
