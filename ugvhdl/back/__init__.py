@@ -2,7 +2,7 @@
 
 from .devices import DEVICES, FAMILIES, Capacity, DelayParam, DelayTable, Device, delay_table, device, speed_grades
 from .synth import Cell, Net, Netlist, SynthesisError, resources, synthesize
-from .timing import Advice, Step, TimingPath, TimingReport, advise, analyze, histogram_png, histogram_text
+from .timing import Advice, Step, StepKind, TimingPath, TimingReport, advise, analyze, histogram_png, histogram_text
 
 __all__ = [
     "DEVICES",
@@ -16,6 +16,7 @@ __all__ = [
     "Net",
     "Netlist",
     "Step",
+    "StepKind",
     "SynthesisError",
     "TimingPath",
     "TimingReport",

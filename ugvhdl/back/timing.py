@@ -17,6 +17,7 @@ import math
 import re
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
+from enum import StrEnum
 from pathlib import Path
 
 from .devices import DelayTable, delay_table
@@ -27,6 +28,7 @@ from .synth import Netlist, display_name
 __all__ = [
     "Advice",
     "Step",
+    "StepKind",
     "TimingPath",
     "TimingReport",
     "advise",
@@ -44,11 +46,25 @@ _HIGH_FANOUT = 16
 # ---------------------------------------------------------------------------------------------------------
 
 
+class StepKind(StrEnum):
+    """What a step of a path is; a ``StrEnum``, so the JSON and the family models keep the plain words."""
+
+    LAUNCH = "launch"  # a register's clock-to-out (or a memory's, a registered multiplier's)
+    INPUT = "input"  # the path starts at an input port
+    NET = "net"  # a connection between two cells
+    LOGIC = "logic"  # a LUT or a wide multiplexer
+    CARRY = "carry"  # one step along a carry chain
+    MULT = "mult"  # a hard multiplier
+    MEMORY = "memory"  # a block or distributed RAM/ROM read
+    SETUP = "setup"  # the end register's setup time
+    OUTPUT = "output"  # the path ends at an output port
+
+
 @dataclass(frozen=True)
 class Step:
     """One delay along a path: a clock-to-out, a net, a cell arc or a setup time."""
 
-    kind: str  # "launch", "input", "net", "logic", "carry", "mult", "memory", "setup", "output"
+    kind: StepKind  # a plain word from a family's model is checked and converted
     delay_ns: float
     param: str
     cell: str | None = None
@@ -57,8 +73,11 @@ class Step:
     net: str | None = None
     fanout: int | None = None
 
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "kind", StepKind(self.kind))
+
     def to_json(self) -> dict:
-        out: dict = {"kind": self.kind, "delay_ns": round(self.delay_ns, _ROUND), "param": self.param}
+        out: dict = {"kind": self.kind.value, "delay_ns": round(self.delay_ns, _ROUND), "param": self.param}
         for key in ("cell", "cell_type", "arc", "net", "fanout"):
             value = getattr(self, key)
             if value is not None:
@@ -338,7 +357,7 @@ class _Graph:
             net_ns, fanout, dedicated = self.net_delay(cur_bit, cur_load)
             steps.append(
                 Step(
-                    kind="net",
+                    kind=StepKind.NET,
                     delay_ns=net_ns,
                     param="dedicated" if dedicated else "net_base+net_log2fo*log2(fanout)",
                     net=self.netlist.bit_name(cur_bit),
@@ -358,10 +377,10 @@ class _Graph:
                 _, name, pin, param, kind, _bit = pred
                 cell = self.netlist.cells[name]
                 ns = self.models[name].launches[pin][0]
-                steps.append(Step("launch", ns, param, cell=name, cell_type=cell.type, arc=f"->{pin}"))
+                steps.append(Step(StepKind.LAUNCH, ns, param, cell=name, cell_type=cell.type, arc=f"->{pin}"))
                 return list(reversed(steps)), pred
             # input port
-            steps.append(Step(kind="input", delay_ns=0.0, param="input port", net=pred[1]))
+            steps.append(Step(kind=StepKind.INPUT, delay_ns=0.0, param="input port", net=pred[1]))
             return list(reversed(steps)), pred
 
 
@@ -443,14 +462,16 @@ def analyze(
             continue
         seen.add((s_name, e_name))
         if name == "<port>":
-            steps.append(Step(kind="output", delay_ns=0.0, param="output port", net=end_label))
+            steps.append(Step(kind=StepKind.OUTPUT, delay_ns=0.0, param="output port", net=end_label))
             end_kind = "out"
         else:
             cell = netlist.cells[name]
-            steps.append(Step(kind="setup", delay_ns=setup, param=param, cell=name, cell_type=cell.type, arc=f"{pin}"))
+            steps.append(
+                Step(kind=StepKind.SETUP, delay_ns=setup, param=param, cell=name, cell_type=cell.type, arc=f"{pin}")
+            )
             end_kind = "reg"
         cells = [s.cell_type for s in steps if s.cell_type is not None]
-        levels = sum(1 for s in steps if s.cell_type is not None and s.kind not in ("launch", "setup"))
+        levels = sum(1 for s in steps if s.cell_type is not None and s.kind not in (StepKind.LAUNCH, StepKind.SETUP))
         paths.append(
             TimingPath(
                 start=s_name,
@@ -628,27 +649,27 @@ def advise(
     worst_net: Step | None = None
     routed = 0
     for s in path.steps:
-        if s.kind == "carry":
+        if s.kind is StepKind.CARRY:
             cats["carry"] += s.delay_ns
             carry_bits += 1 if s.cell_type == "MUXCY" else 0
             if s.param == "Tbyp/2":
                 per_bit = s.delay_ns
             if s.cell_type == "XORCY":
                 carry_bits += 1  # the sum bit at the end of the chain
-        elif s.kind == "mult":
+        elif s.kind is StepKind.MULT:
             cats["mult"] += s.delay_ns
             mults += 1
-        elif s.kind == "logic":
+        elif s.kind is StepKind.LOGIC:
             cats["logic"] += s.delay_ns
             luts += 1
-        elif s.kind == "memory":
+        elif s.kind is StepKind.MEMORY:
             cats["memory"] += s.delay_ns
-        elif s.kind == "net":
+        elif s.kind is StepKind.NET:
             cats["routing"] += s.delay_ns
             routed += 1 if s.delay_ns > 0 else 0
             if worst_net is None or s.delay_ns > worst_net.delay_ns:
                 worst_net = s
-        elif s.kind in ("launch", "setup"):
+        elif s.kind in (StepKind.LAUNCH, StepKind.SETUP):
             cats["register"] += s.delay_ns
     ranked = sorted((v, k) for k, v in cats.items() if k != "register")
     dominant = ranked[-1][1] if ranked and ranked[-1][0] > 0 else "register"
@@ -707,7 +728,7 @@ def advise(
         steps = list(path.steps)
         at = next((i for i, st in enumerate(steps) if st is worst_net), 0)
         driver = steps[at - 1] if at > 0 else None
-        if fo >= _HIGH_FANOUT and driver is not None and driver.kind == "launch":
+        if fo >= _HIGH_FANOUT and driver is not None and driver.kind is StepKind.LAUNCH:
             tips.append(
                 f"Net delays take {cats['routing']:.3f} ns; the slowest is {net} (fanout {fo}). Replicate the "
                 "register driving it to cut the fan-out (thesis 5.4), or add a pipeline register after it."
