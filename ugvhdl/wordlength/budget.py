@@ -58,8 +58,8 @@ def _rounding_of(graph: Graph, signal: str) -> Rounding:
     if "." not in signal:
         return d.inputs[signal].rounding
     block = graph.blocks[signal.split(".")[0]]
-    if block.TYPE in ("constant", "mission_planner"):
-        return Rounding.ROUND  # constants and waypoints are quantised to nearest
+    if block.BUDGET_ROUNDING is not None:
+        return block.BUDGET_ROUNDING  # the block type says so: constants and waypoints are quantised to nearest
     if signal.split(".")[1] in block.STATE:
         return Rounding.TRUNCATE  # state registers take a truncating resize
     r = block.p.get("rounding")

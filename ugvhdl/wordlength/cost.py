@@ -72,8 +72,9 @@ def rtl_features(graph: Graph) -> dict[str, float]:
     multiplexer. A comparison with zero that only tests the sign costs nothing.
 
     Each block is converted on its own and remembered by what determines its hardware (type, parameters,
-    formats, balancing delays, waypoints), so that a search, which changes a few blocks per candidate, converts
-    only those; the top level (input, valid, output and balancing registers) is counted from the graph.
+    formats, balancing delays, the contents of its ROMs such as the waypoints), so that a search, which changes
+    a few blocks per candidate, converts only those; the top level (input, valid, output and balancing
+    registers) is counted from the graph.
     """
     from ..rtl.controller import block_delays, block_hardware
 
@@ -107,7 +108,8 @@ _BLOCK_FEATURES: dict[str, dict[str, float]] = {}
 def _signature(graph: Graph, name: str, delays: dict[str, int], expose_state: bool) -> str:
     b = graph.blocks[name]
     params = sorted((k, str(v)) for k, v in b.p.items())
-    rom = (tuple(b.mission.x), tuple(b.mission.y)) if b.TYPE == "mission_planner" else ()
+    # The contents of the block's ROMs (the planner's waypoints) come from the mission, not from its parameters.
+    rom = tuple(op.attrs["table"] for op in b.datapath.ops if op.kind == "rom")
     ins = sorted((p, str(f)) for p, f in graph.blocks[name].in_formats.items())
     return repr((b.TYPE, params, ins, sorted(delays.items()), rom, expose_state))
 

@@ -9,9 +9,11 @@ the knob holds all of that name's uses, a new name (``angle_heading``) when the 
 Couplings are not hard-coded per block type: they are found by probing, i.e. by changing uses one at a time
 and asking :func:`~ugvhdl.ir.build_graph` whether the design still holds together.
 
-A few block parameters are word lengths too and become *parameter knobs*: the CORDIC's datapath width and its
-number of iterations (the thesis' chapter 5: "the number of processing elements, the input data word length").
-The gain formats (``kp_format`` …) stay as they are: by default they are 18 bits, one hard multiplier input.
+A few block parameters are word lengths too and become *parameter knobs*: those a block type names in its
+``WORDLENGTH_PARAMS``, such as the CORDIC's datapath width and its number of iterations (the thesis' chapter 5:
+"the number of processing elements, the input data word length"). Format parameters a design may leave out are
+those a block type names in its ``IMPLICIT_FORMATS``. The gain formats (``kp_format`` …) stay as they are: by
+default they are 18 bits, one hard multiplier input.
 """
 
 from __future__ import annotations
@@ -29,8 +31,6 @@ from ..spec.schema import FormatRef, Integer
 from .edit import YamlEditor
 
 __all__ = [
-    "IMPLICIT_FORMAT_PARAMS",
-    "WORDLENGTH_PARAMS",
     "Knob",
     "SearchSpace",
     "Use",
@@ -38,12 +38,6 @@ __all__ = [
     "design_errors",
 ]
 
-#: Format parameters that a design may leave out, and the parameter whose format they then follow. The search
-#: may write them out to give such a register its own format (the PI accumulator needs more integer bits than
-#: the controller's output).
-IMPLICIT_FORMAT_PARAMS: dict[str, dict[str, str]] = {"pi_controller": {"acc_format": "format"}}
-#: Integer block parameters that are word lengths (they are searched downward from the design's value).
-WORDLENGTH_PARAMS: dict[str, tuple[str, ...]] = {"atan2": ("iterations", "width")}
 #: Gain formats: the 18-bit default fills one hard multiplier input; never searched.
 _GAIN_FORMATS = ("kp_format", "ki_format", "gain_format")
 
@@ -168,8 +162,8 @@ class SearchSpace:
                 path = ("blocks", i, param)
                 if self.editor.find(path) is not None and b.params.get(param) is not None:
                     uses.append(Use(path, f"{b.name}.{param}", b.params[param], self._ref(path)))
-                elif param in IMPLICIT_FORMAT_PARAMS.get(b.type, {}):
-                    parent = IMPLICIT_FORMAT_PARAMS[b.type][param]
+                elif param in cls.IMPLICIT_FORMATS:
+                    parent = cls.IMPLICIT_FORMATS[param]
                     fmt, ref = b.params[parent], self._ref(("blocks", i, parent))
                     uses.append(Use(path, f"{b.name}.{param}", fmt, None, implicit=True, follows=ref))
             for port, c in b.inputs.items():
@@ -181,8 +175,9 @@ class SearchSpace:
     def param_knobs(self) -> list[Knob]:
         knobs = []
         for b in self.design.blocks:
-            for param in WORDLENGTH_PARAMS.get(b.type, ()):
-                fld = BLOCK_TYPES[b.type].PARAMS[param]
+            cls = BLOCK_TYPES[b.type]
+            for param in cls.WORDLENGTH_PARAMS:
+                fld = cls.PARAMS[param]
                 lo = fld.minimum if isinstance(fld, Integer) and fld.minimum is not None else 1
                 value = int(b.params[param])
                 knobs.append(
