@@ -14,15 +14,23 @@ _META = {"Software": None}  # no matplotlib version or date in the PNG: byte-ide
 
 
 def speed_setpoint(run: MissionRun) -> float | None:
-    """The constant that the velocity is compared with, if the design has one (for the plot only)."""
+    """The constant that the velocity is compared with, if the design has one (for the plot only).
+
+    A constant is any block output that is a constant op of its datapath, whatever the block's type; its value
+    is the one the design asked for, before quantisation.
+    """
     g = run.graph
     for spec in g.design.blocks:
         srcs = {c.source for c in spec.inputs.values()}
         if "velocity" in srcs:
-            for s in srcs - {"velocity"}:
-                b = g.blocks.get(s.split(".")[0])
-                if b is not None and b.TYPE == "constant":
-                    return float(b.p["value"])
+            for s in sorted(srcs - {"velocity"}):
+                name, _, port = s.partition(".")
+                b = g.blocks.get(name)
+                if b is None:
+                    continue
+                op = b.datapath.outputs.get(port or b.OUTPUTS[0])
+                if op is not None and op.kind == "const":
+                    return float(op.attrs["real"])
     return None
 
 
