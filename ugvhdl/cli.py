@@ -18,10 +18,9 @@ from click.core import ParameterSource
 
 from . import __version__
 from . import _options as opt
+from ._backends import BACKEND_NAMES, backend_help
 from ._progress import StatusLine, bar
 from .errors import DesignError, DesignErrors, DesignNote, DesignWarning
-
-BACKEND_NAMES = ("float", "fixed", "amaranth", "verilator")
 
 
 def _fail(errors: DesignErrors) -> None:
@@ -223,8 +222,7 @@ def check(design: str) -> None:
     type=click.Choice(BACKEND_NAMES),
     default="float",
     show_default=True,
-    help="float: float64 reference; fixed: bit-true integer model; amaranth: the RTL in Amaranth's simulator, "
-    "cycle by cycle; verilator: the generated Verilog compiled with Verilator.",
+    help=backend_help(),
 )
 @click.option("--out", "-o", type=opt.OUT_DIR, help="Output folder [build/sim/DESIGN-MISSION-BACKEND].")
 @click.option(
@@ -250,12 +248,12 @@ def simulate(
     OUT is written into the new OUT.
     """
     from ._files import MANIFEST, OutputError, check_file_target, write_atomic
-    from .sim import run_mission, write_run
+    from .sim import get_backend, run_mission, write_run
     from .sim.verilator import VerilatorError
 
     d = _load(design)
     g = _graph(d, mission)
-    if vcd is not None and backend not in ("amaranth", "verilator"):
+    if vcd is not None and not get_backend(backend).supports_vcd:
         raise click.BadParameter(
             f"the '{backend}' backend simulates no clock cycles; use amaranth.", param_hint="--vcd"
         )

@@ -7,6 +7,7 @@ equivalence tests compare.
 
 from __future__ import annotations
 
+import importlib
 from abc import ABC, abstractmethod
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -15,6 +16,7 @@ from typing import ClassVar
 
 import numpy as np
 
+from .._backends import BACKEND_NAMES, BACKENDS
 from ..blocks import Events
 from ..fixed import overflows, quantize, quantize_float, resize, to_real
 from ..ir import Graph
@@ -286,18 +288,19 @@ class BitTrueCheck:
         return {"samples": self.samples, "agree": self.divergence is None, "first_divergence": self.divergence}
 
 
-BACKENDS: dict[str, type[Backend]] = {"float": FloatBackend, "fixed": FixedBackend}
+_LOADED: dict[str, type[Backend]] = {}
 
 
 def get_backend(name: str) -> type[Backend]:
-    if name == "amaranth" and name not in BACKENDS:
-        from .amaranth import AmaranthBackend
-
-        BACKENDS[name] = AmaranthBackend
-    if name == "verilator" and name not in BACKENDS:
-        from .verilated import VerilatorBackend
-
-        BACKENDS[name] = VerilatorBackend
-    if name not in BACKENDS:
-        raise ValueError(f"unknown backend '{name}'; choose float, fixed, amaranth or verilator.")
-    return BACKENDS[name]
+    """The backend class of that name, from the one registry (:data:`ugvhdl._backends.BACKENDS`); a simulator
+    backend's module is imported only when it is first asked for."""
+    if name not in _LOADED:
+        entry = BACKENDS.get(name)
+        if entry is None:
+            choices = ", ".join(BACKEND_NAMES[:-1]) + f" or {BACKEND_NAMES[-1]}"
+            raise ValueError(f"There is no backend '{name}'; choose {choices}.")
+        cls = getattr(importlib.import_module(entry.module), entry.attribute)
+        if cls.name != name:
+            raise TypeError(f"The backend registered as '{name}' calls itself '{cls.name}'.")
+        _LOADED[name] = cls
+    return _LOADED[name]
