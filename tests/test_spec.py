@@ -708,10 +708,11 @@ CASES = [
     ),
     (
         "too-few-cycles-per-sample",
-        [("clock_hz: 100_000_000", "clock_hz: 1000"), ("sample_period: 0.1", "sample_period: §0.02")],
+        # At 1 kHz every block's operations fit one clock cycle: 6 blocks on the longest path, plus 2.
+        [("clock_hz: 100_000_000", "clock_hz: 1000"), ("sample_period: 0.1", "sample_period: §0.005")],
         [
-            "{0}: error: the controller needs 26 clock cycles from start to done, but a sample period of 0.02 s at "
-            "1000 Hz has only 20."
+            "{0}: error: the controller needs 8 clock cycles from start to done, but a sample period of 0.005 s at "
+            "1000 Hz has only 5."
         ],
         True,
     ),

@@ -78,7 +78,7 @@ def test_a_broken_verilog_fails_the_equivalence_check():
     text = controller_verilog(g)
     start = text.index("module \\rc_truck.speed_ctl")
     body = text[start:]
-    sums = re.findall(r"assign .* = \$signed\(\{ p_term, 1'h0 \}\) \+ \$signed\(i_term\);", body)
+    sums = re.findall(r"assign .* = \$signed\(\{ p_term\w*, 1'h0 \}\) \+ \$signed\(i_term\);", body)
     assert sums, "the PI sum was not found in the generated Verilog"
     for line in set(sums):
         body = body.replace(line, line.replace(") + $signed(i_term)", ") - $signed(i_term)"))

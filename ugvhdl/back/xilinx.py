@@ -183,6 +183,8 @@ class XilinxFamily(Family):
         one LUT, a product the MULT18X18 (plus the adder that joins partial products when an operand is wider
         than 18 bits), a saturation two LUT levels and a multiplexer; every op output drives one net. Shifts,
         truncations that cannot overflow and constants are wires."""
+        from ..ops.schedule import is_addsub
+
         t = self.delay_table(self.norm_speed(speed))
         net = t.ns("net_base") + t.ns("net_log2fo")
         lut = t.ns("Tilo") + net
@@ -190,7 +192,7 @@ class XilinxFamily(Family):
         def carry(width: int) -> float:
             return t.ns("Topcyf") + width * t.ns("Tbyp") / 2 + t.ns("Txor_ci") + net
 
-        def delay(o: Op) -> float:
+        def delay(o: Op) -> float | tuple[float, ...]:
             k = o.kind
             if k in ("add", "sub", "neg"):
                 return carry(o.fmt.width)
@@ -205,6 +207,8 @@ class XilinxFamily(Family):
                 if o.attrs["overflow"] == "saturate" and dst.int_bits < src.int_bits + (d > 0):
                     d += 3 * lut
                 return d
+            if k == "select" and is_addsub(o):  # one adder-subtractor: its mode enters the carry chain
+                return (carry(o.fmt.width) + lut, lut, lut)
             if k in ("select", "and", "or", "not"):
                 return lut
             if k == "mul":

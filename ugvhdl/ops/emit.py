@@ -19,6 +19,9 @@ from .schedule import Schedule
 
 __all__ = ["emit"]
 
+#: Ops that are a name for an existing value (no logic of their own).
+_WIRES = frozenset({"input", "const", "state", "shift", "ideal", "rom"})
+
 
 def _const(fmt: Format, raw: int) -> FixedValue:
     return FixedValue(fmt, Const(raw, signed(fmt.width) if fmt.signed else unsigned(fmt.width)))
@@ -62,7 +65,14 @@ class _Emitter:
 
     def run(self) -> tuple[dict[str, FixedValue], dict[str, Signal]]:
         for o in self.dp.live():
-            self.now[o.index] = self.value(o)
+            v = self.value(o)
+            if o.kind not in _WIRES:
+                # A wire per op: a value used twice is built once (Amaranth expressions are trees), and
+                # every op keeps its name in the Verilog and the VCD.
+                w = Signal(Fixed(o.fmt), name=o.name)
+                self.m.d.comb += w.eq(v)
+                v = w
+            self.now[o.index] = v
         m, sched = self.m, self.sched
         for s in self.dp.states.values():
             if s.next is None:
@@ -105,6 +115,11 @@ class _Emitter:
         if k == "resize":
             return args[0].resize(o.fmt, o.attrs["rounding"], o.attrs["overflow"])
         if k == "compare":
+            a, b = o.args
+            if b.kind == "const" and b.attrs["raw"] == 0 and o.attrs["op"] in ("==", "!="):
+                # Not "x == 0": Verilator lints the "!x" it becomes.
+                nonzero = args[0].raw.any()
+                return FixedValue(BIT, ~nonzero if o.attrs["op"] == "==" else nonzero)
             return FixedValue(BIT, args[0]._compare(args[1], o.attrs["op"]))
         if k == "and":
             return FixedValue(BIT, args[0].raw & args[1].raw)

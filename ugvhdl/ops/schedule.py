@@ -20,9 +20,10 @@ from dataclasses import dataclass, field
 
 from .graph import Datapath, Op
 
-__all__ = ["Schedule", "schedule"]
+__all__ = ["Schedule", "is_addsub", "schedule"]
 
-Delay = Callable[[Op], float]
+#: The delay of an op in ns: one figure from every argument to the result, or one per (timed) argument.
+Delay = Callable[[Op], "float | tuple[float, ...]"]
 
 
 @dataclass
@@ -51,22 +52,62 @@ def _timed_args(o: Op) -> tuple[Op, ...]:
     return o.args[:1] if o.kind == "ideal" else o.args
 
 
+def _arg_delays(o: Op, delay: Delay) -> list[float]:
+    """The delay from each timed argument to the op's result (one figure for all, or one per argument)."""
+    d = delay(o)
+    n = len(_timed_args(o))
+    return list(d) if isinstance(d, (tuple, list)) else [float(d)] * n
+
+
+def is_addsub(o: Op) -> bool:
+    """``select(c, a + b, a - b)``: synthesis builds one adder-subtractor whose mode is ``c`` (the CORDIC's
+    micro-rotation), so the sum and the difference belong in the cycle of the select."""
+    if o.kind != "select":
+        return False
+    x, y = o.args[1], o.args[2]
+    return {x.kind, y.kind} <= {"add", "sub"} and {id(a) for a in x.args} == {id(a) for a in y.args}
+
+
 def schedule(dp: Datapath, delay: Delay, budget_ns: float) -> Schedule:
     """As-soon-as-possible chaining of ``dp``'s live ops into cycles of ``budget_ns`` each."""
     live = dp.live()
+    uses: dict[int, int] = {}
+    for o in live:
+        for a in _timed_args(o):
+            uses[a.index] = uses.get(a.index, 0) + 1
     cycle: dict[int, int] = {}
     arrival: dict[int, float] = {}
+
+    def reach(o: Op, c: int) -> float:
+        """When ``o``'s result is ready if it is computed in cycle ``c`` (arguments of earlier cycles are
+        registered: they are there at the start)."""
+        ds = _arg_delays(o, delay)
+        args = _timed_args(o)
+        return max(
+            ((arrival[a.index] if cycle[a.index] == c else 0.0) + d for a, d in zip(args, ds, strict=True)
+             if a.kind != "const"),
+            default=max(ds, default=0.0),
+        )  # fmt: skip
+
     for o in live:
         if o.kind in ("input", "state", "const"):
             cycle[o.index], arrival[o.index] = 0, 0.0
             continue
         timed = [a for a in _timed_args(o) if a.kind != "const"]
         c = max((cycle[a.index] for a in timed), default=0)
-        t = max((arrival[a.index] for a in timed if cycle[a.index] == c), default=0.0)
-        d = delay(o)
-        if d > 0 and t > 0 and t + d > budget_ns:  # does not fit behind its inputs: register them, next cycle
-            c, t = c + 1, 0.0
-        cycle[o.index], arrival[o.index] = c, t + d
+        t = reach(o, c)
+        late = any(arrival[a.index] > 0 for a in timed if cycle[a.index] == c)
+        if t > budget_ns and late and max(_arg_delays(o, delay), default=0.0) > 0:
+            # It does not fit behind its inputs: register them and start the next cycle; an adder-subtractor
+            # moves whole (its sum and difference with it, when nothing else uses them).
+            c += 1
+            if is_addsub(o):
+                for a in o.args[1:]:
+                    if uses.get(a.index) == 1 and cycle[a.index] == c - 1:
+                        cycle[a.index] = c
+                        arrival[a.index] = reach(a, c)
+            t = reach(o, c)
+        cycle[o.index], arrival[o.index] = c, t
     timed_outputs = [o for o in dp.outputs.values() if o.kind != "const"]
     latency = max((cycle[o.index] + 1 for o in timed_outputs), default=0)
     update = {s.name: cycle[s.next.index] for s in dp.states.values() if s.next is not None}
