@@ -109,6 +109,7 @@ _SIGTERM_SEEN = False
 def _interrupted_code() -> int:
     """The exit code of an interrupted command: 143 after SIGTERM, 130 after Ctrl-C, also where the command
     caught the interruption to write what it had (montecarlo, wordlength)."""
+    _silence_unused_hardware()
     return 143 if _SIGTERM_SEEN else 130
 
 
@@ -122,6 +123,16 @@ def _on_sigterm(signum: int, frame: object) -> None:
     raise _Terminated()
 
 
+def _silence_unused_hardware() -> None:
+    """An interrupted command may have built hardware it never elaborated; Amaranth would warn of every such
+    object when it is collected at exit, after our message."""
+    import warnings
+
+    from amaranth.hdl import UnusedElaboratable
+
+    warnings.filterwarnings("ignore", category=UnusedElaboratable)
+
+
 class _Cli(click.Group):
     """The group: an interrupted command (Ctrl-C, or SIGTERM from ``timeout`` or a service manager) ends with a
     message and exit code 130 or 143, after its temporary output is removed, instead of click's "Aborted!"."""
@@ -131,6 +142,7 @@ class _Cli(click.Group):
             return super().invoke(ctx)
         except KeyboardInterrupt as exc:
             term = isinstance(exc, _Terminated)
+            _silence_unused_hardware()
             how = "terminated by SIGTERM" if term else "interrupted"
             click.echo(f"ugvhdl: {how}; the command's output was not written.", err=True)
             raise SystemExit(143 if term else 130) from None

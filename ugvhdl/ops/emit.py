@@ -115,7 +115,7 @@ class _Emitter:
         if k == "resize":
             return args[0].resize(o.fmt, o.attrs["rounding"], o.attrs["overflow"])
         if k == "compare":
-            a, b = o.args
+            b = o.args[1]
             if b.kind == "const" and b.attrs["raw"] == 0 and o.attrs["op"] in ("==", "!="):
                 # Not "x == 0": Verilator lints the "!x" it becomes.
                 nonzero = args[0].raw.any()
