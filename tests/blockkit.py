@@ -41,7 +41,7 @@ def fixed_sequence(block: Block, vectors: Mapping[str, np.ndarray]) -> dict[str,
     n = len(next(iter(vectors.values())))
     state = block.fixed_state(1)
     outs: dict[str, list[int]] = {p: [] for p in block.OUTPUTS}
-    for p in block.STATE:
+    for p in block.state_formats:
         outs[f"state.{p}"] = []
     ev = Events()
     for k in range(n):
@@ -49,7 +49,7 @@ def fixed_sequence(block: Block, vectors: Mapping[str, np.ndarray]) -> dict[str,
         o, state = block.fixed_step(ins, state, ev)
         for p in block.OUTPUTS:
             outs[p].append(int(np.asarray(o[p]).reshape(-1)[0]))
-        for p in block.STATE:
+        for p in block.state_formats:
             outs[f"state.{p}"].append(int(np.asarray(state[p]).reshape(-1)[0]))
     return outs
 
@@ -62,9 +62,9 @@ def hardware_sequence(block: Block, vectors: Mapping[str, np.ndarray], spacing: 
     sim.add_clock(1e-8)
     n = len(next(iter(vectors.values())))
     if spacing is None:
-        spacing = 1 if not block.STATE else block.latency + block.update_delay + 1
+        spacing = 1 if not block.state_formats else block.latency + block.update_delay + 1
     outs: dict[str, list[int]] = {p: [] for p in block.OUTPUTS}
-    for p in block.STATE:
+    for p in block.state_formats:
         outs[f"state.{p}"] = []
     lat = block.latency
 

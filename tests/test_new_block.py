@@ -46,7 +46,6 @@ BLOCK_SOURCE = textwrap.dedent(
     class LowPass(Block):
         TYPE = "{TYPE}"
         INPUTS = ("in",)
-        STATE = ("y",)
         PARAMS = {{
             **output_resize_params(default_overflow="saturate"),
             "format": FormatRef(),  # required here: it is the state's format and the input's
@@ -54,6 +53,7 @@ BLOCK_SOURCE = textwrap.dedent(
             "gain_format": FormatRef(required=False, default=None),
         }}
         INPUT_FORMAT_PARAM = "format"
+        GAIN_FORMATS = ("gain_format",)
 
         def infer(self, in_formats):
             self.in_formats = dict(in_formats)
@@ -61,7 +61,6 @@ BLOCK_SOURCE = textwrap.dedent(
             self.kfmt = self.p["gain_format"] or auto_gain_format(self.p["k"], self.gain_width)
             self.constant("k", self.p["k"], self.kfmt, zero_means="the filter's output never moves")
             self.out_formats = {{"out": fmt}}
-            self.state_formats = {{"y": fmt}}
             return self.out_formats
 
         def build(self, dp, ins):

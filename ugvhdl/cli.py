@@ -216,8 +216,8 @@ def check(design: str) -> None:
         lines.append(f"  mission {name}: {len(d.missions[name].x)} waypoints")
         notes += _new_remarks(g, DesignNote)
     click.echo(
-        f"{design}: ok: {len(d.blocks)} blocks, static latency {g.latency + 2} cycles from start to done "
-        f"({(g.latency + 2) / d.clock_hz * 1e9:.0f} ns at {d.clock_hz / 1e6:g} MHz)"
+        f"{design}: ok: {len(d.blocks)} blocks, static latency {g.cycles_to_done} cycles from start to done "
+        f"({g.cycles_to_done / d.clock_hz * 1e9:.0f} ns at {d.clock_hz / 1e6:g} MHz)"
     )
     for line in lines:
         click.echo(line)

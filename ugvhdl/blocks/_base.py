@@ -99,7 +99,6 @@ class Block(ABC):
     TYPE: ClassVar[str]
     INPUTS: ClassVar[tuple[str, ...]] = ()
     OUTPUTS: ClassVar[tuple[str, ...]] = ("out",)
-    STATE: ClassVar[tuple[str, ...]] = ()
     PARAMS: ClassVar[Mapping[str, Field]] = {}
     #: Inputs that must arrive in the format named by this parameter (a mismatch needs an explicit resize).
     INPUT_FORMAT_PARAM: ClassVar[str | None] = None
@@ -111,6 +110,9 @@ class Block(ABC):
     #: Format parameters the design may leave out, and the parameter whose format they then follow; the
     #: word-length search may write them out to give such a register its own format.
     IMPLICIT_FORMATS: ClassVar[Mapping[str, str]] = {}
+    #: Format parameters of constant gains: by default they fill one hard multiplier input, and the word-length
+    #: search leaves them as they are.
+    GAIN_FORMATS: ClassVar[tuple[str, ...]] = ()
     #: How a signal of this block is quantised when the error budget measures it alone (``rounding`` param
     #: by default; constants and tables are rounded to nearest).
     BUDGET_ROUNDING: ClassVar[Rounding | None] = None
@@ -141,7 +143,6 @@ class Block(ABC):
         self.mission = mission
         self.in_formats: dict[str, Format] = {}
         self.out_formats: dict[str, Format] = {}
-        self.state_formats: dict[str, Format] = {}
         #: Quantised constants for the report: name -> (wanted, quantised value, format).
         self.constants: dict[str, tuple[float, float, Format]] = {}
         #: Warnings and notes on the block's parameters, for the user (they do not stop the design).
@@ -248,6 +249,11 @@ class Block(ABC):
     @property
     def schedule(self) -> Schedule:
         return self._faces()[1]
+
+    @property
+    def state_formats(self) -> dict[str, Format]:
+        """The block's state registers (those its datapath declares) and their formats."""
+        return {s.name: s.fmt for s in self.datapath.states.values()}
 
     @property
     def latency(self) -> int:

@@ -14,6 +14,7 @@ class Gain(Block):
         "gain_format": FormatRef(required=False, default=None),
         **output_resize_params(),
     }
+    GAIN_FORMATS = ("gain_format",)
 
     def infer(self, in_formats):
         self.in_formats = dict(in_formats)

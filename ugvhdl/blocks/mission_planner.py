@@ -20,7 +20,6 @@ class MissionPlanner(Block):
     TYPE = "mission_planner"
     INPUTS = ("x", "y")
     OUTPUTS = ("x_sp", "y_sp", "index", "arrived")
-    STATE = ("index", "arrived")
     PARAMS = {"format": FormatRef(), "threshold": Number(positive=True, maximum=1e6)}
     INPUT_FORMAT_PARAM = "format"
     ROLE = "planner"
@@ -58,7 +57,6 @@ class MissionPlanner(Block):
         ibits = max(1, (self.n - 1).bit_length())
         self.index_fmt = Format(False, ibits, 0)
         self.out_formats = {"x_sp": fmt, "y_sp": fmt, "index": self.index_fmt, "arrived": Format(False, 1, 0)}
-        self.state_formats = {"index": self.index_fmt, "arrived": Format(False, 1, 0)}
         return self.out_formats
 
     def build(self, dp, ins):

@@ -19,6 +19,7 @@ class PController(Block):
         "rounding": Choice(*(r.value for r in Rounding), default="truncate"),
     }
     INPUT_FORMAT_PARAM = "format"
+    GAIN_FORMATS = ("gain_format",)
 
     def infer(self, in_formats):
         self.in_formats = dict(in_formats)

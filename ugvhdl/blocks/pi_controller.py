@@ -17,7 +17,6 @@ from ._base import Block, auto_gain_format
 class PIController(Block):
     TYPE = "pi_controller"
     INPUTS = ("in",)
-    STATE = ("acc", "prev")
     PARAMS = {
         "format": FormatRef(),
         "kp": Number(),
@@ -31,6 +30,7 @@ class PIController(Block):
     }
     INPUT_FORMAT_PARAM = "format"
     IMPLICIT_FORMATS = {"acc_format": "format"}
+    GAIN_FORMATS = ("kp_format", "ki_format")
 
     @property
     def trapezoidal(self) -> bool:
@@ -45,7 +45,6 @@ class PIController(Block):
         self.kp = self.constant("kp", self.p["kp"], self.kp_fmt)
         self.ki = self.constant("ki", self.p["ki"], self.ki_fmt)
         self.out_formats = {"out": fmt}
-        self.state_formats = {"acc": self.acc_fmt, "prev": fmt}
         return self.out_formats
 
     def build(self, dp, ins):

@@ -150,7 +150,7 @@ class ControllerTop(Elaboratable):
             for port, out in hw.outs.items():
                 signals[f"{name}.{port}"] = out
         for name, hw in self.hw.items():
-            if hw.block.STATE:  # only blocks with state act on valid
+            if hw.block.state_formats:  # only blocks with state act on valid
                 m.d.comb += hw.valid.eq(valid[g.start[name]])
             for e in g.inputs_of(name):
                 port = e.dst.port

@@ -23,7 +23,7 @@ from typing import Any
 import numpy as np
 
 from ..fixed import Format, Overflow, Rounding, quantize, to_real
-from ..ir import Graph
+from ..ir import Graph, Ref
 from ..sim import FloatBackend, run_mission
 from ..sim.backends import SampleResult, evaluate
 
@@ -57,10 +57,11 @@ def _rounding_of(graph: Graph, signal: str) -> Rounding:
     d = graph.design
     if "." not in signal:
         return d.inputs[signal].rounding
-    block = graph.blocks[signal.split(".")[0]]
+    ref = Ref.parse(signal)
+    block = graph.blocks[ref.block]
     if block.BUDGET_ROUNDING is not None:
         return block.BUDGET_ROUNDING  # the block type says so: constants and waypoints are quantised to nearest
-    if signal.split(".")[1] in block.STATE:
+    if ref.port in block.state_formats:
         return Rounding.TRUNCATE  # state registers take a truncating resize
     r = block.p.get("rounding")
     return Rounding(r) if r is not None else Rounding.TRUNCATE

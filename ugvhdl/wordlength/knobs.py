@@ -25,7 +25,7 @@ from dataclasses import dataclass, field
 from ..blocks import BLOCK_TYPES
 from ..errors import DesignError, DesignErrors
 from ..fixed import Format
-from ..ir import Graph, build_graph
+from ..ir import Graph, Ref, build_graph
 from ..spec import Design, parse_design_text
 from ..spec.schema import FormatRef, Integer
 from .edit import YamlEditor
@@ -37,9 +37,6 @@ __all__ = [
     "build_all",
     "design_errors",
 ]
-
-#: Gain formats: the 18-bit default fills one hard multiplier input; never searched.
-_GAIN_FORMATS = ("kp_format", "ki_format", "gain_format")
 
 YPath = tuple[str | int, ...]
 Assignment = dict[str, int]
@@ -157,7 +154,7 @@ class SearchSpace:
             i = self.editor.block_index(b.name)
             cls = BLOCK_TYPES[b.type]
             for param, fld in cls.PARAMS.items():
-                if not isinstance(fld, FormatRef) or param in _GAIN_FORMATS:
+                if not isinstance(fld, FormatRef) or param in cls.GAIN_FORMATS:
                     continue
                 path = ("blocks", i, param)
                 if self.editor.find(path) is not None and b.params.get(param) is not None:
@@ -272,7 +269,7 @@ class SearchSpace:
     def _uses_of_source(self, src: str) -> list[Use]:
         if "." not in src:
             return [u for u in self.uses if u.path == ("inputs", src, "format")]
-        return self._uses_of_block(src.split(".")[0])
+        return self._uses_of_block(Ref.parse(src).block)
 
     def _related(self, err: DesignError, design: Design) -> list[Use]:
         """The uses that an error of a probe is about: both ends of the connection it points at."""

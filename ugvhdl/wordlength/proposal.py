@@ -25,7 +25,7 @@ from pathlib import Path
 from typing import Any
 
 from ..fixed import Format
-from ..ir import Graph
+from ..ir import Graph, Ref
 from ..spec import parse_design_text
 from ..spec._yaml import read_design_text
 from .budget import BudgetEntry, BudgetPoint, error_budget
@@ -141,7 +141,7 @@ def _budget_points(search: WordlengthSearch) -> list[BudgetPoint]:
     for k in search.knobs:
         if k.kind != "format" or not k.signals:
             continue
-        bit_true = tuple(b for b in blocks_with_params if any(s.split(".")[0] == b for s in k.signals))
+        bit_true = tuple(b for b in blocks_with_params if any(Ref.parse(s).block == b for s in k.signals))
         points.append(BudgetPoint(k.name, k.signals, bit_true))
     return points
 

@@ -11,6 +11,7 @@ import math
 from pathlib import Path
 from typing import Any
 
+from ..ir import Ref
 from .evaluate import CampaignOutcome, MissionResult
 from .proposal import Proposal
 
@@ -221,7 +222,7 @@ def budget_table(p: Proposal) -> str:
     lines = [head, "|" + "---|" * (5 + len(missions))]
     for e in p.budget:
         k = knobs[e.name]
-        extra = [kk for kk in p.knobs if kk.kind == "param" and any(s.split(".")[0] == kk.block for s in e.signals)]
+        extra = [kk for kk in p.knobs if kk.kind == "param" and any(Ref.parse(s).block == kk.block for s in e.signals)]
         old = str(k.original) + "".join(f", {kk.param} {kk.original}" for kk in extra)
         new = (k.describe(a[k.name]) + "".join(f", {kk.param} {a[kk.name]}" for kk in extra)) if a else "-"
         errs = " | ".join(f"{e.error_m[m]:.4f}" for m in missions)
