@@ -35,6 +35,7 @@ class _Emitter:
         self.chains: dict[int, list[FixedValue]] = {}  # op -> its value 0, 1, 2 … cycles later
         self.states = {s.name: Signal(Fixed(s.fmt), name=s.name, init=s.init) for s in dp.states.values()}
         self.valid = [valid]
+        self.rewired: dict[tuple[int, int], FixedValue] = {}
         self._state_of_next = {s.next.index: s.name for s in dp.states.values() if s.next is not None}
 
     def valid_at(self, c: int) -> Value:
@@ -51,6 +52,13 @@ class _Emitter:
         k = c - self.sched.cycle[o.index]
         if k < 0:
             raise AssertionError(f"op {o} is read in cycle {c}, before it is computed")
+        if k > 0 and _is_wiring(o):
+            # Bits of another value (a shift, a slice, a sign extension): take them from that value's
+            # registers instead of registering a copy.
+            key = (o.index, c)
+            if key not in self.rewired:
+                self.rewired[key] = self.apply(o, [self.at(o.args[0], c)])
+            return self.rewired[key]
         chain = self.chains.setdefault(o.index, [self.now[o.index]])
         state = self._state_of_next.get(o.index)
         while len(chain) <= k:
@@ -99,7 +107,11 @@ class _Emitter:
             return _const(o.fmt, o.attrs["raw"])
         if k == "state":
             return self.states[o.attrs["state"]]
-        args = [self.at(a, c) for a in (o.args[:1] if k == "ideal" else o.args)]
+        return self.apply(o, [self.at(a, c) for a in (o.args[:1] if k == "ideal" else o.args)])
+
+    def apply(self, o: Op, args: list[FixedValue]) -> FixedValue:
+        """The expression of ``o`` on the values of its arguments."""
+        k = o.kind
         if k == "add":
             return args[0] + args[1]
         if k == "sub":
@@ -139,6 +151,16 @@ class _Emitter:
             self.m.d.comb += word.as_value().eq(Array(Const(v, shape) for v in table)[index.raw])
             return word
         raise ValueError(f"The hardware has no rule for the op kind '{k}'.")
+
+
+def _is_wiring(o: Op) -> bool:
+    """An op whose result is bits of its argument: no logic, so never worth a register of its own."""
+    if o.kind in ("shift", "ideal"):
+        return True
+    if o.kind != "resize":
+        return False
+    src = o.args[0].fmt
+    return o.attrs["overflow"] == "wrap" and (o.attrs["rounding"] == "truncate" or src.frac <= o.fmt.frac)
 
 
 def emit(
