@@ -3,10 +3,10 @@
 from __future__ import annotations
 
 from amaranth.back import verilog
-from amaranth.hdl import Fragment
+from amaranth.hdl import Fragment, ValueCastable
 
 from ..ir import Graph
-from ..rtl.controller import ControllerTop
+from ..rtl.controller import ControllerTop, controller_signature, signature_ports
 
 __all__ = ["controller_netlist", "controller_ports", "controller_verilog"]
 
@@ -22,19 +22,13 @@ def controller_netlist(graph: Graph, name: str | None = None) -> tuple[str, dict
     hierarchical name (top module first), so a simulator can read the state of the very Verilog that is built."""
     top = ControllerTop(graph, expose_state=False)
     fragment = Fragment.get(top, None)
-    text, names = verilog.convert_fragment(fragment, top.ports(), name or graph.design.name, emit_src=False)
-    where = {f"{b}.{k}": names[reg] for b, hw in top.hw.items() for k, reg in hw.registers.items()}
+    # The signature's members in its order; each signal is named after its member, as the port is.
+    ports = [v.as_value() if isinstance(v, ValueCastable) else v for _, _, v in top.signature.flatten(top)]
+    text, names = verilog.convert_fragment(fragment, ports, name or graph.design.name, emit_src=False)
+    where = {state: names[reg] for state, reg in top.registers().items()}
     return text, where
 
 
 def controller_ports(graph: Graph) -> list[tuple[str, int, str, bool]]:
-    """(name, width, direction, signed) of every port besides ``clk`` and ``rst``."""
-    d = graph.design
-    ports = [("start", 1, "in", False)]
-    ports += [(n, p.format.width, "in", p.format.signed) for n, p in d.inputs.items()]
-    ports += [(n, p.format.width, "out", p.format.signed) for n, p in d.outputs.items()]
-    ports.append(("done", 1, "out", False))
-    if graph.planner is not None:
-        index = graph.blocks[graph.planner].state_formats["index"]
-        ports += [("waypoint", index.width, "out", False), ("arrived", 1, "out", False)]
-    return ports
+    """(name, width, direction, signed) of every port besides ``clk`` and ``rst``: the core's signature."""
+    return list(signature_ports(controller_signature(graph)))

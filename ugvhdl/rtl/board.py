@@ -32,14 +32,14 @@ LEDs: the top LED shows the sticky link error (a frame was dropped), the others 
 
 from __future__ import annotations
 
-from amaranth.hdl import Elaboratable, Module, ResetInserter, Signal
+from amaranth.hdl import Elaboratable, Module, ResetInserter, Signal, Value
 from amaranth.lib import io, wiring
 from amaranth.lib.cdc import FFSynchronizer
 from amaranth.lib.wiring import In, Out
 
 from ..ir import Graph
 from ..link.frame import Field
-from .controller import ControllerTop
+from .controller import ControllerTop, controller_signature, signature_ports
 from .link import ERROR_COUNT_WIDTH, LinkEndpoint
 from .uart import baud_divisor
 
@@ -62,21 +62,20 @@ FLAG_RESTART = 0x01
 STROBES = ("frame", "timer")
 
 
+def _core_fields(graph: Graph, direction: str, strobe: str) -> list[Field]:
+    """The core's ports of one direction but its strobe, raw, in the order of its signature."""
+    ports = signature_ports(controller_signature(graph))
+    return [Field(n, w, s) for n, w, d, s in ports if d == direction and n != strobe]
+
+
 def sensor_fields(graph: Graph) -> list[Field]:
     """Payload of a sensor frame: every gateway input as its raw integer, then ``flags``."""
-    d = graph.design
-    fields = [Field(n, p.format.width, p.format.signed) for n, p in d.inputs.items()]
-    return [*fields, Field("flags", 8)]
+    return [*_core_fields(graph, "in", "start"), Field("flags", 8)]
 
 
 def response_fields(graph: Graph) -> list[Field]:
     """Payload of a response frame: every gateway output raw, the planner status, the link error count."""
-    d = graph.design
-    fields = [Field(n, p.format.width, p.format.signed) for n, p in d.outputs.items()]
-    if graph.planner is not None:
-        index = graph.blocks[graph.planner].state_formats["index"]
-        fields += [Field("waypoint", index.width), Field("arrived", 1)]
-    return [*fields, Field("link_errors", ERROR_COUNT_WIDTH)]
+    return [*_core_fields(graph, "out", "done"), Field("link_errors", ERROR_COUNT_WIDTH)]
 
 
 def sample_cycles(graph: Graph, clk_hz: float) -> int:
@@ -153,12 +152,15 @@ class BoardCore(wiring.Component):
         m.submodules.link = link
         m.d.comb += [link.rx.eq(self.rx), self.tx.eq(link.tx), link.clear_errors.eq(self.clear_errors)]
 
-        for name, sig in ctrl.inputs.items():
-            m.d.comb += sig.as_value().eq(link.rx_data[name])
-        for name, sig in ctrl.outputs.items():
-            m.d.comb += link.tx_data[name].eq(sig.as_value())
-        for name, sig in ctrl.status.items():
-            m.d.comb += link.tx_data[name].eq(sig)
+        # Every port of the core but start and done is a field of a frame (sensor_fields, response_fields).
+        for (name,), member, port in ctrl.signature.flatten(ctrl):
+            if name in ("start", "done"):
+                continue
+            raw = Value.cast(port)
+            if member.flow is In:
+                m.d.comb += raw.eq(link.rx_data[name])
+            else:
+                m.d.comb += link.tx_data[name].eq(raw)
         m.d.comb += link.tx_data["link_errors"].eq(link.error_count)
 
         go = Signal()  # start the controller (one cycle after the frame, so a restart lands first)
@@ -200,8 +202,8 @@ class BoardCore(wiring.Component):
 
         if self.n_leds:
             shown = self.n_leds - 1
-            if shown and "waypoint" in ctrl.status:
-                m.d.comb += self.led[:shown].eq(ctrl.status["waypoint"])
+            if shown and "waypoint" in ctrl.signature.members:
+                m.d.comb += self.led[:shown].eq(ctrl.waypoint)
             m.d.comb += self.led[shown].eq(link.link_error)
         return m
 

@@ -11,17 +11,24 @@ Timing of one sample (cycle 0 is the cycle in which ``start`` is high)::
 so a sample takes ``L + 2`` cycles from ``start`` to ``done`` (:attr:`ControllerTop.cycles_to_done`). Each block is
 its own submodule named after the design block, so its signals keep the block's name in the Verilog, in VCD
 files and in timing paths.
+
+The core's ports are one :class:`~amaranth.lib.wiring.Signature` (:func:`controller_signature`): the Verilog
+ports, the Verilator ports and the board's wiring are all read from it, in its order.
 """
 
 from __future__ import annotations
 
-from amaranth.hdl import Elaboratable, Module, Signal, Value
+from collections.abc import Iterator
+
+from amaranth.hdl import Elaboratable, Module, Shape, Signal, Value
+from amaranth.lib import wiring
+from amaranth.lib.wiring import In, Out
 
 from ..blocks import Block
 from ..fixed import Fixed, FixedValue, Format
 from ..ir import Graph
 
-__all__ = ["BlockHardware", "ControllerTop"]
+__all__ = ["CORE_PORTS", "BlockHardware", "ControllerTop", "controller_signature", "signature_ports"]
 
 
 def _port_signal(fmt: Format, name: str, *, reset_less: bool = False) -> FixedValue:
@@ -87,51 +94,94 @@ def block_hardware(graph: Graph, name: str, expose_state: bool) -> BlockHardware
     )
 
 
-class ControllerTop(Elaboratable):
-    """The controller core of a design (for one mission's waypoint ROM)."""
+#: The core's own ports beside the design's gateways: names that no gateway may take.
+CORE_PORTS = ("start", "done", "waypoint", "arrived")
+
+
+def controller_signature(graph: Graph) -> wiring.Signature:
+    """The ports of the controller core, in the order of the Verilog module's ports (after ``clk``, ``rst``):
+    ``start``, the gateway inputs, the gateway outputs, ``done``, and the planner's ``waypoint`` and ``arrived``
+    if the design has a planner."""
+    d = graph.design
+    gateways = [*d.inputs, *d.outputs]
+    clash = sorted(
+        {n for n in gateways if n in CORE_PORTS or n.startswith("_")} | {n for n in gateways if gateways.count(n) > 1}
+    )
+    if clash:
+        raise ValueError(
+            f"The gateway names {', '.join(map(repr, clash))} cannot be ports of the controller core: gateway names "
+            f"must be distinct, must not start with '_' and must not be one of {', '.join(CORE_PORTS)}."
+        )
+    members: dict[str, wiring.Member] = {"start": In(1)}
+    members |= {n: In(Fixed(p.format)) for n, p in d.inputs.items()}
+    members |= {n: Out(Fixed(p.format)) for n, p in d.outputs.items()}
+    members["done"] = Out(1)
+    if graph.planner is not None:
+        members["waypoint"] = Out(graph.blocks[graph.planner].state_formats["index"].width)
+        members["arrived"] = Out(1)
+    return wiring.Signature(members)
+
+
+def signature_ports(signature: wiring.Signature) -> Iterator[tuple[str, int, str, bool]]:
+    """(name, width, ``"in"``/``"out"``, signed) of every member of a flat signature of ports, in its order."""
+    for name, member in signature.members.items():
+        shape = Shape.cast(member.shape)
+        yield name, shape.width, "in" if member.flow is In else "out", shape.signed
+
+
+class ControllerTop(wiring.Component):
+    """The controller core of a design (for one mission's waypoint ROM), with the ports of
+    :func:`controller_signature` as attributes (``top.start``, ``top.x``, ``top.done``, ...).
+
+    A component sets an attribute per port, so its own attributes have leading-underscore names (which no
+    port has); ``inputs``, ``outputs`` and ``status`` are views of the ports by kind. Amaranth refuses a
+    port named like one of the few public methods and properties, a case the fixed gateway names of the
+    design format never meet (tests/test_spec.py checks them against this class).
+    """
 
     def __init__(self, graph: Graph, *, expose_state: bool = True) -> None:
         """``expose_state=False`` leaves out the state ports that only simulation reads (for Verilog)."""
-        self.graph = graph
-        d = graph.design
-        self.start = Signal(name="start")
-        self.done = Signal(name="done")
-        self.inputs = {n: _port_signal(p.format, n) for n, p in d.inputs.items()}
-        self.outputs = {n: _port_signal(p.format, n) for n, p in d.outputs.items()}
-        #: Mission status for the loop and the board's LEDs: the planner's index and arrived registers.
-        self.status: dict[str, Value] = {}
-        planner = graph.planner
-        if planner is not None:
-            b = graph.blocks[planner]
-            self.status = {
-                "waypoint": Signal(b.state_formats["index"].width, name="waypoint"),
-                "arrived": Signal(name="arrived"),
-            }
-        self.hw: dict[str, BlockHardware] = {
+        self._graph = graph
+        super().__init__(controller_signature(graph))
+        self._hw: dict[str, BlockHardware] = {
             name: block_hardware(graph, name, expose_state or name == graph.planner) for name in graph.blocks
         }
+
+    def _members(self, names: list[str]) -> dict[str, Value]:
+        return {n: getattr(self, n) for n in names}
+
+    @property
+    def inputs(self) -> dict[str, FixedValue]:
+        """The gateway input ports (members of the signature), by name."""
+        return self._members(list(self._graph.design.inputs))
+
+    @property
+    def outputs(self) -> dict[str, FixedValue]:
+        """The gateway output ports (members of the signature), by name."""
+        return self._members(list(self._graph.design.outputs))
+
+    @property
+    def status(self) -> dict[str, Value]:
+        """Mission status for the loop and the board's LEDs: the planner's ``waypoint`` index and ``arrived``
+        (empty without a planner)."""
+        return self._members([n for n in ("waypoint", "arrived") if n in self.signature.members])
 
     @property
     def cycles_to_done(self) -> int:
         """Clock cycles from ``start`` to ``done``: the graph's."""
-        return self.graph.cycles_to_done
-
-    def ports(self) -> list[Value]:
-        return [
-            self.start,
-            *(v.as_value() for v in self.inputs.values()),
-            *(v.as_value() for v in self.outputs.values()),
-            self.done,
-            *self.status.values(),
-        ]
+        return self._graph.cycles_to_done
 
     def state_signals(self) -> dict[str, Value]:
         """``block.state`` -> the raw value of that state register."""
-        return {f"{n}.{k}": v.as_value() for n, hw in self.hw.items() for k, v in hw.state.items()}
+        return {f"{n}.{k}": v.as_value() for n, hw in self._hw.items() for k, v in hw.state.items()}
+
+    def registers(self) -> dict[str, Signal]:
+        """``block.state`` -> the block's own state register, once elaborated (exposed as a port or not)."""
+        return {f"{n}.{k}": reg for n, hw in self._hw.items() for k, reg in hw.registers.items()}
 
     def elaborate(self, platform: object) -> Module:
         m = Module()
-        g = self.graph
+        g = self._graph
         latched: dict[str, FixedValue] = {}
         for name, port in self.inputs.items():
             reg = _port_signal(port.format, f"{name}_reg")
@@ -145,11 +195,11 @@ class ControllerTop(Elaboratable):
         m.d.sync += self.done.eq(valid[g.latency])
 
         signals: dict[str, FixedValue] = dict(latched)
-        for name, hw in self.hw.items():
+        for name, hw in self._hw.items():
             m.submodules[name] = hw
             for port, out in hw.outs.items():
                 signals[f"{name}.{port}"] = out
-        for name, hw in self.hw.items():
+        for name, hw in self._hw.items():
             if hw.block.STATE:  # only blocks with state act on valid
                 m.d.comb += hw.valid.eq(valid[g.start[name]])
             for e in g.inputs_of(name):
@@ -159,12 +209,9 @@ class ControllerTop(Elaboratable):
                     r = e.conn.resize
                     src = src.resize(r.format, r.rounding, r.overflow)
                 m.d.comb += hw.ins[port].eq(src)
-        if self.status:
-            state = self.hw[g.planner].state
-            m.d.comb += [
-                self.status["waypoint"].eq(state["index"].as_value()),
-                self.status["arrived"].eq(state["arrived"].as_value()),
-            ]
+        if g.planner is not None:
+            state = self._hw[g.planner].state
+            m.d.comb += [self.waypoint.eq(state["index"].as_value()), self.arrived.eq(state["arrived"].as_value())]
         for name, e in g.output_edges().items():
             v = signals[e.src]
             for k in range(e.delay):

@@ -59,10 +59,12 @@ class VerilatorBatchBackend(Backend):
         index = {p.name: i for i, p in enumerate(model.ports)}
         width = {p.name: p.width for p in model.ports}
         signed = {p.name: p.signed for p in model.ports}
-        self._ins = [name for name, *_ in self._in_ports]
+        # The core's ports beside start and done, in the order of its signature: gateways and planner status.
+        self._ins = [p.name for p in ports if p.direction == "in" and p.name != "start"]
+        self._outs = [p.name for p in ports if p.direction == "out" and p.name != "done"]
+        self._col = {name: o for o, name in enumerate(self._outs)}
         planner = graph.planner
-        self._status = (f"{planner}.index", f"{planner}.arrived") if planner is not None else ()
-        self._outs = [name for name, _ in self._out_ports] + (["waypoint", "arrived"] if self._status else [])
+        self._status = {f"{planner}.index": "waypoint", f"{planner}.arrived": "arrived"} if planner is not None else {}
 
         def arr(values: list[int]) -> ctypes.Array:
             return (ctypes.c_int * len(values))(*values)
@@ -111,11 +113,8 @@ class VerilatorBatchBackend(Backend):
             self._limit,
         )
         cycles = self._check(first, "a sample") * self.n
-        raw_out = {name: self._out[:, o].copy() for o, (name, _) in enumerate(self._out_ports)}
-        state = {}
-        if self._status:
-            k = len(self._out_ports)
-            state = {self._status[0]: self._out[:, k].copy(), self._status[1]: self._out[:, k + 1].copy()}
+        raw_out = {name: self._out[:, self._col[name]].copy() for name, _ in self._out_ports}
+        state = {name: self._out[:, self._col[port]].copy() for name, port in self._status.items()}
         return SampleResult(self.gateway_out(raw_out), raw_in, raw_out, state, cycles)
 
     def close(self) -> None:
