@@ -395,6 +395,31 @@ CASES = [
         False,
     ),
     (
+        "reserved-input-port",  # a port of the core itself: the name would clash in the core's signature
+        [("  velocity: {format: control}\n", "  velocity: {format: control}\n  §start: {format: control}\n")],
+        [
+            "{0}: error: the input name 'start' is reserved: no input or output may be named 'start', 'done', "
+            "'waypoint' or 'arrived' (the controller core's own ports) or start with '_'; the inputs are 'x', 'y', "
+            "'heading' and 'velocity'."
+        ],
+        False,
+    ),
+    (
+        "underscore-output-port",  # Amaranth's signatures refuse member names with a leading '_'
+        [
+            (
+                "  motor_voltage: {from: speed_ctl, format: control}\n",
+                "  motor_voltage: {from: speed_ctl, format: control}\n  §_done: {from: speed_ctl, format: control}\n",
+            )
+        ],
+        [
+            "{0}: error: the output name '_done' is reserved: no input or output may be named 'start', 'done', "
+            "'waypoint' or 'arrived' (the controller core's own ports) or start with '_'; the outputs are "
+            "'steering' and 'motor_voltage'."
+        ],
+        False,
+    ),
+    (
         "missing-input-port",
         [("inputs:   ", "§inputs:   "), ("  velocity: {format: control}\n", "")],
         ["{0}: error: 'inputs' is missing the required input 'velocity'."],
@@ -751,6 +776,21 @@ CASES = [
 def test_malformed_design(changes, expected, graph):
     text, locs = edit(*changes)
     assert errors(text, graph) == [line.format(*locs) for line in expected]
+
+
+def test_gateway_names_are_free_ports_of_the_core():
+    """Every gateway is a member of the core's signature and so an attribute of ControllerTop: its name must be
+    a wiring member name, not a core port, and not an attribute the component has already."""
+    from ugvhdl.rtl.controller import ControllerTop, controller_signature
+    from ugvhdl.spec.design import CORE_PORTS, INPUT_PORTS, OUTPUT_PORTS
+
+    gateways = [*INPUT_PORTS, *OUTPUT_PORTS]
+    assert len(set(gateways)) == len(gateways)
+    for name in gateways:
+        assert re.fullmatch(r"[A-Za-z][0-9A-Za-z_]*", name) and name != "signature", name
+        assert name not in CORE_PORTS and not hasattr(ControllerTop, name), name
+    graph = build_graph(load_design(RC_TRUCK))
+    assert list(controller_signature(graph).members) == ["start", *gateways, "done", *CORE_PORTS[2:]]
 
 
 def test_the_graph_cases_pass_the_loader():

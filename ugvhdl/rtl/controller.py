@@ -27,8 +27,9 @@ from amaranth.lib.wiring import In, Out
 from ..blocks import Block
 from ..fixed import Fixed, FixedValue, Format
 from ..ir import Graph
+from ..spec.design import CORE_PORTS
 
-__all__ = ["CORE_PORTS", "BlockHardware", "ControllerTop", "controller_signature", "signature_ports"]
+__all__ = ["BlockHardware", "ControllerTop", "controller_signature", "signature_ports"]
 
 
 def _port_signal(fmt: Format, name: str, *, reset_less: bool = False) -> FixedValue:
@@ -92,10 +93,6 @@ def block_hardware(graph: Graph, name: str, expose_state: bool) -> BlockHardware
         {p: graph.edge_format(e) for p, e in edges.items()},
         expose_state=expose_state,
     )
-
-
-#: The core's own ports beside the design's gateways: names that no gateway may take.
-CORE_PORTS = ("start", "done", "waypoint", "arrived")
 
 
 def controller_signature(graph: Graph) -> wiring.Signature:

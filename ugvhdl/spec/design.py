@@ -43,6 +43,7 @@ from .schema import (
 )
 
 __all__ = [
+    "CORE_PORTS",
     "INPUT_PORTS",
     "OUTPUT_PORTS",
     "SCHEMA_VERSION",
@@ -64,6 +65,9 @@ OVERFLOWS = [o.value for o in Overflow]
 #: The gateways of the rc_truck plant: what the controller senses, and what it drives.
 INPUT_PORTS = ("x", "y", "heading", "velocity")
 OUTPUT_PORTS = ("steering", "motor_voltage")
+#: The controller core's own ports beside the gateways (``rtl.controller.controller_signature``): no input or
+#: output may take these names, since every port is a member of one Amaranth signature and an attribute.
+CORE_PORTS = ("start", "done", "waypoint", "arrived")
 
 
 @dataclass(frozen=True)
@@ -456,7 +460,17 @@ def _check_ports(node: Node, ctx: Context, what: str, names: tuple[str, ...], re
         )
         return {}
     fields = {name: _Pass() for name in names}
-    entries, _ = Record(fields, key_noun=noun).check_entries(node, ctx, what, fields)
+    # A gateway named like a port of the core itself, or with a leading '_' (Amaranth's signatures refuse
+    # it), would clash in the core's ports; say so rather than only 'unknown'.
+    refuse = {
+        key: (
+            f"the {noun} name '{key}' is reserved: no input or output may be named {one_of(CORE_PORTS)} (the "
+            f"controller core's own ports) or start with '_'; the {section} are {one_of(names, word='and')}."
+        )
+        for key in node.value
+        if key in CORE_PORTS or (isinstance(key, str) and key.startswith("_"))
+    }
+    entries, _ = Record(fields, key_noun=noun, refuse=refuse).check_entries(node, ctx, what, fields)
     out = {}
     for name in names:
         pnode = entries.get(name)
