@@ -144,24 +144,25 @@ class ControllerTop(wiring.Component):
             name: block_hardware(graph, name, expose_state or name == graph.planner) for name in graph.blocks
         }
 
-    def _members(self, names: list[str]) -> dict[str, Value]:
-        return {n: getattr(self, n) for n in names}
+    def _members(self, flow: wiring.Flow, exclude: tuple[str, ...]) -> dict[str, Value]:
+        """The signature's members of one flow but ``exclude``, by name, in the signature's order."""
+        return {n: getattr(self, n) for n, m in self.signature.members.items() if m.flow is flow and n not in exclude}
 
     @property
     def inputs(self) -> dict[str, FixedValue]:
-        """The gateway input ports (members of the signature), by name."""
-        return self._members(list(self._graph.design.inputs))
+        """The gateway input ports: every input of the signature but ``start``."""
+        return self._members(In, ("start",))
 
     @property
     def outputs(self) -> dict[str, FixedValue]:
-        """The gateway output ports (members of the signature), by name."""
-        return self._members(list(self._graph.design.outputs))
+        """The gateway output ports: every output of the signature but ``done`` and the planner status."""
+        return self._members(Out, CORE_PORTS)
 
     @property
     def status(self) -> dict[str, Value]:
         """Mission status for the loop and the board's LEDs: the planner's ``waypoint`` index and ``arrived``
         (empty without a planner)."""
-        return self._members([n for n in ("waypoint", "arrived") if n in self.signature.members])
+        return {n: getattr(self, n) for n in CORE_PORTS[2:] if n in self.signature.members}
 
     @property
     def cycles_to_done(self) -> int:
