@@ -61,7 +61,7 @@ class OpDelays:
     delay: Callable[[Op], float]
     overhead_ns: float
     #: Share of the clock period that the estimate may fill (the rest is left for routing it cannot see).
-    fill: float = 0.8
+    fill: float = 0.7
 
     def budget_ns(self, period_ns: float) -> float:
         return period_ns * self.fill - self.overhead_ns

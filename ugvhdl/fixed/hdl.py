@@ -25,13 +25,18 @@ def _shape(fmt: Format) -> Shape:
 def _fit(v: Value, width: int, is_signed: bool) -> Value:
     """``v`` (exact in its own signedness) as exactly ``width`` bits: truncate, or sign/zero-extend."""
     n = len(v)
+    if n == width and v.shape().signed == is_signed:
+        return v  # already so: no slice and no cast (each is an operation in the simulator)
     if n == 0:
         out: Value = Const(0, width)
     elif n >= width:
         out = v[:width]
+    elif v.shape().signed:
+        # Sign extension as one operation (an "or" with a wider signed zero) rather than a concatenation of
+        # copies of the sign bit, which Amaranth's simulator evaluates bit by bit.
+        out = v | Const(0, signed(width))
     else:
-        ext = v[-1] if v.shape().signed else Const(0, 1)
-        out = Cat(v, ext.replicate(width - n))
+        out = Cat(v, Const(0, width - n))
     return out.as_signed() if is_signed else out.as_unsigned()
 
 
@@ -171,8 +176,9 @@ class FixedValue(ValueCastable):
         raise TypeError(f"Cannot {what} a FixedValue {self._format} and {other!r}; both operands must be FixedValues.")
 
     def _aligned(self, other: FixedValue, frac: int, as_signed: bool) -> tuple[Value, Value]:
-        a = self._raw.shift_left(frac - self._format.frac)
-        b = other._raw.shift_left(frac - other._format.frac)
+        da, db = frac - self._format.frac, frac - other._format.frac
+        a = self._raw.shift_left(da) if da else self._raw
+        b = other._raw.shift_left(db) if db else other._raw
         if as_signed:
             a, b = _as_signed_exact(a), _as_signed_exact(b)
         return a, b
@@ -258,7 +264,9 @@ class FixedValue(ValueCastable):
         rounding = Rounding.cast(rounding)
         x = self._raw
         d = self._format.frac - dst.frac
-        if d <= 0:
+        if d == 0:
+            return x
+        if d < 0:
             return x.shift_left(-d)
         if rounding is Rounding.TRUNCATE:
             return x.shift_right(d)

@@ -19,6 +19,8 @@ from .schedule import Schedule
 
 __all__ = ["emit"]
 
+#: Ops in an expression from which a value used more than once gets a wire of its own.
+_SHARED_SIZE = 4
 #: Ops that are a name for an existing value (no logic of their own).
 _WIRES = frozenset({"input", "const", "state", "shift", "ideal", "rom"})
 
@@ -52,12 +54,12 @@ class _Emitter:
         k = c - self.sched.cycle[o.index]
         if k < 0:
             raise AssertionError(f"op {o} is read in cycle {c}, before it is computed")
-        if k > 0 and _is_wiring(o):
+        if k > 0 and o.is_wiring:
             # Bits of another value (a shift, a slice, a sign extension): take them from that value's
             # registers instead of registering a copy.
             key = (o.index, c)
             if key not in self.rewired:
-                self.rewired[key] = self.apply(o, [self.at(o.args[0], c)])
+                self.rewired[key] = self.apply(o, [self.at(a, c) for a in o.args[: 2 if o.kind == "compare" else 1]])
             return self.rewired[key]
         chain = self.chains.setdefault(o.index, [self.now[o.index]])
         state = self._state_of_next.get(o.index)
@@ -72,11 +74,41 @@ class _Emitter:
         return chain[k]
 
     def run(self) -> tuple[dict[str, FixedValue], dict[str, Signal]]:
-        for o in self.dp.live():
+        live = self.dp.live()
+        cyc = self.sched.cycle
+        # How often each value's expression is referenced in its own cycle: by each reader there, and once by
+        # its first register if anything reads it later.
+        same: dict[int, int] = {}
+        later: set[int] = set()
+
+        def read(a: Op, c: int) -> None:
+            if c > cyc[a.index]:
+                later.add(a.index)
+            else:
+                same[a.index] = same.get(a.index, 0) + 1
+
+        for o in live:
+            for a in o.args[:1] if o.kind == "ideal" else o.args:
+                read(a, cyc[o.index])
+        for o in self.dp.outputs.values():
+            if o.kind != "const":
+                read(o, self.sched.latency - 1)
+        for st in self.dp.states.values():
+            if st.next is not None:
+                read(st.next, self.sched.update[st.name])
+        uses = {i: same.get(i, 0) + (i in later) for i in cyc}
+        size: dict[int, int] = {}  # ops in the expression of each value, up to wires and registers
+        for o in live:
             v = self.value(o)
-            if o.kind not in _WIRES:
-                # A wire per op: a value used twice is built once (Amaranth expressions are trees), and
-                # every op keeps its name in the Verilog and the VCD.
+            c = self.sched.cycle[o.index]
+            size[o.index] = 1 + sum(
+                size.get(a.index, 0) for a in o.args if self.sched.cycle.get(a.index) == c and a.kind not in _WIRES
+            )
+            if o.kind not in _WIRES and uses.get(o.index, 0) > 1 and size[o.index] >= _SHARED_SIZE:
+                # A large value used twice gets a wire, so that it is built once (Amaranth expressions are
+                # trees: chained, they would grow exponentially); small ones are repeated, because every wire
+                # costs Amaranth's simulator a settling pass of its module.
+                size[o.index] = 0
                 w = Signal(Fixed(o.fmt), name=o.name)
                 self.m.d.comb += w.eq(v)
                 v = w
@@ -151,16 +183,6 @@ class _Emitter:
             self.m.d.comb += word.as_value().eq(Array(Const(v, shape) for v in table)[index.raw])
             return word
         raise ValueError(f"The hardware has no rule for the op kind '{k}'.")
-
-
-def _is_wiring(o: Op) -> bool:
-    """An op whose result is bits of its argument: no logic, so never worth a register of its own."""
-    if o.kind in ("shift", "ideal"):
-        return True
-    if o.kind != "resize":
-        return False
-    src = o.args[0].fmt
-    return o.attrs["overflow"] == "wrap" and (o.attrs["rounding"] == "truncate" or src.frac <= o.fmt.frac)
 
 
 def emit(

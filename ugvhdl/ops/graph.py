@@ -42,6 +42,25 @@ class Op:
     name: str = ""
     index: int = -1
 
+    @property
+    def is_wiring(self) -> bool:
+        """The result is bits of the argument (a shift, a slice or sign extension, a sign test): no logic,
+        so it is never worth a register of its own, and it belongs in the cycle of its reader."""
+        if self.kind in ("shift", "ideal"):
+            return True
+        if self.kind == "compare":
+            b = self.args[1]
+            return b.kind == "const" and b.attrs["raw"] == 0 and self.attrs["op"] in ("<", ">=")
+        if self.kind != "resize":
+            return False
+        src = self.args[0].fmt
+        # Not a narrowing one: registering its wider source instead would cost more bits than it saves.
+        return (
+            self.attrs["overflow"] == "wrap"
+            and (self.attrs["rounding"] == "truncate" or src.frac <= self.fmt.frac)
+            and src.width <= self.fmt.width
+        )
+
     def __repr__(self) -> str:
         args = ", ".join(a.name for a in self.args)
         return f"<{self.kind} {self.name}: {self.fmt} ({args})>"

@@ -111,6 +111,7 @@ def schedule(dp: Datapath, delay: Delay, budget_ns: float) -> Schedule:
     timed_outputs = [o for o in dp.outputs.values() if o.kind != "const"]
     latency = max((cycle[o.index] + 1 for o in timed_outputs), default=0)
     _sink(dp, live, cycle, arrival, latency, lambda o: reach(o, cycle[o.index]))
+    _wiring_to_readers(dp, live, cycle, arrival, latency)
     update = {s.name: cycle[s.next.index] for s in dp.states.values() if s.next is not None}
     return Schedule(cycle, arrival, latency, update, {o.index: o.index for o in live}, budget_ns)
 
@@ -163,3 +164,24 @@ def _sink(
         if saved > cost:
             cycle[i] = target
             arrival[i] = reach(o)
+
+
+def _wiring_to_readers(
+    dp: Datapath, live: list[Op], cycle: dict[int, int], arrival: dict[int, float], latency: int
+) -> None:
+    """A wiring op (bits of its argument) goes to the cycle of its first reader, taking its argument from the
+    argument's registers; its readers' timing only improves (a registered argument is there at the start)."""
+    pinned = {s.next.index for s in dp.states.values() if s.next is not None}
+    moved = True
+    while moved:  # a chain of wiring ops (a slice of a shift) moves step by step
+        first: dict[int, int] = {}
+        for o in live:
+            for a in _timed_args(o):
+                first[a.index] = min(first.get(a.index, cycle[o.index]), cycle[o.index])
+        for o in dp.outputs.values():
+            first[o.index] = min(first.get(o.index, latency - 1), latency - 1)
+        moved = False
+        for o in live:
+            if o.is_wiring and o.index not in pinned and first.get(o.index, -1) > cycle[o.index]:
+                cycle[o.index], arrival[o.index] = first[o.index], 0.0
+                moved = True
