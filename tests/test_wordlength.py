@@ -46,7 +46,7 @@ from ugvhdl.wordlength import (
     record_ranges,
     rtl_features,
 )
-from ugvhdl.wordlength.cost import FEATURES, _nnls
+from ugvhdl.wordlength.cost import FEATURES, _nnls, _text_features
 
 RC_TRUCK = Path("designs/rc_truck.yaml")
 TINY_MISSIONS = """missions:
@@ -385,6 +385,54 @@ def test_cost_features_count_multipliers_like_yosys_and_the_fit_recovers_a_linea
     assert x.tolist() == [2.0, 0.0]  # never negative
     est = default_model().estimate(g)
     assert est.mults == 6 and est.luts > 0
+
+
+def _rtlil(cells: str, connects: str = "") -> str:
+    return f"module \\block\n{cells}{connects}end\n"
+
+
+def _cell(kind: str, name: str, width: int, **conn: str) -> str:
+    lines = [f"  cell {kind} {name}", f"    parameter \\Y_WIDTH {width}", f"    parameter \\WIDTH {width}"]
+    lines += [f"    connect \\{k} {v}" for k, v in conn.items()]
+    return "\n".join([*lines, "  end", ""])
+
+
+def test_cost_features_see_an_adder_subtractor_through_the_named_wires_of_its_ops():
+    """Each op's value has a named wire (``connect \\name $n``): the idiom is found through such aliases, and
+    only when the sum and the difference are of the same operands."""
+    add = _cell("$add", "$1", 9, A="\\x [7:0]", B="\\y [7:0]", Y="$10")
+    sub = _cell("$sub", "$2", 9, A="\\x [7:0]", B="\\y [7:0]", Y="$11")
+    mux = _cell("$mux", "$3", 9, S="\\up [0]", A="\\diff [8:0]", B="\\sum [8:0]", Y="\\out")
+    aliases = "connect \\sum $10\nconnect \\diff $11 [8:0]\n"
+    f = _text_features(_rtlil(add + sub + mux, aliases))
+    assert (f["addsub"], f["add"], f["sub"], f["mux"]) == (9, 0, 0, 0)
+    other = _cell("$sub", "$2", 9, A="\\x [7:0]", B="\\z [7:0]", Y="$11")  # x + y against x - z: no idiom
+    f = _text_features(_rtlil(add + other + mux, aliases))
+    assert (f["addsub"], f["add"], f["sub"], f["mux"]) == (0, 9, 9, 9)
+
+
+def test_cost_features_count_each_cordic_stage_as_adder_subtractors():
+    """Every multiplexer of the CORDIC block that chooses between an adder and a subtractor is one add/sub."""
+    from amaranth.back import rtlil
+
+    from ugvhdl.rtl.controller import block_hardware
+    from ugvhdl.wordlength.cost import _CELL, _CONNECT, _PARAM, _wires
+
+    g = build_graph(parse_design_text(RC_TRUCK.read_text(), str(RC_TRUCK)), "star")
+    hw = block_hardware(g, "bearing", False)
+    ports = [hw.valid, *(s.as_value() for s in hw.ins.values()), *(s.as_value() for s in hw.outs.values())]
+    text = rtlil.convert(hw, name="block", ports=ports, emit_src=False)
+    cells = [
+        (m.group(1), dict(_PARAM.findall(m.group(2))), dict(_CONNECT.findall(m.group(2)))) for m in _CELL.finditer(text)
+    ]
+    kind_of = {w: k for k, _, c in cells for w in _wires(c.get("Y", ""))}
+    pairs = [
+        int(p["WIDTH"])
+        for k, p, c in cells
+        if k == "$mux" and {kind_of.get(w) for w in _wires(c["A"]) | _wires(c["B"])} == {"$add", "$sub"}
+    ]
+    assert len(pairs) >= 3 * 10  # x, y and z of each of the (at least ten) stages
+    assert _text_features(text)["addsub"] == sum(pairs)
 
 
 # --- the search -----------------------------------------------------------------------------------------------

@@ -41,6 +41,7 @@ FEATURES = ("addsub", "add", "sub", "cmp", "cmp_const", "mux", "logic", "mult_jo
 _CELL = re.compile(r"^\s*cell \\?(\$\w+) \S+\n((?:\s+(?:parameter|connect) .*\n)*)\s*end", re.M)
 _PARAM = re.compile(r"parameter \\(\w+) (-?\d+)")
 _CONNECT = re.compile(r"connect \\(\w+) (.*)")
+_ALIAS = re.compile(r"^connect (\\\S+|\$\d+) (.*)$", re.M)
 _WIRE = re.compile(r"(\$\d+|\\[\w.$]+)(?=\s|\[|$|\})")
 _CONST = re.compile(r"^(\d+)'([01xz]+)$")
 _DFF = ("$dff", "$adff", "$sdff", "$dffe", "$adffe", "$sdffe", "$sdffce", "$dffsr", "$dffsre", "$aldff")
@@ -123,25 +124,54 @@ def _block_features(hw: Any) -> dict[str, float]:
     return _text_features(rtlil.convert(hw, name="block", ports=ports, emit_src=False))
 
 
+def _aliases(text: str) -> dict[str, str]:
+    """Module-level ``connect \\dst src`` whose source is (bits of) one wire: each op's value gets a named wire,
+    so a cell may read its operand through such an alias rather than from the producing cell's output."""
+    out: dict[str, str] = {}
+    for m in _ALIAS.finditer(text):
+        src = _wires(m.group(2))
+        if len(src) == 1:
+            out[m.group(1)] = next(iter(src))
+    return out
+
+
+def _resolve(wire: str, aliases: dict[str, str]) -> str:
+    seen = set()
+    while wire in aliases and wire not in seen:
+        seen.add(wire)
+        wire = aliases[wire]
+    return wire
+
+
 def _text_features(text: str) -> dict[str, float]:
     cells = []
     for m in _CELL.finditer(text):
         p = {k: int(v) for k, v in _PARAM.findall(m.group(2))}
         cells.append((m.group(1), p, dict(_CONNECT.findall(m.group(2)))))
+    aliases = _aliases(text)
     producer: dict[str, int] = {}
     for i, (kind, _, conn) in enumerate(cells):
         if kind in ("$add", "$sub", "$neg") and "Y" in conn:
             for w in _wires(conn["Y"]):
                 producer[w] = i
+
+    def operands(i: int) -> tuple[str, ...]:
+        conn = cells[i][2]
+        return tuple(" ".join(sorted(_resolve(w, aliases) for w in _wires(conn.get(x, "")))) for x in ("A", "B"))
+
     merged: set[int] = set()
     addsub: dict[int, int] = {}
     for i, (kind, p, conn) in enumerate(cells):
         if kind != "$mux":
             continue
-        a, b = _wires(conn.get("A", "")), _wires(conn.get("B", ""))
+        a = {_resolve(w, aliases) for w in _wires(conn.get("A", ""))}
+        b = {_resolve(w, aliases) for w in _wires(conn.get("B", ""))}
         if len(a) == 1 and len(b) == 1 and a <= producer.keys() and b <= producer.keys():
             pa, pb = producer[next(iter(a))], producer[next(iter(b))]
-            if {cells[pa][0], cells[pb][0]} & {"$sub", "$neg"} and pa != pb:
+            kinds = {cells[pa][0], cells[pb][0]}
+            # x + y against x - y (or -x against x + 0 ...): one add/sub; a choice between unrelated sums is not.
+            same = kinds == {"$add", "$sub"} and operands(pa) in (operands(pb), operands(pb)[::-1])
+            if kinds & {"$sub", "$neg"} and pa != pb and (same or "$neg" in kinds):
                 addsub[i] = p.get("WIDTH", 0)
                 merged.update((pa, pb))
     f = dict.fromkeys((*FEATURES, "ffs", "mults"), 0.0)
