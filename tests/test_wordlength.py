@@ -450,13 +450,16 @@ def test_search_finds_a_cheaper_passing_proposal_that_no_single_bit_less_passes(
     assert r.best.verdict.max_deviation_m <= 0.5
     original = {k.name: k.original_level for k in r.knobs}
     assert r.best.cost.cost < s.cost(original).cost
-    # The descent stopped because every one-bit-smaller neighbour fails (each was evaluated).
+    # The proposal is the cheapest passing candidate evaluated, and the descent ended there: every one-bit-smaller
+    # neighbour was evaluated and fails or is not cheaper (the cost model need not be monotone in word length).
+    passing = [e for e in r.evaluations if e.verdict.ok]
+    assert r.best.cost.cost == min(e.cost.cost for e in passing)
     for k in r.knobs:
         i = k.levels.index(r.best.assignment[k.name])
         if i > 0:
             down = {**r.best.assignment, k.name: k.levels[i - 1]}
             ev = s._cache[tuple(sorted(down.items()))]
-            assert not ev.verdict.ok
+            assert not ev.verdict.ok or ev.cost.cost >= r.best.cost.cost
     # Integer bits came from the float ranges: the tiny missions stay within +-12 m.
     assert next(k for k in r.knobs if k.name == "position").int_bits == 5
 
@@ -601,13 +604,24 @@ def test_cli_searches_by_the_monte_carlo_criterion(mc_tiny, tmp_path):
     mc = j["montecarlo"]
     assert (mc["float"]["hook"]["completed"], mc["proposal"]["hook"]["succeeded"]) == (6, 5)
     assert mc["original"]["hook"]["ok"] and j["ok"]
-    # The criterion decided the search: each one-bit-smaller neighbour of the proposal was flown and failed it.
+    # The criterion decided the search: each one-bit-smaller neighbour of the proposal was flown and failed it, or
+    # passed it but is not cheaper (the cost model need not be monotone in word length).
     seen = {tuple(sorted(e["formats"].items())): e for e in j["evaluations"]}
-    best = {"position": "s9.4", "angle": "s6.3", "control": "s11.5"}
-    for name, fewer in (("position", "s8.3"), ("angle", "s5.2"), ("control", "s10.4")):
-        down = seen[tuple(sorted({**best, name: fewer}.items()))]
-        assert not down["ok"] and down["succeeded"]["hook"] < 5 and down["stopped_at"]["hook"] is not None
-    assert seen[tuple(sorted(best.items()))]["succeeded"] == {"hook": 5}
+    best = {k["name"]: k["new"] for k in j["knobs"]}
+    here = seen[tuple(sorted(best.items()))]
+    failed = 0
+    for name, fmt in best.items():
+        width, frac = map(int, re.fullmatch(r"s(\d+)\.(\d+)", fmt).groups())
+        if frac == 0:
+            continue
+        down = seen[tuple(sorted({**best, name: f"s{width - 1}.{frac - 1}"}.items()))]
+        if down["ok"]:
+            assert down["cost"]["cost"] >= here["cost"]["cost"]
+        else:
+            failed += 1
+            assert down["succeeded"]["hook"] < 5 and down["stopped_at"]["hook"] is not None
+    assert failed >= 1  # at least one bit less is refused by the criterion itself
+    assert here["succeeded"] == {"hook": 5}
     proposed = (out / "proposed.yaml").read_text()
     assert proposed.startswith(
         "# wordlength: formats proposed by 'ugvhdl wordlength' for the missions hook, each completing at least 5 "

@@ -11,7 +11,8 @@ Steps (every candidate is an independent bit-true run, evaluated in batches on a
    knobs in parallel rounds);
 4. *combine* — all knobs at their floors; while that fails, one more bit on the knob whose step helps most per
    cost (a step that passes at once wins, the cheapest first);
-5. *descend* — while some single bit can go, remove the one that saves the most cost and still passes.
+5. *descend* — while some single bit can go and make the design cheaper, remove the one that saves the most
+   cost and still passes; the proposal is the cheapest passing candidate evaluated, and the descent ends there.
 
 The objective is the calibrated cost model's ``luts + mult_weight * mults`` (:mod:`.cost`); a candidate passes
 as :mod:`.evaluate` says: within the tolerance of the float path on every mission, or, with
@@ -399,12 +400,24 @@ class WordlengthSearch:
         return point
 
     def _descend(self, point: Assignment) -> Assignment:
+        """Remove single bits while that makes the design cheaper and it still passes; end at the search's best.
+
+        The cost model is not monotone in word length (a narrower signal can change which cells the RTL needs),
+        so a step moves only to a strictly cheaper passing neighbour and the descent stops otherwise. If an
+        earlier phase evaluated a passing point that is cheaper than where the descent stopped, the descent goes
+        on from there: the proposal (:attr:`best`, the cheapest passing point evaluated) is then always a point
+        whose every one-bit-smaller neighbour was evaluated and fails or is not cheaper.
+        """
         while True:
+            here = self.cost(point)
+            c0 = here.cost if here is not None else math.inf
             steps = [s for k in self.knobs if (s := self._step(point, k, -1)) is not None]
-            if not steps:
+            evs = self.evaluate(steps) if steps else []
+            cheaper = [e for e in evs if e.verdict.ok and e.cost is not None and e.cost.cost < c0]
+            if cheaper:
+                point = min(cheaper, key=lambda e: (e.cost.cost, _key(e.assignment))).assignment  # type: ignore[union-attr]
+                continue
+            best = self.best
+            if best is None or _key(best.assignment) == _key(point):
                 return point
-            evs = self.evaluate(steps)
-            passing = [e for e in evs if e.verdict.ok and e.cost is not None]
-            if not passing:
-                return point
-            point = min(passing, key=lambda e: (e.cost.cost, _key(e.assignment))).assignment  # type: ignore[union-attr]
+            point = best.assignment  # cheaper (or as cheap and first in order): its neighbours are looked at next
