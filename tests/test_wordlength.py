@@ -46,7 +46,7 @@ from ugvhdl.wordlength import (
     record_ranges,
     rtl_features,
 )
-from ugvhdl.wordlength.cost import FEATURES, _nnls
+from ugvhdl.wordlength.cost import FEATURES, _nnls, _text_features
 
 RC_TRUCK = Path("designs/rc_truck.yaml")
 TINY_MISSIONS = """missions:
@@ -387,6 +387,54 @@ def test_cost_features_count_multipliers_like_yosys_and_the_fit_recovers_a_linea
     assert est.mults == 6 and est.luts > 0
 
 
+def _rtlil(cells: str, connects: str = "") -> str:
+    return f"module \\block\n{cells}{connects}end\n"
+
+
+def _cell(kind: str, name: str, width: int, **conn: str) -> str:
+    lines = [f"  cell {kind} {name}", f"    parameter \\Y_WIDTH {width}", f"    parameter \\WIDTH {width}"]
+    lines += [f"    connect \\{k} {v}" for k, v in conn.items()]
+    return "\n".join([*lines, "  end", ""])
+
+
+def test_cost_features_see_an_adder_subtractor_through_the_named_wires_of_its_ops():
+    """Each op's value has a named wire (``connect \\name $n``): the idiom is found through such aliases, and
+    only when the sum and the difference are of the same operands."""
+    add = _cell("$add", "$1", 9, A="\\x [7:0]", B="\\y [7:0]", Y="$10")
+    sub = _cell("$sub", "$2", 9, A="\\x [7:0]", B="\\y [7:0]", Y="$11")
+    mux = _cell("$mux", "$3", 9, S="\\up [0]", A="\\diff [8:0]", B="\\sum [8:0]", Y="\\out")
+    aliases = "connect \\sum $10\nconnect \\diff $11 [8:0]\n"
+    f = _text_features(_rtlil(add + sub + mux, aliases))
+    assert (f["addsub"], f["add"], f["sub"], f["mux"]) == (9, 0, 0, 0)
+    other = _cell("$sub", "$2", 9, A="\\x [7:0]", B="\\z [7:0]", Y="$11")  # x + y against x - z: no idiom
+    f = _text_features(_rtlil(add + other + mux, aliases))
+    assert (f["addsub"], f["add"], f["sub"], f["mux"]) == (0, 9, 9, 9)
+
+
+def test_cost_features_count_each_cordic_stage_as_adder_subtractors():
+    """Every multiplexer of the CORDIC block that chooses between an adder and a subtractor is one add/sub."""
+    from amaranth.back import rtlil
+
+    from ugvhdl.rtl.controller import block_hardware
+    from ugvhdl.wordlength.cost import _CELL, _CONNECT, _PARAM, _wires
+
+    g = build_graph(parse_design_text(RC_TRUCK.read_text(), str(RC_TRUCK)), "star")
+    hw = block_hardware(g, "bearing", False)
+    ports = [hw.valid, *(s.as_value() for s in hw.ins.values()), *(s.as_value() for s in hw.outs.values())]
+    text = rtlil.convert(hw, name="block", ports=ports, emit_src=False)
+    cells = [
+        (m.group(1), dict(_PARAM.findall(m.group(2))), dict(_CONNECT.findall(m.group(2)))) for m in _CELL.finditer(text)
+    ]
+    kind_of = {w: k for k, _, c in cells for w in _wires(c.get("Y", ""))}
+    pairs = [
+        int(p["WIDTH"])
+        for k, p, c in cells
+        if k == "$mux" and {kind_of.get(w) for w in _wires(c["A"]) | _wires(c["B"])} == {"$add", "$sub"}
+    ]
+    assert len(pairs) >= 3 * 10  # x, y and z of each of the (at least ten) stages
+    assert _text_features(text)["addsub"] == sum(pairs)
+
+
 # --- the search -----------------------------------------------------------------------------------------------
 
 
@@ -402,13 +450,16 @@ def test_search_finds_a_cheaper_passing_proposal_that_no_single_bit_less_passes(
     assert r.best.verdict.max_deviation_m <= 0.5
     original = {k.name: k.original_level for k in r.knobs}
     assert r.best.cost.cost < s.cost(original).cost
-    # The descent stopped because every one-bit-smaller neighbour fails (each was evaluated).
+    # The proposal is the cheapest passing candidate evaluated, and the descent ended there: every one-bit-smaller
+    # neighbour was evaluated and fails or is not cheaper (the cost model need not be monotone in word length).
+    passing = [e for e in r.evaluations if e.verdict.ok]
+    assert r.best.cost.cost == min(e.cost.cost for e in passing)
     for k in r.knobs:
         i = k.levels.index(r.best.assignment[k.name])
         if i > 0:
             down = {**r.best.assignment, k.name: k.levels[i - 1]}
             ev = s._cache[tuple(sorted(down.items()))]
-            assert not ev.verdict.ok
+            assert not ev.verdict.ok or ev.cost.cost >= r.best.cost.cost
     # Integer bits came from the float ranges: the tiny missions stay within +-12 m.
     assert next(k for k in r.knobs if k.name == "position").int_bits == 5
 
@@ -553,13 +604,24 @@ def test_cli_searches_by_the_monte_carlo_criterion(mc_tiny, tmp_path):
     mc = j["montecarlo"]
     assert (mc["float"]["hook"]["completed"], mc["proposal"]["hook"]["succeeded"]) == (6, 5)
     assert mc["original"]["hook"]["ok"] and j["ok"]
-    # The criterion decided the search: each one-bit-smaller neighbour of the proposal was flown and failed it.
+    # The criterion decided the search: each one-bit-smaller neighbour of the proposal was flown and failed it, or
+    # passed it but is not cheaper (the cost model need not be monotone in word length).
     seen = {tuple(sorted(e["formats"].items())): e for e in j["evaluations"]}
-    best = {"position": "s9.4", "angle": "s6.3", "control": "s11.5"}
-    for name, fewer in (("position", "s8.3"), ("angle", "s5.2"), ("control", "s10.4")):
-        down = seen[tuple(sorted({**best, name: fewer}.items()))]
-        assert not down["ok"] and down["succeeded"]["hook"] < 5 and down["stopped_at"]["hook"] is not None
-    assert seen[tuple(sorted(best.items()))]["succeeded"] == {"hook": 5}
+    best = {k["name"]: k["new"] for k in j["knobs"]}
+    here = seen[tuple(sorted(best.items()))]
+    failed = 0
+    for name, fmt in best.items():
+        width, frac = map(int, re.fullmatch(r"s(\d+)\.(\d+)", fmt).groups())
+        if frac == 0:
+            continue
+        down = seen[tuple(sorted({**best, name: f"s{width - 1}.{frac - 1}"}.items()))]
+        if down["ok"]:
+            assert down["cost"]["cost"] >= here["cost"]["cost"]
+        else:
+            failed += 1
+            assert down["succeeded"]["hook"] < 5 and down["stopped_at"]["hook"] is not None
+    assert failed >= 1  # at least one bit less is refused by the criterion itself
+    assert here["succeeded"] == {"hook": 5}
     proposed = (out / "proposed.yaml").read_text()
     assert proposed.startswith(
         "# wordlength: formats proposed by 'ugvhdl wordlength' for the missions hook, each completing at least 5 "
