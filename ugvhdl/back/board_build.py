@@ -21,7 +21,7 @@ from __future__ import annotations
 
 import json
 import os
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from pathlib import Path
 from typing import Any
 
@@ -31,11 +31,11 @@ from ..ir import Graph
 from ..link.frame import FrameCodec
 from ..rtl.board import DEFAULT_BAUD, FLAG_RESTART, STROBES, BoardTop, sample_cycles
 from ..rtl.uart import baud_divisor
-from .build import TARGETS, owner_of, resource_lines, resource_summary, timing_json, timing_lines
+from .build import TARGETS, block_of, owner_of, resource_lines, resource_summary, timing_json, timing_lines
 from .devices import device
 from .family import family
 from .pnr import routed_timing, routed_utilization
-from .synth import resources, synthesize
+from .synth import Netlist, resources, synthesize
 from .timing import advise, analyze, histogram_text
 
 __all__ = ["board_build", "board_platform", "board_target", "check_board"]
@@ -83,9 +83,12 @@ def check_board(
     return board_target(platform)
 
 
-def _owner(graph: Graph, reg: str) -> tuple[str, int | None]:
-    """Design block of a board-top register (``board.controller.planner.index`` -> planner)."""
+def _owner(graph: Graph, reg: str, attrs: Mapping[str, str] | None = None) -> tuple[str, int | None]:
+    """Design block of a board-top register: its ``ugvhdl_block`` netlist attribute, else by name
+    (``board.controller.heading_reg`` -> input heading, ``board.link.…`` -> serial link)."""
     name = reg.removeprefix("board.")
+    if attrs and "ugvhdl_block" in attrs:
+        return owner_of(graph, name, attrs)
     if name.startswith("controller."):
         return owner_of(graph, name.removeprefix("controller."))
     if name.startswith("link."):
@@ -272,8 +275,8 @@ def board_build(
     res = resources(net, device(platform.device))
     period = 1e9 / facts["board_clock_hz"]
     rep = analyze(net, platform.yosys_family, f"-{platform.speed}", period, n_paths)
-    timing = timing_json(graph, rep, _owner)
-    guidance = advise(rep.paths[0], lambda r: _owner(graph, r)[0], clock_period_ns=period) if rep.paths else None
+    timing = timing_json(graph, rep, net, _owner)
+    guidance = advise(rep.paths[0], block_of(graph, net, _owner), clock_period_ns=period) if rep.paths else None
     report = {
         "target": {**TARGETS[facts["target"]].to_json(), "board": board},
         "design": graph.design.name,
@@ -301,12 +304,12 @@ def board_build(
     return summary
 
 
-def _with_blocks(graph: Graph, timing: dict[str, Any]) -> dict[str, Any]:
+def _with_blocks(graph: Graph, timing: dict[str, Any], net: Netlist) -> dict[str, Any]:
     """The routed paths with the design block (and line) of their end and start, as the estimate's."""
     paths = []
     for p in timing["paths"]:
-        block, line = _owner(graph, p["end"])
-        start_block, start_line = _owner(graph, p["start"])
+        block, line = _owner(graph, p["end"], net.owner_attributes(p["end"]))
+        start_block, start_line = _owner(graph, p["start"], net.owner_attributes(p["start"]))
         paths.append({**p, "block": block, "line": line, "start_block": start_block, "start_line": start_line})
     return {**timing, "paths": paths}
 
@@ -326,7 +329,7 @@ def _open_board(graph, out: Path, platform, plan, facts, summary, n_paths: int, 
         net = synthesize(plan.files[f"{_TOP}.debug.v"], _TOP, fam.name, workdir=work)
         res = resources(net, dev)
         rep = analyze(net, fam.name, target.speed, period, n_paths)
-        estimate = {**timing_json(graph, rep, _owner), "source": "estimate"}
+        estimate = {**timing_json(graph, rep, net, _owner), "source": "estimate"}
         (work / constraints).write_text(plan.files[constraints])
         say(f"placing and routing the board top ({fam.pnr_tool})")
         run = fam.place_and_route(work, dev, platform.package, constraints)
@@ -341,9 +344,9 @@ def _open_board(graph, out: Path, platform, plan, facts, summary, n_paths: int, 
         n_paths=n_paths,
         untimed_through_ns=None if untimed is None else rep.delay_model["params"][untimed]["value_ns"],
     )
-    timing = _with_blocks(graph, timing)
+    timing = _with_blocks(graph, timing, net)
     routed_util = routed_utilization(run.report)
-    guidance = advise(rep.paths[0], lambda r: _owner(graph, r)[0], clock_period_ns=period) if rep.paths else None
+    guidance = advise(rep.paths[0], block_of(graph, net, _owner), clock_period_ns=period) if rep.paths else None
     program = platform.program_command
     (out / "program.sh").write_text(
         f"#!/bin/sh\n# Loads {run.bitstream} into the {facts['board']} board ({facts['part']}); ugvhdl never runs it.\n"

@@ -2,15 +2,16 @@
 
 Targets name a device and speed grade. Synthesis runs once per family (the mapped netlist does not depend on
 the speed grade); the timing estimate runs per speed grade. Every timing path is mapped back to the design
-block that owns its registers and that block's line in the design file, and a failing path comes with
-guidance. Everything written is deterministic (no dates, no paths of this machine).
+block that owns its registers and that block's line in the design file (from the registers' ``ugvhdl_block``
+netlist attributes; by name only for the controller's own registers, which have none), and a failing path
+comes with guidance. Everything written is deterministic (no dates, no paths of this machine).
 """
 
 from __future__ import annotations
 
 import json
 import re
-from collections.abc import Callable, Iterator
+from collections.abc import Callable, Iterator, Mapping
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -25,7 +26,9 @@ from .verilog import controller_verilog
 __all__ = [
     "DEFAULT_TARGETS",
     "TARGETS",
+    "Owner",
     "Target",
+    "block_of",
     "build",
     "estimate",
     "owner_of",
@@ -70,9 +73,26 @@ DEFAULT_TARGETS = ("xc2vp30-7", "xc3s1400an-4", "xc3s1400an-5")
 _BALANCE = re.compile(r"^(?:(\w+)\.)?(?:in_)?(\w+?)_balance\d+$")
 
 
-def owner_of(graph: Graph, name: str) -> tuple[str, int | None]:
-    """The design block (or gateway) a register belongs to, and its line in the design file."""
+#: Maps a register (its name and its netlist owner attributes) to its design block and line.
+Owner = Callable[[Graph, str, Mapping[str, str]], tuple[str, int | None]]
+
+
+def owner_of(graph: Graph, name: str, attrs: Mapping[str, str] | None = None) -> tuple[str, int | None]:
+    """The design block (or gateway) a register belongs to, and its line in the design file.
+
+    ``attrs`` are the register's owner attributes in the netlist (:meth:`Netlist.owner_attributes`): a
+    block's registers name their block there, whatever they are called. Only registers without them (the
+    controller's gateways, output balancing, valid chain) are recognised by their name.
+    """
     d = graph.design
+    block = (attrs or {}).get("ugvhdl_block")
+    if block is not None:
+        if block not in graph.blocks:
+            raise ValueError(
+                f"Register '{name}' belongs to block '{block}' by its netlist attributes, but design "
+                f"'{d.name}' has no such block; the netlist was not built from this design."
+            )
+        return block, d.block(block).loc.line
     head = name.split(".")[0].split("[")[0]
     if head in graph.blocks and "." in name:
         return head, d.block(head).loc.line
@@ -89,15 +109,19 @@ def owner_of(graph: Graph, name: str) -> tuple[str, int | None]:
     return "controller", None
 
 
-def timing_json(
-    graph: Graph, rep: TimingReport, owner: Callable[[Graph, str], tuple[str, int | None]] = owner_of
-) -> dict[str, Any]:
-    """The report's timing object: every path with the design block (and line) of its end and start."""
+def block_of(graph: Graph, netlist: Netlist, owner: Owner = owner_of) -> Callable[[str], str]:
+    """Register name -> its design block (by its owner attributes in ``netlist``), as :func:`advise` wants."""
+    return lambda reg: owner(graph, reg, netlist.owner_attributes(reg))[0]
+
+
+def timing_json(graph: Graph, rep: TimingReport, netlist: Netlist, owner: Owner = owner_of) -> dict[str, Any]:
+    """The report's timing object: every path with the design block (and line) of its end and start,
+    taken from the owner attributes of their registers in ``netlist`` (the one ``rep`` was timed on)."""
     j = rep.to_json()
     paths = []
     for p in j["paths"]:
-        block, line = owner(graph, p["end"])
-        start_block, start_line = owner(graph, p["start"])
+        block, line = owner(graph, p["end"], netlist.owner_attributes(p["end"]))
+        start_block, start_line = owner(graph, p["start"], netlist.owner_attributes(p["start"]))
         paths.append({**p, "block": block, "line": line, "start_block": start_block, "start_line": start_line})
     j["paths"] = paths
     j["meets_clock"] = rep.worst_slack_ns is not None and rep.worst_slack_ns >= 0
@@ -215,10 +239,8 @@ def build(
         return summary
     period = 1e9 / d.clock_hz
     for t, net, res, rep in estimate(verilog, name, targets, period, n_paths, say):
-        timing = timing_json(graph, rep)
-        advice = (
-            advise(rep.paths[0], lambda reg: owner_of(graph, reg)[0], clock_period_ns=period) if rep.paths else None
-        )
+        timing = timing_json(graph, rep, net)
+        advice = advise(rep.paths[0], block_of(graph, net), clock_period_ns=period) if rep.paths else None
         folder = out / t.name
         folder.mkdir()
         hist = histogram_text(rep)

@@ -12,6 +12,11 @@ the readable name of every flip-flop (``planner.index[3]``) is taken from a snap
 before LUT mapping, where the Q wire that the HDL declared as the register is still present and was
 marked right after ``proc`` (before any optimisation could merge it with aliases such as the submodule
 port it drives).
+
+Register owners. The registers ugvhdl's emitter makes carry ``ugvhdl_block``/``ugvhdl_role``/``ugvhdl_op``
+attributes on their wires; yosys keeps wire attributes through ``flatten``, so the snapshot's Q wire still
+has them, and :meth:`Netlist.owner_attributes` gives them per register name. Who owns a timing endpoint is
+read from there, not guessed from its name.
 """
 
 from __future__ import annotations
@@ -31,6 +36,7 @@ from .family import Family
 from .family import family as _family
 
 __all__ = [
+    "OWNER_ATTRS",
     "Cell",
     "Net",
     "Netlist",
@@ -42,6 +48,8 @@ __all__ = [
 ]
 
 _REG_ATTR = "ugvhdl_reg"
+#: The wire attributes (set by :mod:`ugvhdl.ops.emit`) that name a register's design block, role and op.
+OWNER_ATTRS = ("ugvhdl_block", "ugvhdl_role", "ugvhdl_op")
 _TIMEOUT_S = 1800
 
 
@@ -99,6 +107,8 @@ class Netlist:
     log: str
     stat: str
     register_names: dict[int, str] = field(default_factory=dict)
+    #: final Q bit -> the owner attributes (:data:`OWNER_ATTRS`) of that register's wire before LUT mapping
+    register_owners: dict[int, dict[str, str]] = field(default_factory=dict)
 
     # -- queries -------------------------------------------------------------------------------------------
 
@@ -126,6 +136,22 @@ class Netlist:
             self._bit_name_cache = cached
         return cached
 
+    def owner_attributes(self, name: str) -> dict[str, str]:
+        """The owner attributes (:data:`OWNER_ATTRS`) of the register or net called ``name`` (a bit name
+        without its ``[i]``, as timing paths name their ends); empty when it has none."""
+        cached = getattr(self, "_owner_cache", None)
+        if cached is None:
+            cached = {}
+            # Nets of the final netlist first, then the registers' own wires (which win).
+            for net in sorted(self.nets.values(), key=lambda n: n.name):
+                owner = _owner_attrs(net.attributes)
+                if owner:
+                    cached.setdefault(display_name(net.name), owner)
+            for bit, owner in sorted(self.register_owners.items()):
+                cached[_BIT_SUFFIX.sub("", self.bit_name(bit))] = owner
+            self._owner_cache = cached
+        return dict(cached.get(name, {}))
+
     def to_json(self) -> dict:
         """The netlist in a deterministic, JSON-serialisable form (sorted keys, no paths, no times)."""
         return {
@@ -135,6 +161,7 @@ class Netlist:
             "cells": {k: self.cells[k].to_json() for k in sorted(self.cells)},
             "nets": {k: self.nets[k].to_json() for k in sorted(self.nets)},
             "register_names": {str(k): v for k, v in sorted(self.register_names.items())},
+            "register_owners": {str(k): v for k, v in sorted(self.register_owners.items())},
         }
 
 
@@ -306,11 +333,47 @@ def _final_bit_names(ports: Mapping[str, dict], nets: Mapping[str, Net]) -> dict
     return names
 
 
-def _register_names(pre: dict, final_cells: Mapping[str, Cell], fam: Family) -> dict[int, str]:
-    """Final Q bit -> the register name it had before LUT mapping (matched by the flip-flop cell name)."""
+_BIT_SUFFIX = re.compile(r"\[\d+\]$")
+_BITS_ONLY = re.compile(r"^[01xz]+ $")
+
+
+def _owner_attrs(attributes: Mapping | None) -> dict[str, str]:
+    """The owner attributes among a wire's ``attributes``, as the design spelled them."""
+    out = {}
+    for key in OWNER_ATTRS:
+        value = (attributes or {}).get(key)
+        if value is not None:
+            value = str(value)
+            # write_json pads a string that would read as a bit vector with one space.
+            out[key] = value[:-1] if _BITS_ONLY.match(value) else value
+    return out
+
+
+def _owners_by_bit(netnames: Mapping[str, dict]) -> dict[int, dict[str, str]]:
+    """Bit -> the owner attributes of a wire on it; a marked register wire wins, then the first by name."""
+    found: dict[int, tuple[bool, str, dict[str, str]]] = {}
+    for name, info in netnames.items():
+        attributes = info.get("attributes") or {}
+        owner = _owner_attrs(attributes)
+        if not owner:
+            continue
+        key = (_REG_ATTR not in attributes, name)
+        for bit in info.get("bits", []):
+            if isinstance(bit, int) and (bit not in found or key < found[bit][:2]):
+                found[bit] = (*key, owner)
+    return {bit: v[2] for bit, v in found.items()}
+
+
+def _register_names(
+    pre: dict, final_cells: Mapping[str, Cell], fam: Family
+) -> tuple[dict[int, str], dict[int, dict[str, str]]]:
+    """Final Q bit -> the register name it had before LUT mapping (matched by the flip-flop cell name), and
+    final Q bit -> the owner attributes of that register's wire (when the emitter gave it any)."""
     table = _candidates(pre.get("netnames", {}))
+    owners_pre = _owners_by_bit(pre.get("netnames", {}))
     pre_cells = pre.get("cells", {})
     result: dict[int, str] = {}
+    owners: dict[int, dict[str, str]] = {}
     for cname, cell in final_cells.items():
         if not fam.is_register(cell.type):
             continue
@@ -324,7 +387,9 @@ def _register_names(pre: dict, final_cells: Mapping[str, Cell], fam: Family) -> 
         options = table.get(q_pre[0])
         if options:
             result[q_final[0]] = min(options)[1]
-    return result
+        if q_pre[0] in owners_pre:
+            owners[q_final[0]] = owners_pre[q_pre[0]]
+    return result, owners
 
 
 def _build_netlist(top: str, fam: Family, pre: dict, final: dict, *, log: str, stat: str) -> Netlist:
@@ -352,6 +417,7 @@ def _build_netlist(top: str, fam: Family, pre: dict, final: dict, *, log: str, s
         name: {"direction": str(info["direction"]), "bits": list(info["bits"])}
         for name, info in sorted(final.get("ports", {}).items())
     }
+    register_names, register_owners = _register_names(pre, cells, fam)
     return Netlist(
         top=top,
         family=fam.name,
@@ -360,7 +426,8 @@ def _build_netlist(top: str, fam: Family, pre: dict, final: dict, *, log: str, s
         nets=nets,
         log=log,
         stat=stat,
-        register_names=_register_names(pre, cells, fam),
+        register_names=register_names,
+        register_owners=register_owners,
     )
 
 

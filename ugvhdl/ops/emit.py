@@ -5,6 +5,10 @@ it; a value read ``k`` cycles later passes through ``k`` registers named after t
 ``p_term_d2`` …), so its name survives into the Verilog, the VCD and the timing paths. The registers of a
 state's next value are the state register itself (it loads that value at the same edge and holds it until the
 next sample). Outputs end in registers named after their ports.
+
+Every register made here carries its owner as netlist attributes (``(* ugvhdl_block = "bearing" *)``, with
+``ugvhdl_role`` and ``ugvhdl_op``), so the build maps a timing path back to its design block from the
+synthesised netlist instead of guessing it from the register's name.
 """
 
 from __future__ import annotations
@@ -33,14 +37,22 @@ class _Emitter:
         self.ins = ins
         self.now: dict[int, FixedValue] = {}  # op -> its value in its own cycle
         self.chains: dict[int, list[FixedValue]] = {}  # op -> its value 0, 1, 2 … cycles later
-        self.states = {s.name: Signal(Fixed(s.fmt), name=s.name, init=s.init) for s in dp.states.values()}
+        self.states = {
+            s.name: Signal(Fixed(s.fmt), name=s.name, init=s.init, attrs=self.owner("state", s.name))
+            for s in dp.states.values()
+        }
         self.valid = [valid]
         self.rewired: dict[tuple[int, int], FixedValue] = {}
         self._state_of_next = {s.next.index: s.name for s in dp.states.values() if s.next is not None}
 
+    def owner(self, role: str, op: str) -> dict[str, str]:
+        """The attributes that name a register's owner in the netlist: block, role and op (or port)."""
+        return {"ugvhdl_block": self.dp.owner, "ugvhdl_role": role, "ugvhdl_op": op}
+
     def valid_at(self, c: int) -> Value:
         while len(self.valid) <= c:
-            v = Signal(name=f"valid{len(self.valid)}")
+            n = len(self.valid)
+            v = Signal(name=f"valid{n}", attrs=self.owner("valid", f"valid{n}"))
             self.m.d.sync += v.eq(self.valid[-1])
             self.valid.append(v)
         return self.valid[c]
@@ -66,7 +78,12 @@ class _Emitter:
                 chain.append(self.states[state])  # the state register holds the next value from here on
                 continue
             n = len(chain)
-            reg = Signal(Fixed(o.fmt), name=o.name if n == 1 else f"{o.name}_d{n}", reset_less=n > 1)
+            reg = Signal(
+                Fixed(o.fmt),
+                name=o.name if n == 1 else f"{o.name}_d{n}",
+                reset_less=n > 1,
+                attrs=self.owner("pipeline", o.name),
+            )
             self.m.d.sync += reg.eq(chain[-1])
             chain.append(reg)
         return chain[k]
@@ -93,7 +110,7 @@ class _Emitter:
             if o.kind == "const":
                 outs[port] = self.now[o.index]
                 continue
-            reg = Signal(Fixed(o.fmt), name=port)
+            reg = Signal(Fixed(o.fmt), name=port, attrs=self.owner("output", port))
             m.d.sync += reg.eq(self.at(o, sched.latency - 1))
             outs[port] = reg
         return outs, {k: v.as_value() for k, v in self.states.items()}
