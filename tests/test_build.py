@@ -3,13 +3,21 @@
 from __future__ import annotations
 
 import json
+import re
 import shutil
 from pathlib import Path
 
 import pytest
+from amaranth.back import verilog as amaranth_verilog
+from amaranth.hdl import Elaboratable, Module, Signal, Value
 from click.testing import CliRunner
 
+from ugvhdl.back.build import block_of, owner_of, timing_json
+from ugvhdl.back.synth import synthesize
+from ugvhdl.back.timing import analyze
 from ugvhdl.cli import cli
+from ugvhdl.ir import build_graph
+from ugvhdl.spec import load_design
 
 TARGETS = ("xc2vp30-7", "xc3s1400an-4")
 
@@ -108,3 +116,64 @@ def test_unknown_target_is_a_clear_error(tmp_path):
         "lfe5u-85f-6." in result.output
     )
     shutil.rmtree(tmp_path, ignore_errors=True)
+
+
+def test_emitted_registers_name_their_block_in_the_verilog(built):
+    text = (built / "rc_truck.v").read_text()
+    owners = set(re.findall(r'\(\* ugvhdl_block = "(\w+)" \*\)', text))
+    roles = set(re.findall(r'\(\* ugvhdl_role = "(\w+)" \*\)', text))
+    r = json.loads((built / "xc2vp30-7" / "report.json").read_text())
+    # Every block with registers (all but the constant setpoint) names itself; the controller's own
+    # gateway registers carry no owner.
+    assert owners == set(r["blocks"]) - {"speed_setpoint"}
+    assert roles == {"pipeline", "state", "output", "valid"}
+    assert "ugvhdl_block" not in text.split("heading_reg")[0].rsplit(";", 1)[-1]
+
+
+class _Owned(Elaboratable):
+    """A register whose netlist attributes name ``block``, in a submodule whose name is another block's."""
+
+    def __init__(self, block: str, d: Value):
+        self.q = Signal(4, name="acc", attrs={"ugvhdl_block": block, "ugvhdl_role": "state", "ugvhdl_op": "acc"})
+        self.d = d
+
+    def elaborate(self, platform):
+        m = Module()
+        m.d.sync += self.q.eq(self.q + self.d)
+        return m
+
+
+def test_path_owners_come_from_netlist_attributes_not_names():
+    graph = build_graph(load_design("designs/rc_truck.yaml"), None)
+    top = Module()
+    i, o = Signal(4, name="i"), Signal(4, name="o")
+    heading_reg = Signal(4, name="heading_reg")  # a gateway register: no attributes, owned by its name
+    top.d.sync += heading_reg.eq(i)
+    # Named like speed_ctl's registers, owned by the planner; then one named like no block, owned by dx.
+    top.submodules.speed_ctl = first = _Owned("planner", heading_reg)
+    top.submodules.core = second = _Owned("dx", first.q)
+    top.d.comb += o.eq(second.q)
+    verilog = amaranth_verilog.convert(top, ports=[i, o], name="top", emit_src=False)
+    net = synthesize(verilog, "top", "xc2vp")
+    assert net.owner_attributes("speed_ctl.acc") == {
+        "ugvhdl_block": "planner",
+        "ugvhdl_op": "acc",
+        "ugvhdl_role": "state",
+    }
+    assert net.owner_attributes("heading_reg") == {}
+    timing = timing_json(graph, analyze(net, "xc2vp", "-7", 10.0, n_paths=10), net)
+    line = {b: graph.design.block(b).loc.line for b in ("planner", "dx")}
+    owners = {
+        (p["start"], p["end"]): (p["start_block"], p["start_line"], p["block"], p["line"]) for p in timing["paths"]
+    }
+    heading = ("input heading", graph.design.inputs["heading"].loc.line)
+    assert owners[("heading_reg", "speed_ctl.acc")] == (*heading, "planner", line["planner"])
+    assert owners[("core.acc", "core.acc")] == ("dx", line["dx"], "dx", line["dx"])
+    # A port keeps its name rule, though yosys merged the attributes of the register driving it into it.
+    assert owners[("core.acc", "o")] == ("dx", line["dx"], "controller", None)
+    assert net.owner_attributes("o") == {}
+    # By their names alone these registers would belong to speed_ctl and to the controller.
+    assert owner_of(graph, "speed_ctl.acc")[0] == "speed_ctl" and owner_of(graph, "core.acc")[0] == "controller"
+    assert block_of(graph, net)("core.acc") == "dx"
+    with pytest.raises(ValueError, match="has no such block"):
+        owner_of(graph, "core.acc", {"ugvhdl_block": "sonar"})

@@ -137,16 +137,15 @@ class Netlist:
         return cached
 
     def owner_attributes(self, name: str) -> dict[str, str]:
-        """The owner attributes (:data:`OWNER_ATTRS`) of the register or net called ``name`` (a bit name
-        without its ``[i]``, as timing paths name their ends); empty when it has none."""
+        """The owner attributes (:data:`OWNER_ATTRS`) of the register called ``name`` (a bit name without its
+        ``[i]``, as timing paths name their ends); empty for a register without them, a port or any other net.
+
+        Only the register's own wire counts: the final netlist's other nets may have inherited a register's
+        attributes from an alias that yosys merged into them (an output port driven by a block's register).
+        """
         cached = getattr(self, "_owner_cache", None)
         if cached is None:
             cached = {}
-            # Nets of the final netlist first, then the registers' own wires (which win).
-            for net in sorted(self.nets.values(), key=lambda n: n.name):
-                owner = _owner_attrs(net.attributes)
-                if owner:
-                    cached.setdefault(display_name(net.name), owner)
             for bit, owner in sorted(self.register_owners.items()):
                 cached[_BIT_SUFFIX.sub("", self.bit_name(bit))] = owner
             self._owner_cache = cached
@@ -350,18 +349,19 @@ def _owner_attrs(attributes: Mapping | None) -> dict[str, str]:
 
 
 def _owners_by_bit(netnames: Mapping[str, dict]) -> dict[int, dict[str, str]]:
-    """Bit -> the owner attributes of a wire on it; a marked register wire wins, then the first by name."""
-    found: dict[int, tuple[bool, str, dict[str, str]]] = {}
+    """Bit -> the owner attributes of the register wire that names it (marked after ``proc``, chosen as
+    :func:`_candidates` chooses): when yosys merged two equal flip-flops (a block's valid chain and the
+    controller's), the owner is that of the name the paths show."""
+    found: dict[int, tuple[tuple, dict[str, str]]] = {}
     for name, info in netnames.items():
         attributes = info.get("attributes") or {}
-        owner = _owner_attrs(attributes)
-        if not owner:
+        if _REG_ATTR not in attributes:
             continue
-        key = (_REG_ATTR not in attributes, name)
+        key = _name_quality(name, True)
         for bit in info.get("bits", []):
-            if isinstance(bit, int) and (bit not in found or key < found[bit][:2]):
-                found[bit] = (*key, owner)
-    return {bit: v[2] for bit, v in found.items()}
+            if isinstance(bit, int) and (bit not in found or key < found[bit][0]):
+                found[bit] = (key, _owner_attrs(attributes))
+    return {bit: v[1] for bit, v in found.items() if v[1]}
 
 
 def _register_names(
