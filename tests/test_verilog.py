@@ -78,10 +78,12 @@ def test_a_broken_verilog_fails_the_equivalence_check():
     text = controller_verilog(g)
     start = text.index("module \\rc_truck.speed_ctl")
     body = text[start:]
-    sums = re.findall(r"assign .* = \$signed\(\{ p_term\w*, 1'h0 \}\) \+ \$signed\(i_term\);", body)
+    # The sum of the proportional term (shifted left: the integral's trapezoid halves the other) and the
+    # integral term, whatever names the schedule's registers and wires give them.
+    sums = re.findall(r"assign .* = \$signed\(\{ p_term\w*, 1'h0 \}\) \+ \$signed\(\\?[\w$]+ ?\);", body)
     assert sums, "the PI sum was not found in the generated Verilog"
     for line in set(sums):
-        body = body.replace(line, line.replace(") + $signed(i_term)", ") - $signed(i_term)"))
+        body = body.replace(line, line.replace(") + $signed(", ") - $signed("))
     broken = text[:start] + body
     assert broken != text
     t = 3.0
