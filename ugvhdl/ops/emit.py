@@ -23,8 +23,6 @@ from .schedule import Schedule
 
 __all__ = ["emit"]
 
-#: Ops in an expression from which a value used more than once gets a wire of its own.
-_SHARED_SIZE = 4
 #: Ops that are a name for an existing value (no logic of their own).
 _WIRES = frozenset({"input", "const", "state", "shift", "ideal", "rom"})
 
@@ -114,18 +112,12 @@ class _Emitter:
             if st.next is not None:
                 read(st.next, self.sched.update[st.name])
         uses = {i: same.get(i, 0) + (i in later) for i in cyc}
-        size: dict[int, int] = {}  # ops in the expression of each value, up to wires and registers
         for o in live:
             v = self.value(o)
-            c = self.sched.cycle[o.index]
-            size[o.index] = 1 + sum(
-                size.get(a.index, 0) for a in o.args if self.sched.cycle.get(a.index) == c and a.kind not in _WIRES
-            )
-            if o.kind not in _WIRES and uses.get(o.index, 0) > 1 and size[o.index] >= _SHARED_SIZE:
-                # A large value used twice gets a wire, so that it is built once (Amaranth expressions are
-                # trees: chained, they would grow exponentially); small ones are repeated, because every wire
-                # costs Amaranth's simulator a settling pass of its module.
-                size[o.index] = 0
+            if o.kind not in _WIRES and uses.get(o.index, 0) > 1:
+                # A value referenced twice in its cycle gets a wire, so that it is built once (Amaranth
+                # expressions are trees: chained, they would grow exponentially); one used once stays inside
+                # its reader's expression (every wire costs Amaranth's simulator).
                 w = Signal(Fixed(o.fmt), name=o.name)
                 self.m.d.comb += w.eq(v)
                 v = w
