@@ -36,7 +36,7 @@ lint: $(STAMP)
 	$(BIN)/ruff format --check ugvhdl boards tests benchmarks
 
 test: lint
-	$(BIN)/python -m pytest -n 2 -q
+	$(BIN)/python -m pytest -n 2 --dist worksteal -q
 
 test-fast: $(STAMP)
 	$(BIN)/python -m pytest -n 2 -q -m "not slow"

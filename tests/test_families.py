@@ -299,7 +299,7 @@ def _board(design: str, board: str, out: Path):
     return CliRunner().invoke(cli, ["build", design, "--board", board, "-t", "xc2vp30-7", "--out", str(out)])
 
 
-@pytest.mark.slow
+@pytest.mark.slow(minutes=7)
 def test_bitstreams_of_both_open_boards(tmp_path):
     # The thesis design on the ULX3S: placed, routed, packed.
     result = _board("designs/rc_truck.yaml", "ulx3s", tmp_path / "ulx3s")

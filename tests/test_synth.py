@@ -385,7 +385,7 @@ def test_concurrent_warm_ups_take_turns(tmp_path: Path) -> None:
     assert spans[0][1] <= spans[1][0], spans
 
 
-@pytest.mark.slow
+@pytest.mark.slow(minutes=3)
 def test_two_cold_warm_ups_at_once_both_succeed(tmp_path: Path) -> None:
     """The real thing on an empty cache (about 45 s of CPU): one process compiles, the other waits and reads."""
     code = "import ugvhdl.back.synth as s; print(s.warm_yosys_cache())"

@@ -703,7 +703,7 @@ def test_sigint_stops_the_command_cleanly_and_keeps_the_best_so_far(tiny, tmp_pa
 # --- the thesis design, the whole way (slow: ~3 min) -----------------------------------------------------------
 
 
-@pytest.mark.slow
+@pytest.mark.slow(minutes=6)
 def test_rc_truck_proposal_meets_the_issue(tmp_path):
     from ugvhdl.wordlength import propose, write_outputs
 
