@@ -13,6 +13,7 @@ asked for, a shift is a multiplication by a power of two, and an ``ideal`` op ev
 
 from __future__ import annotations
 
+from abc import ABC, abstractmethod
 from collections.abc import Callable
 from typing import Any
 
@@ -59,7 +60,7 @@ def _float_batch(v: Any, n: int) -> Any:
     return np.broadcast_to(np.asarray(v, dtype=float), (n,)).copy()
 
 
-class _Compiled:
+class _Compiled(ABC):
     """One generated function ``step(ins, state, n)`` and the names it uses."""
 
     model: str
@@ -96,11 +97,13 @@ class _Compiled:
         self.ns[name] = value
         return name
 
+    @abstractmethod
     def expr(self, o: Op) -> str:
-        raise NotImplementedError
+        """The numpy expression of one op, over the variables ``v<index>`` of its arguments."""
 
+    @abstractmethod
     def result(self, o: Op, scalar: set[int]) -> str:
-        raise NotImplementedError
+        """The expression of an output: a value for every truck of the batch."""
 
     def state_result(self, o: Op, discrete: bool, scalar: set[int]) -> str:
         return self.result(o, scalar)
@@ -171,12 +174,8 @@ class FixedModel(_Compiled):
             return (
                 f"fx.compare({o.attrs['op']!r}, {a[0]}, {self.bind(o, 'A', fa[0])}, {a[1]}, {self.bind(o, 'B', fa[1])})"
             )
-        if k == "and":
-            return f"np.logical_and({a[0]}, {a[1]})"
-        if k == "or":
-            return f"np.logical_or({a[0]}, {a[1]})"
-        if k == "not":
-            return f"np.logical_not({a[0]})"
+        if k in ("and", "or", "not"):
+            return f"np.logical_{k}({', '.join(a)})"
         if k == "select":
             x, y = (f"_raw({v})" if f == BIT else v for v, f in zip(a[1:], fa[1:], strict=True))
             if not _int64(_mag(o.fmt)):
