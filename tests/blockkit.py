@@ -55,14 +55,14 @@ def fixed_sequence(block: Block, vectors: Mapping[str, np.ndarray]) -> dict[str,
 
 
 def hardware_sequence(block: Block, vectors: Mapping[str, np.ndarray], spacing: int | None = None):
-    """Drive the block's hardware with one sample every ``spacing`` cycles (default: back to back for
-    stateless blocks, latency + update delay + 1 for stateful ones) and read each output after ``latency``."""
-    hw = BlockHardware(block, {}, dict(block.in_formats))
+    """Drive the block's hardware with one sample every ``spacing`` cycles (default: one sample in flight at a
+    time, as the controller does: latency + update delay + 1) and read each output after ``latency``."""
+    hw = BlockHardware(block, dict(block.in_formats))
     sim = Simulator(hw)
     sim.add_clock(1e-8)
     n = len(next(iter(vectors.values())))
     if spacing is None:
-        spacing = 1 if not block.state_formats else block.latency + block.update_delay + 1
+        spacing = block.latency + block.update_delay + 1
     outs: dict[str, list[int]] = {p: [] for p in block.OUTPUTS}
     for p in block.state_formats:
         outs[f"state.{p}"] = []

@@ -152,7 +152,7 @@ def test_constant_hardware_equals_model_and_reports_its_quantisation():
     out, _ = block.fixed_step({}, block.fixed_state(3), Events())
     assert out["out"].tolist() == [-5, -5, -5]  # -0.3 * 16 = -4.8 rounds to -5
     assert block.constants["value"] == (-0.3, -0.3125, Format.parse("s8.4"))
-    hw = BlockHardware(block, {}, {})
+    hw = BlockHardware(block, {})
     got = []
 
     async def bench(ctx):

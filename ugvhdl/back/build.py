@@ -10,7 +10,6 @@ comes with guidance. Everything written is deterministic (no dates, no paths of 
 from __future__ import annotations
 
 import json
-import re
 from collections.abc import Callable, Iterator, Mapping
 from dataclasses import dataclass
 from pathlib import Path
@@ -70,8 +69,6 @@ TARGETS: dict[str, Target] = {
 }
 DEFAULT_TARGETS = ("xc2vp30-7", "xc3s1400an-4", "xc3s1400an-5")
 
-_BALANCE = re.compile(r"^(?:(\w+)\.)?(?:in_)?(\w+?)_balance\d+$")
-
 
 #: Maps a register (its name and its netlist owner attributes) to its design block and line.
 Owner = Callable[[Graph, str, Mapping[str, str]], tuple[str, int | None]]
@@ -82,7 +79,7 @@ def owner_of(graph: Graph, name: str, attrs: Mapping[str, str] | None = None) ->
 
     ``attrs`` are the register's owner attributes in the netlist (:meth:`Netlist.owner_attributes`): a
     block's registers name their block there, whatever they are called. Only registers without them (the
-    controller's gateways, output balancing, valid chain) are recognised by their name.
+    controller's gateways, valid chain) are recognised by their name.
     """
     d = graph.design
     block = (attrs or {}).get("ugvhdl_block")
@@ -99,9 +96,6 @@ def owner_of(graph: Graph, name: str, attrs: Mapping[str, str] | None = None) ->
     base = name.split("[")[0]
     if base.endswith("_reg") and base[:-4] in d.inputs:
         return f"input {base[:-4]}", d.inputs[base[:-4]].loc.line
-    m = _BALANCE.match(base)
-    if m and m.group(2) in d.outputs:
-        return f"output {m.group(2)}", d.outputs[m.group(2)].loc.line
     if base in d.outputs:
         return f"output {base}", d.outputs[base].loc.line
     if base in d.inputs:

@@ -7,9 +7,10 @@ Passes, in order (each reports every error it finds before the next runs):
    inside blocks, so the graph itself must be acyclic);
 3. ``formats`` — the format of every signal, from the gateways through each block's ``infer``; an edge that
    arrives in another format than its block requires is an error unless the connection says how to resize;
-4. ``schedule`` — each block starts when its last input arrives; shorter parallel paths get delay registers
-   (the thesis balanced the X and Y paths by hand, chapter 6.3); all outputs are balanced to one cycle, the
-   design's static latency.
+4. ``schedule`` — each block starts when its last input arrives, and the outputs are taken when the last one
+   is ready: the design's static latency. (The thesis balanced the X and Y paths by hand, chapter 6.3; here
+   one sample is in flight at a time and every register holds its value for the rest of the sample, so a
+   shorter path needs no delay registers.)
 """
 
 from __future__ import annotations
@@ -101,7 +102,6 @@ class Edge:
     src: Ref
     dst: Sink
     conn: Connection
-    delay: int = 0  # balancing registers inserted on this edge
 
 
 @dataclass
@@ -169,7 +169,6 @@ class Graph:
                 }
                 for name, b in self.blocks.items()
             },
-            "balancing": [{"from": str(e.src), "to": str(e.dst), "registers": e.delay} for e in self.edges if e.delay],
         }
 
 
@@ -370,11 +369,7 @@ def build_graph(design: Design, mission: str | None = None, *, family: str | Non
     latency = max(ready(e.src) for e in edges if e.dst.is_output)
     # Every state register must hold its new value by the time ``done`` is raised.
     latency = max([latency, 1] + [start[n] + b.update_delay - 1 for n, b in blocks.items()])
-    balanced = []
-    for e in edges:
-        target = latency if e.dst.block is None else start[e.dst.block]
-        balanced.append(Edge(e.src, e.dst, e.conn, target - ready(e.src)))
-    graph = Graph(design, ms, blocks, balanced, formats, start, latency)
+    graph = Graph(design, ms, blocks, edges, formats, start, latency)
     need = graph.cycles_to_done
     if design.cycles_per_sample < need:
         node = design.root.value.get("sample_period")

@@ -1,10 +1,13 @@
 """The hardware interpreter: a scheduled datapath as Amaranth logic with its pipeline registers.
 
 Every op becomes the :class:`~ugvhdl.fixed.FixedValue` expression of its kind, in the cycle the schedule gives
-it; a value read ``k`` cycles later passes through ``k`` registers named after the op (``p_term``,
-``p_term_d2`` …), so its name survives into the Verilog, the VCD and the timing paths. The registers of a
-state's next value are the state register itself (it loads that value at the same edge and holds it until the
-next sample). Outputs end in registers named after their ports.
+it. A value read in a later cycle goes through one register named after the op (``p_term``), loaded in the
+op's cycle and held for the rest of the sample: the controller has one sample in flight at a time (the next
+``start`` comes after ``done``), so a value never needs a chain of registers to travel with its sample, and a
+block's inputs (the upstream blocks' held output registers, the latched gateways) hold for the whole sample
+too. The enable is the flip-flop's own clock-enable pin. A state register is read directly as long as it
+holds the old value (up to its update cycle); the register of a state's next value is the state register.
+Outputs end in registers named after their ports.
 
 Every register made here carries its owner as netlist attributes (``(* ugvhdl_block = "bearing" *)``, with
 ``ugvhdl_role`` and ``ugvhdl_op``), so the build maps a timing path back to its design block from the
@@ -36,7 +39,7 @@ class _Emitter:
         self.m, self.dp, self.sched = m, dp, sched
         self.ins = ins
         self.now: dict[int, FixedValue] = {}  # op -> its value in its own cycle
-        self.chains: dict[int, list[FixedValue]] = {}  # op -> its value 0, 1, 2 … cycles later
+        self.held: dict[int, FixedValue] = {}  # op -> its register, loaded in its cycle
         self.states = {
             s.name: Signal(Fixed(s.fmt), name=s.name, init=s.init, attrs=self.owner("state", s.name))
             for s in dp.states.values()
@@ -58,35 +61,31 @@ class _Emitter:
         return self.valid[c]
 
     def at(self, o: Op, c: int) -> FixedValue:
-        """The value of ``o`` as seen in cycle ``c`` (registered as often as needed)."""
-        if o.kind == "const":
-            return self.now[o.index]
+        """The value of ``o`` as seen in cycle ``c`` (from its held register after its own cycle)."""
+        if o.kind in ("const", "input"):
+            return self.now[o.index]  # constants are wires; inputs hold for the whole sample
         k = c - self.sched.cycle[o.index]
         if k < 0:
             raise AssertionError(f"op {o} is read in cycle {c}, before it is computed")
-        if k > 0 and o.is_wiring:
+        if k == 0:
+            return self.now[o.index]
+        if o.kind == "state" and c <= self.sched.update.get(o.attrs["state"], c):
+            return self.now[o.index]  # the register still holds the old value
+        if o.is_wiring:
             # Bits of another value (a shift, a slice, a sign extension): take them from that value's
-            # registers instead of registering a copy.
+            # register instead of registering a copy.
             key = (o.index, c)
             if key not in self.rewired:
                 self.rewired[key] = self.apply(o, [self.at(a, c) for a in o.args[: 2 if o.kind == "compare" else 1]])
             return self.rewired[key]
-        chain = self.chains.setdefault(o.index, [self.now[o.index]])
-        state = self._state_of_next.get(o.index)
-        while len(chain) <= k:
-            if state is not None:
-                chain.append(self.states[state])  # the state register holds the next value from here on
-                continue
-            n = len(chain)
-            reg = Signal(
-                Fixed(o.fmt),
-                name=o.name if n == 1 else f"{o.name}_d{n}",
-                reset_less=n > 1,
-                attrs=self.owner("pipeline", o.name),
-            )
-            self.m.d.sync += reg.eq(chain[-1])
-            chain.append(reg)
-        return chain[k]
+        if o.index in self._state_of_next:
+            return self.states[self._state_of_next[o.index]]  # the state register holds the next value
+        if o.index not in self.held:
+            reg = Signal(Fixed(o.fmt), name=o.name, attrs=self.owner("pipeline", o.name))
+            with self.m.If(self.valid_at(self.sched.cycle[o.index])):
+                self.m.d.sync += reg.eq(self.now[o.index])
+            self.held[o.index] = reg
+        return self.held[o.index]
 
     def run(self) -> tuple[dict[str, FixedValue], dict[str, Signal]]:
         live = self.dp.live()
@@ -135,7 +134,8 @@ class _Emitter:
                 outs[port] = self.now[o.index]
                 continue
             reg = Signal(Fixed(o.fmt), name=port, attrs=self.owner("output", port))
-            m.d.sync += reg.eq(self.at(o, sched.latency - 1))
+            with m.If(self.valid_at(sched.latency - 1)):
+                m.d.sync += reg.eq(self.at(o, sched.latency - 1))
             outs[port] = reg
         return outs, {k: v.as_value() for k, v in self.states.items()}
 

@@ -18,7 +18,7 @@ from __future__ import annotations
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
-from .graph import SOURCES, Datapath, Op
+from .graph import Datapath, Op
 
 __all__ = ["Schedule", "is_addsub", "schedule"]
 
@@ -110,60 +110,9 @@ def schedule(dp: Datapath, delay: Delay, budget_ns: float) -> Schedule:
         cycle[o.index], arrival[o.index] = c, t
     timed_outputs = [o for o in dp.outputs.values() if o.kind != "const"]
     latency = max((cycle[o.index] + 1 for o in timed_outputs), default=0)
-    _sink(dp, live, cycle, arrival, latency, lambda o: reach(o, cycle[o.index]))
     _wiring_to_readers(dp, live, cycle, arrival, latency)
     update = {s.name: cycle[s.next.index] for s in dp.states.values() if s.next is not None}
     return Schedule(cycle, arrival, latency, update, {o.index: o.index for o in live}, budget_ns)
-
-
-def _sink(
-    dp: Datapath,
-    live: list[Op],
-    cycle: dict[int, int],
-    arrival: dict[int, float],
-    latency: int,
-    reach: Callable[[Op], float],
-) -> None:
-    """Move ops off the critical path to a later cycle where that needs fewer register bits.
-
-    A value computed in cycle ``c`` and last read in cycle ``u`` costs its width times ``u - c`` register bits.
-    Computing an op later costs its arguments' registers and saves its own: a product that waits three cycles
-    for its sum (the PI's proportional term) is cheaper as a delayed operand. An op only moves to a cycle
-    before its first reader, so the readers' timing does not change, and its arguments are then all registered
-    (it fits, as it did behind them). State updates stay where they are (the update cycle sets the latency).
-    """
-    readers: dict[int, list[int]] = {o.index: [] for o in live}
-    for o in live:
-        for a in _timed_args(o):
-            readers[a.index].append(o.index)
-    pinned = {s.next.index for s in dp.states.values() if s.next is not None}
-    for o in dp.outputs.values():
-        if o.kind != "const":
-            readers[o.index].append(-1)  # read by the output register in the block's last cycle
-
-    def read_at(r: int) -> int:
-        return latency - 1 if r == -1 else cycle[r]
-
-    for o in reversed(live):
-        i = o.index
-        if o.kind in SOURCES or i in pinned or not readers[i]:
-            continue
-        first = min(read_at(r) for r in readers[i])
-        last = max(read_at(r) for r in readers[i])
-        target = first - 1
-        if target <= cycle[i]:
-            continue
-        args = [a for a in _timed_args(o) if a.kind != "const"]
-        saved = o.fmt.width * (min(target, last) - cycle[i])
-        cost = 0
-        for a in args:
-            a_last = (
-                max(read_at(r) for r in readers[a.index] if r != i) if len(readers[a.index]) > 1 else cycle[a.index]
-            )
-            cost += a.fmt.width * max(0, target - max(a_last, cycle[i]))
-        if saved > cost:
-            cycle[i] = target
-            arrival[i] = reach(o)
 
 
 def _wiring_to_readers(

@@ -4,13 +4,15 @@ Timing of one sample (cycle 0 is the cycle in which ``start`` is high)::
 
     cycle 0        start = 1; the input registers take the gateway values at the clock edge
     cycle 1        valid[0]: the inputs are in their registers; blocks scheduled at 0 see them
-    cycle 1 + t    valid[t]: blocks scheduled at t see their (balanced) inputs
+    cycle 1 + t    valid[t]: blocks scheduled at t start; their inputs are ready
     cycle 1 + L    valid[L]: the output registers take the results at the edge
     cycle 2 + L    done = 1 for one cycle; outputs hold until the next sample's results
 
-so a sample takes ``L + 2`` cycles from ``start`` to ``done`` (:attr:`ControllerTop.cycles_to_done`). Each block is
-its own submodule named after the design block, so its signals keep the block's name in the Verilog, in VCD
-files and in timing paths.
+so a sample takes ``L + 2`` cycles from ``start`` to ``done`` (:attr:`ControllerTop.cycles_to_done`). One sample
+is in flight at a time, and every register holds its value from the cycle it is loaded in until the next
+sample's (see :mod:`ugvhdl.ops.emit`): a block that starts later than one of its inputs is ready reads that
+input's held register, so no path needs balancing registers. Each block is its own submodule named after the
+design block, so its signals keep the block's name in the Verilog, in VCD files and in timing paths.
 
 The core's ports are one :class:`~amaranth.lib.wiring.Signature` (:func:`controller_signature`): the Verilog
 ports, the Verilator ports and the board's wiring are all read from it, in its order.
@@ -29,21 +31,19 @@ from ..fixed import Fixed, FixedValue, Format
 from ..ir import Graph
 from ..spec.design import CORE_PORTS
 
-__all__ = ["BlockHardware", "ControllerTop", "controller_signature", "signature_ports"]
+__all__ = ["BlockHardware", "ControllerTop", "block_hardware", "controller_signature", "signature_ports"]
 
 
-def _port_signal(fmt: Format, name: str, *, reset_less: bool = False) -> FixedValue:
-    return Signal(Fixed(fmt), name=name, reset_less=reset_less)
+def _port_signal(fmt: Format, name: str) -> FixedValue:
+    return Signal(Fixed(fmt), name=name)
 
 
 class BlockHardware(Elaboratable):
-    """One design block as a module: its (balanced) inputs, its outputs and its state registers."""
+    """One design block as a module: its inputs, its outputs and its state registers."""
 
-    def __init__(
-        self, block: Block, delays: dict[str, int], in_formats: dict[str, Format], expose_state: bool = True
-    ) -> None:
+    def __init__(self, block: Block, in_formats: dict[str, Format], expose_state: bool = True) -> None:
         self.block = block
-        self.delays = delays
+        #: High in the cycle in which the block's inputs belong to a new sample: its registers load from it on.
         self.valid = Signal(name="valid")
         self.ins = {p: _port_signal(f, f"in_{p}") for p, f in in_formats.items()}
         self.outs = {p: _port_signal(f, p) for p, f in block.out_formats.items()}
@@ -56,17 +56,7 @@ class BlockHardware(Elaboratable):
 
     def elaborate(self, platform: object) -> Module:
         m = Module()
-        ins: dict[str, FixedValue] = {}
-        for port, sig in self.ins.items():
-            v = sig
-            for k in range(self.delays.get(port, 0)):
-                # Balancing registers need no reset (each sample refills them before use), so synthesis
-                # can pack a chain of them into SRL16 shift registers.
-                d = _port_signal(v.format, f"in_{port}_balance{k + 1}", reset_less=True)
-                m.d.sync += d.eq(v)
-                v = d
-            ins[port] = v
-        outs, state = self.block.elaborate(m, ins, self.valid)
+        outs, state = self.block.elaborate(m, dict(self.ins), self.valid)
         for k, v in state.items():
             reg = v.as_value() if isinstance(v, FixedValue) else v
             if not isinstance(reg, Signal):
@@ -79,19 +69,11 @@ class BlockHardware(Elaboratable):
         return m
 
 
-def block_delays(graph: Graph, name: str) -> dict[str, int]:
-    """The balancing registers in front of each input port of block ``name``."""
-    return {e.dst.port: e.delay for e in graph.inputs_of(name)}
-
-
 def block_hardware(graph: Graph, name: str, expose_state: bool) -> BlockHardware:
-    """The hardware of block ``name`` with its balancing registers, as the controller instantiates it."""
+    """The hardware of block ``name``, as the controller instantiates it."""
     edges = {e.dst.port: e for e in graph.inputs_of(name)}
     return BlockHardware(
-        graph.blocks[name],
-        block_delays(graph, name),
-        {p: graph.edge_format(e) for p, e in edges.items()},
-        expose_state=expose_state,
+        graph.blocks[name], {p: graph.edge_format(e) for p, e in edges.items()}, expose_state=expose_state
     )
 
 
@@ -198,8 +180,7 @@ class ControllerTop(wiring.Component):
             for port, out in hw.outs.items():
                 signals[f"{name}.{port}"] = out
         for name, hw in self._hw.items():
-            if hw.block.state_formats:  # only blocks with state act on valid
-                m.d.comb += hw.valid.eq(valid[g.start[name]])
+            m.d.comb += hw.valid.eq(valid[g.start[name]])
             for e in g.inputs_of(name):
                 port = e.dst.port
                 src = signals[e.src]
@@ -211,11 +192,6 @@ class ControllerTop(wiring.Component):
             state = self._hw[g.planner].state
             m.d.comb += [self.waypoint.eq(state["index"].as_value()), self.arrived.eq(state["arrived"].as_value())]
         for name, e in g.output_edges().items():
-            v = signals[e.src]
-            for k in range(e.delay):
-                d = _port_signal(v.format, f"{name}_balance{k + 1}", reset_less=True)
-                m.d.sync += d.eq(v)
-                v = d
             with m.If(valid[g.latency]):
-                m.d.sync += self.outputs[name].eq(v)
+                m.d.sync += self.outputs[name].eq(signals[e.src])
         return m

@@ -73,16 +73,16 @@ def rtl_features(graph: Graph) -> dict[str, float]:
     multiplexer. A comparison with zero that only tests the sign costs nothing.
 
     Each block is converted on its own and remembered by what determines its hardware (type, parameters,
-    formats, balancing delays, the contents of its ROMs such as the waypoints), so that a search, which changes
-    a few blocks per candidate, converts only those; the top level (input, valid, output and balancing
-    registers) is counted from the graph.
+    formats, the contents of its ROMs such as the waypoints), so that a search, which changes a few blocks per
+    candidate, converts only those; the top level (input, valid and output registers) is counted from the
+    graph.
     """
-    from ..rtl.controller import block_delays, block_hardware
+    from ..rtl.controller import block_hardware
 
     f = dict.fromkeys((*FEATURES, "ffs", "mults"), 0.0)
     for name in graph.blocks:
         expose = name == graph.planner  # the controller exposes only the planner's state (its status ports)
-        key = _signature(graph, name, block_delays(graph, name), expose)
+        key = _signature(graph, name, expose)
         feats = _BLOCK_FEATURES.get(key)
         if feats is None:  # only a block that is converted is built (an unused Elaboratable would be warned of)
             feats = _block_features(block_hardware(graph, name, expose))
@@ -94,8 +94,6 @@ def rtl_features(graph: Graph) -> dict[str, float]:
     d = graph.design
     f["ffs"] += sum(p.format.width for p in d.inputs.values()) + sum(p.format.width for p in d.outputs.values())
     f["ffs"] += graph.latency + 2  # the valid chain and done
-    for e in graph.output_edges().values():
-        f["ffs"] += e.delay * graph.formats[e.src].width
     for e in graph.edges:
         if e.conn.resize is not None:  # a resize at the top: rounding adder and saturation compare
             f["add"] += e.conn.resize.format.width
@@ -106,13 +104,13 @@ def rtl_features(graph: Graph) -> dict[str, float]:
 _BLOCK_FEATURES: dict[str, dict[str, float]] = {}
 
 
-def _signature(graph: Graph, name: str, delays: dict[str, int], expose_state: bool) -> str:
+def _signature(graph: Graph, name: str, expose_state: bool) -> str:
     b = graph.blocks[name]
     params = sorted((k, str(v)) for k, v in b.p.items())
     # The contents of the block's ROMs (the planner's waypoints) come from the mission, not from its parameters.
     rom = tuple(op.attrs["table"] for op in b.datapath.ops if op.kind == "rom")
     ins = sorted((p, str(f)) for p, f in graph.blocks[name].in_formats.items())
-    return repr((b.TYPE, params, ins, sorted(delays.items()), rom, expose_state))
+    return repr((b.TYPE, params, ins, rom, expose_state))
 
 
 def _block_features(hw: Any) -> dict[str, float]:
