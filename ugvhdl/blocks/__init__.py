@@ -1,14 +1,23 @@
 """The block library: one module per block type, each one class with one datapath (see ``_base``)."""
 
 from . import (  # noqa: F401 (importing a block module registers its type in BLOCK_TYPES)
+    absolute,
     addsub,
     atan2,
+    compare,
     constant,
+    delay,
+    discrete_tf,
     gain,
+    integrator,
+    minmax,
     mission_planner,
+    mul,
     p_controller,
     pi_controller,
+    pid,
     saturate,
+    switch,
     wrap_angle,
 )
 from ._base import BLOCK_TYPES, Block, Events

@@ -99,6 +99,9 @@ class Block(ABC):
     TYPE: ClassVar[str]
     INPUTS: ClassVar[tuple[str, ...]] = ()
     OUTPUTS: ClassVar[tuple[str, ...]] = ("out",)
+    #: Inputs of ``INPUTS`` that a design may leave unconnected (an integrator's ``reset``): the block then
+    #: sees no such input in ``infer`` and ``build``.
+    OPTIONAL_INPUTS: ClassVar[tuple[str, ...]] = ()
     PARAMS: ClassVar[Mapping[str, Field]] = {}
     #: Inputs that must arrive in the format named by this parameter (a mismatch needs an explicit resize).
     INPUT_FORMAT_PARAM: ClassVar[str | None] = None
@@ -212,7 +215,7 @@ class Block(ABC):
     def required_input_formats(self) -> dict[str, Format]:
         if self.INPUT_FORMAT_PARAM is None:
             return {}
-        return {port: self.p[self.INPUT_FORMAT_PARAM] for port in self.INPUTS}
+        return {port: self.p[self.INPUT_FORMAT_PARAM] for port in self.INPUTS if port not in self.OPTIONAL_INPUTS}
 
     @abstractmethod
     def infer(self, in_formats: Mapping[str, Format]) -> dict[str, Format]:
@@ -270,7 +273,8 @@ class Block(ABC):
     def float_state(self, n: int) -> Signals:
         st: Signals = {"_n": n}
         for s in self.datapath.states.values():
-            st[s.name] = np.full(n, s.init, dtype=np.int64) if s.discrete else np.full(n, float(s.init))
+            # a real quantity starts at its raw initial value's real value (a delay line's initial output)
+            st[s.name] = np.full(n, s.init, dtype=np.int64) if s.discrete else np.full(n, s.init * s.fmt.resolution)
         return st
 
     def float_step(self, ins: Signals, state: Signals) -> tuple[Signals, Signals]:

@@ -305,7 +305,7 @@ def build_graph(design: Design, mission: str | None = None, *, family: str | Non
     errors: list[DesignError] = []
     for name, block in blocks.items():
         spec = specs[name]
-        if any(p not in spec.inputs for p in block.INPUTS):
+        if any(p not in spec.inputs for p in block.INPUTS if p not in block.OPTIONAL_INPUTS):
             continue  # an unresolved input was reported by the loader
         got: dict[str, Format] = {}
         for port, c in spec.inputs.items():

@@ -593,7 +593,7 @@ def _check_blocks(node: Node, ctx: Context, what: str) -> tuple[list[_Block], di
                     f"'inputs' of {label} must map its inputs {ports} to signals, not {describe(inode)}.", inode.loc
                 )
             else:
-                missing = [p for p in cls.INPUTS if p not in inode.value]
+                missing = [p for p in cls.INPUTS if p not in inode.value and p not in cls.OPTIONAL_INPUTS]
                 suggested = set()
                 for port in inode.value:
                     if port not in cls.INPUTS:
@@ -604,7 +604,7 @@ def _check_blocks(node: Node, ctx: Context, what: str) -> tuple[list[_Block], di
                         ctx.error(f"{typed} has no input '{port}'{hint}", inode.key_locs[port])
                 for port in cls.INPUTS:
                     if port not in inode.value:
-                        if port not in suggested:
+                        if port not in suggested and port not in cls.OPTIONAL_INPUTS:
                             ctx.error(f"input '{port}' of {typed} is not connected.", inode.where)
                         continue
                     c = _check_connection(inode.value[port], ctx, f"input '{port}' of {label}")
