@@ -17,8 +17,6 @@ non-expansive), beyond the limits' own quantisation of at most half an LSB.
 
 from __future__ import annotations
 
-import numpy as np
-
 from ..fixed import Overflow, Rounding
 from ..ops import clamp, select
 from ..spec.schema import Choice, FormatRef, Number
@@ -79,8 +77,8 @@ class Integrator(Block):
         nxt = total.resize(fmt, rnd, Overflow.SATURATE).named("summed")
         lo, hi = self.p["lower"], self.p["upper"]
         if lo is not None or hi is not None:
-            lo_v = self.const(dp, "lower") if lo is not None else dp.const(fmt.min_raw, fmt, real=-np.inf)
-            hi_v = self.const(dp, "upper") if hi is not None else dp.const(fmt.max_raw, fmt, real=np.inf)
+            lo_v = self.const(dp, "lower") if lo is not None else dp.const(fmt.min_raw, fmt)
+            hi_v = self.const(dp, "upper") if hi is not None else dp.const(fmt.max_raw, fmt)
             nxt, hit = clamp(nxt, lo_v, hi_v)
             dp.count(f"{self.name}.out", hit)
             nxt = nxt.named("limited")
