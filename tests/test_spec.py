@@ -481,10 +481,11 @@ CASES = [
     ),
     (
         "unknown-block-type-no-close-match",
-        [("type: wrap_angle", "type: §modulo")],
+        [("type: wrap_angle", "type: §xyzzy")],
         [
-            "{0}: error: block 'heading_wrap' has the unknown type 'modulo'; the block types are 'add', 'atan2', "
-            "'constant', 'gain', 'mission_planner', 'p_controller', 'pi_controller', 'saturate', 'sub' and "
+            "{0}: error: block 'heading_wrap' has the unknown type 'xyzzy'; the block types are 'abs', 'add', "
+            "'atan2', 'compare', 'constant', 'delay', 'discrete_tf', 'gain', 'integrator', 'minmax', "
+            "'mission_planner', 'mul', 'p_controller', 'pi_controller', 'pid', 'saturate', 'sub', 'switch' and "
             "'wrap_angle'."
         ],
         False,
