@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import functools
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -21,7 +22,8 @@ from ugvhdl.blocks.discrete_tf import expm, tustin, zoh
 from ugvhdl.fixed import Format
 from ugvhdl.ir import build_graph
 from ugvhdl.sim import run_mission
-from ugvhdl.spec import load_design
+from ugvhdl.spec import load_design, parse_design_text
+from ugvhdl.wordlength import SearchSpace
 
 S16, U10, S8, S24 = (Format.parse(t) for t in ("s16.8", "u10.4", "s8.2", "s24.12"))
 BIT = Format.parse("u1.0")
@@ -506,3 +508,40 @@ def test_the_design_on_verilator_equals_fixed():
     sp = [r["state_ramp.y"] for r in ref.rows]
     assert sp[0] < sp[50] < sp[-1]
     assert len({r["state_speed_ctl.acc"] for r in ref.rows}) > 100
+
+
+def test_a_connected_reset_runs_on_amaranth_as_on_fixed():
+    """The integrator's optional reset input, connected (the ramp restarts while the truck turns)."""
+    text = Path(DESIGN).read_text()
+    old = "    inputs: {in: cruise}\n"
+    assert text.count(old) == 1
+    g = build_graph(parse_design_text(text.replace(old, "    inputs: {in: cruise, reset: turning}\n"), DESIGN), "star")
+    assert g.blocks["ramp"].spec.inputs["reset"].source == "turning.out"
+    limit = 30 * g.design.sample_period
+    hw, ref = run_mission(g, "amaranth", time_limit=limit), run_mission(g, "fixed", time_limit=limit)
+    assert _raw_rows(hw) == _raw_rows(ref)
+    assert hw.samples == 30
+
+
+def test_the_check_reports_the_discretised_coefficients():
+    notes = [str(r) for r in _graph().blocks["velocity_filter"].remarks]
+    assert notes == [
+        f"{DESIGN}:141:13: note: block 'velocity_filter' (discrete_tf): its continuous transfer function "
+        "discretised by tustin with the sample period of 0.1 s is num [0.2, 0.2], den [1, -0.6] in powers of z."
+    ]
+
+
+def test_the_word_length_search_sees_the_new_blocks_formats():
+    sp = SearchSpace(Path(DESIGN).read_text(), DESIGN, missions=("star",))
+    labels = {u.label for u in sp.uses}
+    assert {
+        "ramp.format",
+        "velocity_filter.format",
+        "velocity_filter.state_format",
+        "speed_ctl.format",
+        "speed_ctl.acc_format",
+        "speed_ctl.d_format",
+    } <= labels
+    knobs = {k.name: set(k.signals) for k in sp.format_knobs()}
+    assert {"speed_ctl.acc"} in knobs.values()  # the integral gets a format of its own to search
+    assert any({"heading_ctl.out", "heading_ctl.d1"} <= s for s in knobs.values())  # the delay line follows

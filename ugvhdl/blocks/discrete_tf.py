@@ -32,6 +32,7 @@ import math
 
 import numpy as np
 
+from ..errors import DesignNote
 from ..fixed import Format, Overflow, Rounding
 from ..spec.schema import Choice, FormatRef, ListOf, Number
 from ._base import Block, auto_gain_format
@@ -96,6 +97,10 @@ def zoh(num: np.ndarray, den: np.ndarray, period: float) -> tuple[np.ndarray, np
     return np.real(nz), np.real(dz)
 
 
+def _coefs(values: np.ndarray) -> str:
+    return ", ".join(f"{v:.6g}" for v in values)
+
+
 class DiscreteTF(Block):
     TYPE = "discrete_tf"
     INPUTS = ("in",)
@@ -140,6 +145,14 @@ class DiscreteTF(Block):
                 )
             fn = tustin if p["method"] == "tustin" else zoh
             num, den = fn(num, den, self.design.sample_period)
+            self.remarks.append(
+                DesignNote(
+                    f"block '{self.name}' ({self.TYPE}): its continuous transfer function discretised by "
+                    f"{p['method']} with the sample period of {self.design.sample_period:g} s is num "
+                    f"[{_coefs(num)}], den [{_coefs(den)}] in powers of z.",
+                    self.loc("domain"),
+                )
+            )
         elif p["method"] is not None:
             raise self.error("its method discretises a continuous transfer function; it needs domain: s.", "method")
         else:

@@ -2,7 +2,7 @@
 
 Per sample, with ``e`` the input and ``T`` the design's sample period::
 
-    D[n] = a·D[n−1] + b·(e[n] − e[n−1])        a = tf/(tf + T), b = (1 − a)·kd
+    D[n] = a·D[n−1] + b·(e[n] − e[n−1])        a = tf/(tf + T), b = (1 − a)·kd  (d_pole, d_gain)
     v[n] = kp·e[n] + I[n] + D[n]
     u[n] = clamp(v[n], lower, upper)            (resized into ``format``, saturating)
     I[n+1] = I[n] + ki·e[n]                    (+ kb·(u[n] − v[n]) with back-calculation)
@@ -70,20 +70,20 @@ class PID(Block):
             raise self.error("its tracking gain kb is used only with anti_windup: back_calculation.", "kb")
         self.a = p["tf"] / (p["tf"] + self.design.sample_period)
         self.b = (1.0 - self.a) * p["kd"]
-        gains = {"kp": p["kp"], "ki": p["ki"], "a": self.a, "b": self.b}
+        gains = {"kp": p["kp"], "ki": p["ki"], "d_pole": self.a, "d_gain": self.b}
         if aw == "back_calculation":
             gains["kb"] = p["kb"]
         self.gain_formats: dict[str, Format] = {}
         for name, value in gains.items():
-            if value == 0.0 and name in ("kp", "ki", "b"):
+            if value == 0.0 and name in ("kp", "ki", "d_gain"):
                 continue  # the term is absent
-            if name == "a" and (self.b == 0.0 or value == 0.0):
+            if name == "d_pole" and (self.b == 0.0 or value == 0.0):
                 continue
             f = p["gain_format"] or auto_gain_format(value, self.gain_width)
             self.gain_formats[name] = f
-            param = {"a": "tf", "b": "kd"}.get(name, name)
+            param = {"d_pole": "tf", "d_gain": "kd"}.get(name, name)
             self.constant(name, value, f, param)
-        if not {"kp", "ki", "b"} & set(self.gain_formats):
+        if not {"kp", "ki", "d_gain"} & set(self.gain_formats):
             raise self.error("its gains kp, ki and kd are all 0, so its output is always 0.", "kp")
         for name in ("lower", "upper"):
             if p[name] is not None:
@@ -103,10 +103,10 @@ class PID(Block):
         bound = self._q(self.p["format"]) + d("kp") * e_max
         if "ki" in self.constants:
             bound += samples * (self._q(self.acc_fmt) + d("ki") * e_max)
-        if "b" in self.constants:
-            aq = abs(self.constants["a"][1]) if "a" in self.constants else 0.0
+        if "d_gain" in self.constants:
+            aq = abs(self.constants["d_pole"][1]) if "d_pole" in self.constants else 0.0
             d_max = 2 * e_max * abs(self.b) / (1 - abs(self.a))
-            bound += (self._q(self.d_fmt) + 2 * e_max * d("b") + d("a") * d_max) / (1 - aq)
+            bound += (self._q(self.d_fmt) + 2 * e_max * d("d_gain") + d("d_pole") * d_max) / (1 - aq)
         return bound
 
     def build(self, dp, ins):
@@ -117,13 +117,13 @@ class PID(Block):
         if "ki" in self.constants:
             acc = dp.state("acc", self.acc_fmt)
             terms.append(acc)
-        if "b" in self.constants:
+        if "d_gain" in self.constants:
             prev, dst = dp.state("prev", fmt), dp.state("d", self.d_fmt)
             dp.update("prev", e)
             de = (e - prev).named("de")
-            raw_d = (de * self.const(dp, "b")).named("d_in")
-            if "a" in self.constants:
-                raw_d = (raw_d + (dst * self.const(dp, "a")).named("d_decay")).named("d_sum")
+            raw_d = (de * self.const(dp, "d_gain")).named("d_in")
+            if "d_pole" in self.constants:
+                raw_d = (raw_d + (dst * self.const(dp, "d_pole")).named("d_decay")).named("d_sum")
             dp.count(f"{self.name}.d", raw_d.overflows(self.d_fmt, rnd))
             d_new = raw_d.resize(self.d_fmt, rnd, Overflow.SATURATE).named("d_next")
             dp.update("d", d_new)
