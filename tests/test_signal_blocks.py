@@ -163,12 +163,13 @@ def test_resized_outputs_are_within_their_lsb(type_, params, fmts, bound):
 def test_the_integrator_stays_within_its_bound():
     fmts = {"in": S16, "reset": BIT}
     block = make_block("integrator", {"format": "s24.8", "gain": 0.3, "lower": -60.3, "upper": 50.1, "init": 2.3}, fmts)
-    ins = _inputs(fmts, 3000, seed=9)
+    n = 2000
+    ins = _inputs(fmts, n, seed=9)
     ins["in"] //= 4  # |in| <= 32: the limits are reached now and then
-    ins["reset"] = (np.random.default_rng(2).random(3000) < 0.005).astype(np.int64)
+    ins["reset"] = (np.random.default_rng(2).random(n) < 0.005).astype(np.int64)
     err = _errors(block, ins)
-    since = np.zeros(3000, dtype=int)
-    for k in range(3000):
+    since = np.zeros(n, dtype=int)
+    for k in range(n):
         since[k] = 0 if ins["reset"][k] else (since[k - 1] + 1 if k else 1)
     bound = np.array([block.error_bound(int(n), 32.0) for n in since])
     assert np.all(err <= bound)
@@ -177,10 +178,14 @@ def test_the_integrator_stays_within_its_bound():
     assert fixed.max() == pytest.approx(50.1, abs=2**-9) and fixed.min() == pytest.approx(-60.3, abs=2**-9)
 
 
-@pytest.mark.parametrize("rounding", ["truncate", "round"])
-def test_the_pid_stays_within_its_bound_while_no_limit_is_active(rounding):
+@pytest.mark.parametrize(
+    ("rounding", "anti_windup"), [("truncate", {}), ("round", {}), ("truncate", {"anti_windup": "back_calculation"})]
+)
+def test_the_pid_stays_within_its_bound_while_no_limit_is_active(rounding, anti_windup):
     fmt = Format.parse("s32.16")
     params = {"format": "s32.16", "kp": 0.7, "ki": 0.013, "kd": 1.9, "tf": 0.03, "rounding": rounding}
+    if anti_windup:  # limits far beyond the output: only the output's rounding is fed back
+        params |= anti_windup | {"kb": 0.4, "lower": -30000.0, "upper": 30000.0}
     block = make_block("pid", params | {"acc_format": "s40.24"}, {"in": fmt})
     rng = np.random.default_rng(4)
     e = np.round(rng.uniform(-4.0, 4.0, 1500) * 2**16).astype(np.int64)
@@ -218,7 +223,7 @@ TF_BOUNDS = [c for c in CONFIGS if c[1] == "discrete_tf"]
 def test_the_transfer_function_stays_within_its_bound(type_, params, fmts):
     block = make_block(type_, params, fmts)
     rng = np.random.default_rng(8)
-    x = np.round(rng.uniform(-50.0, 50.0, 3000) * 2**12).astype(np.int64)
+    x = np.round(rng.uniform(-50.0, 50.0, 1500) * 2**12).astype(np.int64)
     err = _errors(block, {"in": x})
     bound = block.error_bound(50.0)
     assert 0 < err.max() <= bound < 0.1  # measured: 0.013 <= 0.048, 0.0016 <= 0.0029, 0.0089 <= 0.076

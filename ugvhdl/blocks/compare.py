@@ -4,7 +4,8 @@ The operator is ``lt``, ``le``, ``eq``, ``ne``, ``gt`` or ``ge`` (words: ``<`` a
 values). The inputs may have any formats: the comparison aligns their binary points and is exact.
 
 Error bound vs the float model: 0 for the same input values. The float model's output is 1.0 or 0.0 (a
-number, so that it may feed arithmetic as well as a switch).
+number, so that it may feed arithmetic as well as a switch). In a design the float model's signals are not
+quantised, so ``eq`` and ``ne`` there hold only where two of them are equal exactly.
 """
 
 from __future__ import annotations

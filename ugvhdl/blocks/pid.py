@@ -20,7 +20,8 @@ rounded with ``rounding`` and saturated in their formats (overflow events); the 
 Error bound vs the float model, for the same inputs while no limit is active (:meth:`PID.error_bound`):
 ``|u_fixed − u_float| <= q_out + |Δkp|·E + n·(q_I + |Δki|·E) + (q_D + 2E·|Δb| + |Δa|·Dmax)/(1 − |a_q|)``
 after ``n`` samples with ``|e| <= E``, where ``q`` is one LSB of the format (``truncate``) or half of one
-(``round``, ``convergent``), ``Δ`` is a quantised constant's error and ``Dmax = 2E·|b|/(1 − |a|)``. Once a
+(``round``, ``convergent``), ``Δ`` is a quantised constant's error and ``Dmax = 2E·|b|/(1 − |a|)``; with
+back-calculation add ``n·|kb_q|·q_out`` (the output's rounding is fed back even while no limit is active). Once a
 limit is active the two models may decide "limited" on different samples, as every comparison may.
 """
 
@@ -103,6 +104,8 @@ class PID(Block):
         bound = self._q(self.p["format"]) + d("kp") * e_max
         if "ki" in self.constants:
             bound += samples * (self._q(self.acc_fmt) + d("ki") * e_max)
+            if "kb" in self.constants:
+                bound += samples * abs(self.constants["kb"][1]) * self._q(self.p["format"])
         if "d_gain" in self.constants:
             aq = abs(self.constants["d_pole"][1]) if "d_pole" in self.constants else 0.0
             d_max = 2 * e_max * abs(self.b) / (1 - abs(self.a))
