@@ -410,6 +410,14 @@ BAD = [
         ["{0}: error: block 'ctl' (pid): its gains kp, ki and kd are all 0, so its output is always 0."],
     ),
     (
+        "pid-kd-unit",
+        "  - name: ctl\n    type: pid\n    inputs: {in: velocity}\n    format: control\n    kd: §0.5 /s\n",
+        [
+            "{0}: error: 'kd' of block 'ctl' has the unknown unit '/s': a derivative gain is in seconds ('s') or, "
+            "as a plain number, per sample."
+        ],
+    ),
+    (
         "tf-no-method",
         "  - name: lp\n    type: discrete_tf\n    inputs: {in: velocity}\n    format: control\n    num: [1]\n"
         "    den: [0.2, 1]\n    domain: §s\n",
@@ -533,6 +541,17 @@ def test_the_check_reports_the_discretised_coefficients():
     assert notes == [
         f"{DESIGN}:141:13: note: block 'velocity_filter' (discrete_tf): its continuous transfer function "
         "discretised by tustin with the sample period of 0.1 s is num [0.2, 0.2], den [1, -0.6] in powers of z."
+    ]
+
+
+def test_a_derivative_gain_in_seconds_is_divided_by_the_sample_period():
+    block = _graph().blocks["speed_ctl"]
+    assert block.p["kd"] == pytest.approx(0.05)
+    assert block.constants["d_gain"][0] == pytest.approx(0.05 * 0.1 / (0.2 + 0.1))
+    assert [str(r) for r in block.remarks] == [
+        f"{DESIGN}:154:9: note: block 'speed_ctl' (pid): its kd 0.005 s is 0.05 per sample (divided by the sample "
+        "period of 0.1 s); with the filter's a = tf/(tf + T) = 0.666667 its derivative gain (1 − a)·kd is "
+        "0.0166667, quantised to 0.0166702 in s18.17."
     ]
 
 

@@ -151,7 +151,7 @@ blocks:
     format: control
     kp: 0.15
     ki: 0.002
-    kd: 0.05
+    kd: 0.005 s                # 0.05 per sample
     tf: 0.2
     lower: -12.0
     upper: 12.0

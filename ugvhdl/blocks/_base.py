@@ -28,7 +28,7 @@ from ..errors import DesignError, DesignNote, DesignWarning, Location
 from ..fixed import FixedValue, Format, FormatError, Overflow, Rounding, quantize_constant
 from ..ops import Datapath, FixedModel, FloatModel, Schedule, Val, emit, schedule
 from ..spec.design import BlockSpec, Design, MissionSpec
-from ..spec.schema import Choice, Field, FormatRef, rate_text
+from ..spec.schema import Choice, Field, FormatRef, duration_text, rate_text
 
 __all__ = [
     "BLOCK_TYPES",
@@ -186,11 +186,12 @@ class Block(ABC):
         self.constants[name] = (value, q, fmt)
         self._raws[name] = raw
         written = self.spec.param_text.get(param)
-        if written is not None and rate_text(written):
+        if written is not None and (rate_text(written) or duration_text(written)):
+            how = "times" if rate_text(written) else "divided by"
             self.remarks.append(
                 DesignNote(
                     f"block '{self.name}' ({self.TYPE}): its {name} {written.strip()} is {value:.6g} per sample "
-                    f"(times the sample period of {self.design.sample_period:g} s), quantised to {q:.6g} in {fmt}.",
+                    f"({how} the sample period of {self.design.sample_period:g} s), quantised to {q:.6g} in {fmt}.",
                     self.loc(param),
                 )
             )

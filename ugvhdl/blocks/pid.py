@@ -8,7 +8,8 @@ Per sample, with ``e`` the input and ``T`` the design's sample period::
     I[n+1] = I[n] + ki·e[n]                    (+ kb·(u[n] − v[n]) with back-calculation)
 
 The derivative is the backward-Euler discretisation of ``kd·s/(tf·s + 1)`` with ``kd`` per sample (the
-continuous gain divided by ``T``) and ``tf`` the filter's time constant in seconds (``tf: 0``: no filter).
+continuous gain divided by ``T``; written in seconds, ``kd: 0.5 s``, it is divided by ``T`` at check time) and
+``tf`` the filter's time constant in seconds (``tf: 0``: no filter).
 The integral is forward Euler (Simulink's default), so ``ki·e`` counts from the next sample; ``ki`` is per
 sample or per second (``0.02 /s``). Anti-windup, which needs the output limits: ``clamping`` holds the
 integral in a sample where the output is limited and the error drives it further (``v > upper`` and ``e > 0``,
@@ -27,9 +28,10 @@ limit is active the two models may decide "limited" on different samples, as eve
 
 from __future__ import annotations
 
+from ..errors import DesignNote
 from ..fixed import Format, Overflow, Rounding
 from ..ops import Val, select
-from ..spec.schema import Choice, FormatRef, Number
+from ..spec.schema import Choice, FormatRef, Number, duration_text
 from ._base import Block, auto_gain_format
 
 
@@ -40,7 +42,7 @@ class PID(Block):
         "format": FormatRef(),
         "kp": Number(default=0.0),
         "ki": Number(rate=True, default=0.0),
-        "kd": Number(default=0.0),
+        "kd": Number(duration=True, default=0.0),
         "tf": Number(minimum=0.0, default=0.0),
         "lower": Number(required=False, default=None),
         "upper": Number(required=False, default=None),
@@ -83,7 +85,10 @@ class PID(Block):
             f = p["gain_format"] or auto_gain_format(value, self.gain_width)
             self.gain_formats[name] = f
             param = {"d_pole": "tf", "d_gain": "kd"}.get(name, name)
+            before = len(self.remarks)
             self.constant(name, value, f, param)
+            if name == "d_gain":
+                self._note_kd(before)
         if not {"kp", "ki", "d_gain"} & set(self.gain_formats):
             raise self.error("its gains kp, ki and kd are all 0, so its output is always 0.", "kp")
         for name in ("lower", "upper"):
@@ -91,6 +96,24 @@ class PID(Block):
                 self.constant(name, p[name], fmt)
         self.out_formats = {"out": fmt}
         return self.out_formats
+
+    def _note_kd(self, before: int) -> None:
+        """A kd in seconds: say what it became per sample and what the filter made of it (the note of
+        :meth:`Block.constant` would call the filtered gain (1 − a)·kd "kd")."""
+        written = self.spec.param_text.get("kd")
+        if written is None or not duration_text(written):
+            return
+        self.remarks[before:] = [r for r in self.remarks[before:] if not isinstance(r, DesignNote)]
+        _v, q, fmt = self.constants["d_gain"]
+        self.remarks.append(
+            DesignNote(
+                f"block '{self.name}' ({self.TYPE}): its kd {written.strip()} is {self.p['kd']:.6g} per sample "
+                f"(divided by the sample period of {self.design.sample_period:g} s); with the filter's "
+                f"a = tf/(tf + T) = {self.a:.6g} its derivative gain (1 − a)·kd is {self.b:.6g}, quantised to "
+                f"{q:.6g} in {fmt}.",
+                self.loc("kd"),
+            )
+        )
 
     def _q(self, fmt: Format) -> float:
         return fmt.resolution if self.p["rounding"] == "truncate" else fmt.resolution / 2

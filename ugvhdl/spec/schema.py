@@ -38,6 +38,7 @@ __all__ = [
     "closest",
     "describe",
     "did_you_mean",
+    "duration_text",
     "item",
     "one_of",
     "rate_text",
@@ -167,6 +168,8 @@ class Field(ABC):
 _UNITS = {"deg": math.pi / 180.0, "rad": 1.0}
 #: Units of a rate (a gain per unit of time), converted with the design's sample period.
 _RATE_UNITS = ("/s",)
+#: Units of a duration gain (a derivative gain in seconds), divided by the design's sample period.
+_DURATION_UNITS = ("s",)
 # re.ASCII: '\d' and '\s' would also match other scripts' digits and spaces, which float() then reads ('٣٠').
 _QUANTITY = re.compile(r"\s*([-+]?(?:\d[\d_]*\.?[\d_]*|\.\d[\d_]*)(?:[eE][-+]?\d+)?)\s*(/?[A-Za-z°]+)\s*", re.ASCII)
 _NUMBER_TEXT = re.compile(r"[-+]?(?:\d[\d_]*\.?[\d_]*|\.\d[\d_]*)(?:[eE][-+]?\d+)?", re.ASCII)
@@ -206,11 +209,19 @@ def rate_text(text: str) -> bool:
     return m is not None and m.group(2) in _RATE_UNITS
 
 
+def duration_text(text: str) -> bool:
+    """Whether ``text`` is a gain in seconds (``0.1 s``), which :class:`Number` divides by the sample period."""
+    m = _QUANTITY.fullmatch(text)
+    return m is not None and m.group(2) in _DURATION_UNITS
+
+
 class Number(Field):
     """A real number; ``angle=True`` also takes ``"30 deg"`` or ``"0.5 rad"`` and gives radians.
 
     ``rate=True`` is a gain per sample that may also be given per second, ``"0.02 /s"``: it is multiplied by
     the sample period (so that the design keeps its behaviour in time when the sample period changes).
+    ``duration=True`` is a gain per sample that may also be given in seconds, ``"0.1 s"`` (a derivative gain):
+    it is divided by the sample period.
     ``positive`` rejects zero and below; ``minimum``/``maximum`` are inclusive, ``below`` is a strict bound.
     """
 
@@ -223,11 +234,12 @@ class Number(Field):
         below: float | None = None,
         angle: bool = False,
         rate: bool = False,
+        duration: bool = False,
         **kw: Any,
     ) -> None:
         super().__init__(**kw)
         self.positive, self.minimum, self.maximum, self.below = positive, minimum, maximum, below
-        self.angle, self.rate = angle, rate
+        self.angle, self.rate, self.duration = angle, rate, duration
 
     def _show(self, v: float) -> str:
         if self.angle:
@@ -239,8 +251,8 @@ class Number(Field):
         quantity = _QUANTITY.fullmatch(v) if isinstance(v, str) and not _NUMBER_TEXT.fullmatch(v.strip()) else None
         if quantity is not None:
             number, unit = quantity.groups()
-            if self.rate:
-                v = self._per_sample(number, unit, ctx, what, node.loc)
+            if self.rate or self.duration:
+                v = self._per_sample(number, unit, ctx, what, node.loc, self.duration)
                 if v is INVALID:
                     return v
             elif not self.angle:
@@ -263,6 +275,8 @@ class Number(Field):
             expected = "an angle (a number in radians, or such as '30 deg')" if self.angle else "a number"
             if self.rate:
                 expected = "a number (per sample, or per second such as '0.02 /s')"
+            if self.duration:
+                expected = "a number (per sample, or in seconds such as '0.1 s')"
             return ctx.error(f"{what} must be {expected}, not {describe(node)}{_number_hint(node)}.", node.loc)
         try:
             v = float(v)
@@ -282,9 +296,16 @@ class Number(Field):
         return v
 
     @staticmethod
-    def _per_sample(number: str, unit: str, ctx: Context, what: str, loc: Location) -> Any:
-        """A rate written with its unit (``0.02 /s``), as the number per sample, or INVALID."""
-        if unit not in _RATE_UNITS:
+    def _per_sample(number: str, unit: str, ctx: Context, what: str, loc: Location, duration: bool = False) -> Any:
+        """A rate written with its unit (``0.02 /s``), or with ``duration`` a gain in seconds (``0.1 s``), as the
+        number per sample, or INVALID."""
+        if duration and unit not in _DURATION_UNITS:
+            return ctx.error(
+                f"{what} has the unknown unit '{unit}': a derivative gain is in seconds ('s') or, as a plain "
+                "number, per sample.",
+                loc,
+            )
+        if not duration and unit not in _RATE_UNITS:
             guess = closest(unit, list(_RATE_UNITS))
             hint = f"; did you mean '{number} {guess}'?" if guess is not None else "."
             return ctx.error(
@@ -295,7 +316,10 @@ class Number(Field):
         if ctx.sample_period is None:
             if ctx.errors:  # the sample period is wrong or missing, and that is reported already
                 return INVALID
-            return ctx.error(f"{what} is per second, but the design has no sample period to convert it with.", loc)
+            kind = "in seconds" if duration else "per second"
+            return ctx.error(f"{what} is {kind}, but the design has no sample period to convert it with.", loc)
+        if duration:
+            return float(number.replace("_", "")) / ctx.sample_period
         return float(number.replace("_", "")) * ctx.sample_period
 
 
