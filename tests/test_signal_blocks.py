@@ -83,6 +83,13 @@ CONFIGS = [
         {"format": "s24.12", "num": [1], "den": [1, 1, 1], "domain": "s", "method": "zoh", "rounding": "round"},
         {"in": S24},
     ),
+    (
+        "tf-s-zoh-4th-order",
+        "discrete_tf",
+        {"format": "s24.12", "num": [2, 1], "den": [1, 4, 6, 4, 1], "domain": "s", "method": "zoh"}
+        | {"state_format": "s40.28", "coef_format": "s32.28"},  # (s24.20: 0.18 off, coefficient quantisation)
+        {"in": S24},
+    ),
 ]
 
 
@@ -226,7 +233,8 @@ def test_the_transfer_function_stays_within_its_bound(type_, params, fmts):
     x = np.round(rng.uniform(-50.0, 50.0, 1500) * 2**12).astype(np.int64)
     err = _errors(block, {"in": x})
     bound = block.error_bound(50.0)
-    assert 0 < err.max() <= bound < 0.1  # measured: 0.013 <= 0.048, 0.0016 <= 0.0029, 0.0089 <= 0.076
+    # measured: 0.0090 <= 0.031, 0.0016 <= 0.0029, 0.0078 <= 0.076, 4th order 0.0010 <= 0.0050
+    assert 0 < err.max() <= bound < 0.1
 
 
 # --- discretisation ---------------------------------------------------------------------------------------
@@ -569,3 +577,17 @@ def test_the_word_length_search_sees_the_new_blocks_formats():
     knobs = {k.name: set(k.signals) for k in sp.format_knobs()}
     assert {"speed_ctl.acc"} in knobs.values()  # the integral gets a format of its own to search
     assert any({"heading_ctl.out", "heading_ctl.d1"} <= s for s in knobs.values())  # the delay line follows
+
+
+def test_an_unstable_transfer_function_is_a_warning():
+    text, (loc,) = edit(
+        _block(
+            "  - name: acc\n    type: discrete_tf\n    inputs: {in: velocity}\n    format: control\n"
+            "    num: [1]\n    den: §[1, -1]\n"
+        )
+    )
+    g = build_graph(parse_design_text(text, "rc.yaml"), "star")
+    assert [str(r) for r in g.blocks["acc"].remarks] == [
+        f"{loc}: warning: block 'acc' (discrete_tf): its poles lie on or outside the unit circle: the filter is "
+        "not stable."
+    ]

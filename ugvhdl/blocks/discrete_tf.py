@@ -15,13 +15,17 @@ a proper transfer function). The coefficients are quantised into ``coef_format``
 18-bit format with the most fractional bits that holds the largest of them: one hard multiplier input).
 Per sample, with the states ``s_1..s_N`` in ``state_format``::
 
-    y      = b0·x + s_1                   (rounded into ``format``, saturating)
+    y      = b0·x + s_1                   (the output rounded into ``format``, saturating)
     s_i    = b_i·x − a_i·y + s_{i+1}       (rounded into ``state_format``, saturating; s_{N+1} = 0)
 
+The ``y`` fed back is rounded into ``state_format``, not into ``format``: a low-frequency filter of high order
+amplifies an error in its fed-back output by up to its DC gain of ``1/A(1)``, so the feedback keeps the states'
+precision (with the default ``state_format``, the output's format, the two are one).
+
 Error bound vs the float model with the unquantised coefficients (:meth:`DiscreteTF.error_bound`), for
-inputs ``|x| <= X`` and a stable filter: ``|y_fixed − y_float| <= ‖h − h_q‖₁·X + q_y·‖g_y‖₁ + q_s·Σ‖g_i‖₁``,
+inputs ``|x| <= X`` and a stable filter: ``|y_fixed − y_float| <= ‖h − h_q‖₁·X + q_y + q_s·(‖g_y‖₁ + Σ‖g_i‖₁)``,
 where ``h``/``h_q`` are the impulse responses with the exact and the quantised coefficients, ``g_y``/``g_i``
-those from a rounding error injected at the output/at state ``i`` to the output (the norms summed over 4096
+those from a rounding error injected into the fed-back ``y``/into state ``i`` to the output (the norms summed over 4096
 samples, far beyond the decay of a filter whose poles lie inside |z| < 0.998), and ``q`` is one LSB of the
 format (``truncate``) or half of one (``round``, ``convergent``). Overflow (saturation) is outside the bound.
 """
@@ -183,7 +187,7 @@ class DiscreteTF(Block):
         return fmt.resolution if self.p["rounding"] == "truncate" else fmt.resolution / 2
 
     def _response(self, quantised: bool, inject: str, length: int = 4096) -> np.ndarray:
-        """The output for a unit impulse at the input (``inject='x'``), into the output's rounding (``'y'``),
+        """The output for a unit impulse at the input (``inject='x'``), into the fed-back output (``'y'``),
         or into state ``i`` (``'1'``..``'N'``), in float with the exact or quantised coefficients."""
         n = len(self.den) - 1
         b = [self._coef(f"b{i}", quantised) for i in range(n + 1)]
@@ -192,10 +196,11 @@ class DiscreteTF(Block):
         out = np.zeros(length)
         for k in range(length):
             x = 1.0 if (inject == "x" and k == 0) else 0.0
-            y = b[0] * x + s[1] + (1.0 if (inject == "y" and k == 0) else 0.0)
+            y = b[0] * x + s[1]
+            fed = y + (1.0 if (inject == "y" and k == 0) else 0.0)
             new = np.zeros(n + 2)
             for i in range(1, n + 1):
-                new[i] = b[i] * x - a[i] * y + s[i + 1]
+                new[i] = b[i] * x - a[i] * fed + s[i + 1]
             if inject not in ("x", "y") and k == 0:
                 new[int(inject)] += 1.0
             s = new
@@ -206,7 +211,7 @@ class DiscreteTF(Block):
         """Worst-case |fixed − float| of the output for inputs of at most ``x_max`` (see the module)."""
         n = len(self.den) - 1
         coef = np.sum(np.abs(self._response(False, "x") - self._response(True, "x"))) * x_max
-        rnd = self._q(self.p["format"]) * np.sum(np.abs(self._response(True, "y")))
+        rnd = self._q(self.p["format"]) + self._q(self.state_fmt) * np.sum(np.abs(self._response(True, "y")))
         rnd += self._q(self.state_fmt) * sum(np.sum(np.abs(self._response(True, str(i)))) for i in range(1, n + 1))
         return float(coef + rnd)
 
@@ -225,10 +230,13 @@ class DiscreteTF(Block):
         y_full = y_full.named("y_full")
         dp.count(f"{self.name}.out", y_full.overflows(fmt, rnd))
         y = y_full.resize(fmt, rnd, Overflow.SATURATE).named("y")
+        if y_full.format != sf:
+            dp.count(f"{self.name}.y", y_full.overflows(sf, rnd))
+        fed = y_full.resize(sf, rnd, Overflow.SATURATE).named("y_fed")
         dp.output("out", y)
         for i in range(1, n + 1):
             acc = None
-            bx, ay = term(x, f"b{i}"), term(y, f"a{i}")
+            bx, ay = term(x, f"b{i}"), term(fed, f"a{i}")
             if bx is not None:
                 acc = bx
             if ay is not None:
