@@ -60,7 +60,7 @@ def tustin(num: np.ndarray, den: np.ndarray, period: float) -> tuple[np.ndarray,
         scale = (2.0 / period) ** (n - k)
         nz = nz + num[k] * scale * basis
         dz = dz + den[k] * scale * basis
-    return nz / dz[0], dz / dz[0]
+    return _clean(nz / dz[0]), _clean(dz / dz[0])
 
 
 def expm(m: np.ndarray) -> np.ndarray:
@@ -98,7 +98,14 @@ def zoh(num: np.ndarray, den: np.ndarray, period: float) -> tuple[np.ndarray, np
     ad, bd = e[:n, :n], e[:n, n:]
     dz = np.poly(ad)
     nz = np.poly(ad - bd @ c) - dz + d * dz
-    return np.real(nz), np.real(dz)
+    return _clean(np.real(nz)), _clean(np.real(dz))
+
+
+def _clean(c: np.ndarray) -> np.ndarray:
+    """Coefficients that are 0 up to the float rounding of the discretisation (1e-12 of the largest) as exact
+    zeros, so that they need no multiplier and draw no "quantises to 0" warning."""
+    c = np.asarray(c, dtype=float)
+    return np.where(np.abs(c) < 1e-12 * np.max(np.abs(c)), 0.0, c)
 
 
 def _coefs(values: np.ndarray) -> str:
