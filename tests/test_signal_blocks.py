@@ -591,3 +591,16 @@ def test_an_unstable_transfer_function_is_a_warning():
         f"{loc}: warning: block 'acc' (discrete_tf): its poles lie on or outside the unit circle: the filter is "
         "not stable."
     ]
+
+
+def test_anti_windup_without_an_integral_is_a_warning():
+    text, (loc,) = edit(
+        _block(
+            "  - name: ctl\n    type: pid\n    inputs: {in: velocity}\n    format: control\n    kp: 1\n"
+            "    lower: -3\n    upper: 3\n    anti_windup: §clamping\n"
+        )
+    )
+    g = build_graph(parse_design_text(text, "rc.yaml"), "star")
+    assert [str(r) for r in g.blocks["ctl"].remarks] == [
+        f"{loc}: warning: block 'ctl' (pid): its anti-windup 'clamping' has no integral to act on: ki is 0."
+    ]

@@ -71,6 +71,8 @@ class PID(Block):
             raise self.error("its anti-windup 'back_calculation' needs the tracking gain 'kb'.", "anti_windup")
         if aw != "back_calculation" and p["kb"] is not None:
             raise self.error("its tracking gain kb is used only with anti_windup: back_calculation.", "kb")
+        if aw != "none" and p["ki"] == 0.0:
+            self.warn(f"its anti-windup '{aw}' has no integral to act on: ki is 0.", "anti_windup")
         self.a = p["tf"] / (p["tf"] + self.design.sample_period)
         self.b = (1.0 - self.a) * p["kd"]
         gains = {"kp": p["kp"], "ki": p["ki"], "d_pole": self.a, "d_gain": self.b}
