@@ -4,6 +4,7 @@ from . import (  # noqa: F401 (importing a block module registers its type in BL
     addsub,
     atan2,
     constant,
+    expr,
     gain,
     mission_planner,
     p_controller,

@@ -27,8 +27,9 @@ from amaranth.hdl import Module, Value
 from ..errors import DesignError, DesignNote, DesignWarning, Location
 from ..fixed import FixedValue, Format, FormatError, Overflow, Rounding, quantize_constant
 from ..ops import Datapath, FixedModel, FloatModel, Schedule, Val, emit, schedule
+from ..spec._yaml import Node
 from ..spec.design import BlockSpec, Design, MissionSpec
-from ..spec.schema import Choice, Field, FormatRef, rate_text
+from ..spec.schema import Choice, Context, Field, FormatRef, rate_text
 
 __all__ = [
     "BLOCK_TYPES",
@@ -116,6 +117,18 @@ class Block(ABC):
     #: How a signal of this block is quantised when the error budget measures it alone (``rounding`` param
     #: by default; constants and tables are rounded to nearest).
     BUDGET_ROUNDING: ClassVar[Rounding | None] = None
+    #: The block's ports are named in the design (an ``expr`` block's ``inputs:`` and ``outputs:``), not by
+    #: its type; :meth:`spec_ports` reads them.
+    NAMED_PORTS: ClassVar[bool] = False
+
+    @classmethod
+    def spec_ports(cls, node: Node) -> tuple[tuple[str, ...], tuple[str, ...]]:
+        """The input and output ports of the block written as ``node`` (the type's own, by default)."""
+        return cls.INPUTS, cls.OUTPUTS
+
+    @classmethod
+    def check_spec(cls, node: Node, params: dict[str, Any], ctx: Context, label: str) -> None:
+        """Checks across the block's checked parameters, at load time; record mistakes in ``ctx``."""
 
     def __init_subclass__(cls, **kwargs: Any) -> None:
         super().__init_subclass__(**kwargs)

@@ -37,6 +37,17 @@ class Node:
     key_loc: Location | None = None
     text: str | None = None
     quoted: bool = False
+    #: For text: where each of its lines starts in the file, (line, column) counting from 1, so that a
+    #: position inside the text (an expression of an ``expr`` block) can be reported; ``None`` where the
+    #: text's lines do not map onto the file's (a folded or a multi-line flow scalar).
+    line_starts: list[tuple[int, int]] | None = None
+
+    def text_loc(self, line: int, col: int) -> Location:
+        """The file position of line ``line`` (from 1), column ``col`` (from 0, in characters) of the text."""
+        if self.line_starts is None or not 1 <= line <= len(self.line_starts):
+            return self.loc
+        fline, fcol = self.line_starts[line - 1]
+        return Location(self.loc.file, fline, fcol + col)
 
     @property
     def kind(self) -> str:
@@ -92,8 +103,9 @@ def _tag_text(tag: str) -> str:
 
 
 class _Converter:
-    def __init__(self, file: str) -> None:
+    def __init__(self, file: str, lines: list[str] | None = None) -> None:
         self.file = file
+        self.lines = lines or []
         self.errors: list[DesignError] = []
         self.resolver = yaml.resolver.Resolver()
         self.constructor = yaml.constructor.SafeConstructor()
@@ -124,7 +136,26 @@ class _Converter:
         except (ValueError, KeyError, yaml.YAMLError):  # PyYAML raises ValueError/KeyError for e.g. '!!float abc'
             self.error(f"'{text}' cannot be read as {_tag_text(tag)}.", loc)
             return Node(None, loc, text=text)
-        return Node(value, loc, text=text, quoted=quoted)
+        out = Node(value, loc, text=text, quoted=quoted)
+        if isinstance(value, str):
+            out.line_starts = self._line_starts(node, value)
+        return out
+
+    def _line_starts(self, node: yaml.ScalarNode, value: str) -> list[tuple[int, int]] | None:
+        """Where each line of a text starts in the file: a literal block (``|``) keeps its lines, each
+        indented; a one-line scalar starts at its node (after the quote)."""
+        start = node.start_mark
+        if node.style == "|":
+            out = []
+            for i, vline in enumerate(value.split("\n")):
+                row = start.line + 1 + i
+                fline = self.lines[row] if row < len(self.lines) else ""
+                indent = len(fline) - len(vline) if vline and fline.endswith(vline) else len(fline)
+                out.append((row + 1, indent + 1))
+            return out
+        if "\n" in value or node.end_mark.line != start.line:
+            return None
+        return [(start.line + 1, start.column + 1 + (1 if node.style in ("'", '"') else 0))]
 
     def convert(self, node: yaml.Node) -> Node:
         loc = _loc(node.start_mark, self.file)
@@ -203,7 +234,7 @@ def parse_yaml(text: str, file: str) -> Node:
             loader.dispose()
     if root is None:
         raise DesignErrors([DesignError("the design file is empty.", Location(file, 1, 1))])
-    conv = _Converter(file)
+    conv = _Converter(file, text.splitlines())
     try:
         tree = conv.convert(root)
     except RecursionError:

@@ -208,6 +208,10 @@ class Design:
             return {"format": str(p.format), "rounding": p.rounding.value, "overflow": p.overflow.value}
 
         def value(v: Any) -> Any:
+            if hasattr(v, "to_json"):  # the parts of an expr block
+                return v.to_json()
+            if isinstance(v, dict):
+                return {k: value(x) for k, x in v.items()}
             if isinstance(v, Format):
                 return str(v)
             if isinstance(v, Rounding | Overflow):
@@ -576,16 +580,19 @@ def _check_blocks(node: Node, ctx: Context, what: str) -> tuple[list[_Block], di
         typed = f"{label} ({cls.TYPE})"
         fields: dict[str, Field] = {"name": _Pass(default=None), "type": _Pass()}  # 'name' is checked above
         refuse = {}
-        if cls.INPUTS:
+        in_ports, _ = cls.spec_ports(bnode)
+        if in_ports or cls.NAMED_PORTS:
             fields["inputs"] = _Pass(default=None)
         else:
             refuse["inputs"] = f"{typed} has no inputs; remove 'inputs'."
         fields |= dict(cls.PARAMS)
         params = Record(fields, key_noun="parameter", refuse=refuse).check_keys(bnode, ctx, label, fields)
+        if params is not INVALID:
+            cls.check_spec(bnode, params, ctx, label)
         inputs: dict[str, Connection] = {}
-        if cls.INPUTS:
+        if in_ports:
             inode = b.get("inputs")
-            ports = one_of(cls.INPUTS, word="and")
+            ports = one_of(in_ports, word="and")
             if inode is None:
                 ctx.error(f"{typed} has no 'inputs'; connect its inputs {ports}.", bnode.loc)
             elif not isinstance(inode.value, dict):
@@ -593,16 +600,16 @@ def _check_blocks(node: Node, ctx: Context, what: str) -> tuple[list[_Block], di
                     f"'inputs' of {label} must map its inputs {ports} to signals, not {describe(inode)}.", inode.loc
                 )
             else:
-                missing = [p for p in cls.INPUTS if p not in inode.value]
+                missing = [p for p in in_ports if p not in inode.value]
                 suggested = set()
                 for port in inode.value:
-                    if port not in cls.INPUTS:
-                        guess = closest(port, list(cls.INPUTS), prefer=missing)
+                    if port not in in_ports:
+                        guess = closest(port, list(in_ports), prefer=missing)
                         hint = f"; did you mean '{guess}'?" if guess is not None else f"; its inputs are {ports}."
                         if guess is not None:
                             suggested.add(guess)
                         ctx.error(f"{typed} has no input '{port}'{hint}", inode.key_locs[port])
-                for port in cls.INPUTS:
+                for port in in_ports:
                     if port not in inode.value:
                         if port not in suggested:
                             ctx.error(f"input '{port}' of {typed} is not connected.", inode.where)
@@ -618,13 +625,20 @@ def _resolve(blocks: list[_Block], declared: dict[str, Any], outputs: dict[str, 
     """Turn every connection's source into 'input' or 'block.port' (in place), reporting those that name
     nothing."""
     signals: dict[str, str] = {name: name for name in INPUT_PORTS}
-    for name, cls in declared.items():
-        if cls is None:
-            continue
-        for o in cls.OUTPUTS:
+    nodes: dict[str, Node] = {}
+    for b in blocks:
+        if b.name is not INVALID:
+            nodes.setdefault(b.name, b.node)
+    outputs_of = {
+        name: cls.spec_ports(nodes[name])[1] if name in nodes else cls.OUTPUTS
+        for name, cls in declared.items()
+        if cls is not None
+    }
+    for name, outs in outputs_of.items():
+        for o in outs:
             signals[f"{name}.{o}"] = f"{name}.{o}"
-        if len(cls.OUTPUTS) == 1:
-            signals[name] = f"{name}.{cls.OUTPUTS[0]}"
+        if len(outs) == 1:
+            signals[name] = f"{name}.{outs[0]}"
 
     def resolve(c: Connection, what: str) -> Connection | None:
         src = c.source
@@ -635,14 +649,14 @@ def _resolve(blocks: list[_Block], declared: dict[str, Any], outputs: dict[str, 
             return None  # a block of a wrong type: its mistake is reported, what it outputs is unknown
         if head in declared:
             cls = declared[head]
-            outs = [f"{head}.{o}" for o in cls.OUTPUTS]
+            outs = [f"{head}.{o}" for o in outputs_of[head]]
             if not port:
                 ctx.error(
                     f"{what} is connected to block '{head}', which has several outputs; name one: {one_of(outs)}.",
                     c.loc,
                 )
             else:
-                guess = closest(port, list(cls.OUTPUTS))
+                guess = closest(port, list(outputs_of[head]))
                 if guess is not None:
                     hint = f"; did you mean '{head}.{guess}'?"
                 else:
