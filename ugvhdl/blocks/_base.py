@@ -127,8 +127,10 @@ class Block(ABC):
         return cls.INPUTS, cls.OUTPUTS
 
     @classmethod
-    def check_spec(cls, node: Node, params: dict[str, Any], ctx: Context, label: str) -> None:
-        """Checks across the block's checked parameters, at load time; record mistakes in ``ctx``."""
+    def check_spec(cls, node: Node, params: Any, ctx: Context, label: str) -> None:
+        """Checks across the block's checked parameters (INVALID if any was wrong), at load time; record
+        mistakes in ``ctx``."""
+        return None
 
     def __init_subclass__(cls, **kwargs: Any) -> None:
         super().__init_subclass__(**kwargs)
@@ -283,7 +285,8 @@ class Block(ABC):
     def float_state(self, n: int) -> Signals:
         st: Signals = {"_n": n}
         for s in self.datapath.states.values():
-            st[s.name] = np.full(n, s.init, dtype=np.int64) if s.discrete else np.full(n, float(s.init))
+            # A real state starts at the value its raw initial value stands for.
+            st[s.name] = np.full(n, s.init, dtype=np.int64) if s.discrete else np.full(n, s.init * 2.0**-s.fmt.frac)
         return st
 
     def float_step(self, ins: Signals, state: Signals) -> tuple[Signals, Signals]:

@@ -236,7 +236,8 @@ class _Params(Field):
                     continue
                 bad |= bool(extra)
                 vnode, fnode = sub.value["value"], sub.value.get("format")
-            value = Number(rate=True).check(vnode, ctx, pwhat)
+            angle = isinstance(vnode.value, str) and vnode.value.strip().endswith(("deg", "rad", "°"))
+            value = (Number(angle=True) if angle else Number(rate=True)).check(vnode, ctx, pwhat)
             fmt = FormatRef().check(fnode, ctx, f"the format of {pwhat}") if fnode is not None else None
             if value is INVALID or fmt is INVALID:
                 bad = True
@@ -398,7 +399,9 @@ class _Translate:
             self.statement(stmt)
         results = {}
         for name, o in self.b.outputs.items():
-            if name not in self.env or self.kind.get(name) != "result":
+            if self.kind.get(name) == "broken":
+                continue  # its line's mistake is reported
+            if self.kind.get(name) != "result":
                 self.errors.append(DesignError(f"output '{name}' of {self.of} is never assigned.", o.loc))
                 continue
             results[name] = self.env[name]
@@ -444,10 +447,12 @@ class _Translate:
                 return
             fmt = self.b.states[name].format
             if not holds(fmt, value.format):
+                fname = self.b.design.format_name(fmt)
+                shown = fname if fname == str(fmt) else f"{fname} ({fmt})"
                 return self.err(
                     stmt.value,
-                    f"the next value of state '{name}' is {value.format}, which its format {fmt} does not hold; "
-                    f"resize it (resize(..., {fmt}, truncate, saturate)).",
+                    f"the next value of state '{name}' is {value.format}, which its format {shown} does not hold; "
+                    f"resize it: resize(..., {fname}, truncate, saturate).",
                 )
             self.dp.update(name, widen(value, fmt))
             return
@@ -537,6 +542,9 @@ class _Translate:
         if v is None:
             return None
         if isinstance(n.op, ast.USub):
+            raw = v.op.attrs.get("raw")
+            if v.op.kind == "const" and v.format.contains_raw(-raw):  # a parameter's negative, in its format
+                return self.dp.const(-raw, v.format, real=-v.op.attrs["real"])
             return -v
         if isinstance(n.op, ast.UAdd):
             return v
@@ -645,7 +653,8 @@ class _Translate:
         count = len(n.args) + len(n.keywords)
         if not lo <= count <= hi:
             takes = f"{lo}" if lo == hi else f"{lo} to {hi}"
-            self.err(n, f"{name}() takes {takes} arguments ({what}), not {count}.")
+            noun = "argument" if hi == 1 else "arguments"
+            self.err(n, f"{name}() takes {takes} {noun} ({what}), not {count}.")
             return None
         if name == "resize":
             return self.resize(n)
@@ -758,31 +767,39 @@ class ExprBlock(Block):
         return names("inputs"), names("outputs")
 
     @classmethod
-    def check_spec(cls, node: Node, params: dict[str, Any], ctx: Context, label: str) -> None:
-        if (params["do"] is None) == (params["expr"] is None):
+    def check_spec(cls, node: Node, params: Any, ctx: Context, label: str) -> None:
+        if params is not INVALID and (params["do"] is None) == (params["expr"] is None):
             if params["do"] is None:
                 ctx.error(f"{label} (expr) has no 'do'; write its assignments there ('do: |').", node.loc)
             else:
                 ctx.error(
                     f"{label} (expr) has both 'do' and 'expr'; they are one key, give one.", node.key_locs["expr"]
                 )
-        seen: dict[str, str] = {}
-        inputs = node.value.get("inputs")
+        # Names across inputs, parameters, states and outputs, as written (also where an entry is wrong).
         groups: list[tuple[str, dict[str, Location]]] = []
-        if inputs is not None and isinstance(inputs.value, dict):
-            groups.append(("input", dict(inputs.key_locs)))
-        for key, noun in (("params", "parameter"), ("state", "state"), ("outputs", "output")):
-            groups.append((noun, {k: v.loc for k, v in params[key].items()}))
+        for key, noun in (("inputs", "input"), ("params", "parameter"), ("state", "state"), ("outputs", "output")):
+            sub = node.value.get(key)
+            if sub is not None and isinstance(sub.value, dict):
+                groups.append((noun, dict(sub.key_locs)))
+        seen: dict[str, str] = {}
         for noun, names in groups:
             for name, loc in names.items():
-                if noun == "input" and (
-                    keyword.iskeyword(name) or name in RESERVED or not NAME_PATTERN.fullmatch(name)
-                ):
-                    ctx.error(f"'{name}' cannot be an input of an expr block: expressions could not name it.", loc)
+                if noun == "input" and not NAME_PATTERN.fullmatch(name):
+                    ctx.error(
+                        f"'{name}' cannot be an input of {label}: an expression names its inputs, so use letters, "
+                        "digits and '_', not starting with a digit.",
+                        loc,
+                    )
+                elif noun == "input" and (keyword.iskeyword(name) or name in RESERVED or _MARK in name):
+                    ctx.error(
+                        f"'{name}' cannot be an input of {label}: it is a word of the expressions; choose another "
+                        "name.",
+                        loc,
+                    )
                 elif name in seen:
                     ctx.error(f"'{name}' is both {_a(seen[name])} and {_a(noun)} of {label}; give them two names.", loc)
                 else:
-                    seen[name] = noun
+                    seen.setdefault(name, noun)
 
     def __init__(self, spec, design, mission, gain_width=None, family=None) -> None:
         params = spec.params

@@ -587,8 +587,7 @@ def _check_blocks(node: Node, ctx: Context, what: str) -> tuple[list[_Block], di
             refuse["inputs"] = f"{typed} has no inputs; remove 'inputs'."
         fields |= dict(cls.PARAMS)
         params = Record(fields, key_noun="parameter", refuse=refuse).check_keys(bnode, ctx, label, fields)
-        if params is not INVALID:
-            cls.check_spec(bnode, params, ctx, label)
+        cls.check_spec(bnode, params, ctx, label)
         inputs: dict[str, Connection] = {}
         if in_ports:
             inode = b.get("inputs")
