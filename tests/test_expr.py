@@ -217,7 +217,8 @@ CASES = [
         "out =",
         "acc",
         0,
-        "state 'acc' is read after its update at line {line:acc = acc_next}, where it is ambiguous; name the new value (such as "
+        "state 'acc' is read after its update at line {line:acc = acc_next}, where it is ambiguous; name the new "
+        "value (such as "
         "'acc_next = ...'), read that and assign it to 'acc'.",
     ),
     (
@@ -378,7 +379,7 @@ def test_the_assignments_must_keep_their_lines():
 
 def test_one_line_and_quoted_assignments_are_located_too():
     text = RC_TRUCK[:CUT] + (
-        '  - name: speed_ctl\n    type: expr\n    inputs: {e: speed_error}\n    outputs: {out: control}\n'
+        "  - name: speed_ctl\n    type: expr\n    inputs: {e: speed_error}\n    outputs: {out: control}\n"
         '    do: "out = e * k"\n'
     )
     assert errors(text) == [

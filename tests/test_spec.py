@@ -484,7 +484,7 @@ CASES = [
         [("type: wrap_angle", "type: §modulo")],
         [
             "{0}: error: block 'heading_wrap' has the unknown type 'modulo'; the block types are 'add', 'atan2', "
-            "'constant', 'gain', 'mission_planner', 'p_controller', 'pi_controller', 'saturate', 'sub' and "
+            "'constant', 'expr', 'gain', 'mission_planner', 'p_controller', 'pi_controller', 'saturate', 'sub' and "
             "'wrap_angle'."
         ],
         False,

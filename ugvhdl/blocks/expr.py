@@ -440,7 +440,8 @@ class _Translate:
             if name in self.updated:
                 return self.err(
                     t,
-                    f"state '{name}' of {self.of} is updated twice; it was first updated at line {self.updated[name].line}.",
+                    f"state '{name}' of {self.of} is updated twice; it was first updated at line "
+                    f"{self.updated[name].line}.",
                 )
             self.updated[name] = self.prog.loc(t)
             if value is None:
@@ -486,7 +487,8 @@ class _Translate:
             if self.kind.get(name) == "state" and name in self.updated:
                 self.err(
                     n,
-                    f"state '{name}' is read after its update at line {self.updated[name].line}, where it is ambiguous; "
+                    f"state '{name}' is read after its update at line {self.updated[name].line}, where it is "
+                    "ambiguous; "
                     f"name the new value (such as '{name}_next = ...'), read that and assign it to '{name}'.",
                 )
                 return None
@@ -595,7 +597,8 @@ class _Translate:
         ):
             self.err(
                 amount,
-                f"a shift ('{word}') is by a whole-number literal such as 'x {word} 3', not '{self.prog.text(amount)}'.",
+                f"a shift ('{word}') is by a whole-number literal such as 'x {word} 3', not "
+                f"'{self.prog.text(amount)}'.",
             )
             return None
         if amount.value > 64:
@@ -721,7 +724,8 @@ class _Translate:
             return None
         self.err(
             a,
-            f"the second argument of resize() is a format (a name from 'formats:' or such as s32.16), not '{self.prog.text(a)}'.",
+            "the second argument of resize() is a format (a name from 'formats:' or such as s32.16), not "
+            f"'{self.prog.text(a)}'.",
         )
         return None
 
