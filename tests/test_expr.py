@@ -541,3 +541,45 @@ def test_events_are_counted_under_the_assigned_name():
         counts.append(dict(ev.counts))
     assert counts[0] == {"speed_ctl.acc": 6}
     assert counts[1] == {"speed_ctl.acc_next": 6}
+
+
+def test_rc_truck_expr_float_reference_is_rc_trucks():
+    """The float faces of the expressions are the blocks' too (the first 30 s of the star mission)."""
+    from ugvhdl.sim import run_mission
+
+    ref, ours = (
+        run_mission(build_graph(load_design(ROOT / "designs" / name), "star"), "float", time_limit=30.0)
+        for name in ("rc_truck.yaml", "rc_truck_expr.yaml")
+    )
+    assert len(ours.rows) == len(ref.rows) == 300
+    assert ours.rows == ref.rows
+
+
+def test_unused_inputs_and_parameters_are_warnings():
+    text = expr_design(PI_DO.replace("e * kp", "e"))
+    text = text.replace("inputs: {e: speed_error}", "inputs: {e: speed_error, v: velocity}")
+    remarks = [str(r) for r in build_graph(parse_design_text(text)).remarks]
+    assert remarks == [
+        f"{at(text, 'inputs: {e', 'velocity')}: warning: block 'speed_ctl' (expr): its input 'v' is never used.",
+        f"{at(text, 'params: {kp', '0.15')}: warning: block 'speed_ctl' (expr): its parameter 'kp' is never used.",
+    ]
+
+
+def test_check_prints_the_located_errors_and_exits_1(tmp_path):
+    from click.testing import CliRunner
+
+    from ugvhdl.cli import cli
+
+    text = expr_design(PI_DO.replace("e * kp", "e * kd").replace("prev = e", "prev = e ** 2"))
+    path = tmp_path / "design.yaml"
+    path.write_text(text, encoding="utf-8")
+    result = CliRunner().invoke(cli, ["check", str(path)])
+    assert result.exit_code == 1
+    assert result.stdout == ""
+    assert result.stderr.splitlines() == [
+        f"{path}:{at(text, 'prev =', 'e ** 2').split(':', 1)[1]}: error: '**' is not supported; write the product out "
+        "(x * x).",
+        f"{path}:{at(text, 'out =', 'kd').split(':', 1)[1]}: error: 'kd' is not an input, parameter, state or earlier "
+        "result of block 'speed_ctl'.",
+        "2 errors found.",
+    ]

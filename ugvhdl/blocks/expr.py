@@ -34,7 +34,7 @@ from dataclasses import dataclass
 from fractions import Fraction
 from typing import Any
 
-from ..errors import DesignError, DesignErrors, Location
+from ..errors import DesignError, DesignErrors, DesignWarning, Location
 from ..fixed import Format, Overflow, Rounding
 from ..ops import BIT, Datapath, Val, clamp, select
 from ..ops.graph import SOURCES
@@ -373,6 +373,7 @@ class _Translate:
             raw = block.state_inits[name]
             self.env[name] = dp.state(name, st.format, raw)
             self.kind[name] = "state"
+        self.read: set[str] = set()
         self.assigned: dict[str, Location] = {}
         self.updated: dict[str, Location] = {}
         self.target = ""
@@ -492,6 +493,7 @@ class _Translate:
                     f"name the new value (such as '{name}_next = ...'), read that and assign it to '{name}'.",
                 )
                 return None
+            self.read.add(name)
             return self.env[name]
         if self.kind.get(name) == "broken":
             return None  # its own line's mistake is reported
@@ -846,6 +848,15 @@ class ExprBlock(Block):
         results = tr.run()
         if tr.errors:
             raise DesignErrors(tr.errors)
+        for name in [*self.in_formats, *self.params_]:
+            if name not in tr.read:
+                if name in self.in_formats:
+                    loc = self.spec.inputs[name].loc if name in self.spec.inputs else self.loc()
+                    self.remarks.append(
+                        DesignWarning(f"block '{self.name}' (expr): its input '{name}' is never used.", loc)
+                    )
+                else:
+                    self.warn(f"its parameter '{name}' is never used.", f"params.{name}")
         self.out_formats = {n: self.outputs[n].format or v.format for n, v in results.items()}
         return self.out_formats
 
