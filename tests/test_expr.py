@@ -315,6 +315,24 @@ def test_a_mistake_is_located_inside_the_expression(do, line, col, nth, message)
     assert errors(text) == [f"{where}: error: {message}"]
 
 
+def test_hostile_expressions_are_messages():
+    """Nesting that would exhaust the translator's recursion, and products that grow without bound."""
+    wide = expr_design(PI_DO.replace("e * kp", "e*e*e*e*e*e*e*e*e*e*e*e*e"))
+    assert errors(wide) == [
+        f"{at(wide, 'out =', 'e*e')}: error: 'e*e*e*e*e*e*e*e*e' grows to s288.144 (288 bits), more than the 256 "
+        "bits an expression may have; resize a part of it."
+    ]
+    deep = expr_design(PI_DO.replace("e * kp", "-" * 150 + "e"))
+    assert errors(deep) == [
+        f"{at(deep, 'out =', '-' * 51 + 'e')}: error: 'do' of block 'speed_ctl' nests an expression more than 100 "
+        "levels deep; split it into assignments."
+    ]
+    deeper = expr_design(PI_DO.replace("e * kp", "-" * 20000 + "e"))
+    assert errors(deeper) == [
+        f"{at(deeper, 'do: |')}: error: 'do' of block 'speed_ctl' cannot be read: its expressions nest too deeply."
+    ]
+
+
 def test_output_never_assigned_and_state_never_updated():
     text = expr_design("acc = resize(acc + e, control, truncate, saturate)\nu = e")
     assert errors(text) == [

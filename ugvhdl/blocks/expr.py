@@ -52,6 +52,7 @@ from ..spec.schema import (
     describe,
     did_you_mean,
     one_of,
+    short,
 )
 from ._base import Block, auto_gain_format
 
@@ -66,6 +67,10 @@ FUNCTIONS: dict[str, tuple[int, int, str]] = {
     "resize": (2, 4, "a value, a format, and optionally the rounding and the overflow mode"),
     "select": (3, 3, "a one-bit condition and two values"),
 }
+#: Deepest nesting of an expression, and the widest value it may grow to before a resize (bits): beyond them a
+#: design is a mistake or an attack, not a controller.
+MAX_NESTING = 100
+MAX_RESULT_WIDTH = 256
 ROUNDINGS = [r.value for r in Rounding]
 OVERFLOWS = [o.value for o in Overflow]
 #: Names that a port, parameter or state may not take: they mean something in the expressions.
@@ -347,10 +352,31 @@ class _Code(Field):
         except SyntaxError as exc:
             line = exc.lineno or 1
             col = max(0, (exc.offset or 1) - 1)
-            return ctx.error(f"{what} cannot be read: {exc.msg}.", node.text_loc(line, col))
+            return ctx.error(f"{what} cannot be read: {exc.msg.rstrip('.')}.", node.text_loc(line, col))
+        except (RecursionError, MemoryError, ValueError):
+            return ctx.error(f"{what} cannot be read: its expressions nest too deeply.", node.loc)
         if not tree.body:
             return ctx.error(f"{what} has no assignments.", node.loc)
-        return Program(node.value, tree, node, lines)
+        prog = Program(node.value, tree, node, lines)
+        for stmt in tree.body:
+            deep = _too_deep(stmt)
+            if deep is not None:
+                return ctx.error(
+                    f"{what} nests an expression more than {MAX_NESTING} levels deep; split it into assignments.",
+                    prog.loc(deep),
+                )
+        return prog
+
+
+def _too_deep(stmt: ast.stmt) -> ast.AST | None:
+    """The first node nested deeper than MAX_NESTING in ``stmt`` (the translation recurses over the tree)."""
+    stack: list[tuple[ast.AST, int]] = [(stmt, 0)]
+    while stack:
+        n, depth = stack.pop()
+        if depth > MAX_NESTING:
+            return n
+        stack.extend((c, depth + 1) for c in ast.iter_child_nodes(n))
+    return None
 
 
 # --- the translation into ops -----------------------------------------------------------------------------
@@ -474,7 +500,15 @@ class _Translate:
     def expr(self, n: ast.expr) -> Val | None:
         method = getattr(self, f"e_{type(n).__name__}", None)
         if method is not None:
-            return method(n)
+            v = method(n)
+            if v is not None and v.format.width > MAX_RESULT_WIDTH:
+                self.err(
+                    n,
+                    f"'{short(self.prog.text(n))}' grows to {v.format} ({v.format.width} bits), more than the "
+                    f"{MAX_RESULT_WIDTH} bits an expression may have; resize a part of it.",
+                )
+                return None
+            return v
         what = _SYNTAX_NAMES.get(type(n), f"'{self.prog.text(n)}' is")
         self.err(n, f"{what} not supported in an expression.")
         return None
