@@ -329,7 +329,7 @@ def test_hostile_expressions_are_messages():
     ]
     deeper = expr_design(PI_DO.replace("e * kp", "-" * 20000 + "e"))
     assert errors(deeper) == [
-        f"{at(deeper, 'do: |')}: error: 'do' of block 'speed_ctl' cannot be read: its expressions nest too deeply."
+        f"{at(deeper, 'do: |', '|')}: error: 'do' of block 'speed_ctl' cannot be read: its expressions nest too deeply."
     ]
 
 
