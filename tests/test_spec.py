@@ -1250,7 +1250,9 @@ def test_a_constant_that_loses_its_value_is_a_warning(changes, expected):
     assert remarks == ([] if expected is None else [expected.format(*locs)])
 
 
-@pytest.mark.parametrize("path", ["designs/rc_truck.yaml", "designs/rc_truck_proposed.yaml"])
+@pytest.mark.parametrize(
+    "path", ["designs/rc_truck.yaml", "designs/rc_truck_proposed.yaml", "designs/rc_truck_expr.yaml"]
+)
 def test_the_thesis_designs_have_no_warnings(path):
     design = load_design(path)
     for m in design.missions:
