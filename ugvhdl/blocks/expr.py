@@ -726,6 +726,9 @@ class _Translate:
         for key, a in zip(("rounding", "overflow"), n.args[2:], strict=False):
             modes[key] = a
         for kw in n.keywords:
+            if kw.arg is None:
+                self.err(kw.value, "resize() takes no '**' arguments; name the rounding and the overflow mode.")
+                return None
             if kw.arg not in ("rounding", "overflow"):
                 self.err(kw.value, f"resize() has no argument '{kw.arg}'; it takes 'rounding' and 'overflow'.")
                 return None

@@ -644,8 +644,8 @@ def _resolve(blocks: list[_Block], declared: dict[str, Any], outputs: dict[str, 
         if src in signals:
             return dataclasses.replace(c, source=signals[src])
         head, _, port = src.partition(".")
-        if head in declared and declared[head] is None:
-            return None  # a block of a wrong type: its mistake is reported, what it outputs is unknown
+        if head in declared and (declared[head] is None or not outputs_of.get(head, True)):
+            return None  # a block of a wrong type or without valid outputs: its mistake is reported
         if head in declared:
             cls = declared[head]
             outs = [f"{head}.{o}" for o in outputs_of[head]]
