@@ -39,6 +39,7 @@ from ..fixed import Format, Overflow, Rounding
 from ..ops import BIT, Datapath, Val, clamp, select
 from ..ops.graph import SOURCES
 from ..spec._yaml import Node
+from ..spec.design import BlockSpec, Design, MissionSpec
 from ..spec.schema import (
     INVALID,
     NAME_PATTERN,
@@ -791,6 +792,8 @@ class _Translate:
 
 
 class ExprBlock(Block):
+    """A block whose ports, constants, state and arithmetic are written in the design (see the module)."""
+
     TYPE = "expr"
     NAMED_PORTS = True
     PARAMS = {
@@ -844,7 +847,15 @@ class ExprBlock(Block):
                 else:
                     seen.setdefault(name, noun)
 
-    def __init__(self, spec, design, mission, gain_width=None, family=None) -> None:
+    def __init__(
+        self,
+        spec: BlockSpec,
+        design: Design,
+        mission: MissionSpec,
+        gain_width: int | None = None,
+        family: str | None = None,
+    ) -> None:
+        # Each parameter's and state's place in the file, for the quantisation warnings of Block.constant.
         params = spec.params
         locs = dict(spec.param_locs)
         texts = dict(spec.param_text)
