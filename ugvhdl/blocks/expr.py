@@ -124,7 +124,37 @@ def union_format(*fmts: Format) -> Format:
 
 def widen(v: Val, fmt: Format) -> Val:
     """``v`` in ``fmt``, which holds it exactly (no rounding, no overflow)."""
+    if v.op.kind == "const" and fmt != v.format:
+        return v.dp.const(v.op.attrs["raw"] << (fmt.frac - v.format.frac), fmt, real=v.op.attrs["real"])
     return v.resize(fmt, Rounding.TRUNCATE, Overflow.WRAP)
+
+
+def _consts(*vals: Val) -> bool:
+    return all(v.op.kind == "const" for v in vals)
+
+
+def arith(kind: str, a: Val, b: Val | None = None, n: int = 0) -> Val:
+    """``a + b``, ``a - b``, ``a * b``, ``-a`` or ``a * 2**n`` at full precision; of constants, the constant
+    itself (in the same format, so nothing changes but that no hardware computes it: ``-(pi << 1)``)."""
+    if kind == "neg":
+        if not _consts(a):
+            return -a
+        return a.dp.const(-a.op.attrs["raw"], a.format.neg_result(), real=-a.op.attrs["real"])
+    if kind == "shift":
+        if not _consts(a):
+            return a.shift(n)
+        return a.dp.const(a.op.attrs["raw"], a.format.shift_result(n), real=a.op.attrs["real"] * 2.0**n)
+    assert b is not None
+    if not _consts(a, b):
+        return a + b if kind == "add" else a - b if kind == "sub" else a * b
+    ra, rb, xa, xb = a.op.attrs["raw"], b.op.attrs["raw"], a.op.attrs["real"], b.op.attrs["real"]
+    if kind == "mul":
+        return a.dp.const(ra * rb, a.format.mul_result(b.format), real=xa * xb)
+    fmt = a.format.add_result(b.format) if kind == "add" else a.format.sub_result(b.format)
+    ra, rb = ra << (fmt.frac - a.format.frac), rb << (fmt.frac - b.format.frac)
+    if kind == "add":
+        return a.dp.const(ra + rb, fmt, real=xa + xb)
+    return a.dp.const(ra - rb, fmt, real=xa - xb)
 
 
 def holds(dst: Format, src: Format) -> bool:
@@ -584,7 +614,7 @@ class _Translate:
             raw = v.op.attrs.get("raw")
             if v.op.kind == "const" and v.format.contains_raw(-raw):  # a parameter's negative, in its format
                 return self.dp.const(-raw, v.format, real=-v.op.attrs["real"])
-            return -v
+            return arith("neg", v)
         if isinstance(n.op, ast.UAdd):
             return v
         if not self.bit(n.operand, v, "'not'"):
@@ -620,10 +650,10 @@ class _Translate:
         if a is None or b is None:
             return None
         if isinstance(n.op, ast.Add):
-            return a + b
+            return arith("add", a, b)
         if isinstance(n.op, ast.Sub):
-            return a - b
-        return a * b
+            return arith("sub", a, b)
+        return arith("mul", a, b)
 
     def shift(self, n: ast.BinOp) -> Val | None:
         word = "<<" if isinstance(n.op, ast.LShift) else ">>"
@@ -643,7 +673,7 @@ class _Translate:
             return None
         if a is None:
             return None
-        return a.shift(amount.value if word == "<<" else -amount.value)
+        return arith("shift", a, n=amount.value if word == "<<" else -amount.value)
 
     def e_Compare(self, n: ast.Compare) -> Val | None:
         if len(n.ops) > 1:
