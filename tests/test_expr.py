@@ -601,3 +601,37 @@ def test_check_prints_the_located_errors_and_exits_1(tmp_path):
         "result of block 'speed_ctl'.",
         "2 errors found.",
     ]
+
+
+def test_sources_as_outputs_a_state_with_an_initial_value_and_the_expr_key():
+    """An output may be an input, a state or a parameter itself; a state starts at its initial value in every
+    face (the float model too); 'expr:' is the same key as 'do:'."""
+    head = """\
+  - name: speed_ctl
+    type: expr
+    inputs: {e: speed_error}
+    params: {k: 0.5}
+    state:
+      s: {format: control, init: 1.5}
+    outputs: {out: control, a: , b: , c: }
+    expr: |
+      out = e
+      a = s
+      b = k
+      c = e > 0
+      s = e
+"""
+    text = (RC_TRUCK[:CUT] + head).replace("from: speed_ctl,", "from: speed_ctl.out,")
+    block = build_graph(parse_design_text(text)).blocks["speed_ctl"]
+    e = np.array([1, -5, 7, 9, 0]) << 16
+    want = {
+        "out": list(e),
+        "a": [3 << 15, *e[:-1]],
+        "b": [1 << 16] * 5,  # 0.5 in s18.17
+        "c": [1, 0, 1, 1, 0],
+        "state.s": list(e),
+    }
+    assert fixed_sequence(block, {"e": e}) == want
+    assert hardware_sequence(block, {"e": e}) == want
+    outs, state = block.float_step({"e": np.array([2.0])}, block.float_state(1))
+    assert (outs["a"][0], outs["b"][0], bool(outs["c"][0]), state["s"][0]) == (1.5, 0.5, True, 2.0)
