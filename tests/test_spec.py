@@ -484,7 +484,7 @@ CASES = [
         [("type: wrap_angle", "type: §xyzzy")],
         [
             "{0}: error: block 'heading_wrap' has the unknown type 'xyzzy'; the block types are 'abs', 'add', "
-            "'atan2', 'compare', 'constant', 'delay', 'discrete_tf', 'gain', 'integrator', 'minmax', "
+            "'atan2', 'compare', 'constant', 'delay', 'discrete_tf', 'expr', 'gain', 'integrator', 'minmax', "
             "'mission_planner', 'mul', 'p_controller', 'pi_controller', 'pid', 'saturate', 'sub', 'switch' and "
             "'wrap_angle'."
         ],
@@ -1251,7 +1251,9 @@ def test_a_constant_that_loses_its_value_is_a_warning(changes, expected):
     assert remarks == ([] if expected is None else [expected.format(*locs)])
 
 
-@pytest.mark.parametrize("path", ["designs/rc_truck.yaml", "designs/rc_truck_proposed.yaml"])
+@pytest.mark.parametrize(
+    "path", ["designs/rc_truck.yaml", "designs/rc_truck_proposed.yaml", "designs/rc_truck_expr.yaml"]
+)
 def test_the_thesis_designs_have_no_warnings(path):
     design = load_design(path)
     for m in design.missions:

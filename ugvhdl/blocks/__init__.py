@@ -8,6 +8,7 @@ from . import (  # noqa: F401 (importing a block module registers its type in BL
     constant,
     delay,
     discrete_tf,
+    expr,
     gain,
     integrator,
     minmax,
