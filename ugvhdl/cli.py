@@ -7,6 +7,7 @@ never a traceback; a traceback means a bug in ugvhdl.
 from __future__ import annotations
 
 import contextlib
+import functools
 import os
 import signal
 import sys
@@ -40,11 +41,23 @@ def _load(path: str):
         _fail(exc)
 
 
-def _graph(design, mission: str | None):
+def _graph(design, mission: str | None, board: str | None = None, pins: str | None = None, clock_hz=None):
+    """The controller graph of ``mission``; with ``board``, as that board's build makes it (its family, speed
+    grade and core clock: ``ugvhdl.back.board_build.board_graph``)."""
     from .ir import build_graph
 
     try:
-        graph = build_graph(design, mission)
+        if board is None:
+            graph = build_graph(design, mission)
+        else:
+            from .back.board_build import board_graph
+
+            try:
+                graph = board_graph(design, mission, board, pins=pins, clock_hz=clock_hz)
+            except (DesignError, DesignErrors):
+                raise
+            except ValueError as exc:
+                raise click.BadParameter(str(exc), param_hint="--clock-hz") from None
     except DesignErrors as exc:
         _fail(exc)
     except DesignError as exc:
@@ -414,6 +427,12 @@ def compare(run_a: str, run_b: str, design_path: str | None, out: str | None, fo
     help="Baud rate of the board's link; the board's clock must make it within 2 %.",
 )
 @click.option(
+    "--clock-hz",
+    type=click.FloatRange(min=1e6, max=1e9),
+    help="Core clock of the board build: the board's PLL makes the nearest frequency it can (icebreaker, ulx3s) "
+    "[the board's oscillator].",
+)
+@click.option(
     "--strobe",
     type=click.Choice(("frame", "timer")),
     default="frame",
@@ -432,6 +451,7 @@ def build(
     pins: str | None,
     baud: float,
     strobe: str,
+    clock_hz: float | None,
     force: bool,
 ) -> None:
     """Compile DESIGN: the controller core as Verilog, and per target a resource and timing report.
@@ -446,6 +466,10 @@ def build(
                             build_top.sh), board.json, and report.json/.txt of the whole top on that device;
                             for icebreaker/ulx3s the routed bitstream (top.bin/top.bit), program.sh and the
                             routed timing (nextpnr) beside the estimate in report.json
+
+    With --board, the whole build is of the controller as that board runs it: made for the board's family and
+    speed grade (gain widths, schedule) at its core clock (the oscillator, or the PLL's with --clock-hz). A
+    routed build whose Fmax misses the core clock exits with 1 (the reports are written).
     """
     from .back.build import DEFAULT_TARGETS, TARGETS
     from .back.build import build as run_build
@@ -455,13 +479,16 @@ def build(
             raise click.BadParameter(f"unknown target '{t}'; known: {', '.join(TARGETS)}.", param_hint="--target")
     if pins is not None and board is None:
         raise click.UsageError("--pins needs --board ugv_autopilot.")
+    if clock_hz is not None and board is None:
+        raise click.UsageError("--clock-hz is the core clock of a board build; it needs --board.")
     d = _load(design)
-    g = _graph(d, mission)
+    g = _graph(d, mission, board, pins, clock_hz)
     targets = tuple(dict.fromkeys(targets)) or DEFAULT_TARGETS
     if board is not None:
         from .back.board_build import check_board
 
-        targets = tuple(dict.fromkeys((*targets, _board_check(check_board, g, board, pins, baud, strobe))))
+        check = functools.partial(check_board, clock_hz=clock_hz)
+        targets = tuple(dict.fromkeys((*targets, _board_check(check, g, board, pins, baud, strobe))))
     folder = Path(out) if out else Path("build") / d.name
     say = _say()
     with _output(folder, "build", force, reads=(design, pins)) as tmp, _tool_errors():
@@ -479,6 +506,7 @@ def build(
                 synth=not no_synth,
                 n_paths=paths,
                 progress=say,
+                clock_hz=clock_hz,
             )
     click.echo(f"wrote {folder}: {summary['verilog']}, design.json")
     if board is not None:
@@ -486,7 +514,7 @@ def build(
     for name, t in summary["targets"].items():
         verdict = "meets" if t["meets_clock"] else "FAILS"
         timing = (
-            f"Fmax {t['fmax_mhz']:.1f} MHz ({verdict} {d.clock_hz / 1e6:g} MHz, slack {t['worst_slack_ns']:+.3f} ns)"
+            f"Fmax {t['fmax_mhz']:.1f} MHz ({verdict} {g.clock_hz / 1e6:g} MHz, slack {t['worst_slack_ns']:+.3f} ns)"
             if t["fmax_mhz"] is not None
             else "no timed path"
         )
@@ -494,6 +522,15 @@ def build(
             f"  {name}: {timing}, {t['luts']} LUTs, {t['ffs']} FFs, {t['mults']} {t['mult_unit']}, "
             f"~{t['slices_est']} {t['packed_unit']}"
         )
+    if board is not None and bsum.get("routed") and "bitstream" in bsum and not bsum["meets_clock"]:
+        click.echo(
+            f"error: the routed board top reaches {bsum['fmax_mhz']:.1f} MHz, short of its "
+            f"{bsum['core_clock_hz'] / 1e6:.6g} MHz core clock: the bitstream would not work reliably. Ask for a "
+            "slower clock (--clock-hz) or a smaller design; the reports are in "
+            f"{folder / bsum['folder']}.",
+            err=True,
+        )
+        raise SystemExit(1)
 
 
 @cli.command()
@@ -522,6 +559,17 @@ def build(
     is_flag=True,
     help="No board: serve the board top's Verilog (Verilator) on a pseudo-terminal and fly against it.",
 )
+@click.option(
+    "--board",
+    help="The board the controller was built for (as in `ugvhdl build --board`): the host's bit-true model and "
+    "the simulated board are then made for its family and core clock [the design's own].",
+)
+@click.option("--pins", type=click.Path(dir_okay=False), help="Pin file of the board (ugv_autopilot only).")
+@click.option(
+    "--clock-hz",
+    type=click.FloatRange(min=1e6, max=1e9),
+    help="The --clock-hz the board was built with [the board's oscillator].",
+)
 @_force
 def hil(
     design: str,
@@ -534,6 +582,9 @@ def hil(
     time_limit: float | None,
     no_plots: bool,
     simulate: bool,
+    board: str | None,
+    pins: str | None,
+    clock_hz: float | None,
     force: bool,
 ) -> None:
     """Hardware in the loop: the truck on this PC, the controller on the board, one frame per sample.
@@ -541,7 +592,9 @@ def hil(
     Writes the same OUT/trace.csv, OUT/summary.json and plots as `ugvhdl simulate` (backend 'hil'; the raw
     inputs, outputs and waypoint columns are comparable bit for bit with the 'fixed' backend), and
     OUT/hil.json with the link statistics. The board must run this design's board build
-    (`ugvhdl build DESIGN --board NAME --mission MISSION --baud BAUD`, strobe 'frame').
+    (`ugvhdl build DESIGN --board NAME --mission MISSION --baud BAUD`, strobe 'frame'); give the same --board
+    (and --clock-hz), so that the host's bit-true model is the graph the board was built from (an iCE40 board's
+    gains are 16 bits wide where the design leaves their format open).
     """
     import contextlib
     import json
@@ -552,11 +605,13 @@ def hil(
 
     if (port is None) == (not simulate):
         raise click.UsageError("give the board's serial port with --port, or --simulate to fly without a board.")
+    if (pins is not None or clock_hz is not None) and board is None:
+        raise click.UsageError("--pins and --clock-hz describe a board build; they need --board.")
     d = _load(design)
-    g = _graph(d, mission)
+    g = _graph(d, mission, board, pins, clock_hz)
     board_kw = {}
     if simulate and click.get_current_context().get_parameter_source("baud") is not ParameterSource.DEFAULT:
-        board_kw["divisor"] = _divisor(d.clock_hz, baud)  # the simulated board runs at the given rate
+        board_kw["divisor"] = _divisor(g.clock_hz, baud)  # the simulated board runs at the given rate
     folder = Path(out) if out else Path("build") / "sim" / f"{d.name}-{g.mission.name}-hil"
     progress = _Progress(f"{g.mission.name} [hil]")
     server = None
@@ -644,7 +699,9 @@ def _echo_open_board(folder: Path, b: dict) -> None:
     files = f"{b['bitstream']}, program.sh, report.json" if "bitstream" in b else "the Amaranth build plan"
     click.echo(
         f"  board {b['board']} ({b['part']}): {folder / b['folder']}: {files}, board.json; "
-        f"{b['board_clock_hz'] / 1e6:g} MHz board clock, "
+        f"{b['board_clock_hz'] / 1e6:g} MHz board clock"
+        + (f" -> {b['pll']['primitive']} PLL -> {b['core_clock_hz'] / 1e6:.6g} MHz core clock" if b["pll"] else "")
+        + ", "
         f"{b['baud']:g} baud (divisor {b['uart_divisor']}), strobe '{b['strobe']}'"
     )
     for note in b["notes"]:
@@ -654,7 +711,7 @@ def _echo_open_board(folder: Path, b: dict) -> None:
         used = ", ".join(f"{k} {v['used']}/{v['available']}" for k, v in b["routed_utilization"].items())
         click.echo(
             f"  board top on {b['target']}, routed: Fmax {b['fmax_mhz']:.1f} MHz ({verdict} "
-            f"{b['board_clock_hz'] / 1e6:g} MHz, slack {b['worst_slack_ns']:+.3f} ns; estimate "
+            f"{b['core_clock_hz'] / 1e6:.6g} MHz, slack {b['worst_slack_ns']:+.3f} ns; estimate "
             f"{b['fmax_estimate_mhz']:.1f} MHz); {used}"
         )
         click.echo(f"  program the board with: sh {folder / b['folder'] / 'program.sh'}  ({b['program']})")

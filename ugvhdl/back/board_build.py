@@ -12,9 +12,14 @@ the bitstream (``top.bin``/``top.bit``) right here; ``report.json`` carries the 
 Beside them go ``board.json`` (the board clock, the UART divisor, the sample divider, both frame layouts)
 and ``README.txt`` with the tool and HIL steps.
 
-The board clock is not the design's ``clock_hz``: the controller's timing is in cycles, so it runs at any
-clock, but the UART divisor and the sample-period divider are computed from the board's own clock, and
-the notes say so when the two differ (the Spartan-3AN Starter Kit has 50 MHz, the design says 100 MHz).
+The core clock of a board build is the board's oscillator, or, with ``clock_hz`` (``--clock-hz``), the
+output of the board's PLL nearest that frequency (iCE40 ``SB_PLL40_PAD``, ECP5 ``EHXPLLL``; the
+parameters as icepll/ecppll compute them, :mod:`ugvhdl.back.pll`). The design's own ``clock_hz`` is the
+thesis part's clock and is not taken over: :func:`board_graph` builds the controller for the board's
+family and speed grade at the core clock (gain widths, the schedule's operation delays and budget), and
+the UART divisor and the sample-period divider count cycles of that clock; the notes say when it differs
+from the design's. A routed build whose Fmax misses the core clock says so (``meets_clock`` false; the CLI
+exits with 1).
 """
 
 from __future__ import annotations
@@ -27,18 +32,20 @@ from typing import Any
 
 from boards import BoardError, get_board
 
-from ..ir import Graph
+from ..ir import Graph, build_graph
 from ..link.frame import FrameCodec
 from ..rtl.board import DEFAULT_BAUD, FLAG_RESTART, STROBES, BoardTop, sample_cycles
 from ..rtl.uart import baud_divisor
+from ..spec.design import Design
 from .build import TARGETS, block_of, owner_of, resource_lines, resource_summary, timing_json, timing_lines
 from .devices import device
 from .family import family
+from .pll import Pll, pll_for
 from .pnr import routed_timing, routed_utilization
 from .synth import Netlist, resources, synthesize
 from .timing import advise, analyze, histogram_text
 
-__all__ = ["board_build", "board_platform", "board_target", "check_board"]
+__all__ = ["board_build", "board_clock", "board_graph", "board_platform", "board_target", "check_board"]
 
 _TOP = "top"
 
@@ -61,6 +68,37 @@ def board_target(platform) -> str:
     return name
 
 
+def board_clock(platform, clock_hz: float | None = None) -> tuple[float, Pll | None]:
+    """The clock the core gets on ``platform`` and the PLL that makes it (None: the oscillator itself).
+
+    ``clock_hz`` None or the oscillator's frequency: the oscillator. Anything else: the PLL setting nearest
+    ``clock_hz`` (``ValueError`` where the family's PLL cannot make it, or the board's family has none here);
+    the core gets the achieved frequency, which may differ from ``clock_hz`` by the PLL's resolution.
+    """
+    osc = float(platform.default_clk_frequency)
+    if clock_hz is None or float(clock_hz) == osc:
+        return osc, None
+    pll = pll_for(platform.yosys_family, osc, float(clock_hz))
+    return pll.f_out_hz, pll
+
+
+def board_graph(
+    design: Design,
+    mission: str | None,
+    board: str,
+    *,
+    pins: str | os.PathLike | None = None,
+    clock_hz: float | None = None,
+) -> Graph:
+    """The controller graph of ``design`` as a board build makes it: for the board's family and speed grade
+    (gain widths, operation delays) and for the core clock of :func:`board_clock`. ``ugvhdl hil`` builds the
+    same graph, so the host's bit-true model is the one the board runs."""
+    platform = board_platform(board, pins)
+    core_hz, _pll = board_clock(platform, clock_hz)
+    target = TARGETS[board_target(platform)]
+    return build_graph(design, mission, family=target.family, speed=target.speed, clock_hz=core_hz)
+
+
 def check_board(
     graph: Graph,
     board: str,
@@ -68,16 +106,17 @@ def check_board(
     pins: str | os.PathLike | None = None,
     baud: float = DEFAULT_BAUD,
     strobe: str = "frame",
+    clock_hz: float | None = None,
 ) -> str:
     """Check a board build's options before anything is built; returns the board's build target.
 
     :class:`boards.BoardError` (or ``DesignErrors`` of a pin file) for the board, ``ValueError`` for a baud
-    rate or sample period that the board's clock cannot make, or an unknown strobe.
+    rate, sample period or core clock that the board's clock cannot make, or an unknown strobe.
     """
     platform = board_platform(board, pins)
-    clk = platform.default_clk_frequency
+    clk, pll = board_clock(platform, clock_hz)
     baud_divisor(clk, baud)
-    sample_cycles(graph, clk)
+    sample_cycles(graph, clk, exact=pll is None)
     if strobe not in STROBES:
         raise ValueError(f"The sample strobe must be one of {', '.join(STROBES)}, not {strobe!r}.")
     return board_target(platform)
@@ -107,17 +146,41 @@ def _facts(graph: Graph, board: str, platform, top: BoardTop) -> dict[str, Any]:
     d = graph.design
     core = top.core
     clk = core.clk_hz
+    pll = top.pll
     latency = graph.cycles_to_done
     sensor, response = FrameCodec(core.rx_fields), FrameCodec(core.tx_fields)
     notes = []
+    source = (
+        f"the board's {clk / 1e6:g} MHz oscillator"
+        if pll is None
+        else f"the {pll.primitive} PLL: {clk / 1e6:.6g} MHz from the {pll.f_in_hz / 1e6:g} MHz oscillator "
+        f"(asked for {pll.f_requested_hz / 1e6:g} MHz)"
+    )
     if clk != d.clock_hz:
         notes.append(
-            f"The board clock is {clk / 1e6:g} MHz, the design says {d.clock_hz / 1e6:g} MHz. The controller's "
-            f"timing is in clock cycles, so it works unchanged ({latency} cycles from start to done: "
-            f"{latency / clk * 1e9:g} ns here instead of {latency / d.clock_hz * 1e9:g} ns), but the UART "
-            f"divisor ({core.divisor} for {core.baud:g} baud) and the sample-period divider "
-            f"({core.sample_period_cycles} cycles for {d.sample_period:g} s) are computed from the board's "
-            f"{clk / 1e6:g} MHz."
+            f"The core runs at {source}; the design says {d.clock_hz / 1e6:g} MHz. The controller's timing is in "
+            f"clock cycles ({latency} from start to done: {latency / clk * 1e9:g} ns here instead of "
+            f"{latency / d.clock_hz * 1e9:g} ns), and the UART divisor ({core.divisor} for {core.baud:g} baud) "
+            f"and the sample-period divider ({core.sample_period_cycles} cycles for {d.sample_period:g} s) count "
+            f"cycles of the core's clock."
+        )
+    if graph.clock_hz != clk:
+        notes.append(
+            f"The controller was scheduled for {graph.clock_hz / 1e6:g} MHz, not for the core's {clk / 1e6:.6g} MHz "
+            "(build it with ugvhdl.back.board_build.board_graph)."
+        )
+    elif graph.family is not None:
+        notes.append(
+            f"The controller is built for {family(graph.family).title} at {clk / 1e6:.6g} MHz: gains of "
+            f"{family(graph.family).mult_width} bits where the design leaves their format open, and a schedule "
+            "made with that family's operation delays for that clock."
+        )
+    actual_period = core.sample_period_cycles / clk
+    if abs(actual_period - d.sample_period) > 1e-12 * d.sample_period:
+        notes.append(
+            f"{d.sample_period:g} s is not a whole number of cycles at {clk / 1e6:.6g} MHz: the sample timer counts "
+            f"{core.sample_period_cycles} cycles, {actual_period:.9g} s "
+            f"({(actual_period / d.sample_period - 1) * 1e6:+.3g} ppm)."
         )
     actual = clk / core.divisor
     leds = {str(i): f"waypoint index bit {i}" for i in range(core.n_leds - 1)}
@@ -130,8 +193,11 @@ def _facts(graph: Graph, board: str, platform, top: BoardTop) -> dict[str, Any]:
         "target": board_target(platform),
         "family": platform.family,
         "yosys_family": platform.yosys_family,
-        "board_clock_hz": clk,
+        "board_clock_hz": float(platform.default_clk_frequency),
+        "core_clock_hz": clk,
+        "pll": None if pll is None else pll.to_json(),
         "design_clock_hz": d.clock_hz,
+        "graph": {"family": graph.family, "speed": graph.speed, "clock_hz": graph.clock_hz},
         "latency_cycles": latency,
         "baud": core.baud,
         "uart_divisor": core.divisor,
@@ -140,6 +206,7 @@ def _facts(graph: Graph, board: str, platform, top: BoardTop) -> dict[str, Any]:
         "strobe": core.strobe,
         "sample_period_s": d.sample_period,
         "sample_period_cycles": core.sample_period_cycles,
+        "sample_period_actual_s": actual_period,
         "leds": leds,
         "clear_errors": "button 0" if _has(platform, "button") else None,
         "sensor_frame": {"fields": _layout(sensor), "body_bytes": sensor.body_len, "flags_restart": FLAG_RESTART},
@@ -152,13 +219,27 @@ def _has(platform, name: str) -> bool:
     return any(n == name for (n, _num) in platform.resources)
 
 
+def _pll_text(facts: dict[str, Any]) -> str:
+    pll = facts["pll"]
+    if pll is None:
+        return ""
+    return f" -> {pll['primitive']} PLL -> core clock {facts['core_clock_hz'] / 1e6:.6g} MHz"
+
+
+def _clock_option(facts: dict[str, Any]) -> str:
+    """The ``--clock-hz`` a build (and the HIL host) needs to make the same core clock."""
+    pll = facts["pll"]
+    return "" if pll is None else f" --clock-hz {pll['requested_hz']:g}"
+
+
 def _readme(graph: Graph, facts: dict[str, Any], pins: str | None) -> str:
     d = graph.design
     design = d.path if not Path(d.path).is_absolute() else Path(d.path).name  # no paths of this machine
     pin_opt = f" --pins {pins}" if pins else ""
+    clock = _clock_option(facts)
     lines = [
         f"ugvhdl board build: design '{d.name}' (mission ROM '{graph.mission.name}') on {facts['board']}",
-        f"part {facts['part']}, board clock {facts['board_clock_hz'] / 1e6:g} MHz, "
+        f"part {facts['part']}, board clock {facts['board_clock_hz'] / 1e6:g} MHz{_pll_text(facts)}, "
         f"{facts['baud']:g} baud (divisor {facts['uart_divisor']}), sample strobe '{facts['strobe']}'",
         "",
         *facts["notes"],
@@ -169,9 +250,10 @@ def _readme(graph: Graph, facts: dict[str, Any], pins: str | None) -> str:
         "  then program top.bit with iMPACT over JTAG.",
         "",
         "Hardware in the loop, with the board on a serial port:",
-        f"  ugvhdl hil {design} --mission {graph.mission.name} --port /dev/ttyUSB0 --baud {facts['baud']:g}",
+        f"  ugvhdl hil {design} --mission {graph.mission.name} --board {facts['board']}{pin_opt}{clock} "
+        f"--port /dev/ttyUSB0 --baud {facts['baud']:g}",
         "",
-        f"(this build: ugvhdl build {design} --mission {graph.mission.name} --board {facts['board']}{pin_opt} "
+        f"(this build: ugvhdl build {design} --mission {graph.mission.name} --board {facts['board']}{pin_opt}{clock} "
         f"--baud {facts['baud']:g})",
     ]
     return "\n".join(lines) + "\n"
@@ -181,9 +263,11 @@ def _readme_open(graph: Graph, facts: dict[str, Any], platform, built: bool) -> 
     d = graph.design
     design = d.path if not Path(d.path).is_absolute() else Path(d.path).name  # no paths of this machine
     fam = family(platform.yosys_family)
+    clock = _clock_option(facts)
+    pin_opt = ""
     lines = [
         f"ugvhdl board build: design '{d.name}' (mission ROM '{graph.mission.name}') on {facts['board']}",
-        f"part {facts['part']}, board clock {facts['board_clock_hz'] / 1e6:g} MHz, "
+        f"part {facts['part']}, board clock {facts['board_clock_hz'] / 1e6:g} MHz{_pll_text(facts)}, "
         f"{facts['baud']:g} baud (divisor {facts['uart_divisor']}), sample strobe '{facts['strobe']}'",
         "",
         *facts["notes"],
@@ -200,9 +284,10 @@ def _readme_open(graph: Graph, facts: dict[str, Any], platform, built: bool) -> 
         "Amaranth's own build script for the same top (yosys, nextpnr, packer on the PATH): sh build_top.sh",
         "",
         "Hardware in the loop, with the board on a serial port:",
-        f"  ugvhdl hil {design} --mission {graph.mission.name} --port /dev/ttyUSB0 --baud {facts['baud']:g}",
+        f"  ugvhdl hil {design} --mission {graph.mission.name} --board {facts['board']}{pin_opt}{clock} "
+        f"--port /dev/ttyUSB0 --baud {facts['baud']:g}",
         "",
-        f"(this build: ugvhdl build {design} --mission {graph.mission.name} --board {facts['board']} "
+        f"(this build: ugvhdl build {design} --mission {graph.mission.name} --board {facts['board']}{clock} "
         f"--baud {facts['baud']:g})",
     ]
     return "\n".join(lines) + "\n"
@@ -218,7 +303,7 @@ def _report_text(graph: Graph, facts: dict[str, Any], res: dict[str, Any], timin
         *resource_lines(res),
         "",
         "Timing estimate (pre-place-and-route; trce in build_top.sh gives the real figures)",
-        *timing_lines(timing, facts["board_clock_hz"]),
+        *timing_lines(timing, facts["core_clock_hz"]),
     ]
     return "\n".join(lines) + "\n"
 
@@ -234,15 +319,20 @@ def board_build(
     synth: bool = True,
     n_paths: int = 10,
     progress: Callable[[str], None] | None = None,
+    clock_hz: float | None = None,
 ) -> dict[str, Any]:
     """Write the board project of ``board`` into the (new, empty) folder ``out``; returns its summary.
 
-    Raises :class:`boards.BoardError` for an unknown board or a bad pin file, ``ValueError`` for a baud rate
-    the board clock cannot make (see :func:`ugvhdl.rtl.uart.baud_divisor`) or an unknown strobe.
+    ``clock_hz``: the core clock to ask the board's PLL for (:func:`board_clock`; default the oscillator);
+    ``graph`` should come from :func:`board_graph` with the same options, else a note says what it was
+    scheduled for. Raises :class:`boards.BoardError` for an unknown board or a bad pin file, ``ValueError``
+    for a baud rate or core clock the board cannot make (see :func:`ugvhdl.rtl.uart.baud_divisor`) or an
+    unknown strobe.
     """
     say = progress or (lambda _m: None)
     platform = board_platform(board, pins)
-    top = BoardTop.for_platform(graph, platform, baud=baud, strobe=strobe)
+    _clk, pll = board_clock(platform, clock_hz)
+    top = BoardTop.for_platform(graph, platform, baud=baud, strobe=strobe, pll=pll)
     facts = _facts(graph, board, platform, top)
     fam = family(platform.yosys_family)
     routed = fam.pnr_tool is not None
@@ -273,7 +363,7 @@ def board_build(
     say(f"synthesising the board top for {facts['yosys_family']} (yosys synth_xilinx)")
     net = synthesize(plan.files[f"{_TOP}.v"], _TOP, platform.yosys_family)
     res = resources(net, device(platform.device))
-    period = 1e9 / facts["board_clock_hz"]
+    period = 1e9 / facts["core_clock_hz"]
     rep = analyze(net, platform.yosys_family, f"-{platform.speed}", period, n_paths)
     timing = timing_json(graph, rep, net, _owner)
     guidance = advise(rep.paths[0], block_of(graph, net, _owner), clock_period_ns=period) if rep.paths else None
@@ -281,7 +371,7 @@ def board_build(
         "target": {**TARGETS[facts["target"]].to_json(), "board": board},
         "design": graph.design.name,
         "mission": graph.mission.name,
-        "clock_mhz": facts["board_clock_hz"] / 1e6,
+        "clock_mhz": facts["core_clock_hz"] / 1e6,
         "latency_cycles": facts["latency_cycles"],
         "resources": res,
         "timing": timing,
@@ -321,7 +411,7 @@ def _open_board(graph, out: Path, platform, plan, facts, summary, n_paths: int, 
     fam = family(platform.yosys_family)
     target = TARGETS[facts["target"]]
     dev = device(target.device)
-    period = 1e9 / facts["board_clock_hz"]
+    period = 1e9 / facts["core_clock_hz"]
     constraints = next(n for n in sorted(plan.files) if n.endswith((".pcf", ".lpf")))
     with tempfile.TemporaryDirectory(prefix="ugvhdl-pnr-") as tmp:
         work = Path(tmp)
@@ -345,6 +435,13 @@ def _open_board(graph, out: Path, platform, plan, facts, summary, n_paths: int, 
         untimed_through_ns=None if untimed is None else rep.delay_model["params"][untimed]["value_ns"],
     )
     timing = _with_blocks(graph, timing, net)
+    core_mhz = facts["core_clock_hz"] / 1e6
+    for name, clock in timing["clocks"].items():
+        if abs(clock["constraint_mhz"] - core_mhz) > 0.01:
+            timing.setdefault("warnings", []).append(
+                f"nextpnr constrained the clock {name} to {clock['constraint_mhz']:g} MHz, not to the core's "
+                f"{core_mhz:.6g} MHz; Fmax and slack here are against the core clock."
+            )
     routed_util = routed_utilization(run.report)
     guidance = advise(rep.paths[0], block_of(graph, net, _owner), clock_period_ns=period) if rep.paths else None
     program = platform.program_command
@@ -357,7 +454,7 @@ def _open_board(graph, out: Path, platform, plan, facts, summary, n_paths: int, 
         "target": {**target.to_json(), "board": facts["board"]},
         "design": graph.design.name,
         "mission": graph.mission.name,
-        "clock_mhz": facts["board_clock_hz"] / 1e6,
+        "clock_mhz": facts["core_clock_hz"] / 1e6,
         "latency_cycles": facts["latency_cycles"],
         "resources": res,
         "resources_routed": routed_util,
@@ -413,7 +510,8 @@ def _open_report_text(graph: Graph, facts: dict[str, Any], report: dict[str, Any
     lines = [
         f"ugvhdl board report: design '{graph.design.name}' on {facts['board']} ({facts['target']})",
         "  the whole board top: controller core, UART link, strobe logic, I/O buffers",
-        f"  board clock {facts['board_clock_hz'] / 1e6:g} MHz; bitstream {report['bitstream']} "
+        f"  board clock {facts['board_clock_hz'] / 1e6:g} MHz, core clock {facts['core_clock_hz'] / 1e6:.6g} MHz; "
+        f"bitstream {report['bitstream']} "
         f"(program: {report['program']})",
         "",
         f"Routed utilisation ({', '.join(report['tools'])})",
@@ -423,14 +521,14 @@ def _open_report_text(graph: Graph, facts: dict[str, Any], report: dict[str, Any
         ),
         "",
         "Routed timing (nextpnr)",
-        *timing_lines(timing, facts["board_clock_hz"]),
+        *timing_lines(timing, facts["core_clock_hz"]),
         *(f"  warning: {w}" for w in timing.get("warnings", [])),
         "",
         f"Resources before place and route ({family(report['resources']['family']).synth_pass}; packing estimated)",
         *resource_lines(report["resources"]),
         "",
         "Timing estimate of the same netlist (pre-place-and-route; see docs/timing-model.md)",
-        *timing_lines(est, facts["board_clock_hz"]),
+        *timing_lines(est, facts["core_clock_hz"]),
         "",
         "Estimate against routed: " + ", ".join(f"{k} {v}" for k, v in sorted(err.items())),
         "",

@@ -175,14 +175,14 @@ def _report_text(graph: Graph, target: Target, res: dict[str, Any], timing: dict
     lines = [
         f"ugvhdl build report: design '{d.name}' (mission ROM '{graph.mission.name}') on {target.name}",
         f"  {target.board}",
-        f"  clock {d.clock_hz / 1e6:g} MHz, {graph.cycles_to_done} cycles from start to done",
+        f"  clock {graph.clock_hz / 1e6:g} MHz, {graph.cycles_to_done} cycles from start to done",
         "",
         f"Resources ({family(target.family).synth_pass}, out of context; "
         f"{family(target.family).packed_unit} are an estimate)",
         *resource_lines(res),
         "",
         "Timing estimate (pre-place-and-route; see docs/timing-model.md)",
-        *timing_lines(timing, d.clock_hz),
+        *timing_lines(timing, graph.clock_hz),
     ]
     if advice is not None:
         lines += ["", "Guidance for the worst path", f"  {advice.summary}"]
@@ -237,7 +237,7 @@ def build(
     summary: dict[str, Any] = {"verilog": f"{name}.v", "targets": {}}
     if not synth:
         return summary
-    period = 1e9 / d.clock_hz
+    period = 1e9 / graph.clock_hz
     for t, net, res, rep in estimate(verilog, name, targets, period, n_paths, say):
         timing = timing_json(graph, rep, net)
         advice = advise(rep.paths[0], block_of(graph, net), clock_period_ns=period) if rep.paths else None
@@ -249,7 +249,7 @@ def build(
             "target": t.to_json(),
             "design": name,
             "mission": graph.mission.name,
-            "clock_mhz": d.clock_hz / 1e6,
+            "clock_mhz": graph.clock_hz / 1e6,
             "latency_cycles": graph.cycles_to_done,
             "resources": res,
             "timing": timing,

@@ -13,9 +13,9 @@ from __future__ import annotations
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from ._lattice import LatticeFamily
+from ._lattice import LatticeFamily, _lattice_op_delay
 from .devices import Capacity, DelayParam, DelayTable, Device
-from .family import CellTiming, RoutedRun, drivers, inputs, outputs, param_str, pin_bus, register_family
+from .family import CellTiming, OpDelays, RoutedRun, drivers, inputs, outputs, param_str, pin_bus, register_family
 
 if TYPE_CHECKING:
     from .synth import Cell, Netlist
@@ -179,6 +179,30 @@ class Ecp5Family(LatticeFamily):
         }
 
     # -- timing ------------------------------------------------------------------------------------------
+
+    def op_delays(self, speed: str) -> OpDelays:
+        """Operations as ``synth_ecp5`` maps them, from the same Trellis delays the estimate walks: an add,
+        subtract or comparison is a CCU2C chain (``Tccu_co`` into the chain, ``Tccu_ci_co`` per further CCU2C
+        of two bits, ``Tccu_ci_s1`` out to the last sum bit), a multiplexer or a gate one LUT4, a product the
+        MULT18X18D (``Tmult``, plus the adder that joins partial products when an operand is wider than 18
+        bits), a saturation two LUT levels and a multiplexer, a table a LUT with the PFUMX and L6MUX21 of its
+        slice; every op output drives one net. Shifts, truncations that cannot overflow and constants are
+        wires."""
+        from ..ops.schedule import is_addsub
+
+        t = self.delay_table(self.norm_speed(speed))
+        net = t.ns("net_base") + t.ns("net_log2fo")
+        lut = t.ns("Tlut") + net
+
+        def carry(width: int) -> float:
+            return t.ns("Tccu_co") + max(-(-width // 2) - 1, 0) * t.ns("Tccu_ci_co") + t.ns("Tccu_ci_s1") + net
+
+        return OpDelays(
+            _lattice_op_delay(
+                carry, lut, t.ns("Tmult") + net, lut + t.ns("Tpfumx") + t.ns("Tl6mux"), self.mult_width, is_addsub
+            ),
+            t.ns("Tcko") + t.ns("Tsu") + net,
+        )
 
     def cell_timing(self, cell: Cell, table: DelayTable) -> CellTiming:
         t = table

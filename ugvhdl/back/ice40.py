@@ -13,9 +13,9 @@ from __future__ import annotations
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from ._lattice import LatticeFamily
+from ._lattice import LatticeFamily, _lattice_op_delay
 from .devices import Capacity, DelayParam, DelayTable, Device
-from .family import CellTiming, RoutedRun, drivers, inputs, outputs, param_int, register_family
+from .family import CellTiming, OpDelays, RoutedRun, drivers, inputs, outputs, param_int, register_family
 
 if TYPE_CHECKING:
     from .synth import Cell, Netlist
@@ -200,6 +200,28 @@ class Ice40Family(LatticeFamily):
         }
 
     # -- timing ------------------------------------------------------------------------------------------
+
+    def op_delays(self, speed: str) -> OpDelays:
+        """Operations as ``synth_ice40`` maps them, from the same IceStorm delays the estimate walks: an add,
+        subtract or comparison is a carry chain (``Tcarry_i0`` into the chain, ``Tcarry_ci`` per further bit,
+        the last sum LUT through its carry input ``Tlut3``), a multiplexer or a gate one LUT4 (its slowest
+        input, ``Tlut0``), a product the SB_MAC16 (``Tmac``, plus the adder that joins partial products when an
+        operand is wider than 16 bits), a saturation two LUT levels and a multiplexer, a table two LUT levels
+        (iCE40 has no wide-function multiplexers); every op output drives one net. Shifts, truncations that
+        cannot overflow and constants are wires."""
+        from ..ops.schedule import is_addsub
+
+        t = self.delay_table(self.norm_speed(speed))
+        net = t.ns("net_base") + t.ns("net_log2fo")
+        lut = t.ns("Tlut0") + net
+
+        def carry(width: int) -> float:
+            return t.ns("Tcarry_i0") + max(width - 1, 0) * t.ns("Tcarry_ci") + t.ns("Tlut3") + net
+
+        return OpDelays(
+            _lattice_op_delay(carry, lut, t.ns("Tmac") + net, 2 * lut, self.mult_width, is_addsub),
+            t.ns("Tcko") + t.ns("Tsu") + net,
+        )
 
     def cell_timing(self, cell: Cell, table: DelayTable) -> CellTiming:
         t = table

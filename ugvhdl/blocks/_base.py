@@ -131,12 +131,19 @@ class Block(ABC):
         mission: MissionSpec,
         gain_width: int | None = None,
         family: str | None = None,
+        *,
+        speed: str | None = None,
+        clock_hz: float | None = None,
     ) -> None:
         self.spec = spec
         #: Bits of a gain whose format the design leaves open (the family's multiplier operand width).
         self.gain_width = default_gain_width() if gain_width is None else gain_width
         #: The family whose operation delays the schedule uses (the thesis' family by default).
         self.family = family
+        #: Its speed grade (the family's first, or the thesis' -7, by default) and the clock the schedule is
+        #: made for (the design's ``clock_hz`` by default; a board build gives the clock its core gets).
+        self.speed = speed
+        self.clock_hz = design.clock_hz if clock_hz is None else float(clock_hz)
         self.name = spec.name
         self.p = spec.params
         self.design = design
@@ -312,8 +319,9 @@ def _schedule(block: Block, dp: Datapath) -> Schedule:
     from ..back.family import DEFAULT_FAMILY, DEFAULT_SPEED, family
 
     fam = family(block.family or DEFAULT_FAMILY)
+    speed = block.speed or (DEFAULT_SPEED if fam.name == DEFAULT_FAMILY else fam.speed_grades()[0])
     try:
-        timing = fam.op_delays(DEFAULT_SPEED if fam.name == DEFAULT_FAMILY else fam.speed_grades()[0])
+        timing = fam.op_delays(speed)
     except NotImplementedError:
         timing = family(DEFAULT_FAMILY).op_delays(DEFAULT_SPEED)
-    return schedule(dp, timing.delay, timing.budget_ns(1e9 / block.design.clock_hz))
+    return schedule(dp, timing.delay, timing.budget_ns(1e9 / block.clock_hz))

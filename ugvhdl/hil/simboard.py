@@ -48,7 +48,8 @@ class SimulatedBoard:
 
     ``write(data)`` queues bytes for ``rx``; ``run(max_cycles)`` clocks the model until it waits for the host
     (or for at most ``max_cycles``) and returns the bytes it sent on ``tx``. ``leds`` and ``cycles`` show
-    its state. The clock is the design's ``clock_hz`` and the bit time ``divisor`` cycles.
+    its state. The clock is the graph's (the design's ``clock_hz``, or the core clock of a board build) and the
+    bit time ``divisor`` cycles.
     """
 
     def __init__(
@@ -61,7 +62,7 @@ class SimulatedBoard:
         cache_dir: Path | None = None,
         progress: Callable[[str], None] | None = None,
     ) -> None:
-        clk_hz = graph.design.clock_hz
+        clk_hz = graph.clock_hz
         self.divisor = divisor
         self.strobe = strobe
         kw = {} if sample_period_cycles is None else {"sample_period_cycles": sample_period_cycles}

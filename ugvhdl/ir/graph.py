@@ -115,6 +115,20 @@ class Graph:
     latency: int  # cycles from the input registers to the output registers
     #: Warnings and notes of the blocks (constants that lost their value, gains given per second), in file order.
     remarks: list[DesignWarning] = field(default_factory=list)
+    #: The family and speed grade the schedule and the gain widths are made for (None: the thesis' family).
+    family: str | None = None
+    speed: str | None = None
+    #: The clock the core runs at: the design's ``clock_hz`` unless a board build gives its own.
+    clock_hz: float = 0.0
+
+    def __post_init__(self) -> None:
+        if not self.clock_hz:
+            self.clock_hz = self.design.clock_hz
+
+    @property
+    def cycles_per_sample(self) -> int:
+        """Clock cycles of one sample period at the core's clock."""
+        return round(self.clock_hz * self.design.sample_period)
 
     @property
     def cycles_to_done(self) -> int:
@@ -152,7 +166,13 @@ class Graph:
         return {f"{b.name}.{k}": f for b in self.blocks.values() for k, f in b.state_formats.items()}
 
     def summary(self) -> dict[str, Any]:
+        built_for = (
+            {"built_for": {"family": self.family, "speed": self.speed, "clock_hz": self.clock_hz}}
+            if self.family is not None or self.clock_hz != self.design.clock_hz
+            else {}
+        )
         return {
+            **built_for,
             "mission": self.mission.name,
             "latency_cycles": self.latency,
             "min_sample_interval_cycles": self.min_interval,
@@ -279,11 +299,21 @@ def _initial_outside(design: Design) -> list[DesignWarning]:
     return out
 
 
-def build_graph(design: Design, mission: str | None = None, *, family: str | None = None) -> Graph:
+def build_graph(
+    design: Design,
+    mission: str | None = None,
+    *,
+    family: str | None = None,
+    speed: str | None = None,
+    clock_hz: float | None = None,
+) -> Graph:
     """Run the passes for one mission (the planner's waypoint ROM); the default is the design's first mission.
 
     ``family`` (``ugvhdl.back.family``) sets the width of the gains whose format the design leaves open to
-    that family's multiplier operand (iCE40: 16 bits); the default is the thesis' family (18 bits).
+    that family's multiplier operand (iCE40: 16 bits) and the operation delays the schedule uses, at
+    ``speed`` (the family's first grade by default); the default is the thesis' family (18 bits, -7).
+    ``clock_hz`` is the clock the core runs at (a board's oscillator or PLL), for the schedule and the
+    cycles of a sample period; the design's ``clock_hz`` by default.
     """
     if mission is None:
         mission = next(iter(design.missions))
@@ -299,7 +329,11 @@ def build_graph(design: Design, mission: str | None = None, *, family: str | Non
         from ..back.family import family as get_family
 
         gain_width = get_family(family).mult_width
-    blocks = {name: BLOCK_TYPES[specs[name].type](specs[name], design, ms, gain_width, family) for name in order}
+    clock = design.clock_hz if clock_hz is None else float(clock_hz)
+    blocks = {
+        name: BLOCK_TYPES[specs[name].type](specs[name], design, ms, gain_width, family, speed=speed, clock_hz=clock)
+        for name in order
+    }
 
     formats: dict[str, Format] = {name: p.format for name, p in design.inputs.items()}
     errors: list[DesignError] = []
@@ -374,15 +408,15 @@ def build_graph(design: Design, mission: str | None = None, *, family: str | Non
     for e in edges:
         target = latency if e.dst.block is None else start[e.dst.block]
         balanced.append(Edge(e.src, e.dst, e.conn, target - ready(e.src)))
-    graph = Graph(design, ms, blocks, balanced, formats, start, latency)
+    graph = Graph(design, ms, blocks, balanced, formats, start, latency, family=family, speed=speed, clock_hz=clock)
     need = graph.cycles_to_done
-    if design.cycles_per_sample < need:
+    if graph.cycles_per_sample < need:
         node = design.root.value.get("sample_period")
         raise DesignErrors(
             [
                 DesignError(
                     f"the controller needs {need} clock cycles from start to done, but a sample period of "
-                    f"{design.sample_period:g} s at {design.clock_hz:g} Hz has only {design.cycles_per_sample}.",
+                    f"{design.sample_period:g} s at {clock:g} Hz has only {graph.cycles_per_sample}.",
                     node.loc if node is not None else None,
                 )
             ]

@@ -32,11 +32,12 @@ LEDs: the top LED shows the sticky link error (a frame was dropped), the others 
 
 from __future__ import annotations
 
-from amaranth.hdl import Elaboratable, Module, ResetInserter, Signal, Value
+from amaranth.hdl import ClockDomain, ClockSignal, Const, Elaboratable, Instance, Module, ResetInserter, Signal, Value
 from amaranth.lib import io, wiring
 from amaranth.lib.cdc import FFSynchronizer
 from amaranth.lib.wiring import In, Out
 
+from ..back.pll import Pll
 from ..ir import Graph
 from ..link.frame import Field
 from .controller import ControllerTop, controller_signature, signature_ports
@@ -78,10 +79,14 @@ def response_fields(graph: Graph) -> list[Field]:
     return [*_core_fields(graph, "out", "done"), Field("link_errors", ERROR_COUNT_WIDTH)]
 
 
-def sample_cycles(graph: Graph, clk_hz: float) -> int:
-    """Clock cycles of one sample period at ``clk_hz`` (the board clock, not the design's)."""
+def sample_cycles(graph: Graph, clk_hz: float, *, exact: bool = True) -> int:
+    """Clock cycles of one sample period at ``clk_hz`` (the clock the core gets, not the design's).
+
+    ``exact``: the period must be a whole number of cycles (an oscillator's clock); without it the count is
+    rounded (a PLL's clock, whose frequency is a ratio of the oscillator's: the board notes say the rounding).
+    """
     n = round(graph.design.sample_period * clk_hz)
-    if n < 1 or abs(n - graph.design.sample_period * clk_hz) > 1e-6 * n:
+    if n < 1 or (exact and abs(n - graph.design.sample_period * clk_hz) > 1e-6 * n):
         raise ValueError(
             f"The sample period {graph.design.sample_period:g} s is not a whole number of cycles of a "
             f"{clk_hz:g} Hz clock."
@@ -109,6 +114,7 @@ class BoardCore(wiring.Component):
         strobe: str = "frame",
         n_leds: int = 4,
         sample_period_cycles: int | None = None,
+        exact_sample_period: bool = True,
     ) -> None:
         if strobe not in STROBES:
             raise ValueError(f"The sample strobe must be one of {', '.join(STROBES)}, not {strobe!r}.")
@@ -121,7 +127,9 @@ class BoardCore(wiring.Component):
         self.strobe = strobe
         self.n_leds = n_leds
         self.sample_period_cycles = (
-            sample_cycles(graph, clk_hz) if sample_period_cycles is None else int(sample_period_cycles)
+            sample_cycles(graph, clk_hz, exact=exact_sample_period)
+            if sample_period_cycles is None
+            else int(sample_period_cycles)
         )
         # Two cycles beyond start to done: ``go`` registers the strobe a cycle before ``start``, and
         # ``computing`` clears a cycle after ``done``; the next strobe must come after both.
@@ -210,7 +218,10 @@ class BoardCore(wiring.Component):
 
 class BoardTop(Elaboratable):
     """:class:`BoardCore` on a board: its default clock, ``uart`` 0, every ``led`` it has, ``button`` 0
-    (if any) to clear the link error. ``clk_hz`` must be the platform's default clock frequency."""
+    (if any) to clear the link error. ``clk_hz`` must be the platform's default clock frequency, or, with
+    ``pll`` (:mod:`ugvhdl.back.pll`), the PLL's output: the top then clocks the core from the PLL, fed by the
+    oscillator's pad, and holds the core in reset until the PLL has locked (and 15 us more, as Amaranth's own
+    iCE40 reset does for the block RAMs)."""
 
     def __init__(
         self,
@@ -220,29 +231,41 @@ class BoardTop(Elaboratable):
         baud: float = DEFAULT_BAUD,
         strobe: str = "frame",
         n_leds: int = 0,
+        pll: Pll | None = None,
     ) -> None:
         self.graph = graph
-        self.core = BoardCore(graph, clk_hz=clk_hz, baud=baud, strobe=strobe, n_leds=n_leds)
+        self.pll = pll
+        if pll is not None and pll.f_out_hz != float(clk_hz):
+            raise ValueError(f"The PLL makes {pll.f_out_hz:g} Hz, but the top was asked for {clk_hz:g} Hz.")
+        self.core = BoardCore(
+            graph, clk_hz=clk_hz, baud=baud, strobe=strobe, n_leds=n_leds, exact_sample_period=pll is None
+        )
 
     @classmethod
-    def for_platform(cls, graph: Graph, platform, *, baud: float = DEFAULT_BAUD, strobe: str = "frame") -> BoardTop:
-        """The top for ``platform``: its clock frequency and its number of LEDs."""
+    def for_platform(
+        cls, graph: Graph, platform, *, baud: float = DEFAULT_BAUD, strobe: str = "frame", pll: Pll | None = None
+    ) -> BoardTop:
+        """The top for ``platform``: its clock frequency (or the PLL's) and its number of LEDs."""
         return cls(
             graph,
-            clk_hz=platform.default_clk_frequency,
+            clk_hz=platform.default_clk_frequency if pll is None else pll.f_out_hz,
             baud=baud,
             strobe=strobe,
             n_leds=_count(platform, "led"),
+            pll=pll,
         )
 
     def elaborate(self, platform) -> Module:
         m = Module()
         core = self.core
-        if platform is not None and platform.default_clk_frequency != core.clk_hz:
+        board_hz = core.clk_hz if self.pll is None else self.pll.f_in_hz
+        if platform is not None and platform.default_clk_frequency != board_hz:
             raise ValueError(
                 f"The board clock is {platform.default_clk_frequency:g} Hz, but the top was made for "
-                f"{core.clk_hz:g} Hz; use BoardTop.for_platform()."
+                f"{board_hz:g} Hz; use BoardTop.for_platform()."
             )
+        if self.pll is not None:
+            _pll_domain(m, platform, self.pll)
         m.submodules.board = core
         uart = platform.request("uart", 0, dir="-")
         m.submodules.uart_rx = rx = io.Buffer("i", uart.rx)
@@ -255,6 +278,81 @@ class BoardTop(Elaboratable):
             m.submodules.button_0 = button = io.Buffer("i", platform.request("button", 0, dir="-"))
             m.submodules.clear_sync = FFSynchronizer(button.i, core.clear_errors)
         return m
+
+
+def _pll_domain(m: Module, platform, pll: Pll) -> None:
+    """The ``sync`` domain from ``pll``, fed by the pad of the platform's default clock, in reset until the
+    PLL has locked and 15 us have passed (a reset-less counter in the PLL's clock)."""
+    pad = platform.request(platform.default_clk, dir="-")
+    m.domains.sync = sync = ClockDomain("sync")
+    m.domains.por = ClockDomain("por", reset_less=True)
+    core_clk = Signal()  # the PLL's output
+    locked = Signal()
+    p = pll.params
+    if pll.primitive == "SB_PLL40_PAD":
+        m.submodules.pll = Instance(
+            "SB_PLL40_PAD",
+            p_FEEDBACK_PATH=p["FEEDBACK_PATH"],
+            p_DIVR=Const(p["DIVR"], 4),
+            p_DIVF=Const(p["DIVF"], 7),
+            p_DIVQ=Const(p["DIVQ"], 3),
+            p_FILTER_RANGE=Const(p["FILTER_RANGE"], 3),
+            io_PACKAGEPIN=pad.io,
+            i_RESETB=Const(1),
+            i_BYPASS=Const(0),
+            o_PLLOUTGLOBAL=core_clk,
+            o_LOCK=locked,
+        )
+    elif pll.primitive == "EHXPLLL":
+        m.submodules.clk_buf = clk_buf = io.Buffer("i", pad)
+        mhz = {"FREQUENCY_PIN_CLKI": f"{pll.f_in_hz / 1e6:g}", "FREQUENCY_PIN_CLKOP": f"{pll.f_out_hz / 1e6:g}"}
+        # The analogue settings ecppll writes (and Lattice's tools choose) for every configuration.
+        analog = {"ICP_CURRENT": "12", "LPF_RESISTOR": "8", "MFG_ENABLE_FILTEROPAMP": "1", "MFG_GMCREF_SEL": "2"}
+        m.submodules.pll = Instance(
+            "EHXPLLL",
+            *(("a", k, v) for k, v in {**mhz, **analog}.items()),
+            p_PLLRST_ENA="DISABLED",
+            p_INTFB_WAKE="DISABLED",
+            p_STDBY_ENABLE="DISABLED",
+            p_DPHASE_SOURCE="DISABLED",
+            p_OUTDIVIDER_MUXA="DIVA",
+            p_OUTDIVIDER_MUXB="DIVB",
+            p_OUTDIVIDER_MUXC="DIVC",
+            p_OUTDIVIDER_MUXD="DIVD",
+            p_CLKI_DIV=p["CLKI_DIV"],
+            p_CLKOP_ENABLE="ENABLED",
+            p_CLKOP_DIV=p["CLKOP_DIV"],
+            p_CLKOP_CPHASE=p["CLKOP_CPHASE"],
+            p_CLKOP_FPHASE=p["CLKOP_FPHASE"],
+            p_FEEDBK_PATH=p["FEEDBK_PATH"],
+            p_CLKFB_DIV=p["CLKFB_DIV"],
+            i_RST=Const(0),
+            i_STDBY=Const(0),
+            i_CLKI=clk_buf.i,
+            o_CLKOP=core_clk,
+            i_CLKFB=core_clk,
+            i_PHASESEL0=Const(0),
+            i_PHASESEL1=Const(0),
+            i_PHASEDIR=Const(1),
+            i_PHASESTEP=Const(1),
+            i_PHASELOADREG=Const(1),
+            i_PLLWAKESYNC=Const(0),
+            i_ENCLKOP=Const(0),
+            o_LOCK=locked,
+        )
+    else:
+        raise ValueError(f"The board top has no {pll.primitive} PLL.")
+    m.d.comb += [ClockSignal("sync").eq(core_clk), ClockSignal("por").eq(core_clk)]
+    # No constraint of its own on the PLL's output: nextpnr derives it from the oscillator pin's and the PLL's
+    # dividers (its net is renamed by synthesis, so a constraint by name would miss it); the board build checks
+    # that nextpnr's constraint is the core clock.
+    delay = int(15e-6 * pll.f_out_hz)
+    timer = Signal(range(delay + 1))
+    with m.If(~locked):
+        m.d.por += timer.eq(0)
+    with m.Elif(timer != delay):
+        m.d.por += timer.eq(timer + 1)
+    m.d.comb += sync.rst.eq(timer != delay)
 
 
 def _count(platform, name: str) -> int:

@@ -53,7 +53,7 @@ class AmaranthBackend(Backend):
         super().__init__(graph, n, vcd)
         self.bench = _Bench(graph)
         self.sim = Simulator(self.bench)
-        self.sim.add_clock(1.0 / graph.design.clock_hz)
+        self.sim.add_clock(1.0 / graph.clock_hz)
         self.cycles = 0
 
     def compute(self, inputs: Arrays) -> SampleResult:  # pragma: no cover - run() drives the simulator

@@ -114,7 +114,7 @@ class VerilatorBackend(Backend):
         m.set("start", 0)
         cycles = 1 + m.run_until("done", 1, self._limit)
         if self.free_run:
-            rest = self.graph.design.cycles_per_sample - cycles
+            rest = self.graph.cycles_per_sample - cycles
             m.tick(rest)
             cycles += rest
         raw_out = {n: m.get(n) for n, _ in self._out_ports}

@@ -321,7 +321,7 @@ def synthesis_figures(graph: Graph, targets: tuple[str, ...]) -> dict[str, dict[
     from ..back.verilog import controller_verilog
 
     out: dict[str, dict[str, Any]] = {}
-    period = 1e9 / graph.design.clock_hz
+    period = 1e9 / graph.clock_hz
     for t, _net, res, rep in estimate(controller_verilog(graph), graph.design.name, targets, period, 1):
         used = resource_summary(res)  # hard multipliers and packed units in any family's terms
         out[t.name] = {
