@@ -311,7 +311,8 @@ def test_cli_build_with_board_says_which_clock(tmp_path):
     out = tmp_path / "b"
     res = CliRunner().invoke(cli, ["build", DESIGN, "--board", "s3an_starter", "--no-synth", "--out", str(out)])
     assert res.exit_code == 0, res.output
-    assert "note: The board clock is 50 MHz, the design says 100 MHz" in res.output
+    assert "note: The core runs at the board's 50 MHz oscillator; the design says 100 MHz" in res.output
+    assert "note: The controller is built for Spartan-3A/3AN at 50 MHz" in res.output
     assert "divisor 434" in res.output
     assert (out / "s3an_starter" / "top.ucf").is_file() and (out / "rc_truck.v").is_file()
 

@@ -3,6 +3,7 @@ graph made for the board's family and core clock."""
 
 from __future__ import annotations
 
+import csv
 import json
 from fractions import Fraction
 
@@ -231,3 +232,26 @@ def test_a_routed_board_that_misses_its_clock_exits_1(tmp_path, monkeypatch):
     assert res.exit_code == 2 and "--clock-hz is the core clock of a board build; it needs --board." in res.output
     res = CliRunner().invoke(cli, [*args[:-1], str(tmp_path / "q"), "--clock-hz", "300e6"])
     assert res.exit_code == 2 and "The iCE40 PLL makes 16 to 275 MHz, not the 300 MHz asked for." in res.output
+
+
+@pytest.mark.slow(minutes=2)
+def test_hil_with_the_board_flies_the_boards_graph(tmp_path, proposed):
+    """The simulated iCEBreaker (its iCE40 graph at the PLL's 24 MHz) against the host's model of the same graph:
+    bit-exact past sample 35, where the iCE40 graph's truck leaves the thesis family's."""
+    from click.testing import CliRunner
+
+    from ugvhdl.cli import cli
+
+    out = tmp_path / "h"
+    args = ["hil", PROPOSED, "--simulate", "--board", "icebreaker", "--clock-hz", "24e6", "--time-limit", "4"]
+    res = CliRunner().invoke(cli, [*args, "--no-plots", "--out", str(out)])
+    assert res.exit_code == 3, res.output  # the time limit ends the mission early; 4 would be a divergence
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["samples"] == 40 and summary["bit_true_check"]["agree"]
+    # ... and it is the iCE40 graph that flew: its outputs are not those of the design's own graph.
+    rows = list(csv.DictReader((out / "trace.csv").open()))
+    default = run_mission(build_graph(proposed), "fixed", time_limit=4.0)
+    outs = [c for c in default.rows[0] if c.startswith("out_")]
+    assert [[int(r[c]) for c in outs] for r in rows] != [[r[c] for c in outs] for r in default.rows]
+    res = CliRunner().invoke(cli, ["hil", PROPOSED, "--simulate", "--clock-hz", "24e6"])
+    assert res.exit_code == 2 and "--pins and --clock-hz describe a board build; they need --board." in res.output
