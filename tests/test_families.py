@@ -295,8 +295,8 @@ def test_open_board_project_without_synthesis(tmp_path):
     assert f"board icebreaker (iCE40UP5KSG48): {folder}: the Amaranth build plan, board.json; 12 MHz" in result.output
 
 
-def _board(design: str, board: str, out: Path):
-    return CliRunner().invoke(cli, ["build", design, "--board", board, "-t", "xc2vp30-7", "--out", str(out)])
+def _board(design: str, board: str, out: Path, *extra: str):
+    return CliRunner().invoke(cli, ["build", design, "--board", board, "-t", "xc2vp30-7", "--out", str(out), *extra])
 
 
 @pytest.mark.slow(minutes=7)
@@ -320,19 +320,26 @@ def test_bitstreams_of_both_open_boards(tmp_path):
     assert result.exit_code == 1
     assert "place and route failed: The board top does not fit the ice40up5k: it needs" in result.output
     assert "ICESTORM_LC of 5280" in result.output and not (tmp_path / "ib").exists()
-    # The word-length proposal fits: the iCEBreaker bitstream.
-    result = _board("designs/rc_truck_proposed.yaml", "icebreaker", tmp_path / "ib")
+    # The word-length proposal fits: the iCEBreaker bitstream, its core at 24 MHz from the PLL.
+    pll = ("--clock-hz", "24e6")
+    result = _board("designs/rc_truck_proposed.yaml", "icebreaker", tmp_path / "ib", *pll)
     assert result.exit_code == 0, result.output
     folder = tmp_path / "ib" / "icebreaker"
     assert (folder / "top.bin").stat().st_size == 104_090  # the UP5K's bitstream size
     r = json.loads((folder / "report.json").read_text())
     assert r["timing"]["source"] == "nextpnr" and r["resources_routed"]["ICESTORM_LC"]["available"] == 5280
+    assert r["resources_routed"]["ICESTORM_PLL"]["used"] == 1 and r["clock_mhz"] == 24.0
+    assert [c["constraint_mhz"] for c in r["timing"]["clocks"].values()] == [24.0]  # derived by nextpnr
+    assert (
+        r["timing"]["meets_clock"]
+        and "Derived frequency constraint of 24.0 MHz" in (folder / "nextpnr.log").read_text()
+    )
     err = r["estimate_error"]
     assert err["lcs_est_routed"] == r["resources_routed"]["ICESTORM_LC"]["used"]
     assert abs(err["lcs_est_error_percent"]) < 10
     assert (folder / "program.sh").read_text().endswith("exec iceprog top.bin\n")
     # Placement, routing, the bitstream and the logs are deterministic.
-    result = _board("designs/rc_truck_proposed.yaml", "icebreaker", tmp_path / "again")
+    result = _board("designs/rc_truck_proposed.yaml", "icebreaker", tmp_path / "again", *pll)
     assert result.exit_code == 0, result.output
     again = tmp_path / "again" / "icebreaker"
     files = sorted(p.name for p in folder.iterdir())
