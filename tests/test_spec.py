@@ -484,8 +484,8 @@ CASES = [
         [("type: wrap_angle", "type: §modulo")],
         [
             "{0}: error: block 'heading_wrap' has the unknown type 'modulo'; the block types are 'add', 'atan2', "
-            "'constant', 'gain', 'mission_planner', 'p_controller', 'pi_controller', 'saturate', 'sub' and "
-            "'wrap_angle'."
+            "'constant', 'divide', 'gain', 'lookup', 'matvec', 'mission_planner', 'p_controller', 'pi_controller', "
+            "'saturate', 'sin_cos', 'sqrt', 'sub' and 'wrap_angle'."
         ],
         False,
     ),

@@ -4,11 +4,16 @@ from . import (  # noqa: F401 (importing a block module registers its type in BL
     addsub,
     atan2,
     constant,
+    divide,
     gain,
+    lookup,
+    matvec,
     mission_planner,
     p_controller,
     pi_controller,
     saturate,
+    sin_cos,
+    sqrt,
     wrap_angle,
 )
 from ._base import BLOCK_TYPES, Block, Events

@@ -149,6 +149,14 @@ class Block(ABC):
         self.remarks: list[DesignWarning] = []
         self._raws: dict[str, int] = {}
         self._built: tuple[Any, ...] | None = None
+        # A type whose ports follow its parameters (``matvec``) has them per block.
+        self.INPUTS, self.OUTPUTS = self.ports(spec.params)  # type: ignore[misc]
+
+    @classmethod
+    def ports(cls, params: Mapping[str, Any]) -> tuple[tuple[str, ...], tuple[str, ...]]:
+        """The block's input and output ports, given its checked parameters: the type's ``INPUTS`` and
+        ``OUTPUTS`` unless the type's ports depend on its parameters (a matrix's columns and rows)."""
+        return cls.INPUTS, cls.OUTPUTS
 
     # --- locations and errors -----------------------------------------------------------------------------
 

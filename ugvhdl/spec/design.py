@@ -15,6 +15,7 @@ import hashlib
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
+from types import SimpleNamespace
 from typing import Any
 
 from ..errors import DesignError, DesignErrors, Location
@@ -513,7 +514,7 @@ class _Block:
 def _check_blocks(node: Node, ctx: Context, what: str) -> tuple[list[_Block], dict[str, Any]]:
     """The blocks that have a valid type, and every valid block name mapped to its type's class (``None``
     when its type is wrong: connections to it are then not checked)."""
-    from ..blocks import BLOCK_TYPES
+    from ..blocks import BLOCK_TYPES, Block
 
     if not isinstance(node.value, list):
         ctx.error(f"{what} must be a list of blocks, not {describe(node)}.", node.loc)
@@ -576,16 +577,26 @@ def _check_blocks(node: Node, ctx: Context, what: str) -> tuple[list[_Block], di
         typed = f"{label} ({cls.TYPE})"
         fields: dict[str, Field] = {"name": _Pass(default=None), "type": _Pass()}  # 'name' is checked above
         refuse = {}
-        if cls.INPUTS:
+        dynamic = cls.ports.__func__ is not Block.ports.__func__  # ports that follow the parameters
+        if cls.INPUTS or dynamic:
             fields["inputs"] = _Pass(default=None)
         else:
             refuse["inputs"] = f"{typed} has no inputs; remove 'inputs'."
         fields |= dict(cls.PARAMS)
         params = Record(fields, key_noun="parameter", refuse=refuse).check_keys(bnode, ctx, label, fields)
+        in_ports, out_ports = cls.INPUTS, cls.OUTPUTS
+        if dynamic:
+            if params is INVALID:
+                if unique:
+                    declared[name] = None  # its outputs are unknown: connections to it are not checked
+                continue
+            in_ports, out_ports = cls.ports(params)
+            if unique:
+                declared[name] = SimpleNamespace(TYPE=cls.TYPE, OUTPUTS=out_ports)
         inputs: dict[str, Connection] = {}
-        if cls.INPUTS:
+        if in_ports:
             inode = b.get("inputs")
-            ports = one_of(cls.INPUTS, word="and")
+            ports = one_of(in_ports, word="and")
             if inode is None:
                 ctx.error(f"{typed} has no 'inputs'; connect its inputs {ports}.", bnode.loc)
             elif not isinstance(inode.value, dict):
@@ -593,16 +604,16 @@ def _check_blocks(node: Node, ctx: Context, what: str) -> tuple[list[_Block], di
                     f"'inputs' of {label} must map its inputs {ports} to signals, not {describe(inode)}.", inode.loc
                 )
             else:
-                missing = [p for p in cls.INPUTS if p not in inode.value]
+                missing = [p for p in in_ports if p not in inode.value]
                 suggested = set()
                 for port in inode.value:
-                    if port not in cls.INPUTS:
-                        guess = closest(port, list(cls.INPUTS), prefer=missing)
+                    if port not in in_ports:
+                        guess = closest(port, list(in_ports), prefer=missing)
                         hint = f"; did you mean '{guess}'?" if guess is not None else f"; its inputs are {ports}."
                         if guess is not None:
                             suggested.add(guess)
                         ctx.error(f"{typed} has no input '{port}'{hint}", inode.key_locs[port])
-                for port in cls.INPUTS:
+                for port in in_ports:
                     if port not in inode.value:
                         if port not in suggested:
                             ctx.error(f"input '{port}' of {typed} is not connected.", inode.where)

@@ -1,0 +1,83 @@
+"""Square root by the restoring digit recurrence, one result bit per iteration, unrolled into the op graph.
+
+The input's raw value, scaled by ``2^(2F − f)`` for the output's F fractional bits and the input's f (shifted
+left exactly, or truncated when ``2F < f``), is an integer radicand R; the root Q = ⌊√R⌋ has P = ⌈bits(R)/2⌉
+bits, found from the top: the iteration for bit p compares the remainder with ``(2·q + 2^p)·2^p`` (the growth of
+the square when bit p is set) and, where it is not smaller, subtracts it and sets the bit: a subtractor and a
+multiplexer per iteration. ``iterations`` computes the top bits only (at most P); the bits below stay 0. A
+negative input gives 0. The output is Q with F fractional bits, resized into ``format`` (saturating, when
+``format`` cannot hold the largest root).
+
+Error bound (:meth:`Sqrt.error_bound`), against ``numpy.sqrt`` of the same input value (of 0 for a negative
+one), for roots inside ``format``: the root is truncated, by less than one step of the last bit computed,
+``2^(P − iterations − F)``, plus ``2^-F`` where the radicand is truncated (√ of an error below ``2^-2F``).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ..fixed import Format, Overflow, Rounding
+from ..ops import select
+from ..spec.schema import FormatRef, Integer
+from ._base import Block
+
+__all__ = ["Sqrt"]
+
+
+class Sqrt(Block):
+    TYPE = "sqrt"
+    INPUTS = ("in",)
+    PARAMS = {
+        "format": FormatRef(),
+        "iterations": Integer(minimum=1, maximum=64),
+    }
+    WORDLENGTH_PARAMS = ("iterations",)
+
+    def infer(self, in_formats):
+        self.in_formats = dict(in_formats)
+        fin, out = in_formats["in"], self.p["format"]
+        self.shift = 2 * out.frac - fin.frac  # the radicand is raw · 2^shift
+        mag = fin.width - (1 if fin.signed else 0)  # bits of a non-negative input's raw
+        self.r_fmt = Format(False, max(1, mag + max(self.shift, 0)), 0)
+        self.bits = (self.r_fmt.width + 1) // 2
+        n = self.p["iterations"]
+        if n > self.bits:
+            raise self.error(
+                f"its iterations are {n}, but the root of its {fin} input in {out} has only {self.bits} bits, one "
+                f"per iteration; at most {self.bits}.",
+                "iterations",
+            )
+        self.out_formats = {"out": out}
+        return self.out_formats
+
+    def error_bound(self) -> float:
+        """Worst-case |error| against the float face, for roots that ``format`` holds."""
+        frac = self.p["format"].frac
+        skipped = self.bits - self.p["iterations"]
+        return 2.0 ** (skipped - frac) + (2.0**-frac if self.shift < 0 else 0.0)
+
+    def build(self, dp, ins):
+        x = ins["in"]
+        rf = self.r_fmt
+        r = x.shift(x.format.frac + self.shift).resize(Format(x.format.signed, rf.width + 1, 0))
+        if x.format.signed:
+            r = select(r < dp.const(0, r.format), dp.const(0, r.format), r)
+        rem = r.resize(rf).named("radicand")
+        qf = Format(False, self.bits, 0)
+        q = dp.const(0, qf)
+        top = self.bits - 1
+        for p in range(top, top - self.p["iterations"], -1):
+            # (q + 2^p)^2 - q^2 = q·2^(p+1) + 2^2p, where q has no bits below p+1
+            trial = (q.shift(p + 1) + dp.const(1 << (2 * p), Format(False, 2 * p + 1, 0))).named(f"trial{p}")
+            take = (rem >= trial).named(f"take{p}")
+            rem = select(take, (rem - trial).resize(rf), rem).named(f"rem{p}")
+            q = select(take, (q + dp.const(1 << p, qf)).resize(qf), q).named(f"q{p}")
+        root = q.shift(-self.p["format"].frac)
+        out = root.resize(self.p["format"], Rounding.TRUNCATE, Overflow.SATURATE)
+        dp.output("out", dp.ideal(_sqrt, out, x).named("out"))
+
+
+def _sqrt(x: np.ndarray) -> np.ndarray:
+    """The float reference: ``numpy.sqrt``, 0 for a negative input (as the hardware gives)."""
+    return np.sqrt(np.maximum(np.asarray(x, dtype=float), 0.0))
