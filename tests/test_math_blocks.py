@@ -65,7 +65,7 @@ def test_sin_cos_error_bound_holds_densely(iterations, width):
     err = np.maximum(np.abs(got["sin"] - ref["sin"]), np.abs(got["cos"] - ref["cos"]))
     bound = block.error_bound()
     assert err.max() <= bound, err.max() / bound
-    assert err.max() > 0.4 * bound  # the bound is near the worst case (measured 0.55 to 0.85 of it)
+    assert err.max() > 0.6 * bound  # the bound is near the worst case (measured 0.77 to 0.88 of it)
     if iterations == 16:
         assert bound < 6e-5
 
@@ -109,7 +109,7 @@ def test_lookup_error_bound_holds_on_every_input(params, fin):
     err = np.abs(got["out"] - ref["out"])
     bound = block.error_bound()
     assert err.max() <= bound, err.max() / bound
-    assert err.max() > 0.3 * bound
+    assert err.max() > 0.5 * bound  # measured 0.74, 0.60 and 0.80 of it
     # the float face is the table interpolated: exact at its points, held beyond its ends
     np.testing.assert_allclose(ref["out"][[0, -1]], block.ys[[0, -1]])
 
@@ -305,6 +305,22 @@ MALFORMED = [
         [
             "{0}: error: 'points' of block 'feed_forward' must have x in equal steps (the table is addressed by the "
             "input's bits), but 'points[2]' of block 'feed_forward' is 1.5 after the previous point, not 1."
+        ],
+    ),
+    (
+        "lookup-points-and-segments",
+        [
+            ('formula: "0.5 * (1 - x) ** 2"\n    range: [0, 2]', "points: [[0, 1], [2, 0]]"),
+            ("    segments: 16\n", "    segments: §16\n"),
+        ],
+        ["{0}: error: block 'feed_forward' (lookup): has 'points' and 'segments'; the points give the segments."],
+    ),
+    (
+        "matvec-not-a-matrix",
+        [("matrix: [[1.0, -0.05]]", "matrix: [§1.0, §-0.05]")],  # a row, not a matrix: each entry is reported
+        [
+            "{0}: error: 'matrix[0]' of block 'mix' must be a list, not 1.0.",
+            "{1}: error: 'matrix[1]' of block 'mix' must be a list, not -0.05.",
         ],
     ),
     (

@@ -17,6 +17,8 @@ inside ``format``: the truncation toward 0, less than one step of the last bit c
 
 from __future__ import annotations
 
+import functools
+
 import numpy as np
 
 from ..fixed import Format, Overflow
@@ -97,8 +99,8 @@ class Divide(Block):
         end = top if a_neg is None else select(a_neg, bottom, top)
         zero_b = (b == dp.const(0, b.format)).named("by_zero")
         result = select(zero_b, end, result.named("quotient"))
-        lo, hi = out.min_real, out.max_real
-        dp.output("out", dp.ideal(lambda x, y: _divide(x, y, lo, hi), result, a, b).named("out"))
+        reference = functools.partial(_divide, lo=out.min_real, hi=out.max_real)
+        dp.output("out", dp.ideal(reference, result, a, b).named("out"))
 
 
 def _divide(a: np.ndarray, b: np.ndarray, lo: float, hi: float) -> np.ndarray:

@@ -22,6 +22,7 @@ much) plus ``max|ΔT|·Δu`` (the steepest segment times the error in ``u``: the
 
 from __future__ import annotations
 
+import functools
 import itertools
 
 import numpy as np
@@ -94,6 +95,8 @@ class Lookup(Block):
         if points is not None:
             if rng is not None:
                 raise self.error("has 'points' and 'range'; the points' x give the range.", "range")
+            if "segments" in self.spec.param_locs:
+                raise self.error("has 'points' and 'segments'; the points give the segments.", "segments")
             xs, ys = (np.array(c, dtype=float) for c in zip(*points, strict=True))
             return xs, ys
         if rng is None:
@@ -177,5 +180,5 @@ class Lookup(Block):
         d = dp.rom(self.diffs, slopes, i, self.d_fmt, name="slope")
         y = (t + (d * f).named("step")).named("sum")
         out = y.resize(self.p["format"], Rounding(self.p["rounding"]), Overflow.SATURATE)
-        xs, ys = self.xs, self.ys
-        dp.output("out", dp.ideal(lambda v: np.interp(v, xs, ys), out, x).named("out"))
+        interp = functools.partial(np.interp, xp=self.xs, fp=self.ys)  # a function of the input alone
+        dp.output("out", dp.ideal(interp, out, x).named("out"))
