@@ -80,8 +80,9 @@ class Divide(Block):
         q = dp.const(0, qf)
         for p in range(self.bits - 1, self.bits - 1 - self.p["iterations"], -1):
             trial = den.shift(p).named(f"trial{p}")
-            take = (rem >= trial).named(f"take{p}")
-            rem = select(take, (rem - trial).resize(num.format), rem).named(f"rem{p}")
+            diff = (rem - trial).named(f"diff{p}")  # one subtractor: its sign is the comparison
+            take = (diff >= dp.const(0, diff.format)).named(f"take{p}")
+            rem = select(take, diff.resize(num.format), rem).named(f"rem{p}")
             q = select(take, (q + dp.const(1 << p, qf)).resize(qf), q).named(f"q{p}")
         mag = q.shift(-out.frac)
         if a_neg is not None and b_neg is not None:

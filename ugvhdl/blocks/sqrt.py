@@ -2,11 +2,13 @@
 
 The input's raw value, scaled by ``2^(2F − f)`` for the output's F fractional bits and the input's f (shifted
 left exactly, or truncated when ``2F < f``), is an integer radicand R; the root Q = ⌊√R⌋ has P = ⌈bits(R)/2⌉
-bits, found from the top: the iteration for bit p compares the remainder with ``(2·q + 2^p)·2^p`` (the growth of
-the square when bit p is set) and, where it is not smaller, subtracts it and sets the bit: a subtractor and a
-multiplexer per iteration. ``iterations`` computes the top bits only (at most P); the bits below stay 0. A
-negative input gives 0. The output is Q with F fractional bits, resized into ``format`` (saturating, when
-``format`` cannot hold the largest root).
+bits, found from the top. The iteration for bit p subtracts the trial ``(2·q + 2^p)·2^p`` (the growth of the
+square when bit p is set) from the remainder; where the difference is not negative, it becomes the remainder
+and the bit is set. The next iteration's trial is formed for both outcomes beside the subtraction and then
+selected, so that one iteration is a subtractor and two multiplexers deep (one per clock cycle at 100 MHz).
+``iterations`` computes the top bits only (at most P); the bits below stay 0. A negative input gives 0. The
+output is Q with F fractional bits, resized into ``format`` (saturating, when ``format`` cannot hold the
+largest root).
 
 Error bound (:meth:`Sqrt.error_bound`), against ``numpy.sqrt`` of the same input value (of 0 for a negative
 one), for roots inside ``format``: the root is truncated, by less than one step of the last bit computed,
@@ -67,12 +69,24 @@ class Sqrt(Block):
         qf = Format(False, self.bits, 0)
         q = dp.const(0, qf)
         top = self.bits - 1
-        for p in range(top, top - self.p["iterations"], -1):
-            # (q + 2^p)^2 - q^2 = q·2^(p+1) + 2^2p, where q has no bits below p+1
-            trial = (q.shift(p + 1) + dp.const(1 << (2 * p), Format(False, 2 * p + 1, 0))).named(f"trial{p}")
-            take = (rem >= trial).named(f"take{p}")
-            rem = select(take, (rem - trial).resize(rf), rem).named(f"rem{p}")
+        last = top - self.p["iterations"] + 1
+        # The trial of bit p is (q + 2^p)^2 - q^2 = q·2^(p+1) + 2^2p, q holding the bits above p. The next
+        # trial is computed for both outcomes of this bit while its subtraction runs, and then selected: the
+        # loop from one bit to the next is a subtractor and a multiplexer, the adders are beside it.
+        trial = dp.const(1 << (2 * top), Format(False, 2 * top + 1, 0)).named(f"trial{top}")
+        for p in range(top, last - 1, -1):
+            diff = (rem - trial).named(f"diff{p}")  # one subtractor: its sign is the comparison
+            take = (diff >= dp.const(0, diff.format)).named(f"take{p}")
+            if p > last:  # the trial of bit p-1: q'·2^p + 2^(2p-2), q' = q or q + 2^p
+                base = q.shift(p)
+                t0 = base + dp.const(1 << (2 * p - 2), Format(False, 2 * p - 1, 0))
+                t1 = base + dp.const((1 << (2 * p)) + (1 << (2 * p - 2)), Format(False, 2 * p + 1, 0))
+                tf = Format(False, max(t0.format.width, t1.format.width), 0)
+                next_trial = select(take, t1.resize(tf), t0.resize(tf)).named(f"trial{p - 1}")
+            rem = select(take, diff.resize(rf), rem).named(f"rem{p}")
             q = select(take, (q + dp.const(1 << p, qf)).resize(qf), q).named(f"q{p}")
+            if p > last:
+                trial = next_trial
         root = q.shift(-self.p["format"].frac)
         out = root.resize(self.p["format"], Rounding.TRUNCATE, Overflow.SATURATE)
         dp.output("out", dp.ideal(_sqrt, out, x).named("out"))
