@@ -12,7 +12,8 @@ largest root).
 
 Error bound (:meth:`Sqrt.error_bound`), against ``numpy.sqrt`` of the same input value (of 0 for a negative
 one), for roots inside ``format``: the root is truncated, by less than one step of the last bit computed,
-``2^(P − iterations − F)``, plus ``2^-F`` where the radicand is truncated (√ of an error below ``2^-2F``).
+``2^(P − iterations − F)``. A truncated radicand adds nothing: ⌊√⌊y⌋⌋ = ⌊√y⌋ for every y ≥ 0 (for
+n = ⌊√y⌋, n² is an integer ≤ y, so n² ≤ ⌊y⌋).
 """
 
 from __future__ import annotations
@@ -41,7 +42,7 @@ class Sqrt(Block):
         fin, out = in_formats["in"], self.p["format"]
         self.shift = 2 * out.frac - fin.frac  # the radicand is raw · 2^shift
         mag = fin.width - (1 if fin.signed else 0)  # bits of a non-negative input's raw
-        self.r_fmt = Format(False, max(1, mag + max(self.shift, 0)), 0)
+        self.r_fmt = Format(False, max(1, mag + self.shift), 0)  # a right shift drops bits: fewer
         self.bits = (self.r_fmt.width + 1) // 2
         n = self.p["iterations"]
         if n > self.bits:
@@ -57,7 +58,7 @@ class Sqrt(Block):
         """Worst-case |error| against the float face, for roots that ``format`` holds."""
         frac = self.p["format"].frac
         skipped = self.bits - self.p["iterations"]
-        return 2.0 ** (skipped - frac) + (2.0**-frac if self.shift < 0 else 0.0)
+        return 2.0 ** (skipped - frac)
 
     def build(self, dp, ins):
         x = ins["in"]
