@@ -44,6 +44,7 @@ class SinCos(Block):
         "width": Integer(minimum=8, maximum=64, default=24),
     }
     WORDLENGTH_PARAMS = ("iterations", "width")
+    BUDGET_ROUNDING = Rounding.ROUND  # both outputs are rounded to nearest
 
     def infer(self, in_formats):
         self.in_formats = dict(in_formats)
