@@ -316,6 +316,50 @@ MALFORMED = [
         ["{0}: error: block 'feed_forward' (lookup): has 'points' and 'segments'; the points give the segments."],
     ),
     (
+        "lookup-no-table",
+        [
+            ("  - name: feed_forward", "  - §name: feed_forward"),
+            ('    formula: "0.5 * (1 - x) ** 2"\n    range: [0, 2]\n    segments: 16\n', ""),
+        ],
+        [
+            "{0}: error: block 'feed_forward' (lookup): has neither 'points' nor 'formula'; give the table as one of "
+            "them."
+        ],
+    ),
+    (
+        "lookup-formula-without-range",
+        [('formula: "0.5 * (1 - x) ** 2"\n    range: [0, 2]\n', 'formula: §"0.5 * (1 - x) ** 2"\n')],
+        ["{0}: error: block 'feed_forward' (lookup): has a 'formula' but no 'range: [from, to]' to tabulate it over."],
+    ),
+    (
+        "lookup-range-reversed",
+        [("range: [0, 2]", "range: §[2, 0]")],
+        ["{0}: error: block 'feed_forward' (lookup): its range must be [from, to] with from < to, not [2, 0]."],
+    ),
+    (
+        "lookup-entry-outside-its-format",
+        [('formula: "0.5 * (1 - x) ** 2"', 'formula: §"100000 * x"')],
+        [
+            "{0}: error: block 'feed_forward' (lookup): its table entry 3 (x = 0.375) is 37500, outside its table "
+            "format s32.16."
+        ],
+    ),
+    (
+        "lookup-points-not-pairs",
+        [('formula: "0.5 * (1 - x) ** 2"\n    range: [0, 2]\n    segments: 16', "points: [[0, 1], §[1, 2, 3]]")],
+        ["{0}: error: 'points[1]' of block 'feed_forward' must be a pair [x, y], not a list of 3 numbers."],
+    ),
+    (
+        "formula-not-text",
+        [('formula: "0.5 * (1 - x) ** 2"', "formula: §3")],
+        ["{0}: error: 'formula' of block 'feed_forward' must be a formula of 'x' such as 'sin(x) / 2', not 3."],
+    ),
+    (
+        "formula-syntax",
+        [('formula: "0.5 * (1 - x) ** 2"', 'formula: "0.5 * §(1 - x"')],
+        ["{0}: error: 'formula' of block 'feed_forward' is not a formula: '(' was never closed."],
+    ),
+    (
         "matvec-not-a-matrix",
         [("matrix: [[1.0, -0.05]]", "matrix: [§1.0, §-0.05]")],  # a row, not a matrix: each entry is reported
         [
