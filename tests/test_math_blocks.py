@@ -146,6 +146,10 @@ def test_the_formula_reader_refuses_what_is_not_arithmetic():
         ("sin(x, 2)", 0, "calls 'sin' with 2 arguments"),
         ("'text'", 0, "takes numbers, not 'text'"),
         ("y + 1", 0, "has the unknown name 'y'"),
+        ("1 + sin", 4, "uses the function 'sin' without calling it"),
+        ("2 * 1e999", 4, "has a number too large for a float"),
+        ("1" * 5000, 0, "is not a formula: a number has too many digits"),
+        ("-" * 300 + "x", 201, "is too deeply nested"),
     ]:
         with pytest.raises(FormulaError) as exc:
             Formula(text)

@@ -10,6 +10,7 @@ float64 on numpy arrays, to fill the table.
 from __future__ import annotations
 
 import ast
+import math
 from collections.abc import Callable
 from typing import Any
 
@@ -72,7 +73,10 @@ class Formula(str):
         try:
             tree = ast.parse(text.strip(), mode="eval")
         except SyntaxError as exc:
-            raise FormulaError(f"is not a formula: {exc.msg}", self._lead + (exc.offset or 1) - 1) from None
+            msg = "a number has too many digits" if "digits" in exc.msg else exc.msg
+            raise FormulaError(f"is not a formula: {msg}", self._lead + (exc.offset or 1) - 1) from None
+        except (ValueError, RecursionError, MemoryError):  # a number of thousands of digits, absurd nesting
+            raise FormulaError("is too long or too deeply nested to read", self._lead) from None
         self.tree = tree.body
         self._check(self.tree)
         return self
@@ -83,12 +87,22 @@ class Formula(str):
     def _err(self, message: str, node: ast.AST) -> FormulaError:
         return FormulaError(message, self._lead + getattr(node, "col_offset", 0))
 
-    def _check(self, n: ast.AST) -> None:
+    def _check(self, n: ast.AST, depth: int = 0) -> None:
+        if depth > 200:  # the evaluation recurses as deep
+            raise self._err("is too deeply nested (more than 200 levels of operations)", n)
         if isinstance(n, ast.Constant):
             if isinstance(n.value, bool) or not isinstance(n.value, int | float):
                 raise self._err(f"takes numbers, not {n.value!r}", n)
+            try:
+                finite = math.isfinite(float(n.value))
+            except OverflowError:
+                finite = False
+            if not finite:
+                raise self._err("has a number too large for a float", n)
         elif isinstance(n, ast.Name):
             known = [self.variable, *CONSTANTS]
+            if n.id in FUNCTIONS:
+                raise self._err(f"uses the function '{n.id}' without calling it; write {n.id}(x)", n)
             if n.id not in known:
                 hint = did_you_mean(n.id, [*known, *FUNCTIONS])
                 if hint == ".":
@@ -99,12 +113,12 @@ class Formula(str):
             if type(n.op) not in _BINARY:
                 op = _OPERATOR_TEXT.get(type(n.op), type(n.op).__name__)
                 raise FormulaError(f"has the operator '{op}'; a formula takes + - * / and **", self._op_col(n, op))
-            self._check(n.left)
-            self._check(n.right)
+            self._check(n.left, depth + 1)
+            self._check(n.right, depth + 1)
         elif isinstance(n, ast.UnaryOp):
             if type(n.op) not in _UNARY:
                 raise self._err("takes the signs + and - only, no logic", n)
-            self._check(n.operand)
+            self._check(n.operand, depth + 1)
         elif isinstance(n, ast.Call):
             if not isinstance(n.func, ast.Name) or n.func.id not in FUNCTIONS:
                 name = n.func.id if isinstance(n.func, ast.Name) else ast.unparse(n.func)
@@ -115,7 +129,7 @@ class Formula(str):
                 )
             if len(n.args) != 1 or n.keywords:
                 raise self._err(f"calls '{n.func.id}' with {len(n.args) + len(n.keywords)} arguments; it takes one", n)
-            self._check(n.args[0])
+            self._check(n.args[0], depth + 1)
         else:
             raise self._err(
                 f"cannot contain {_describe(n)}; a formula takes numbers, '{self.variable}', "
