@@ -484,9 +484,9 @@ CASES = [
         [("type: wrap_angle", "type: §xyzzy")],
         [
             "{0}: error: block 'heading_wrap' has the unknown type 'xyzzy'; the block types are 'abs', 'add', "
-            "'atan2', 'compare', 'constant', 'delay', 'discrete_tf', 'expr', 'gain', 'integrator', 'minmax', "
-            "'mission_planner', 'mul', 'p_controller', 'pi_controller', 'pid', 'saturate', 'sub', 'switch' and "
-            "'wrap_angle'."
+            "'atan2', 'compare', 'constant', 'delay', 'discrete_tf', 'divide', 'expr', 'gain', 'integrator', "
+            "'lookup', 'matvec', 'minmax', 'mission_planner', 'mul', 'p_controller', 'pi_controller', 'pid', "
+            "'saturate', 'sin_cos', 'sqrt', 'sub', 'switch' and 'wrap_angle'."
         ],
         False,
     ),

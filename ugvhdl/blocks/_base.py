@@ -120,13 +120,15 @@ class Block(ABC):
     #: How a signal of this block is quantised when the error budget measures it alone (``rounding`` param
     #: by default; constants and tables are rounded to nearest).
     BUDGET_ROUNDING: ClassVar[Rounding | None] = None
-    #: The block's ports are named in the design (an ``expr`` block's ``inputs:`` and ``outputs:``), not by
-    #: its type; :meth:`spec_ports` reads them.
-    NAMED_PORTS: ClassVar[bool] = False
+    #: The block's ports follow the design's text, not only its type (an ``expr`` block names them in its
+    #: ``inputs:`` and ``outputs:``, a ``matvec`` has one per matrix column and row); :meth:`ports` tells them.
+    VARIABLE_PORTS: ClassVar[bool] = False
 
     @classmethod
-    def spec_ports(cls, node: Node) -> tuple[tuple[str, ...], tuple[str, ...]]:
-        """The input and output ports of the block written as ``node`` (the type's own, by default)."""
+    def ports(cls, node: Node | None, params: Any) -> tuple[tuple[str, ...], tuple[str, ...]] | None:
+        """The input and output ports of a block of this type written as ``node`` (None once loaded) with its
+        checked ``params`` (INVALID if one was wrong): the type's ``INPUTS`` and ``OUTPUTS`` by default, None
+        where a wrong parameter leaves them unknown."""
         return cls.INPUTS, cls.OUTPUTS
 
     @classmethod
@@ -174,6 +176,10 @@ class Block(ABC):
         self.remarks: list[DesignWarning] = []
         self._raws: dict[str, int] = {}
         self._built: tuple[Any, ...] | None = None
+        if self.VARIABLE_PORTS:  # this block's own ports
+            ports = self.ports(None, spec.params)
+            assert ports is not None, "a loaded block has valid parameters"
+            self.INPUTS, self.OUTPUTS = ports  # type: ignore[misc]
 
     # --- locations and errors -----------------------------------------------------------------------------
 

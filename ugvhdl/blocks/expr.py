@@ -825,7 +825,7 @@ class ExprBlock(Block):
     """A block whose ports, constants, state and arithmetic are written in the design (see the module)."""
 
     TYPE = "expr"
-    NAMED_PORTS = True
+    VARIABLE_PORTS = True
     PARAMS = {
         "params": _Params(default={}),
         "state": _States(default={}),
@@ -835,7 +835,10 @@ class ExprBlock(Block):
     }
 
     @classmethod
-    def spec_ports(cls, node: Node) -> tuple[tuple[str, ...], tuple[str, ...]]:
+    def ports(cls, node: Node | None, params: Any) -> tuple[tuple[str, ...], tuple[str, ...]] | None:
+        if node is None:  # a loaded block: its connections name its inputs (see __init__)
+            return (), tuple(params["outputs"])
+
         def names(key: str) -> tuple[str, ...]:
             sub = node.value.get(key) if isinstance(node.value, dict) else None
             return tuple(sub.value) if sub is not None and isinstance(sub.value, dict) else ()

@@ -15,6 +15,7 @@ import hashlib
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
+from types import SimpleNamespace
 from typing import Any
 
 from ..errors import DesignError, DesignErrors, Location
@@ -580,14 +581,21 @@ def _check_blocks(node: Node, ctx: Context, what: str) -> tuple[list[_Block], di
         typed = f"{label} ({cls.TYPE})"
         fields: dict[str, Field] = {"name": _Pass(default=None), "type": _Pass()}  # 'name' is checked above
         refuse = {}
-        in_ports, _ = cls.spec_ports(bnode)
-        if in_ports or cls.NAMED_PORTS:
+        if cls.INPUTS or cls.VARIABLE_PORTS:
             fields["inputs"] = _Pass(default=None)
         else:
             refuse["inputs"] = f"{typed} has no inputs; remove 'inputs'."
         fields |= dict(cls.PARAMS)
         params = Record(fields, key_noun="parameter", refuse=refuse).check_keys(bnode, ctx, label, fields)
         cls.check_spec(bnode, params, ctx, label)
+        ports = cls.ports(bnode, params)
+        if ports is None:
+            if unique:
+                declared[name] = None  # its outputs are unknown: connections to it are not checked
+            continue
+        in_ports, out_ports = ports
+        if unique and cls.VARIABLE_PORTS:
+            declared[name] = SimpleNamespace(TYPE=cls.TYPE, OUTPUTS=out_ports)
         inputs: dict[str, Connection] = {}
         if in_ports:
             inode = b.get("inputs")
@@ -624,15 +632,7 @@ def _resolve(blocks: list[_Block], declared: dict[str, Any], outputs: dict[str, 
     """Turn every connection's source into 'input' or 'block.port' (in place), reporting those that name
     nothing."""
     signals: dict[str, str] = {name: name for name in INPUT_PORTS}
-    nodes: dict[str, Node] = {}
-    for b in blocks:
-        if b.name is not INVALID:
-            nodes.setdefault(b.name, b.node)
-    outputs_of = {
-        name: cls.spec_ports(nodes[name])[1] if name in nodes else cls.OUTPUTS
-        for name, cls in declared.items()
-        if cls is not None
-    }
+    outputs_of = {name: cls.OUTPUTS for name, cls in declared.items() if cls is not None}
     for name, outs in outputs_of.items():
         for o in outs:
             signals[f"{name}.{o}"] = f"{name}.{o}"
