@@ -383,6 +383,11 @@ def compare(run_a: str, run_b: str, design_path: str | None, out: str | None, fo
         f"  largest distance to a waypoint just before the planner moved on: {result['a']['backend']} "
         f"{ws['a']:.3f} m, {result['b']['backend']} {ws['b']:.3f} m (the thesis' figures 31-38 show < 2 m)"
     )
+    xt = result["cross_track_m"]
+    click.echo(
+        f"  cross-track error to the mission path, max (rms): {result['a']['backend']} {xt['a']['max']:.3f} m "
+        f"({xt['a']['rms']:.3f} m), {result['b']['backend']} {xt['b']['max']:.3f} m ({xt['b']['rms']:.3f} m)"
+    )
 
 
 @cli.command()

@@ -24,6 +24,7 @@ import numpy as np
 from ..ir import Graph
 from ..plant.uncertainty import Distribution, TruckSample, sample_trucks
 from ..sim.loop import MissionRun, run_mission
+from ..sim.path import cross_track, waypoint_distance
 
 __all__ = ["CampaignResult", "Metrics", "RunRow", "run_campaign", "simulate_runs"]
 
@@ -104,15 +105,8 @@ class Metrics:
     ) -> None:
         active = ~self.done
         x, y = state.x, state.y
-        wp = np.minimum(waypoint, self.total - 1)
-        wx, wy = self.wx[wp], self.wy[wp]
-        px = np.where(wp == 0, self.x0, self.wx[wp - 1])
-        py = np.where(wp == 0, self.y0, self.wy[wp - 1])
-        d = np.hypot(wx - x, wy - y)
-        sx, sy = wx - px, wy - py
-        seg2 = sx * sx + sy * sy
-        t = np.clip(((x - px) * sx + (y - py) * sy) / np.where(seg2 > 0, seg2, 1.0), 0.0, 1.0)
-        xt = np.hypot(px + t * sx - x, py + t * sy - y)
+        d = waypoint_distance(x, y, waypoint, self.wx, self.wy)
+        xt = cross_track(x, y, waypoint, self.wx, self.wy, self.x0, self.y0)
         self.max_d = np.where(active, np.maximum(self.max_d, d), self.max_d)
         self.sum_d2 += np.where(active, d * d, 0.0)
         self.max_x = np.where(active, np.maximum(self.max_x, xt), self.max_x)

@@ -16,9 +16,11 @@ import math
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 from matplotlib.figure import Figure
 
 from .output import Run, RunError, RunErrors, design_fingerprint, load_run
+from .path import cross_track, path_errors
 
 __all__ = ["CompareError", "check_comparable", "check_design", "compare_runs", "load_run", "load_runs"]
 
@@ -159,6 +161,7 @@ def compare_runs(
     xa, ya, xb, yb = ra.data["x"], ra.data["y"], rb.data["x"], rb.data["y"]
     dev = [math.hypot(xa[i] - xb[i], ya[i] - yb[i]) for i in range(n)]
     ea, eb = _waypoint_error(ra, mission), _waypoint_error(rb, mission)
+    pa, pb = (path_errors(r.data["x"], r.data["y"], r.data["waypoint"], mission) for r in (ra, rb))
     result: dict[str, Any] = {
         "a": _side(ra),
         "b": _side(rb),
@@ -182,6 +185,8 @@ def compare_runs(
             "rms": math.sqrt(sum(d * d for d in dev) / n),
             "final": dev[-1],
         },
+        "cross_track_m": {"a": pa["cross_track_m"], "b": pb["cross_track_m"]},
+        "waypoint_distance_m": {"a": pa["waypoint_distance_m"], "b": pb["waypoint_distance_m"]},
         "waypoint_error_before_switch_m": {
             "a": _before_switch(ra, ea),
             "b": _before_switch(rb, eb),
@@ -196,6 +201,7 @@ def compare_runs(
         out.mkdir(parents=True, exist_ok=True)
         (out / "compare.json").write_text(json.dumps(result, indent=2) + "\n")
         _plots(out, ra.backend, rb.backend, ra, rb, ea, eb, dev)
+        _cross_track_plot(out, ra, rb, mission)
     return result
 
 
@@ -252,3 +258,21 @@ def _plots(out: Path, na: str, nb: str, ra: Run, rb: Run, ea, eb, dev) -> None:
         ax.grid(True, lw=0.3)
     fig.tight_layout()
     fig.savefig(out / "error_sorted.png", dpi=100, metadata=_META)
+
+
+def _cross_track_plot(out: Path, ra: Run, rb: Run, mission: tuple[list[float], list[float]]) -> None:
+    """Both runs' cross-track error to the mission path, sample by sample (``cross_track.png``)."""
+    wx, wy = (np.asarray(v, dtype=float) for v in mission)
+    fig = Figure(figsize=(9, 3.6))
+    ax = fig.subplots()
+    for run, ls in ((ra, "-"), (rb, "--")):
+        d = run.data
+        xt = cross_track(d["x"], d["y"], d["waypoint"], wx, wy, d["x"][0], d["y"][0])
+        ax.plot(d["time"], xt, lw=0.8, ls=ls, label=run.backend)
+    ax.set_xlabel("time (s)")
+    ax.set_ylabel("cross-track error (m)")
+    ax.set_title("distance to the mission path (the segment to the current waypoint)")
+    ax.grid(True, lw=0.3)
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(out / "cross_track.png", dpi=100, metadata=_META)

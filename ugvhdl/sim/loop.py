@@ -24,6 +24,7 @@ from ..ir import Graph
 from ..plant import RCTruck, TruckParams, TruckState
 from ..plant.uncertainty import TruckSample
 from .backends import Arrays, Backend, SampleResult, get_backend
+from .path import path_errors
 from .sensors import SensorBank
 
 __all__ = ["MissionRun", "run_mission", "wrap_pi"]
@@ -68,6 +69,13 @@ class MissionRun:
     def waypoints_total(self) -> int:
         return len(self.graph.mission.x)
 
+    def path_errors(self) -> dict[str, Any]:
+        """Truck 0's cross-track error to the mission path and its distance to the current waypoint over the
+        traced samples (:mod:`.path`), max and rms; None without a trace."""
+        rows = self.rows
+        m = self.graph.mission
+        return path_errors([r["x"] for r in rows], [r["y"] for r in rows], [r["waypoint"] for r in rows], (m.x, m.y))
+
     def summary(self) -> dict[str, Any]:
         reached = self.waypoints_reached if self.waypoints_reached is not None else np.zeros(1, dtype=int)
         arrived = self.arrived if self.arrived is not None else np.zeros(1, dtype=bool)
@@ -86,6 +94,7 @@ class MissionRun:
             "completed": bool(arrived[0]),
             "sim_time_s": round(self.samples * g.design.sample_period, 9),
             "final_position": [last.get("x"), last.get("y")],
+            **self.path_errors(),
             "batch": int(reached.shape[0]),
             "batch_completed": int(np.count_nonzero(arrived)),
             "batch_diverged": int(np.count_nonzero(~np.isnan(self.diverged))) if self.diverged is not None else 0,

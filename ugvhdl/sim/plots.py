@@ -1,12 +1,15 @@
-"""Plots of a run: the path with its waypoints, and the speed against its set point (figures 14-17)."""
+"""Plots of a run: the path with its waypoints, the speed against its set point (figures 14-17), and the
+cross-track error to the mission path beside the distance to the current waypoint."""
 
 from __future__ import annotations
 
 from pathlib import Path
 
+import numpy as np
 from matplotlib.figure import Figure
 
 from .loop import MissionRun
+from .path import cross_track, waypoint_distance
 
 __all__ = ["plot_run", "speed_setpoint"]
 
@@ -70,3 +73,25 @@ def plot_run(run: MissionRun, out: Path) -> None:
     fig.suptitle(f"mission '{m.name}', backend {run.backend}")
     fig.tight_layout()
     fig.savefig(out / "velocity.png", dpi=110, metadata=_META)
+
+    if rows:
+        _path_error_plot(run, out)
+
+
+def _path_error_plot(run: MissionRun, out: Path) -> None:
+    """``path_error.png``: truck 0's cross-track error and its distance to the current waypoint over time."""
+    rows, m = run.rows, run.graph.mission
+    t = [r["time"] for r in rows]
+    x, y, wp = ([r[c] for r in rows] for c in ("x", "y", "waypoint"))
+    wx, wy = np.asarray(m.x, dtype=float), np.asarray(m.y, dtype=float)
+    fig = Figure(figsize=(6.4, 3.6))
+    ax = fig.subplots()
+    ax.plot(t, waypoint_distance(x, y, wp, wx, wy), lw=0.8, color="tab:gray", label="distance to waypoint")
+    ax.plot(t, cross_track(x, y, wp, wx, wy, x[0], y[0]), lw=1.0, label="cross-track error to the path")
+    ax.set_xlabel("time (s)")
+    ax.set_ylabel("m")
+    ax.grid(True, lw=0.3)
+    ax.legend(loc="best", fontsize=8)
+    ax.set_title(f"mission '{m.name}', backend {run.backend}")
+    fig.tight_layout()
+    fig.savefig(out / "path_error.png", dpi=110, metadata=_META)
