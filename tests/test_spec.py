@@ -391,7 +391,10 @@ CASES = [
     (
         "unknown-input-port",
         [("  velocity: {format: control}\n", "  velocity: {format: control}\n  §speed: {format: control}\n")],
-        ["{0}: error: unknown input 'speed' in 'inputs'; the inputs are 'x', 'y', 'heading' and 'velocity'."],
+        [
+            "{0}: error: 'inputs' names 'speed', which the plant 'rc_truck' does not sense (did you mean "
+            "'wheel_speed'?); it senses 'x', 'y', 'heading', 'velocity', 'wheel_speed' and 'yaw_rate'."
+        ],
         False,
     ),
     (
@@ -399,8 +402,8 @@ CASES = [
         [("  velocity: {format: control}\n", "  velocity: {format: control}\n  §start: {format: control}\n")],
         [
             "{0}: error: the input name 'start' is reserved: no input or output may be named 'start', 'done', "
-            "'waypoint' or 'arrived' (the controller core's own ports) or start with '_'; the inputs are 'x', 'y', "
-            "'heading' and 'velocity'."
+            "'waypoint' or 'arrived' (the controller core's own ports) or start with '_'; the plant 'rc_truck' "
+            "senses 'x', 'y', 'heading', 'velocity', 'wheel_speed' and 'yaw_rate'."
         ],
         False,
     ),
@@ -414,15 +417,39 @@ CASES = [
         ],
         [
             "{0}: error: the output name '_done' is reserved: no input or output may be named 'start', 'done', "
-            "'waypoint' or 'arrived' (the controller core's own ports) or start with '_'; the outputs are "
-            "'steering' and 'motor_voltage'."
+            "'waypoint' or 'arrived' (the controller core's own ports) or start with '_'; the plant 'rc_truck' is "
+            "driven by 'steering' and 'motor_voltage'."
         ],
         False,
     ),
     (
-        "missing-input-port",
-        [("inputs:   ", "§inputs:   "), ("  velocity: {format: control}\n", "")],
-        ["{0}: error: 'inputs' is missing the required input 'velocity'."],
+        "undeclared-input-port",  # a design reads only the plant signals it declares
+        [("  velocity: {format: control}\n", ""), ("b: velocity}", "b: §velocity}")],
+        [
+            "{0}: error: input 'b' of block 'speed_error' is connected to 'velocity', which the plant 'rc_truck' "
+            "senses but the design does not read; declare it under 'inputs' with its format."
+        ],
+        False,
+    ),
+    (
+        "missing-output-port",  # every signal that drives the plant needs a value: no silent 0 V
+        [("outputs:  ", "§outputs:  "), ("  motor_voltage: {from: speed_ctl, format: control}\n", "")],
+        ["{0}: error: 'outputs' is missing the required output 'motor_voltage'."],
+        False,
+    ),
+    (
+        "unknown-output-port",
+        [("  motor_voltage: {from: speed_ctl, format: control}\n", "  §motor: {from: speed_ctl, format: control}\n")],
+        ["{0}: error: unknown output 'motor' in 'outputs'; did you mean 'motor_voltage'?"],
+        False,
+    ),
+    (
+        "sensor-of-an-undeclared-input",
+        [("formats:", "sensors:\n  §wheel_speed: {noise: 0.1}\nformats:")],
+        [
+            "{0}: error: 'sensors' names 'wheel_speed', which the plant senses but the design does not read; declare it "
+            "under 'inputs' or remove its sensor.",
+        ],
         False,
     ),
     (
@@ -784,13 +811,14 @@ def test_gateway_names_are_free_ports_of_the_core():
     from ugvhdl.rtl.controller import ControllerTop, controller_signature
     from ugvhdl.spec.design import CORE_PORTS, INPUT_PORTS, OUTPUT_PORTS
 
-    gateways = [*INPUT_PORTS, *OUTPUT_PORTS]
+    gateways = [*INPUT_PORTS, *OUTPUT_PORTS]  # every signal of the plant may be a gateway
     assert len(set(gateways)) == len(gateways)
     for name in gateways:
         assert re.fullmatch(r"[A-Za-z][0-9A-Za-z_]*", name) and name != "signature", name
         assert name not in CORE_PORTS and not hasattr(ControllerTop, name), name
     graph = build_graph(load_design(RC_TRUCK))
-    assert list(controller_signature(graph).members) == ["start", *gateways, "done", *CORE_PORTS[2:]]
+    used = [*graph.design.inputs, *graph.design.outputs]
+    assert list(controller_signature(graph).members) == ["start", *used, "done", *CORE_PORTS[2:]]
 
 
 def test_the_graph_cases_pass_the_loader():

@@ -33,7 +33,7 @@ class _Bench(Elaboratable):
 
     def __init__(self, graph: Graph) -> None:
         self.core = ControllerTop(graph)
-        self.plant = {n: Signal(Fixed(_PLANT_FMT), name=f"plant_{n}") for n in ("x", "y", "heading", "velocity")}
+        self.plant = {n: Signal(Fixed(_PLANT_FMT), name=f"plant_{n}") for n in graph.design.inputs}
         self.reference = {n: Signal(Fixed(_PLANT_FMT), name=f"float_{n}") for n in graph.design.outputs}
 
     def elaborate(self, platform: object) -> Module:

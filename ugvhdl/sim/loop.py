@@ -21,7 +21,7 @@ from typing import Any
 import numpy as np
 
 from ..ir import Graph
-from ..plant import RCTruck, TruckParams, TruckState
+from ..plant.model import plant_model, wrap_pi
 from ..plant.uncertainty import TruckSample
 from .backends import Arrays, Backend, SampleResult, get_backend
 from .path import path_errors
@@ -29,20 +29,11 @@ from .sensors import SensorBank
 
 __all__ = ["MissionRun", "run_mission", "wrap_pi"]
 
-PLANT_COLUMNS = ("x", "y", "psi", "v", "i", "omega", "dist")
-_STATE_FIELDS = ("i", "omega", "v", "x", "y", "psi", "dist")  # TruckState's order
 
 
 def _native(x: Any) -> Any:
     """A numpy scalar as the Python number it holds (ints stay ints in the float backend's trace)."""
     return x.item() if hasattr(x, "item") else x
-
-
-def wrap_pi(a: np.ndarray) -> np.ndarray:
-    """Wrap angles into (-π, π]."""
-    if a.shape == (1,):  # Python's float % is numpy's mod (floor-based, the same fmod and correction)
-        return np.array([math.pi - (math.pi - float(a[0])) % (2 * math.pi)])
-    return np.pi - np.mod(np.pi - a, 2 * np.pi)
 
 
 @dataclass
@@ -134,14 +125,14 @@ def run_mission(
     if trucks is not None:
         n = trucks.n
     ctrl = get_backend(backend)(graph, n=n, vcd=vcd) if isinstance(backend, str) else backend
-    if trucks is None:
-        plant = RCTruck(TruckParams.from_mapping(design.plant.params), dt)
-        init = design.plant.initial
-    else:
-        plant = RCTruck(trucks.params, dt)
-        init = trucks.initial
-    state = TruckState.initial(n, x=init["x"], y=init["y"], psi=init["heading"], v=init["velocity"])
-    sensors = SensorBank(design.sensors, seed, range(n) if runs is None else runs) if design.sensors else None
+    model = plant_model(design.plant.model)
+    plant = model.create(design.plant.params if trucks is None else trucks.params, dt)
+    state = plant.initial(n, design.plant.initial if trucks is None else trucks.initial)
+    sensed_names = tuple(design.inputs)  # the design reads these signals of the plant, and the loop senses no other
+    driven = model.DRIVEN
+    plant.use(sensed_names)
+    angles = [s.name for s in model.SENSED if s.angle]
+    sensors = SensorBank(design.sensors, seed, range(n) if runs is None else runs, angles) if design.sensors else None
     planner = graph.planner
     run = MissionRun(ctrl.name, graph.mission.name, graph)
     waypoint = np.zeros(n, dtype=np.int64)
@@ -158,7 +149,7 @@ def run_mission(
         nonlocal sensed
         if k >= max_samples or (arrived | dead).all():
             return None
-        sensed = {"x": state.x, "y": state.y, "heading": wrap_pi(state.psi), "velocity": state.v}
+        sensed = plant.sense(state, sensed_names)
         if sensors is not None:
             sensed = sensors.apply(k, sensed)
         return sensed
@@ -169,18 +160,18 @@ def run_mission(
 
     def apply(res: SampleResult) -> None:
         nonlocal state, k, waypoint, arrived
-        volts, steer = res.outputs["motor_voltage"], res.outputs["steering"]
+        held = {s.name: res.outputs[s.name] for s in driven}
         was_dead = dead.copy() if dead.any() else None
-        if not (np.isfinite(volts).all() and np.isfinite(steer).all()):
+        if not all(np.isfinite(v).all() for v in held.values()):
             # the controller overflowed: there is nothing to hold for these trucks
-            diverge(~(np.isfinite(volts) & np.isfinite(steer)), k * dt)
+            diverge(~np.logical_and.reduce([np.isfinite(v) for v in held.values()]), k * dt)
             if dead.all():
                 return
         if dead.any():  # the frozen trucks are stepped with zero outputs, then put back where they were
-            volts, steer = np.where(dead, 0.0, volts), np.where(dead, 0.0, steer)
+            held = {name: np.where(dead, 0.0, v) for name, v in held.items()}
         if record and not dead[0]:
             row: dict[str, Any] = {"sample": k, "time": round(k * dt, 9)}
-            row.update({c: float(getattr(state, c)[0]) for c in PLANT_COLUMNS})
+            row.update(plant.trace(state))
             # raw integers where the backend is bit-true, real values for the float reference
             ins = res.inputs_raw if res.inputs_raw is not None else sensed
             outs = res.outputs_raw if res.outputs_raw is not None else res.outputs
@@ -192,17 +183,16 @@ def run_mission(
             for name, v in res.state.items():
                 row[f"state_{name}"] = cast(v[0])
             row["waypoint"] = int(waypoint[0])
-            row["steering_rad"] = float(res.outputs["steering"][0])
-            row["motor_voltage_v"] = float(res.outputs["motor_voltage"][0])
+            for s in driven:
+                row[s.trace] = float(res.outputs[s.name][0])
             run.rows.append(row)
         before, at = state, waypoint
-        state = plant.step(state, volts, steer)
-        if not all(np.isfinite(getattr(state, c)).all() for c in PLANT_COLUMNS):
-            # an unstable loop ran these trucks' state out of float64
-            finite = np.logical_and.reduce([np.isfinite(getattr(state, c)) for c in PLANT_COLUMNS])
+        state = plant.step(state, held)
+        finite = plant.finite(state)
+        if not finite.all():  # an unstable loop ran these trucks' state out of float64
             diverge(~finite, (k + 1) * dt)
         if dead.any():
-            state = TruckState(*(np.where(dead, getattr(before, c), getattr(state, c)) for c in _STATE_FIELDS))
+            state = plant.freeze(dead, before, state)
         run.cycles += res.cycles
         if planner is not None:
             new_wp = np.asarray(res.state[f"{planner}.index"]).astype(np.int64)

@@ -24,7 +24,6 @@ __all__ = ["BLOCK", "SensorBank"]
 
 #: Samples drawn at a time per truck (part of the reproducibility contract: changing it changes the draws).
 BLOCK = 64
-_ANGLES = ("heading",)
 
 
 def _wrap(a: np.ndarray) -> np.ndarray:
@@ -34,8 +33,12 @@ def _wrap(a: np.ndarray) -> np.ndarray:
 class SensorBank:
     """The sensors of a batch of trucks; ``runs`` are the trucks' run numbers (their random streams)."""
 
-    def __init__(self, specs: Mapping[str, SensorSpec], seed: int, runs: Sequence[int]) -> None:
+    def __init__(
+        self, specs: Mapping[str, SensorSpec], seed: int, runs: Sequence[int], angles: Sequence[str] = ("heading",)
+    ) -> None:
+        """``angles``: the sensed signals that are angles (a reading of one is wrapped to (-π, π])."""
         self.specs = [specs[k] for k in specs]
+        self.angles = frozenset(angles)
         self.n = len(runs)
         self._gens = [run_generator(seed, int(r), STREAM_SENSORS) for r in runs]
         self._held: dict[str, np.ndarray] = {}
@@ -66,7 +69,7 @@ class SensorBank:
             v = np.asarray(true[spec.name], dtype=float) + spec.bias + spec.noise * self._z[row, i]
             if spec.resolution > 0:
                 v = spec.resolution * np.round(v / spec.resolution)
-            if spec.name in _ANGLES:
+            if spec.name in self.angles:
                 v = _wrap(v)
             if held is not None and spec.dropout > 0:
                 v = np.where(self._u[row, i] < spec.dropout, held, v)

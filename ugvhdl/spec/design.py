@@ -20,6 +20,7 @@ from typing import Any
 from ..errors import DesignError, DesignErrors, Location
 from ..fixed import Format, Overflow, Rounding
 from ..limits import MAX_CLOCK_HZ, MAX_CYCLES_PER_SAMPLE, MAX_SAMPLE_PERIOD_S, MAX_TIME_LIMIT_S, MIN_CLOCK_HZ
+from ..plant.model import PLANT_MODELS, Plant, RCTruckPlant
 from ._yaml import Node, parse_yaml, read_design_text
 from .schema import (
     INVALID,
@@ -62,9 +63,10 @@ __all__ = [
 SCHEMA_VERSION = 1
 ROUNDINGS = [r.value for r in Rounding]
 OVERFLOWS = [o.value for o in Overflow]
-#: The gateways of the rc_truck plant: what the controller senses, and what it drives.
-INPUT_PORTS = ("x", "y", "heading", "velocity")
-OUTPUT_PORTS = ("steering", "motor_voltage")
+#: The signals the rc_truck plant senses (a design's inputs name some of them) and those that drive it (a design's
+#: outputs name all of them). Each plant model declares its own (:mod:`ugvhdl.plant.model`); these are the default's.
+INPUT_PORTS = RCTruckPlant.sensed_names()
+OUTPUT_PORTS = RCTruckPlant.driven_names()
 #: The controller core's own ports beside the gateways (``rtl.controller.controller_signature``): no input or
 #: output may take these names, since every port is a member of one Amaranth signature and an attribute.
 CORE_PORTS = ("start", "done", "waypoint", "arrived")
@@ -279,7 +281,17 @@ _RESIZE_CONN = Record(
         "overflow": Choice(*OVERFLOWS, default="wrap"),
     }
 )
-_PLANT_MODELS = ("rc_truck",)
+_PLANT_MODELS = tuple(PLANT_MODELS)
+
+
+def _plant_class(plant_node: Node | None) -> type[Plant]:
+    """The plant model the design names, for checking its inputs and outputs (the default one when its name is
+    missing or wrong: that mistake is reported at the name)."""
+    if plant_node is not None and isinstance(plant_node.value, dict):
+        m = plant_node.value.get("model")
+        if m is not None and isinstance(m.value, str) and m.value in PLANT_MODELS:
+            return PLANT_MODELS[m.value]
+    return RCTruckPlant
 
 
 def _plant_fields(model: str) -> dict[str, Field]:
@@ -449,9 +461,18 @@ def _check_missions(node: Node, ctx: Context, what: str) -> dict[str, MissionSpe
     return out
 
 
-def _check_ports(node: Node, ctx: Context, what: str, names: tuple[str, ...], record: Record) -> dict[str, PortSpec]:
+def _check_ports(node: Node, ctx: Context, what: str, plant: type[Plant], record: Record) -> dict[str, PortSpec]:
+    """The inputs (``what`` is 'inputs': any of the signals the plant senses) or the outputs (every signal that
+    drives the plant)."""
     section = what.strip("'")
     noun = section[:-1]  # 'input' or 'output'
+    sensed = section == "inputs"
+    names = plant.sensed_names() if sensed else plant.driven_names()
+    plant_says = (
+        f"the plant '{plant.MODEL}' senses {one_of(names, word='and')}"
+        if sensed
+        else f"the plant '{plant.MODEL}' is driven by {one_of(names, word='and')}"
+    )
     if not isinstance(node.value, dict):
         ctx.error(
             f"{what} must be a mapping of the {section} {one_of(names, word='and')} to their formats, "
@@ -459,17 +480,26 @@ def _check_ports(node: Node, ctx: Context, what: str, names: tuple[str, ...], re
             node.loc,
         )
         return {}
-    fields = {name: _Pass() for name in names}
+    fields = {name: _Pass(default=None) if sensed else _Pass() for name in names}
     # A gateway named like a port of the core itself, or with a leading '_' (Amaranth's signatures refuse
     # it), would clash in the core's ports; say so rather than only 'unknown'.
     refuse = {
         key: (
             f"the {noun} name '{key}' is reserved: no input or output may be named {one_of(CORE_PORTS)} (the "
-            f"controller core's own ports) or start with '_'; the {section} are {one_of(names, word='and')}."
+            f"controller core's own ports) or start with '_'; {plant_says}."
         )
         for key in node.value
         if key in CORE_PORTS or (isinstance(key, str) and key.startswith("_"))
     }
+    if sensed:  # an input is a signal of the plant: say which ones it has
+        for key in node.value:
+            if key not in fields and key not in refuse:
+                guess = closest(str(key), list(names))
+                hint = f" (did you mean '{guess}'?)" if guess is not None else ""
+                refuse[key] = (
+                    f"'inputs' names '{key}', which the plant '{plant.MODEL}' does not sense{hint}; it senses "
+                    f"{one_of(names, word='and')}."
+                )
     entries, _ = Record(fields, key_noun=noun, refuse=refuse).check_entries(node, ctx, what, fields)
     out = {}
     for name in names:
@@ -485,6 +515,15 @@ def _check_ports(node: Node, ctx: Context, what: str, names: tuple[str, ...], re
         text = pnode.value["format"].value
         out[name] = PortSpec(name, v["format"], rounding, overflow, pnode.where, src, text)
     return out
+
+
+def _declared_inputs(node: Node | None, plant: type[Plant]) -> tuple[str, ...]:
+    """The sensed signals the design declares in 'inputs' (checked or not: a wrong format is reported once, and
+    the input still counts as declared), in the plant's order; every sensed signal if 'inputs' is no mapping."""
+    names = plant.sensed_names()
+    if node is None or not isinstance(node.value, dict):
+        return names
+    return tuple(n for n in names if n in node.value)
 
 
 def _check_connection(node: Node, ctx: Context, what: str) -> Connection | None:
@@ -510,7 +549,9 @@ class _Block:
     params: Any  # dict, or INVALID
 
 
-def _check_blocks(node: Node, ctx: Context, what: str) -> tuple[list[_Block], dict[str, Any]]:
+def _check_blocks(
+    node: Node, ctx: Context, what: str, design_inputs: tuple[str, ...] = INPUT_PORTS
+) -> tuple[list[_Block], dict[str, Any]]:
     """The blocks that have a valid type, and every valid block name mapped to its type's class (``None``
     when its type is wrong: connections to it are then not checked)."""
     from ..blocks import BLOCK_TYPES
@@ -548,7 +589,7 @@ def _check_blocks(node: Node, ctx: Context, what: str) -> tuple[list[_Block], di
                     b["name"].loc,
                 )
                 unique = False
-            elif name in INPUT_PORTS:
+            elif name in design_inputs:
                 ctx.error(
                     f"block name '{name}' is taken by the design's input '{name}'; choose another.", b["name"].loc
                 )
@@ -614,10 +655,17 @@ def _check_blocks(node: Node, ctx: Context, what: str) -> tuple[list[_Block], di
     return blocks, declared
 
 
-def _resolve(blocks: list[_Block], declared: dict[str, Any], outputs: dict[str, PortSpec], ctx: Context) -> None:
+def _resolve(
+    blocks: list[_Block],
+    declared: dict[str, Any],
+    outputs: dict[str, PortSpec],
+    ctx: Context,
+    inputs: tuple[str, ...] = INPUT_PORTS,
+    plant: type[Plant] = RCTruckPlant,
+) -> None:
     """Turn every connection's source into 'input' or 'block.port' (in place), reporting those that name
-    nothing."""
-    signals: dict[str, str] = {name: name for name in INPUT_PORTS}
+    nothing (or a signal of the plant that the design does not declare as an input)."""
+    signals: dict[str, str] = {name: name for name in inputs}
     for name, cls in declared.items():
         if cls is None:
             continue
@@ -656,7 +704,14 @@ def _resolve(blocks: list[_Block], declared: dict[str, Any], outputs: dict[str, 
                     c.loc,
                 )
             return None
-        if port and head in INPUT_PORTS:
+        if not port and src in plant.sensed_names():
+            ctx.error(
+                f"{what} is connected to '{src}', which the plant '{plant.MODEL}' senses but the design does not "
+                f"read; declare it under 'inputs' with its format.",
+                c.loc,
+            )
+            return None
+        if port and head in inputs:
             ctx.error(
                 f"{what} is connected to '{src}', but '{head}' is an input of the design; connect it as '{head}'.",
                 c.loc,
@@ -665,7 +720,7 @@ def _resolve(blocks: list[_Block], declared: dict[str, Any], outputs: dict[str, 
         hint = did_you_mean(src, sorted(signals))
         if hint == ".":
             hint = (
-                f"; a signal is one of the inputs {one_of(INPUT_PORTS, word='and')}, a block's name "
+                f"; a signal is one of the inputs {one_of(inputs, word='and')}, a block's name "
                 "(a block with one output) or 'block.output'."
             )
         ctx.error(f"{what} is connected to an undefined signal '{src}'{hint}", c.loc)
@@ -766,17 +821,19 @@ def parse_design(root: Node, path: str, text: str = "") -> Design:
     _check_plant_integrable(plant, plant_node, top.get("sample_period"), root.value.get("sample_period"), ctx)
     missions = _check_missions(missions_node, ctx, "'missions'") if missions_node is not None else {}
     inputs_node, outputs_node, blocks_node = section("inputs"), section("outputs"), section("blocks")
-    inputs = _check_ports(inputs_node, ctx, "'inputs'", INPUT_PORTS, _INPUT) if inputs_node is not None else {}
-    outputs = _check_ports(outputs_node, ctx, "'outputs'", OUTPUT_PORTS, _OUTPUT) if outputs_node is not None else {}
-    pending, declared = _check_blocks(blocks_node, ctx, "'blocks'") if blocks_node is not None else ([], {})
+    model = _plant_class(plant_node)
+    inputs = _check_ports(inputs_node, ctx, "'inputs'", model, _INPUT) if inputs_node is not None else {}
+    outputs = _check_ports(outputs_node, ctx, "'outputs'", model, _OUTPUT) if outputs_node is not None else {}
+    read = _declared_inputs(inputs_node, model)
+    pending, declared = _check_blocks(blocks_node, ctx, "'blocks'", read) if blocks_node is not None else ([], {})
     if blocks_node is None or not isinstance(blocks_node.value, list):
         outputs = {k: dataclasses.replace(p, source=None) for k, p in outputs.items()}  # nothing to resolve to
-    _resolve(pending, declared, outputs, ctx)
+    _resolve(pending, declared, outputs, ctx, read, model)
     from .sensing import check_sensors, check_uncertainty
 
     sensors_node, uncertainty_node = section("sensors"), section("uncertainty")
     sensors = (
-        check_sensors(sensors_node, ctx, INPUT_PORTS, top.get("sample_period")) if sensors_node is not None else {}
+        check_sensors(sensors_node, ctx, read, top.get("sample_period"), model) if sensors_node is not None else {}
     )
     uncertainty = check_uncertainty(uncertainty_node, ctx, plant, inputs) if uncertainty_node is not None else {}
     if ctx.errors:

@@ -1,7 +1,7 @@
 """The design's ``sensors:`` and ``uncertainty:`` sections: what the controller really sees, and which truck.
 
-``sensors:`` maps a sensed input (``x``, ``y``, ``heading``, ``velocity``) to its sensor model; every key is
-optional::
+``sensors:`` maps an input of the design (a signal the plant senses: ``x``, ``y``, ``heading``, ``velocity``,
+``wheel_speed``, ``yaw_rate`` for the rc_truck) to its sensor model; every key is optional::
 
     sensors:
       x: {noise: 0.5, resolution: 0.1, rate: 1.0, dropout: 0.01}   # GPS: 0.5 m, 10 cm steps, 1 Hz
@@ -65,8 +65,13 @@ def _sensor_fields(angle: bool) -> dict[str, Number]:
     }
 
 
-def check_sensors(node: Node, ctx: Context, inputs: tuple[str, ...], sample_period: Any) -> dict[str, SensorSpec]:
-    """The sensors of ``node`` (the value of ``sensors:``), reporting every mistake at its place."""
+def check_sensors(
+    node: Node, ctx: Context, inputs: tuple[str, ...], sample_period: Any, plant: Any = None
+) -> dict[str, SensorSpec]:
+    """The sensors of ``node`` (the value of ``sensors:``), reporting every mistake at its place; ``inputs`` are
+    the sensed signals the design reads, ``plant`` the plant class (its angles take ``deg``)."""
+    angles = {s.name for s in plant.SENSED if s.angle} if plant is not None else {"heading"}
+    sensed = plant.sensed_names() if plant is not None else inputs
     if not isinstance(node.value, dict):
         ctx.error(
             f"'sensors' must be a mapping of the inputs {one_of(inputs, word='and')} to their sensor models, "
@@ -76,12 +81,19 @@ def check_sensors(node: Node, ctx: Context, inputs: tuple[str, ...], sample_peri
         return {}
     out: dict[str, SensorSpec] = {}
     for name, snode in node.value.items():
+        if name in sensed and name not in inputs:
+            ctx.error(
+                f"'sensors' names '{name}', which the plant senses but the design does not read; declare it under "
+                f"'inputs' or remove its sensor.",
+                node.key_locs[name],
+            )
+            continue
         if name not in inputs:
             ctx.error(
                 f"'sensors' names '{name}', which is not an input{_hint(name, inputs, 'inputs')}", node.key_locs[name]
             )
             continue
-        fields = _sensor_fields(angle=name == "heading")
+        fields = _sensor_fields(angle=name in angles)
         v = Record(fields, expected="a mapping of 'noise', 'bias', 'resolution', 'rate' and 'dropout'").check(
             snode, ctx, f"'sensors.{name}'"
         )
