@@ -447,8 +447,8 @@ CASES = [
         "sensor-of-an-undeclared-input",
         [("formats:", "sensors:\n  §wheel_speed: {noise: 0.1}\nformats:")],
         [
-            "{0}: error: 'sensors' names 'wheel_speed', which the plant senses but the design does not read; declare it "
-            "under 'inputs' or remove its sensor.",
+            "{0}: error: 'sensors' names 'wheel_speed', which the plant senses but the design does not read; "
+            "declare it under 'inputs' or remove its sensor.",
         ],
         False,
     ),
@@ -1328,3 +1328,38 @@ def test_signal_references_keep_their_text():
         assert Ref.parse(str(e.src)) == e.src and Sink.parse(str(e.dst)) == e.dst
         assert e in (g.output_edges().values() if e.dst.is_output else g.inputs_of(e.dst.block))
     assert set(g.output_edges()) == set(g.design.outputs)
+
+
+def test_a_derivative_gain_in_seconds_is_divided_by_the_sample_period():
+    from ugvhdl.spec._yaml import Node
+    from ugvhdl.spec.schema import INVALID, Context, Number, gain_unit
+
+    LOC = Location("d.yaml", 1, 1)
+    assert gain_unit("0.1 s") == "s" and gain_unit("0.02 /s") == "/s" and gain_unit("30 deg") is None
+    ctx = Context()
+    ctx.sample_period = 0.05
+    kd = Number(derivative=True)
+    assert kd.check(Node("0.1 s", LOC), ctx, "'kd'") == pytest.approx(2.0, rel=1e-15)
+    assert kd.check(Node(0.3, LOC), ctx, "'kd'") == 0.3  # a plain number is per sample
+    assert kd.check(Node("0.1 /s", LOC), ctx, "'kd'") is INVALID
+    assert Number(rate=True).check(Node("0.1 s", LOC), ctx, "'ki'") is INVALID
+    assert [str(e) for e in ctx.errors] == [
+        "d.yaml:1:1: error: 'kd' has the unknown unit '/s': a derivative gain is in seconds ('s') or, as a plain "
+        "number, per sample; did you mean '0.1 s'?",
+        "d.yaml:1:1: error: 'ki' has the unknown unit 's': a gain is per second ('/s') or, as a plain number, per "
+        "sample; did you mean '0.1 /s'?",
+    ]
+
+
+def test_check_notes_the_per_sample_and_quantised_value_of_a_gain_in_seconds(monkeypatch):
+    """A block whose gain is a derivative gain: 0.1 s at 0.1 s per sample is 1 per sample, with a note."""
+    from ugvhdl.blocks import BLOCK_TYPES
+    from ugvhdl.spec.schema import Number
+
+    cls = BLOCK_TYPES["p_controller"]
+    monkeypatch.setattr(cls, "PARAMS", {**cls.PARAMS, "kp": Number(derivative=True)})
+    remarks, locs = _remarks(("kp: 1.0", "kp: §0.1 s"))
+    assert remarks == [
+        f"{locs[0]}: note: block 'heading_ctl' (p_controller): its kp 0.1 s is 1 per sample (divided by the sample "
+        "period of 0.1 s), quantised to 1 in s18.16."
+    ]

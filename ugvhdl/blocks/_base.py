@@ -28,7 +28,7 @@ from ..errors import DesignError, DesignNote, DesignWarning, Location
 from ..fixed import FixedValue, Format, FormatError, Overflow, Rounding, quantize_constant
 from ..ops import Datapath, FixedModel, FloatModel, Schedule, Val, emit, schedule
 from ..spec.design import BlockSpec, Design, MissionSpec
-from ..spec.schema import Choice, Field, FormatRef, rate_text
+from ..spec.schema import Choice, Field, FormatRef, gain_unit
 
 __all__ = [
     "BLOCK_TYPES",
@@ -172,7 +172,7 @@ class Block(ABC):
         A value that is lost in quantisation is reported at its line: when it becomes 0, an error if
         ``zero_means`` says why the block cannot work with 0 (a threshold, a limit), else a warning; when it
         moves by more than :data:`QUANTISATION_WARNING` of itself, a warning. A value given per second gets a
-        note with the per-sample value it became.
+        note with the per-sample value it became (as does a derivative gain given in seconds).
         """
         param = param or name
         try:
@@ -183,11 +183,13 @@ class Block(ABC):
         self.constants[name] = (value, q, fmt)
         self._raws[name] = raw
         written = self.spec.param_text.get(param)
-        if written is not None and rate_text(written):
+        unit = gain_unit(written) if written is not None else None
+        if written is not None and unit is not None:
+            how = "times" if unit == "/s" else "divided by"
             self.remarks.append(
                 DesignNote(
                     f"block '{self.name}' ({self.TYPE}): its {name} {written.strip()} is {value:.6g} per sample "
-                    f"(times the sample period of {self.design.sample_period:g} s), quantised to {q:.6g} in {fmt}.",
+                    f"({how} the sample period of {self.design.sample_period:g} s), quantised to {q:.6g} in {fmt}.",
                     self.loc(param),
                 )
             )

@@ -30,7 +30,6 @@ from .sensors import SensorBank
 __all__ = ["MissionRun", "run_mission", "wrap_pi"]
 
 
-
 def _native(x: Any) -> Any:
     """A numpy scalar as the Python number it holds (ints stay ints in the float backend's trace)."""
     return x.item() if hasattr(x, "item") else x

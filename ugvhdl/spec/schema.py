@@ -38,6 +38,7 @@ __all__ = [
     "closest",
     "describe",
     "did_you_mean",
+    "gain_unit",
     "item",
     "one_of",
     "rate_text",
@@ -165,8 +166,10 @@ class Field(ABC):
 
 
 _UNITS = {"deg": math.pi / 180.0, "rad": 1.0}
-#: Units of a rate (a gain per unit of time), converted with the design's sample period.
+#: Units of a rate (a gain per unit of time: times the sample period) and of a derivative gain (a time: divided by
+#: it), converted with the design's sample period.
 _RATE_UNITS = ("/s",)
+_DERIVATIVE_UNITS = ("s",)
 # re.ASCII: '\d' and '\s' would also match other scripts' digits and spaces, which float() then reads ('٣٠').
 _QUANTITY = re.compile(r"\s*([-+]?(?:\d[\d_]*\.?[\d_]*|\.\d[\d_]*)(?:[eE][-+]?\d+)?)\s*(/?[A-Za-z°]+)\s*", re.ASCII)
 _NUMBER_TEXT = re.compile(r"[-+]?(?:\d[\d_]*\.?[\d_]*|\.\d[\d_]*)(?:[eE][-+]?\d+)?", re.ASCII)
@@ -202,8 +205,16 @@ def _number_hint(node: Node) -> str:
 
 def rate_text(text: str) -> bool:
     """Whether ``text`` is a rate with its unit (``0.02 /s``), which :class:`Number` converts per sample."""
+    return gain_unit(text) == "/s"
+
+
+def gain_unit(text: str) -> str | None:
+    """The time unit of a gain written with one: ``'/s'`` (``0.02 /s``, times the sample period), ``'s'``
+    (``0.1 s``, a derivative gain: divided by it), else None."""
     m = _QUANTITY.fullmatch(text)
-    return m is not None and m.group(2) in _RATE_UNITS
+    if m is None or m.group(2) not in (*_RATE_UNITS, *_DERIVATIVE_UNITS):
+        return None
+    return m.group(2)
 
 
 class Number(Field):
@@ -211,6 +222,8 @@ class Number(Field):
 
     ``rate=True`` is a gain per sample that may also be given per second, ``"0.02 /s"``: it is multiplied by
     the sample period (so that the design keeps its behaviour in time when the sample period changes).
+    ``derivative=True`` is a gain on a difference of two samples that may also be given in seconds, ``"0.1 s"``
+    (a derivative gain kd·de/dt ≈ kd·Δe/T): it is divided by the sample period.
     ``positive`` rejects zero and below; ``minimum``/``maximum`` are inclusive, ``below`` is a strict bound.
     """
 
@@ -223,11 +236,12 @@ class Number(Field):
         below: float | None = None,
         angle: bool = False,
         rate: bool = False,
+        derivative: bool = False,
         **kw: Any,
     ) -> None:
         super().__init__(**kw)
         self.positive, self.minimum, self.maximum, self.below = positive, minimum, maximum, below
-        self.angle, self.rate = angle, rate
+        self.angle, self.rate, self.derivative = angle, rate, derivative
 
     def _show(self, v: float) -> str:
         if self.angle:
@@ -239,8 +253,8 @@ class Number(Field):
         quantity = _QUANTITY.fullmatch(v) if isinstance(v, str) and not _NUMBER_TEXT.fullmatch(v.strip()) else None
         if quantity is not None:
             number, unit = quantity.groups()
-            if self.rate:
-                v = self._per_sample(number, unit, ctx, what, node.loc)
+            if self.rate or self.derivative:
+                v = self._per_sample(number, unit, ctx, what, node.loc, derivative=self.derivative)
                 if v is INVALID:
                     return v
             elif not self.angle:
@@ -263,6 +277,8 @@ class Number(Field):
             expected = "an angle (a number in radians, or such as '30 deg')" if self.angle else "a number"
             if self.rate:
                 expected = "a number (per sample, or per second such as '0.02 /s')"
+            if self.derivative:
+                expected = "a number (per sample, or in seconds such as '0.1 s')"
             return ctx.error(f"{what} must be {expected}, not {describe(node)}{_number_hint(node)}.", node.loc)
         try:
             v = float(v)
@@ -282,20 +298,24 @@ class Number(Field):
         return v
 
     @staticmethod
-    def _per_sample(number: str, unit: str, ctx: Context, what: str, loc: Location) -> Any:
-        """A rate written with its unit (``0.02 /s``), as the number per sample, or INVALID."""
-        if unit not in _RATE_UNITS:
-            guess = closest(unit, list(_RATE_UNITS))
+    def _per_sample(number: str, unit: str, ctx: Context, what: str, loc: Location, derivative: bool = False) -> Any:
+        """A rate (``0.02 /s``) or a derivative gain (``0.1 s``) written with its unit, as the number per sample,
+        or INVALID."""
+        units = _DERIVATIVE_UNITS if derivative else _RATE_UNITS
+        if unit not in units:
+            guess = closest(unit, list(units))
             hint = f"; did you mean '{number} {guess}'?" if guess is not None else "."
+            kind = "a derivative gain is in seconds ('s')" if derivative else "a gain is per second ('/s')"
             return ctx.error(
-                f"{what} has the unknown unit '{unit}': a gain is per second ('/s') or, as a plain number, per "
-                f"sample{hint}",
+                f"{what} has the unknown unit '{unit}': {kind} or, as a plain number, per sample{hint}",
                 loc,
             )
         if ctx.sample_period is None:
             if ctx.errors:  # the sample period is wrong or missing, and that is reported already
                 return INVALID
             return ctx.error(f"{what} is per second, but the design has no sample period to convert it with.", loc)
+        if derivative:
+            return float(number.replace("_", "")) / ctx.sample_period
         return float(number.replace("_", "")) * ctx.sample_period
 
 
