@@ -1,6 +1,7 @@
 """The closed loop: the numpy truck and one controller backend, sample by sample.
 
-Each sample the plant state is sensed (the heading wrapped to (-π, π], as a compass gives it), the controller
+Each sample the plant senses the signals the design reads (by name, :mod:`ugvhdl.plant.model`: for the rc_truck
+the heading is wrapped to (-π, π], as a compass gives it), the design's sensors act on them, the controller
 computes, and its outputs are held over the sample period while the plant advances exactly (zero-order hold).
 The loop stops when every truck has reached its last waypoint or diverged, or when the time limit has passed.
 A truck *diverges* when an unstable loop runs its state or its controller's outputs out of float64: that truck
