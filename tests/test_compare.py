@@ -112,10 +112,8 @@ def _swapped(result: dict) -> dict:
     for key in ("a", "b"):
         r[key] = result["b" if key == "a" else "a"]
     r["columns_only_in_a"], r["columns_only_in_b"] = result["columns_only_in_b"], result["columns_only_in_a"]
-    r["waypoint_error_before_switch_m"] = {
-        "a": result["waypoint_error_before_switch_m"]["b"],
-        "b": result["waypoint_error_before_switch_m"]["a"],
-    }
+    for key in ("waypoint_error_before_switch_m", "cross_track_m", "waypoint_distance_m"):
+        r[key] = {"a": result[key]["b"], "b": result[key]["a"]}
     r["overflow_events"] = {"a": result["overflow_events"]["b"], "b": result["overflow_events"]["a"]}
     return r
 

@@ -67,3 +67,25 @@ def test_summary_reports_the_path_errors_of_a_short_mission():
     want = max(_point_segment(r["x"], r["y"], 0.0, 0.0, -70.0, -75.0) if r["waypoint"] == 0 else -1.0 for r in rows)
     assert all(r["waypoint"] == 0 for r in rows)  # 10 s do not reach the first waypoint, 103 m away
     assert xt["max"] == pytest.approx(want, rel=1e-12)
+
+
+def test_compare_reports_each_runs_path_errors_as_its_summary_does(tmp_path):
+    from ugvhdl.sim.compare import compare_runs
+    from ugvhdl.sim.output import write_run
+
+    design = load_design("designs/rc_truck.yaml")
+    g = build_graph(design, "double_loop")
+    runs = {b: run_mission(g, b, time_limit=8.0) for b in ("float", "fixed")}
+    for b, run in runs.items():
+        write_run(run, tmp_path / b)
+        assert (tmp_path / b / "path_error.png").is_file()
+        s = json.loads((tmp_path / b / "summary.json").read_text())
+        assert s["cross_track_m"] == run.summary()["cross_track_m"]
+    m = design.missions["double_loop"]
+    res = compare_runs(tmp_path / "float", tmp_path / "fixed", tmp_path / "cmp", (m.x, m.y))
+    for side, b in (("a", "float"), ("b", "fixed")):
+        assert res["cross_track_m"][side] == runs[b].summary()["cross_track_m"]
+        assert res["waypoint_distance_m"][side] == runs[b].summary()["waypoint_distance_m"]
+    assert (tmp_path / "cmp" / "cross_track.png").is_file()
+    # the double loop starts on its first waypoint: the first segment is a point, then the path is flown
+    assert 0.0 < res["cross_track_m"]["a"]["max"] < 5.0
