@@ -73,6 +73,21 @@ class Plant(ABC):
 
     @classmethod
     @abstractmethod
+    def param_fields(cls) -> dict[str, Any]:
+        """The schema fields (:mod:`ugvhdl.spec.schema`) of ``plant.params``, by name."""
+
+    @classmethod
+    @abstractmethod
+    def initial_fields(cls) -> dict[str, Any]:
+        """The schema fields of ``plant.initial`` (the initial pose), each with its default."""
+
+    @classmethod
+    def integration_problem(cls, params: Mapping[str, float], dt: float) -> str | None:
+        """Why the model cannot be integrated with these (checked) parameters at the sample period, or None."""
+        return None
+
+    @classmethod
+    @abstractmethod
     def create(cls, params: Mapping[str, float] | Sequence[Any], dt: float) -> Plant:
         """The model for the design's ``plant.params`` mapping, or one parameter set per vehicle (a batch)."""
 
@@ -138,6 +153,40 @@ class RCTruckPlant(Plant):
         )
         self._inv_wb = self.truck._inv_wb if batch is None else self.truck._binv_wb
         self._alpha = np.zeros(1)
+
+    @classmethod
+    def param_fields(cls) -> dict[str, Any]:
+        from ..spec.schema import Number
+        from .params import PARAM_RANGE
+
+        lo, hi = PARAM_RANGE
+        return {
+            name: Number(angle=True, positive=True, below=math.pi / 2)
+            if name == "steer_limit"
+            else Number(positive=True, minimum=lo, maximum=hi)
+            for name in TruckParams.names()
+        }
+
+    @classmethod
+    def initial_fields(cls) -> dict[str, Any]:
+        from ..spec.schema import Number
+
+        return {
+            "x": Number(default=0.0),
+            "y": Number(default=0.0),
+            "heading": Number(angle=True, default=0.0),
+            "velocity": Number(default=0.0),
+        }
+
+    @classmethod
+    def integration_problem(cls, params: Mapping[str, float], dt: float) -> str | None:
+        from .truck import TruckModelError
+
+        try:
+            RCTruck(TruckParams.from_mapping(params), dt)
+        except TruckModelError as e:
+            return str(e)
+        return None
 
     @classmethod
     def create(cls, params: Mapping[str, float] | Sequence[Any], dt: float) -> RCTruckPlant:

@@ -295,44 +295,23 @@ def _plant_class(plant_node: Node | None) -> type[Plant]:
 
 
 def _plant_fields(model: str) -> dict[str, Field]:
-    from ..plant import PARAM_RANGE, TruckParams
-
-    assert model == "rc_truck"
-    lo, hi = PARAM_RANGE
-    return {
-        name: Number(angle=True, positive=True, below=math.pi / 2)
-        if name == "steer_limit"
-        else Number(positive=True, minimum=lo, maximum=hi)
-        for name in TruckParams.names()
-    }
+    return PLANT_MODELS[model].param_fields()
 
 
 def _check_plant_integrable(
     plant: PlantSpec | None, node: Node | None, period: Any, period_node: Any, ctx: Context
 ) -> None:
-    """The truck model must integrate the parameters at the sample period: each value in range does not make
+    """The plant model must integrate the parameters at the sample period: each value in range does not make
     the combination so (a motor resonance far beyond float64's resolution of a sample, say)."""
-    from ..plant import RCTruck, TruckModelError, TruckParams
-
     if plant is None or node is None or not isinstance(period, float) or not isinstance(period_node, Node):
         return
     if any(e.loc == period_node.loc for e in ctx.errors):
         return  # a sample period already reported (not a whole number of cycles) is no basis for more
-    try:
-        RCTruck(TruckParams.from_mapping(plant.params), period)
-    except TruckModelError as e:
-        msg = str(e)
+    msg = PLANT_MODELS[plant.model].integration_problem(plant.params, period)
+    if msg is not None:
         ctx.error(msg[0].lower() + msg[1:], node.key_locs.get("params", node.loc))
 
 
-_INITIAL = Record(
-    {
-        "x": Number(default=0.0),
-        "y": Number(default=0.0),
-        "heading": Number(angle=True, default=0.0),
-        "velocity": Number(default=0.0),
-    }
-)
 _MISSION = Record(
     {"x": ListOf(Number()), "y": ListOf(Number())}, expected="a mapping with the waypoint lists 'x' and 'y'"
 )
@@ -417,7 +396,7 @@ def _check_plant(node: Node, ctx: Context, what: str) -> PlantSpec | None:
         else INVALID
     )
     initial_node = entries.get("initial") or Node({}, node.loc)
-    initial = _INITIAL.check(initial_node, ctx, child(what, "initial"))
+    initial = Record(PLANT_MODELS[model].initial_fields()).check(initial_node, ctx, child(what, "initial"))
     if params is INVALID or initial is INVALID:
         return None
     return PlantSpec(model, params, initial, node.where)
