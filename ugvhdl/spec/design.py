@@ -281,7 +281,6 @@ _RESIZE_CONN = Record(
         "overflow": Choice(*OVERFLOWS, default="wrap"),
     }
 )
-_PLANT_MODELS = tuple(PLANT_MODELS)
 
 
 def _plant_class(plant_node: Node | None) -> type[Plant]:
@@ -383,7 +382,7 @@ def _check_plant(node: Node, ctx: Context, what: str) -> PlantSpec | None:
     if not isinstance(node.value, dict):
         ctx.error(f"{what} must be a mapping with 'model', 'params' and 'initial', not {describe(node)}.", node.loc)
         return None
-    model_field = Choice(*_PLANT_MODELS)
+    model_field = Choice(*PLANT_MODELS)  # at call time: a model registered later counts
     model = model_field.check(node.value["model"], ctx, child(what, "model")) if "model" in node.value else None
     fields: dict[str, Field] = {"model": _Pass(), "params": _Pass(), "initial": _Pass(default=None)}
     entries, _ = Record(fields).check_entries(node, ctx, what, fields)
