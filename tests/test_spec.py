@@ -391,7 +391,10 @@ CASES = [
     (
         "unknown-input-port",
         [("  velocity: {format: control}\n", "  velocity: {format: control}\n  §speed: {format: control}\n")],
-        ["{0}: error: unknown input 'speed' in 'inputs'; the inputs are 'x', 'y', 'heading' and 'velocity'."],
+        [
+            "{0}: error: 'inputs' names 'speed', which the plant 'rc_truck' does not sense (did you mean "
+            "'wheel_speed'?); it senses 'x', 'y', 'heading', 'velocity', 'wheel_speed' and 'yaw_rate'."
+        ],
         False,
     ),
     (
@@ -399,8 +402,8 @@ CASES = [
         [("  velocity: {format: control}\n", "  velocity: {format: control}\n  §start: {format: control}\n")],
         [
             "{0}: error: the input name 'start' is reserved: no input or output may be named 'start', 'done', "
-            "'waypoint' or 'arrived' (the controller core's own ports) or start with '_'; the inputs are 'x', 'y', "
-            "'heading' and 'velocity'."
+            "'waypoint' or 'arrived' (the controller core's own ports) or start with '_'; the plant 'rc_truck' "
+            "senses 'x', 'y', 'heading', 'velocity', 'wheel_speed' and 'yaw_rate'."
         ],
         False,
     ),
@@ -414,15 +417,39 @@ CASES = [
         ],
         [
             "{0}: error: the output name '_done' is reserved: no input or output may be named 'start', 'done', "
-            "'waypoint' or 'arrived' (the controller core's own ports) or start with '_'; the outputs are "
-            "'steering' and 'motor_voltage'."
+            "'waypoint' or 'arrived' (the controller core's own ports) or start with '_'; the plant 'rc_truck' is "
+            "driven by 'steering' and 'motor_voltage'."
         ],
         False,
     ),
     (
-        "missing-input-port",
-        [("inputs:   ", "§inputs:   "), ("  velocity: {format: control}\n", "")],
-        ["{0}: error: 'inputs' is missing the required input 'velocity'."],
+        "undeclared-input-port",  # a design reads only the plant signals it declares
+        [("  velocity: {format: control}\n", ""), ("b: velocity}", "b: §velocity}")],
+        [
+            "{0}: error: input 'b' of block 'speed_error' is connected to 'velocity', which the plant 'rc_truck' "
+            "senses but the design does not read; declare it under 'inputs' with its format."
+        ],
+        False,
+    ),
+    (
+        "missing-output-port",  # every signal that drives the plant needs a value: no silent 0 V
+        [("outputs:  ", "§outputs:  "), ("  motor_voltage: {from: speed_ctl, format: control}\n", "")],
+        ["{0}: error: 'outputs' is missing the required output 'motor_voltage'."],
+        False,
+    ),
+    (
+        "unknown-output-port",
+        [("  motor_voltage: {from: speed_ctl, format: control}\n", "  §motor: {from: speed_ctl, format: control}\n")],
+        ["{0}: error: unknown output 'motor' in 'outputs'; did you mean 'motor_voltage'?"],
+        False,
+    ),
+    (
+        "sensor-of-an-undeclared-input",
+        [("formats:", "sensors:\n  §wheel_speed: {noise: 0.1}\nformats:")],
+        [
+            "{0}: error: 'sensors' names 'wheel_speed', which the plant senses but the design does not read; "
+            "declare it under 'inputs' or remove its sensor.",
+        ],
         False,
     ),
     (
@@ -785,13 +812,14 @@ def test_gateway_names_are_free_ports_of_the_core():
     from ugvhdl.rtl.controller import ControllerTop, controller_signature
     from ugvhdl.spec.design import CORE_PORTS, INPUT_PORTS, OUTPUT_PORTS
 
-    gateways = [*INPUT_PORTS, *OUTPUT_PORTS]
+    gateways = [*INPUT_PORTS, *OUTPUT_PORTS]  # every signal of the plant may be a gateway
     assert len(set(gateways)) == len(gateways)
     for name in gateways:
         assert re.fullmatch(r"[A-Za-z][0-9A-Za-z_]*", name) and name != "signature", name
         assert name not in CORE_PORTS and not hasattr(ControllerTop, name), name
     graph = build_graph(load_design(RC_TRUCK))
-    assert list(controller_signature(graph).members) == ["start", *gateways, "done", *CORE_PORTS[2:]]
+    used = [*graph.design.inputs, *graph.design.outputs]
+    assert list(controller_signature(graph).members) == ["start", *used, "done", *CORE_PORTS[2:]]
 
 
 def test_the_graph_cases_pass_the_loader():
@@ -1303,3 +1331,38 @@ def test_signal_references_keep_their_text():
         assert Ref.parse(str(e.src)) == e.src and Sink.parse(str(e.dst)) == e.dst
         assert e in (g.output_edges().values() if e.dst.is_output else g.inputs_of(e.dst.block))
     assert set(g.output_edges()) == set(g.design.outputs)
+
+
+def test_a_derivative_gain_in_seconds_is_divided_by_the_sample_period():
+    from ugvhdl.spec._yaml import Node
+    from ugvhdl.spec.schema import INVALID, Context, Number, gain_unit
+
+    LOC = Location("d.yaml", 1, 1)
+    assert gain_unit("0.1 s") == "s" and gain_unit("0.02 /s") == "/s" and gain_unit("30 deg") is None
+    ctx = Context()
+    ctx.sample_period = 0.05
+    kd = Number(derivative=True)
+    assert kd.check(Node("0.1 s", LOC), ctx, "'kd'") == pytest.approx(2.0, rel=1e-15)
+    assert kd.check(Node(0.3, LOC), ctx, "'kd'") == 0.3  # a plain number is per sample
+    assert kd.check(Node("0.1 /s", LOC), ctx, "'kd'") is INVALID
+    assert Number(rate=True).check(Node("0.1 s", LOC), ctx, "'ki'") is INVALID
+    assert [str(e) for e in ctx.errors] == [
+        "d.yaml:1:1: error: 'kd' has the unknown unit '/s': a derivative gain is in seconds ('s') or, as a plain "
+        "number, per sample; did you mean '0.1 s'?",
+        "d.yaml:1:1: error: 'ki' has the unknown unit 's': a gain is per second ('/s') or, as a plain number, per "
+        "sample; did you mean '0.1 /s'?",
+    ]
+
+
+def test_check_notes_the_per_sample_and_quantised_value_of_a_gain_in_seconds(monkeypatch):
+    """A block whose gain is a derivative gain: 0.1 s at 0.1 s per sample is 1 per sample, with a note."""
+    from ugvhdl.blocks import BLOCK_TYPES
+    from ugvhdl.spec.schema import Number
+
+    cls = BLOCK_TYPES["p_controller"]
+    monkeypatch.setattr(cls, "PARAMS", {**cls.PARAMS, "kp": Number(derivative=True)})
+    remarks, locs = _remarks(("kp: 1.0", "kp: §0.1 s"))
+    assert remarks == [
+        f"{locs[0]}: note: block 'heading_ctl' (p_controller): its kp 0.1 s is 1 per sample (divided by the sample "
+        "period of 0.1 s), quantised to 1 in s18.16."
+    ]

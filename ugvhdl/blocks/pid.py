@@ -31,7 +31,7 @@ from __future__ import annotations
 from ..errors import DesignNote
 from ..fixed import Format, Overflow, Rounding
 from ..ops import Val, select
-from ..spec.schema import Choice, FormatRef, Number, duration_text
+from ..spec.schema import Choice, FormatRef, Number, gain_unit
 from ._base import Block, auto_gain_format
 
 
@@ -42,7 +42,7 @@ class PID(Block):
         "format": FormatRef(),
         "kp": Number(default=0.0),
         "ki": Number(rate=True, default=0.0),
-        "kd": Number(duration=True, default=0.0),
+        "kd": Number(derivative=True, default=0.0),
         "tf": Number(minimum=0.0, default=0.0),
         "lower": Number(required=False, default=None),
         "upper": Number(required=False, default=None),
@@ -103,7 +103,7 @@ class PID(Block):
         """A kd in seconds: say what it became per sample and what the filter made of it (the note of
         :meth:`Block.constant` would call the filtered gain (1 − a)·kd "kd")."""
         written = self.spec.param_text.get("kd")
-        if written is None or not duration_text(written):
+        if written is None or gain_unit(written) != "s":
             return
         self.remarks[before:] = [r for r in self.remarks[before:] if not isinstance(r, DesignNote)]
         _v, q, fmt = self.constants["d_gain"]
