@@ -887,6 +887,7 @@ class ExprBlock(Block):
         mission: MissionSpec,
         gain_width: int | None = None,
         family: str | None = None,
+        **timing: Any,
     ) -> None:
         # Each parameter's and state's place in the file, for the quantisation warnings of Block.constant.
         params = spec.params
@@ -899,7 +900,7 @@ class ExprBlock(Block):
         for name, s in params["state"].items():
             locs[f"state.{name}"] = s.loc
         spec = dataclasses.replace(spec, param_locs=locs, param_text=texts)
-        super().__init__(spec, design, mission, gain_width, family)
+        super().__init__(spec, design, mission, gain_width, family, **timing)
         self.params_: dict[str, ExprParam] = params["params"]
         self.states: dict[str, ExprState] = params["state"]
         self.outputs: dict[str, ExprOutput] = params["outputs"]
