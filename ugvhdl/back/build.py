@@ -12,7 +12,6 @@ from __future__ import annotations
 import json
 import re
 from collections.abc import Callable, Iterator, Mapping
-from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -20,6 +19,7 @@ from ..ir import Graph
 from .devices import device
 from .family import family
 from .synth import Netlist, resources, synthesize
+from .targets import DEFAULT_TARGETS, TARGETS, Target
 from .timing import TimingReport, advise, analyze, histogram_png, histogram_text
 from .verilog import controller_verilog
 
@@ -38,37 +38,6 @@ __all__ = [
     "timing_lines",
 ]
 
-
-@dataclass(frozen=True)
-class Target:
-    name: str
-    device: str
-    family: str  # the device family (ugvhdl.back.family): xc2vp, xc3sa, ice40, ecp5
-    speed: str
-    board: str  # where this part sits in the thesis
-
-    def to_json(self) -> dict[str, str]:
-        return {
-            "name": self.name,
-            "device": self.device,
-            "family": self.family,
-            "speed": self.speed,
-            "board": self.board,
-        }
-
-
-TARGETS: dict[str, Target] = {
-    t.name: t
-    for t in (
-        Target("xc2vp30-7", "xc2vp30", "xc2vp", "-7", "XUP Virtex-II Pro board (the thesis' co-simulation)"),
-        Target("xc3s1400an-4", "xc3s1400an", "xc3sa", "-4", "UGV autopilot, Spartan-3AN XC3S1400AN (the target)"),
-        Target("xc3s1400an-5", "xc3s1400an", "xc3sa", "-5", "UGV autopilot, faster speed grade"),
-        Target("xc3s700an-4", "xc3s700an", "xc3sa", "-4", "Spartan-3AN Starter Kit"),
-        Target("ice40up5k-sg48", "ice40up5k", "ice40", "up5k", "iCEBreaker, iCE40UP5K-SG48 (open tool chain)"),
-        Target("lfe5u-85f-6", "lfe5u-85f", "ecp5", "-6", "ULX3S, ECP5 LFE5U-85F-6BG381C (open tool chain)"),
-    )
-}
-DEFAULT_TARGETS = ("xc2vp30-7", "xc3s1400an-4", "xc3s1400an-5")
 
 _BALANCE = re.compile(r"^(?:(\w+)\.)?(?:in_)?(\w+?)_balance\d+$")
 

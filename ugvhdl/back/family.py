@@ -21,6 +21,7 @@ from typing import TYPE_CHECKING, Any, ClassVar
 
 if TYPE_CHECKING:
     from ..ops import Op
+    from ..ops.schedule import Corner
     from .devices import DelayTable, Device
     from .synth import Cell, Netlist
 
@@ -55,16 +56,26 @@ class RoutedRun:
 
 @dataclass(frozen=True)
 class OpDelays:
-    """What the scheduler needs to know of a family's timing: the delay of one operation, and the budget of
-    logic delay in one clock period after the register overheads (clock to out, setup, a margin for routing)."""
+    """What the scheduler needs to know of a family's timing at one speed grade: the logic delay of one
+    operation (without the net its result drives), the delay of a net by its fanout, and the budget of logic
+    delay in one clock period after the register overheads (clock to out, setup)."""
 
-    delay: Callable[[Op], float]
+    delay: Callable[[Op], float | tuple[float, ...]]
     overhead_ns: float
-    #: Share of the clock period that the estimate may fill (the rest is left for routing it cannot see).
-    fill: float = 0.7
+    #: Share of the clock period the modelled path may fill: the rest is the margin for what the op model
+    #: does not see of the netlist estimate (how synthesis maps and merges the ops); an assumption.
+    fill: float = 0.9
+    net: Callable[[int], float] | None = None
+    name: str = ""
 
     def budget_ns(self, period_ns: float) -> float:
         return period_ns * self.fill - self.overhead_ns
+
+    def corner(self, period_ns: float) -> Corner:
+        """This speed grade as a timing corner of the scheduler at the clock period ``period_ns``."""
+        from ..ops.schedule import Corner
+
+        return Corner(self.delay, self.budget_ns(period_ns), self.net, self.name)
 
 
 @dataclass

@@ -178,19 +178,31 @@ class XilinxFamily(Family):
         return _TABLES[(self.name, speed)]
 
     def op_delays(self, speed: str) -> OpDelays:
-        """Operations as the mapped netlist builds them: an add, subtract or comparison is a carry chain
-        (``Topcyf`` into the chain, ``Tbyp`` per slice of two bits, ``Txor_ci`` out), a multiplexer or a gate
-        one LUT, a product the MULT18X18 (plus the adder that joins partial products when an operand is wider
-        than 18 bits), a saturation two LUT levels and a multiplexer; every op output drives one net. Shifts,
-        truncations that cannot overflow and constants are wires."""
+        """Operations as yosys maps them and as the netlist estimate times them (``timing.py``, the same delay
+        table): an add, subtract or comparison is a carry chain (``Topcyf`` for the LUT and carry mux of its
+        first bit, ``Tbyp/2`` per bit it ripples through, ``Txor_ci`` into the top sum bit), a multiplexer or a
+        gate one LUT, a product the MULT18X18 (plus the carry chain that joins the partial products when an
+        operand is wider than 18 bits and the product was not split before scheduling), a saturation a LUT
+        that detects the overflow, the net to every bit and a LUT per bit, an adder-subtractor (the CORDIC's
+        micro-rotation) a LUT for the mode and a routed net in front of its carry chain. Shifts, truncations
+        that cannot overflow, sign tests and constants are wires. The net an op's result drives is the
+        estimate's net model of its fanout (``net``); the overhead is clock to out and setup."""
+        from ..ops.lower import is_shift_product
         from ..ops.schedule import is_addsub
 
         t = self.delay_table(self.norm_speed(speed))
-        net = t.ns("net_base") + t.ns("net_log2fo")
-        lut = t.ns("Tilo") + net
+        lut = t.ns("Tilo")
+
+        def net(fanout: int) -> float:
+            return t.ns("net_base") + t.ns("net_log2fo") * math.log2(max(1, fanout))
 
         def carry(width: int) -> float:
-            return t.ns("Topcyf") + width * t.ns("Tbyp") / 2 + t.ns("Txor_ci") + net
+            return t.ns("Topcyf") + max(0, width - 2) * t.ns("Tbyp") / 2 + t.ns("Txor_ci")
+
+        def lut_tree(inputs: int) -> float:
+            """A function of ``inputs`` bits in LUT4 levels, with a routed net between two levels."""
+            levels = max(1, math.ceil(math.log(max(2, inputs), 4)))
+            return levels * lut + (levels - 1) * net(1)
 
         def delay(o: Op) -> float | tuple[float, ...]:
             k = o.kind
@@ -198,27 +210,46 @@ class XilinxFamily(Family):
                 return carry(o.fmt.width)
             if k == "compare":
                 a, b = o.args
-                if b.kind == "const" and b.attrs["raw"] == 0 and o.attrs["op"] in ("<", ">="):
+                width = max(a.fmt.width, b.fmt.width)
+                if o.is_wiring:
                     return 0.0  # the sign bit
-                return carry(max(a.fmt.width, b.fmt.width))
+                if o.attrs["op"] in ("==", "!="):
+                    return lut_tree(width if "const" in (a.kind, b.kind) else 2 * width)
+                if "const" in (a.kind, b.kind):
+                    # yosys compares a LUT's worth of bits against the constant per carry mux: a short chain
+                    return lut + net(2) + t.ns("Topcyf") + math.ceil(width / 4) * t.ns("Tbyp") / 2
+                return carry(width)
             if k == "resize":
                 src, dst = o.args[0].fmt, o.fmt
-                d = carry(src.width) if src.frac > dst.frac and o.attrs["rounding"] != "truncate" else 0.0
-                if o.attrs["overflow"] == "saturate" and dst.int_bits < src.int_bits + (d > 0):
-                    d += 3 * lut
+                rounds = src.frac > dst.frac and o.attrs["rounding"] != "truncate"
+                d = carry(src.width - (src.frac - dst.frac) + 1) if rounds else 0.0
+                if o.attrs["overflow"] == "saturate" and dst.int_bits < src.int_bits + rounds:
+                    # the dropped integer bits and the sign into an overflow flag, its net to every bit, a mux
+                    checked = src.int_bits + rounds - dst.int_bits + 1
+                    d += (net(1) if rounds else 0.0) + lut_tree(checked) + net(dst.width) + lut
                 return d
-            if k == "select" and is_addsub(o):  # one adder-subtractor: its mode enters the carry chain
-                return (carry(o.fmt.width) + lut, lut, lut)
+            if k == "select" and is_addsub(o):
+                # The mode of an add-or-subtract of a constant goes into the LUTs of its carry chain. With two
+                # variables, yosys muxes the operand (the negated one from a carry chain of its own: mux LUT,
+                # a net, then the LUT of the main chain), which the add and sub ops before it do not count.
+                if any(a.kind == "const" for a in o.args[1].args):
+                    return (carry(o.fmt.width), lut, lut)
+                tail = lut + net(2) + t.ns("Topcyf") + t.ns("Txor_ci")
+                return (lut + net(2) + carry(o.fmt.width), tail, tail)
             if k in ("select", "and", "or", "not"):
                 return lut
             if k == "mul":
+                if is_shift_product(o):
+                    return 0.0  # a product by a power of two is a shift
                 wide = max(a.fmt.width for a in o.args) > self.mult_width
-                return t.ns("Tmult") + net + (carry(o.fmt.width) if wide else 0.0)
+                # the multiplier's output is not packed with a flip-flop: its net is there even when registered
+                join = net(1) + carry(o.fmt.width - self.mult_width + 1) if wide else 0.0
+                return t.ns("Tmult") + net(1) + join
             if k == "rom":
                 return lut + t.ns("Tif5") + t.ns("Tifx")
             return 0.0  # inputs, state, constants, shifts, pass-throughs
 
-        return OpDelays(delay, t.ns("Tcko") + t.ns("Tdick") + net)
+        return OpDelays(delay, t.ns("Tcko") + t.ns("Tdick"), net=net, name=f"{self.name}{self.norm_speed(speed)}")
 
     def cell_timing(self, cell: Cell, table: DelayTable) -> CellTiming:
         """The timing arcs of one primitive (pin names as in yosys' Xilinx cell library)."""

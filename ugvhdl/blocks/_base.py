@@ -26,7 +26,7 @@ from amaranth.hdl import Module, Value
 
 from ..errors import DesignError, DesignNote, DesignWarning, Location
 from ..fixed import FixedValue, Format, FormatError, Overflow, Rounding, quantize_constant
-from ..ops import Datapath, FixedModel, FloatModel, Schedule, Val, emit, schedule
+from ..ops import Datapath, FixedModel, FloatModel, Schedule, Val, emit, lower, schedule
 from ..spec.design import BlockSpec, Design, MissionSpec
 from ..spec.schema import Choice, Field, FormatRef, rate_text
 
@@ -131,12 +131,16 @@ class Block(ABC):
         mission: MissionSpec,
         gain_width: int | None = None,
         family: str | None = None,
+        targets: tuple[str, ...] | None = None,
     ) -> None:
         self.spec = spec
         #: Bits of a gain whose format the design leaves open (the family's multiplier operand width).
         self.gain_width = default_gain_width() if gain_width is None else gain_width
-        #: The family whose operation delays the schedule uses (the thesis' family by default).
+        #: The family the block is built for (its gain width), if not the thesis' family.
         self.family = family
+        #: The build targets whose clock the schedule meets at once (``ugvhdl.back.targets``); the default
+        #: targets when the block is not built for a given set (simulation, HIL, reports).
+        self.targets = targets
         self.name = spec.name
         self.p = spec.params
         self.design = design
@@ -239,6 +243,10 @@ class Block(ABC):
         if self._built is None or self._built[0] != key:
             dp = Datapath(self.name)
             self.build(dp, {p: dp.input(p, f) for p, f in self.in_formats.items()})
+            # The hardware's graph: products wider than the multipliers of every target split into partial
+            # products (bit-exact), so that the schedule can put registers between them. All three faces run
+            # it, so simulation, HIL and the Verilog agree on every bit and every cycle.
+            dp = lower(dp, _mult_width(self))
             self._built = (key, dp, _schedule(self, dp), FloatModel(dp), FixedModel(dp))
         return self._built[1:]
 
@@ -307,13 +315,39 @@ def _batch_size(ins: Signals, state: Signals) -> int:
     return len(np.asarray(next(iter(ins.values())))) if ins else 1
 
 
-def _schedule(block: Block, dp: Datapath) -> Schedule:
-    """The schedule for the block's family (the thesis' family where a family has no delay model)."""
-    from ..back.family import DEFAULT_FAMILY, DEFAULT_SPEED, family
+def _op_delays(block: Block) -> list[Any]:
+    """The operation delay models of the block's targets (every distinct family and speed grade); a family
+    without a model (iCE40, ECP5) is scheduled for the default targets' corners instead."""
+    from ..back.family import family
+    from ..back.targets import DEFAULT_TARGETS, corners
 
-    fam = family(block.family or DEFAULT_FAMILY)
-    try:
-        timing = fam.op_delays(DEFAULT_SPEED if fam.name == DEFAULT_FAMILY else fam.speed_grades()[0])
-    except NotImplementedError:
-        timing = family(DEFAULT_FAMILY).op_delays(DEFAULT_SPEED)
-    return schedule(dp, timing.delay, timing.budget_ns(1e9 / block.design.clock_hz))
+    found = []
+    for fam, speed in corners(block.targets or DEFAULT_TARGETS):
+        try:
+            found.append(family(fam).op_delays(speed))
+        except NotImplementedError:
+            continue
+    if not found:
+        return _op_delays_default()
+    return found
+
+
+def _op_delays_default() -> list[Any]:
+    from ..back.family import family
+    from ..back.targets import DEFAULT_TARGETS, corners
+
+    return [family(fam).op_delays(speed) for fam, speed in corners(DEFAULT_TARGETS)]
+
+
+def _mult_width(block: Block) -> int:
+    """The narrowest hard-multiplier operand of the block's targets' families."""
+    from ..back.family import family
+    from ..back.targets import DEFAULT_TARGETS, TARGETS
+
+    return min(family(TARGETS[t].family).mult_width for t in (block.targets or DEFAULT_TARGETS))
+
+
+def _schedule(block: Block, dp: Datapath) -> Schedule:
+    """The schedule that meets the design's clock at every corner of the block's targets."""
+    period = 1e9 / block.design.clock_hz
+    return schedule(dp, [d.corner(period) for d in _op_delays(block)])

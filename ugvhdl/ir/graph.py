@@ -279,11 +279,15 @@ def _initial_outside(design: Design) -> list[DesignWarning]:
     return out
 
 
-def build_graph(design: Design, mission: str | None = None, *, family: str | None = None) -> Graph:
+def build_graph(
+    design: Design, mission: str | None = None, *, family: str | None = None, targets: tuple[str, ...] | None = None
+) -> Graph:
     """Run the passes for one mission (the planner's waypoint ROM); the default is the design's first mission.
 
     ``family`` (``ugvhdl.back.family``) sets the width of the gains whose format the design leaves open to
     that family's multiplier operand (iCE40: 16 bits); the default is the thesis' family (18 bits).
+    ``targets`` (``ugvhdl.back.targets``) are the devices whose clock every block's schedule meets at once;
+    the default targets when it is None (what simulation and HIL use, so they match the default build).
     """
     if mission is None:
         mission = next(iter(design.missions))
@@ -299,7 +303,14 @@ def build_graph(design: Design, mission: str | None = None, *, family: str | Non
         from ..back.family import family as get_family
 
         gain_width = get_family(family).mult_width
-    blocks = {name: BLOCK_TYPES[specs[name].type](specs[name], design, ms, gain_width, family) for name in order}
+    if targets is not None:
+        from ..back.targets import corners
+
+        corners(targets)  # unknown names are the caller's mistake: say so here, not in a block
+        targets = tuple(targets)
+    blocks = {
+        name: BLOCK_TYPES[specs[name].type](specs[name], design, ms, gain_width, family, targets) for name in order
+    }
 
     formats: dict[str, Format] = {name: p.format for name, p in design.inputs.items()}
     errors: list[DesignError] = []

@@ -31,6 +31,15 @@ def _const(fmt: Format, raw: int) -> FixedValue:
     return FixedValue(fmt, Const(raw, signed(fmt.width) if fmt.signed else unsigned(fmt.width)))
 
 
+def _sign_test(x: FixedValue, op: str) -> FixedValue:
+    """``x < 0`` or ``x >= 0`` as the sign bit (a wire), not as a comparator: yosys builds a carry chain for
+    the comparison and does not reduce it to the bit the scheduler counts on."""
+    if not x.format.signed:
+        return FixedValue(BIT, Const(int(op == ">="), 1))
+    sign = x.raw[-1]
+    return FixedValue(BIT, sign if op == "<" else ~sign)
+
+
 class _Emitter:
     def __init__(self, m: Module, dp: Datapath, sched: Schedule, ins: Mapping[str, FixedValue], valid: Value):
         self.m, self.dp, self.sched = m, dp, sched
@@ -169,6 +178,8 @@ class _Emitter:
             return args[0].resize(o.fmt, o.attrs["rounding"], o.attrs["overflow"])
         if k == "compare":
             b = o.args[1]
+            if o.is_wiring:
+                return _sign_test(args[0], o.attrs["op"])
             if b.kind == "const" and b.attrs["raw"] == 0 and o.attrs["op"] in ("==", "!="):
                 # Not "x == 0": Verilator lints the "!x" it becomes.
                 nonzero = args[0].raw.any()

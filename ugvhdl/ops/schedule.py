@@ -20,10 +20,22 @@ from dataclasses import dataclass, field
 
 from .graph import SOURCES, Datapath, Op
 
-__all__ = ["Schedule", "is_addsub", "schedule"]
+__all__ = ["Corner", "Schedule", "arrivals", "fanout", "is_addsub", "is_bits", "schedule"]
 
-#: The delay of an op in ns: one figure from every argument to the result, or one per (timed) argument.
+#: The delay of an op in ns: one figure from every argument to the result, or one per (timed) argument. It is
+#: the op's logic only; the net its result drives is the corner's ``net`` of the op's fanout.
 Delay = Callable[[Op], "float | tuple[float, ...]"]
+
+
+@dataclass(frozen=True)
+class Corner:
+    """One timing corner (a family at a speed grade): the logic delay of every op, the delay of the net an op's
+    result drives as a function of its fanout (loads of one bit), and the logic budget of one clock period."""
+
+    delay: Delay
+    budget_ns: float
+    net: Callable[[int], float] | None = None
+    name: str = ""
 
 
 @dataclass
@@ -31,7 +43,7 @@ class Schedule:
     """Cycle of every live op (relative to the block's inputs), the block's latency and its state updates."""
 
     cycle: dict[int, int]
-    #: Arrival time of each op's result within its cycle, in ns (for reports and for tuning the budget).
+    #: Arrival time of each op's result within its cycle, in ns, at the tightest corner (least budget).
     arrival: dict[int, float]
     #: Cycles from the block's (registered) inputs to its (registered) outputs; 0 for a block of constants.
     latency: int
@@ -40,6 +52,10 @@ class Schedule:
     #: Op -> functional unit (an op's own index when nothing is shared).
     unit: dict[int, int] = field(default_factory=dict)
     budget_ns: float = 0.0
+    #: Arrival of every op per corner (same order as ``corners``), and the corners' names and budgets.
+    arrivals: tuple[dict[int, float], ...] = ()
+    corners: tuple[str, ...] = ()
+    budgets: tuple[float, ...] = ()
 
     @property
     def update_delay(self) -> int:
@@ -68,61 +84,178 @@ def is_addsub(o: Op) -> bool:
     return {x.kind, y.kind} <= {"add", "sub"} and {id(a) for a in x.args} == {id(a) for a in y.args}
 
 
-def schedule(dp: Datapath, delay: Delay, budget_ns: float) -> Schedule:
-    """As-soon-as-possible chaining of ``dp``'s live ops into cycles of ``budget_ns`` each."""
+def is_bits(o: Op) -> bool:
+    """The op's result is bits of its first argument (a shift, a slice, a sign extension, a wrapping
+    truncation, a sign test): the same wires, no logic and no net of their own."""
+    if o.is_wiring:
+        return True
+    return (
+        o.kind == "resize"
+        and o.attrs["overflow"] == "wrap"
+        and (o.attrs["rounding"] == "truncate" or o.args[0].fmt.frac <= o.fmt.frac)
+    )
+
+
+def _loads(reader: Op, arg: Op) -> int:
+    """Loads one bit of ``arg`` has in the mapped ``reader``: a select's condition drives one LUT per result
+    bit, a carry chain takes an operand bit into its LUT and its carry mux, anything else reads it once."""
+    k = reader.kind
+    if k == "select":
+        return reader.fmt.width if reader.args[0] is arg else 1
+    if k in ("add", "sub", "neg", "compare"):
+        return 2
+    if k == "rom":
+        return reader.fmt.width
+    if k == "resize" and reader.attrs["overflow"] == "saturate":
+        return reader.fmt.width  # the top bits of the argument decide the overflow of every result bit
+    return 1
+
+
+def fanout(dp: Datapath, live: list[Op] | None = None) -> dict[int, int]:
+    """Loads of one bit of each op's result (the worst bit): the sum over its readers, through the readers
+    that are only bits of it (a shift passes its readers' loads on), at least 1."""
+    live = dp.live() if live is None else live
+    direct: dict[int, int] = {o.index: 0 for o in live}
+    readers: dict[int, list[Op]] = {o.index: [] for o in live}
+    for o in live:
+        for a in _timed_args(o):
+            readers[a.index].append(o)
+    ends = [*dp.outputs.values(), *(s.next for s in dp.states.values() if s.next is not None)]
+    for o in ends:
+        if o.index in direct:
+            direct[o.index] += 1  # the output or state register
+    out: dict[int, int] = {}
+    for o in reversed(live):
+        n = direct[o.index]
+        for r in readers[o.index]:
+            n += out[r.index] if is_bits(r) else _loads(r, o)
+        out[o.index] = max(1, n)
+    return out
+
+
+def _reach(
+    o: Op, c: int, cycle: dict[int, int], arrival: dict[int, float], launch: dict[int, float], d: list[float]
+) -> float:
+    """The arrival of ``o`` computed in cycle ``c`` at one corner (see ``schedule``)."""
+    bits = is_bits(o)
+    return max(
+        ((arrival[a.index] if cycle[a.index] == c else 0.0) + (0.0 if bits else launch[a.index]) + dk
+         for a, dk in zip(_timed_args(o), d, strict=True) if a.kind != "const"),
+        default=max(d, default=0.0),
+    )  # fmt: skip
+
+
+def _launch(live: list[Op], fo: dict[int, int], corner: Corner) -> dict[int, float]:
+    """The delay from an op's register to its loads: the net of its fanout (bits of another value are that
+    value's wires, so they have its net)."""
+    out: dict[int, float] = {}
+    for o in live:
+        if is_bits(o) and o.args and o.args[0].index in out:
+            out[o.index] = out[o.args[0].index]
+        else:
+            out[o.index] = corner.net(fo[o.index]) if corner.net else 0.0
+    return out
+
+
+def schedule(dp: Datapath, delay: Delay | list[Corner] | tuple[Corner, ...], budget_ns: float = 0.0) -> Schedule:
+    """As-soon-as-possible chaining of ``dp``'s live ops into cycles: an op joins the cycle of its inputs where
+    its arrival fits the budget at every corner (``delay`` and ``budget_ns`` are one corner without nets)."""
+    corners = tuple(delay) if isinstance(delay, (list, tuple)) else (Corner(delay, budget_ns),)
+    if not corners:
+        raise ValueError("A schedule needs at least one timing corner.")
     live = dp.live()
+    fo = fanout(dp, live)
     uses: dict[int, int] = {}
     for o in live:
         for a in _timed_args(o):
             uses[a.index] = uses.get(a.index, 0) + 1
     cycle: dict[int, int] = {}
-    arrival: dict[int, float] = {}
+    arrival: list[dict[int, float]] = [{} for _ in corners]
+    ds = [{o.index: _arg_delays(o, k.delay) for o in live} for k in corners]
+    launch = [_launch(live, fo, k) for k in corners]
 
-    def reach(o: Op, c: int) -> float:
-        """When ``o``'s result is ready if it is computed in cycle ``c`` (arguments of earlier cycles are
-        registered: they are there at the start)."""
-        ds = _arg_delays(o, delay)
-        args = _timed_args(o)
-        return max(
-            ((arrival[a.index] if cycle[a.index] == c else 0.0) + d for a, d in zip(args, ds, strict=True)
-             if a.kind != "const"),
-            default=max(ds, default=0.0),
-        )  # fmt: skip
+    def reach(o: Op, c: int) -> list[float]:
+        """When ``o``'s result is ready at each corner if it is computed in cycle ``c``: its latest argument
+        (one of an earlier cycle is in its register at the start), the net from it, the op's logic. Bits of a
+        value are its wires: they add no net, their reader does."""
+        return [_reach(o, c, cycle, arrival[k], launch[k], ds[k][o.index]) for k in range(len(corners))]
+
+    def put(o: Op, c: int, t: list[float] | None = None) -> None:
+        cycle[o.index] = c
+        for k, tk in enumerate(reach(o, c) if t is None else t):
+            arrival[k][o.index] = tk
+
+    def over(t: list[float]) -> float:
+        """How far the worst corner is over its budget (negative: all fit)."""
+        return max(tk - k.budget_ns for tk, k in zip(t, corners, strict=True))
+
+    def fits(t: list[float]) -> bool:
+        return over(t) <= 1e-9
 
     for o in live:
-        if o.kind in ("input", "state", "const"):
-            cycle[o.index], arrival[o.index] = 0, 0.0
+        if o.kind in SOURCES:
+            cycle[o.index] = 0
+            for k in range(len(corners)):
+                arrival[k][o.index] = 0.0
             continue
         timed = [a for a in _timed_args(o) if a.kind != "const"]
         c = max((cycle[a.index] for a in timed), default=0)
         t = reach(o, c)
-        late = any(arrival[a.index] > 0 for a in timed if cycle[a.index] == c)
-        if t > budget_ns and late and max(_arg_delays(o, delay), default=0.0) > 0:
+        late = any(arrival[k][a.index] > 0 for a in timed if cycle[a.index] == c for k in range(len(corners)))
+        if not fits(t) and late and max(max(d[o.index], default=0.0) for d in ds) > 0:
             # It does not fit behind its inputs: register them and start the next cycle; an adder-subtractor
-            # moves whole (its sum and difference with it, when nothing else uses them).
-            c += 1
-            if is_addsub(o):
-                for a in o.args[1:]:
-                    if uses.get(a.index) == 1 and cycle[a.index] == c - 1:
-                        cycle[a.index] = c
-                        arrival[a.index] = reach(a, c)
-            t = reach(o, c)
-        cycle[o.index], arrival[o.index] = c, t
+            # moves whole (its sum and difference with it, when nothing else uses them). Only where that
+            # shortens the path: an op that exceeds the budget on its own stays behind its inputs.
+            moved = [a for a in o.args[1:] if uses.get(a.index) == 1 and cycle[a.index] == c] if is_addsub(o) else []
+            saved = [(a, cycle[a.index], [arr[a.index] for arr in arrival]) for a in moved]
+            for a in moved:
+                put(a, c + 1)
+            t2 = reach(o, c + 1)
+            if over(t2) < over(t) - 1e-9:
+                c, t = c + 1, t2
+            else:
+                for a, ca, ta in saved:
+                    put(a, ca, ta)
+        put(o, c, t)
     timed_outputs = [o for o in dp.outputs.values() if o.kind != "const"]
     latency = max((cycle[o.index] + 1 for o in timed_outputs), default=0)
-    _sink(dp, live, cycle, arrival, latency, lambda o: reach(o, cycle[o.index]))
-    _wiring_to_readers(dp, live, cycle, arrival, latency)
+    _sink(dp, live, cycle, latency, lambda o: put(o, cycle[o.index]))
+    _wiring_to_readers(dp, live, cycle, latency, lambda o: put(o, cycle[o.index]))
     update = {s.name: cycle[s.next.index] for s in dp.states.values() if s.next is not None}
-    return Schedule(cycle, arrival, latency, update, {o.index: o.index for o in live}, budget_ns)
+    tight = min(range(len(corners)), key=lambda k: corners[k].budget_ns)
+    return Schedule(
+        cycle,
+        arrival[tight],
+        latency,
+        update,
+        {o.index: o.index for o in live},
+        corners[tight].budget_ns,
+        tuple(arrival),
+        tuple(k.name for k in corners),
+        tuple(k.budget_ns for k in corners),
+    )
+
+
+def arrivals(dp: Datapath, cycle: dict[int, int], corner: Corner) -> dict[int, float]:
+    """The arrival of every live op in its cycle under ``corner``, for a given placement ``cycle`` (to check a
+    schedule against a corner it was not made for, or against each of its own)."""
+    live = dp.live()
+    fo = fanout(dp, live)
+    launch = _launch(live, fo, corner)
+    arr: dict[int, float] = {}
+    for o in live:
+        arr[o.index] = (
+            0.0 if o.kind in SOURCES else _reach(o, cycle[o.index], cycle, arr, launch, _arg_delays(o, corner.delay))
+        )
+    return arr
 
 
 def _sink(
     dp: Datapath,
     live: list[Op],
     cycle: dict[int, int],
-    arrival: dict[int, float],
     latency: int,
-    reach: Callable[[Op], float],
+    place: Callable[[Op], None],
 ) -> None:
     """Move ops off the critical path to a later cycle where that needs fewer register bits.
 
@@ -163,11 +296,11 @@ def _sink(
             cost += a.fmt.width * max(0, target - max(a_last, cycle[i]))
         if saved > cost:
             cycle[i] = target
-            arrival[i] = reach(o)
+            place(o)
 
 
 def _wiring_to_readers(
-    dp: Datapath, live: list[Op], cycle: dict[int, int], arrival: dict[int, float], latency: int
+    dp: Datapath, live: list[Op], cycle: dict[int, int], latency: int, place: Callable[[Op], None]
 ) -> None:
     """A wiring op (bits of its argument) goes to the cycle of its first reader, taking its argument from the
     argument's registers; its readers' timing only improves (a registered argument is there at the start)."""
@@ -183,5 +316,6 @@ def _wiring_to_readers(
         moved = False
         for o in live:
             if o.is_wiring and o.index not in pinned and first.get(o.index, -1) > cycle[o.index]:
-                cycle[o.index], arrival[o.index] = first[o.index], 0.0
+                cycle[o.index] = first[o.index]
+                place(o)
                 moved = True
