@@ -40,11 +40,11 @@ def _load(path: str):
         _fail(exc)
 
 
-def _graph(design, mission: str | None):
+def _graph(design, mission: str | None, targets: tuple[str, ...] | None = None):
     from .ir import build_graph
 
     try:
-        graph = build_graph(design, mission)
+        graph = build_graph(design, mission, targets=targets)
     except DesignErrors as exc:
         _fail(exc)
     except DesignError as exc:
@@ -462,6 +462,8 @@ def build(
         from .back.board_build import check_board
 
         targets = tuple(dict.fromkeys((*targets, _board_check(check_board, g, board, pins, baud, strobe))))
+    if targets != g.targets:
+        g = _graph(d, mission, targets)  # one Verilog for all the targets: scheduled for every one of them
     folder = Path(out) if out else Path("build") / d.name
     say = _say()
     with _output(folder, "build", force, reads=(design, pins)) as tmp, _tool_errors():

@@ -115,6 +115,8 @@ class Graph:
     latency: int  # cycles from the input registers to the output registers
     #: Warnings and notes of the blocks (constants that lost their value, gains given per second), in file order.
     remarks: list[DesignWarning] = field(default_factory=list)
+    #: The build targets whose clock the blocks' schedules meet (``ugvhdl.back.targets``).
+    targets: tuple[str, ...] = ()
 
     @property
     def cycles_to_done(self) -> int:
@@ -156,6 +158,7 @@ class Graph:
             "mission": self.mission.name,
             "latency_cycles": self.latency,
             "min_sample_interval_cycles": self.min_interval,
+            "scheduled_for": list(self.targets),
             "blocks": {
                 name: {
                     "type": b.TYPE,
@@ -386,6 +389,11 @@ def build_graph(
         target = latency if e.dst.block is None else start[e.dst.block]
         balanced.append(Edge(e.src, e.dst, e.conn, target - ready(e.src)))
     graph = Graph(design, ms, blocks, balanced, formats, start, latency)
+    if targets is None:
+        from ..back.targets import DEFAULT_TARGETS
+
+        targets = DEFAULT_TARGETS
+    graph.targets = targets
     need = graph.cycles_to_done
     if design.cycles_per_sample < need:
         node = design.root.value.get("sample_period")
