@@ -153,6 +153,15 @@ def _report_text(graph: Graph, target: Target, res: dict[str, Any], timing: dict
         "Timing estimate (pre-place-and-route; see docs/timing-model.md)",
         *timing_lines(timing, d.clock_hz),
     ]
+    over = _over_budget(graph, target)
+    if over:
+        lines += [
+            "",
+            "Operations the schedule could not fit into one cycle's budget (each exceeds it on its own, so a",
+            "pipeline register in front of it would not help; the budget is a share of the clock period, see",
+            "docs/timing-model.md):",
+            *over,
+        ]
     if advice is not None:
         lines += ["", "Guidance for the worst path", f"  {advice.summary}"]
         lines += [f"  - {s}" for s in advice.suggestions]
@@ -161,6 +170,20 @@ def _report_text(graph: Graph, target: Target, res: dict[str, Any], timing: dict
         lines += ["", "Delay values marked as assumptions (not checked against the data sheet): " + ", ".join(assumed)]
     lines += ["", "Histogram of endpoint path delays", hist]
     return "\n".join(lines).rstrip() + "\n"
+
+
+def _over_budget(graph: Graph, target: Target) -> list[str]:
+    """One line per block with ops over the schedule's budget at the target's corner: how many, the worst."""
+    corner = f"{target.family}{target.speed}"
+    lines = []
+    for name, b in graph.summary()["blocks"].items():
+        o = b["over_budget"].get(corner)
+        if o:
+            lines.append(
+                f"  {name}: {o['ops']} op(s), the worst {o['worst_op']} at {o['arrival_ns']:.2f} ns of logic and "
+                f"nets, budget {o['budget_ns']:.2f} ns"
+            )
+    return lines
 
 
 def estimate(

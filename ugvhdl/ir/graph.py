@@ -164,6 +164,7 @@ class Graph:
                     "type": b.TYPE,
                     "start": self.start[name],
                     "latency": b.latency,
+                    "over_budget": _over_budget(b),
                     "outputs": {k: str(v) for k, v in b.out_formats.items()},
                     "constants": {
                         k: {"value": v[0], "quantised": v[1], "error": v[1] - v[0], "format": str(v[2])}
@@ -280,6 +281,19 @@ def _initial_outside(design: Design) -> list[DesignWarning]:
             )
         )
     return out
+
+
+def _over_budget(block: Block) -> dict[str, dict[str, Any]]:
+    """Per corner: how many of the block's ops exceed the schedule's budget on their own, and the worst."""
+    out: dict[str, dict[str, Any]] = {}
+    for op, corner, t, budget in block.schedule.over_budget(block.datapath):
+        cur = out.setdefault(corner, {"ops": 0, "worst_op": op, "arrival_ns": t, "budget_ns": round(budget, 3)})
+        cur["ops"] += 1
+        if t > cur["arrival_ns"]:
+            cur["worst_op"], cur["arrival_ns"] = op, t
+    for cur in out.values():
+        cur["arrival_ns"] = round(cur["arrival_ns"], 3)
+    return dict(sorted(out.items()))
 
 
 def build_graph(

@@ -57,6 +57,18 @@ class Schedule:
     corners: tuple[str, ...] = ()
     budgets: tuple[float, ...] = ()
 
+    def over_budget(self, dp: Datapath) -> list[tuple[str, str, float, float]]:
+        """(op name, corner, arrival, budget) of the ops that end later than the budget of their cycle: each
+        exceeds it on its own (a register in front of it would not shorten it), for the report."""
+        out = []
+        by_index = {o.index: o for o in dp.live()}
+        for name, budget, arr in zip(self.corners, self.budgets, self.arrivals, strict=True):
+            for i, t in arr.items():
+                o = by_index.get(i)
+                if o is not None and t > budget + 1e-9 and not is_bits(o):
+                    out.append((o.name, name, t, budget))
+        return out
+
     @property
     def update_delay(self) -> int:
         """Cycles from the block's start until every state register holds its new value."""
