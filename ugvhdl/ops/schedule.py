@@ -2,9 +2,12 @@
 
 The pass chains operations into a cycle as long as their estimated delays fit the budget of one clock period
 (as soon as possible, in op order), and starts a new cycle where the next one would not fit: a pipeline
-register goes on every value that a later cycle reads. The delays come from the target family's delay table
-(the one the netlist timing estimate walks, ``Family.op_delays``), so the cut points follow the clock, not the
-block. Constants are wires and never registered; a state register is read in cycle 0 and written at the end
+register goes on every value that a later cycle reads. The delays come from the target families' delay tables
+(the ones the netlist timing estimate walks, ``Family.op_delays``), one :class:`Corner` per family and speed
+grade of the build: one Verilog serves every target, so an op shares a cycle only where it fits at each of
+them, and the cut points follow the clock of the slowest, not the block. An op's arrival counts the net from
+its argument by the argument's fanout on the graph (a select's condition drives every bit of the select), as
+the estimate does. Constants are wires and never registered; a state register is read in cycle 0 and written at the end
 of the cycle in which its next value is ready (one sample in flight at a time: the controller starts the next
 sample only after ``done``).
 
