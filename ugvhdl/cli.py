@@ -41,14 +41,22 @@ def _load(path: str):
         _fail(exc)
 
 
-def _graph(design, mission: str | None, board: str | None = None, pins: str | None = None, clock_hz=None):
+def _graph(
+    design,
+    mission: str | None,
+    board: str | None = None,
+    pins: str | None = None,
+    clock_hz=None,
+    targets: tuple[str, ...] | None = None,
+):
     """The controller graph of ``mission``; with ``board``, as that board's build makes it (its family, speed
-    grade and core clock: ``ugvhdl.back.board_build.board_graph``)."""
+    grade and core clock: ``ugvhdl.back.board_build.board_graph``), else scheduled for ``targets`` (the
+    default targets if None)."""
     from .ir import build_graph
 
     try:
         if board is None:
-            graph = build_graph(design, mission)
+            graph = build_graph(design, mission, targets=targets)
         else:
             from .back.board_build import board_graph
 
@@ -494,6 +502,8 @@ def build(
 
         check = functools.partial(check_board, clock_hz=clock_hz)
         targets = tuple(dict.fromkeys((*targets, _board_check(check, g, board, pins, baud, strobe))))
+    elif targets != g.targets:
+        g = _graph(d, mission, targets=targets)  # one Verilog for all the targets: scheduled for every one of them
     folder = Path(out) if out else Path("build") / d.name
     say = _say()
     with _output(folder, "build", force, reads=(design, pins)) as tmp, _tool_errors():

@@ -96,7 +96,7 @@ def board_graph(
     platform = board_platform(board, pins)
     core_hz, _pll = board_clock(platform, clock_hz)
     target = TARGETS[board_target(platform)]
-    return build_graph(design, mission, family=target.family, speed=target.speed, clock_hz=core_hz)
+    return build_graph(design, mission, family=target.family, targets=(target.name,), clock_hz=core_hz)
 
 
 def check_board(
@@ -197,7 +197,7 @@ def _facts(graph: Graph, board: str, platform, top: BoardTop) -> dict[str, Any]:
         "core_clock_hz": clk,
         "pll": None if pll is None else pll.to_json(),
         "design_clock_hz": d.clock_hz,
-        "graph": {"family": graph.family, "speed": graph.speed, "clock_hz": graph.clock_hz},
+        "graph": {"family": graph.family, "targets": list(graph.targets), "clock_hz": graph.clock_hz},
         "latency_cycles": latency,
         "baud": core.baud,
         "uart_divisor": core.divisor,

@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import json
 from collections.abc import Callable, Iterator, Mapping
-from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -19,6 +18,7 @@ from ..ir import Graph
 from .devices import device
 from .family import family
 from .synth import Netlist, resources, synthesize
+from .targets import DEFAULT_TARGETS, TARGETS, Target
 from .timing import TimingReport, advise, analyze, histogram_png, histogram_text
 from .verilog import controller_verilog
 
@@ -36,38 +36,6 @@ __all__ = [
     "timing_json",
     "timing_lines",
 ]
-
-
-@dataclass(frozen=True)
-class Target:
-    name: str
-    device: str
-    family: str  # the device family (ugvhdl.back.family): xc2vp, xc3sa, ice40, ecp5
-    speed: str
-    board: str  # where this part sits in the thesis
-
-    def to_json(self) -> dict[str, str]:
-        return {
-            "name": self.name,
-            "device": self.device,
-            "family": self.family,
-            "speed": self.speed,
-            "board": self.board,
-        }
-
-
-TARGETS: dict[str, Target] = {
-    t.name: t
-    for t in (
-        Target("xc2vp30-7", "xc2vp30", "xc2vp", "-7", "XUP Virtex-II Pro board (the thesis' co-simulation)"),
-        Target("xc3s1400an-4", "xc3s1400an", "xc3sa", "-4", "UGV autopilot, Spartan-3AN XC3S1400AN (the target)"),
-        Target("xc3s1400an-5", "xc3s1400an", "xc3sa", "-5", "UGV autopilot, faster speed grade"),
-        Target("xc3s700an-4", "xc3s700an", "xc3sa", "-4", "Spartan-3AN Starter Kit"),
-        Target("ice40up5k-sg48", "ice40up5k", "ice40", "up5k", "iCEBreaker, iCE40UP5K-SG48 (open tool chain)"),
-        Target("lfe5u-85f-6", "lfe5u-85f", "ecp5", "-6", "ULX3S, ECP5 LFE5U-85F-6BG381C (open tool chain)"),
-    )
-}
-DEFAULT_TARGETS = ("xc2vp30-7", "xc3s1400an-4", "xc3s1400an-5")
 
 
 #: Maps a register (its name and its netlist owner attributes) to its design block and line.
@@ -178,6 +146,15 @@ def _report_text(graph: Graph, target: Target, res: dict[str, Any], timing: dict
         "Timing estimate (pre-place-and-route; see docs/timing-model.md)",
         *timing_lines(timing, graph.clock_hz),
     ]
+    over = _over_budget(graph, target)
+    if over:
+        lines += [
+            "",
+            "Operations the schedule could not fit into one cycle's budget (each exceeds it on its own, so a",
+            "pipeline register in front of it would not help; the budget is a share of the clock period, see",
+            "docs/timing-model.md):",
+            *over,
+        ]
     if advice is not None:
         lines += ["", "Guidance for the worst path", f"  {advice.summary}"]
         lines += [f"  - {s}" for s in advice.suggestions]
@@ -186,6 +163,20 @@ def _report_text(graph: Graph, target: Target, res: dict[str, Any], timing: dict
         lines += ["", "Delay values marked as assumptions (not checked against the data sheet): " + ", ".join(assumed)]
     lines += ["", "Histogram of endpoint path delays", hist]
     return "\n".join(lines).rstrip() + "\n"
+
+
+def _over_budget(graph: Graph, target: Target) -> list[str]:
+    """One line per block with ops over the schedule's budget at the target's corner: how many, the worst."""
+    corner = f"{target.family}{target.speed}"
+    lines = []
+    for name, b in graph.summary()["blocks"].items():
+        o = b["over_budget"].get(corner)
+        if o:
+            lines.append(
+                f"  {name}: {o['ops']} op(s), the worst {o['worst_op']} at {o['arrival_ns']:.2f} ns of logic and "
+                f"nets, budget {o['budget_ns']:.2f} ns"
+            )
+    return lines
 
 
 def estimate(

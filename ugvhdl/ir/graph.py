@@ -115,11 +115,12 @@ class Graph:
     latency: int  # cycles from the input registers to the output registers
     #: Warnings and notes of the blocks (constants that lost their value, gains given per second), in file order.
     remarks: list[DesignWarning] = field(default_factory=list)
-    #: The family and speed grade the schedule and the gain widths are made for (None: the thesis' family).
+    #: The family the gain widths are made for (None: the thesis' family).
     family: str | None = None
-    speed: str | None = None
     #: The clock the core runs at: the design's ``clock_hz`` unless a board build gives its own.
     clock_hz: float = 0.0
+    #: The build targets whose clock the blocks' schedules meet (``ugvhdl.back.targets``).
+    targets: tuple[str, ...] = ()
 
     def __post_init__(self) -> None:
         if not self.clock_hz:
@@ -176,11 +177,13 @@ class Graph:
             "mission": self.mission.name,
             "latency_cycles": self.latency,
             "min_sample_interval_cycles": self.min_interval,
+            "scheduled_for": list(self.targets),
             "blocks": {
                 name: {
                     "type": b.TYPE,
                     "start": self.start[name],
                     "latency": b.latency,
+                    "over_budget": _over_budget(b),
                     "outputs": {k: str(v) for k, v in b.out_formats.items()},
                     "constants": {
                         k: {"value": v[0], "quantised": v[1], "error": v[1] - v[0], "format": str(v[2])}
@@ -298,19 +301,33 @@ def _initial_outside(design: Design) -> list[DesignWarning]:
     return out
 
 
+def _over_budget(block: Block) -> dict[str, dict[str, Any]]:
+    """Per corner: how many of the block's ops exceed the schedule's budget on their own, and the worst."""
+    out: dict[str, dict[str, Any]] = {}
+    for op, corner, t, budget in block.schedule.over_budget(block.datapath):
+        cur = out.setdefault(corner, {"ops": 0, "worst_op": op, "arrival_ns": t, "budget_ns": round(budget, 3)})
+        cur["ops"] += 1
+        if t > cur["arrival_ns"]:
+            cur["worst_op"], cur["arrival_ns"] = op, t
+    for cur in out.values():
+        cur["arrival_ns"] = round(cur["arrival_ns"], 3)
+    return dict(sorted(out.items()))
+
+
 def build_graph(
     design: Design,
     mission: str | None = None,
     *,
     family: str | None = None,
-    speed: str | None = None,
+    targets: tuple[str, ...] | None = None,
     clock_hz: float | None = None,
 ) -> Graph:
     """Run the passes for one mission (the planner's waypoint ROM); the default is the design's first mission.
 
     ``family`` (``ugvhdl.back.family``) sets the width of the gains whose format the design leaves open to
-    that family's multiplier operand (iCE40: 16 bits) and the operation delays the schedule uses, at
-    ``speed`` (the family's first grade by default); the default is the thesis' family (18 bits, -7).
+    that family's multiplier operand (iCE40: 16 bits); the default is the thesis' family (18 bits).
+    ``targets`` (``ugvhdl.back.targets``) are the devices whose clock every block's schedule meets at once;
+    the default targets when it is None (what simulation and HIL use, so they match the default build).
     ``clock_hz`` is the clock the core runs at (a board's oscillator or PLL), for the schedule and the
     cycles of a sample period; the design's ``clock_hz`` by default.
     """
@@ -329,8 +346,15 @@ def build_graph(
 
         gain_width = get_family(family).mult_width
     clock = design.clock_hz if clock_hz is None else float(clock_hz)
+    if targets is not None:
+        from ..back.targets import corners
+
+        corners(targets)  # unknown names are the caller's mistake: say so here, not in a block
+        targets = tuple(targets)
     blocks = {
-        name: BLOCK_TYPES[specs[name].type](specs[name], design, ms, gain_width, family, speed=speed, clock_hz=clock)
+        name: BLOCK_TYPES[specs[name].type](
+            specs[name], design, ms, gain_width, family, targets=targets, clock_hz=clock
+        )
         for name in order
     }
 
@@ -403,7 +427,11 @@ def build_graph(
     latency = max(ready(e.src) for e in edges if e.dst.is_output)
     # Every state register must hold its new value by the time ``done`` is raised.
     latency = max([latency, 1] + [start[n] + b.update_delay - 1 for n, b in blocks.items()])
-    graph = Graph(design, ms, blocks, edges, formats, start, latency, family=family, speed=speed, clock_hz=clock)
+    if targets is None:
+        from ..back.targets import DEFAULT_TARGETS
+
+        targets = DEFAULT_TARGETS
+    graph = Graph(design, ms, blocks, edges, formats, start, latency, family=family, clock_hz=clock, targets=targets)
     need = graph.cycles_to_done
     if graph.cycles_per_sample < need:
         node = design.root.value.get("sample_period")
