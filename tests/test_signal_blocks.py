@@ -422,7 +422,7 @@ BAD = [
         "  - name: ctl\n    type: pid\n    inputs: {in: velocity}\n    format: control\n    kd: §0.5 /s\n",
         [
             "{0}: error: 'kd' of block 'ctl' has the unknown unit '/s': a derivative gain is in seconds ('s') or, "
-            "as a plain number, per sample."
+            "as a plain number, per sample; did you mean '0.5 s'?"
         ],
     ),
     (

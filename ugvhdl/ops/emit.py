@@ -135,16 +135,19 @@ class _Emitter:
             if s.next is None:
                 continue
             c = sched.update[s.name]
-            with m.If(self.valid_at(c)):
-                m.d.sync += self.states[s.name].eq(self.at(s.next, c))
+            # The value first (outside the If: a register that ``at`` makes loads in its own cycle).
+            v, enable = self.at(s.next, c), self.valid_at(c)
+            with m.If(enable):
+                m.d.sync += self.states[s.name].eq(v)
         outs: dict[str, FixedValue] = {}
         for port, o in self.dp.outputs.items():
             if o.kind == "const":
                 outs[port] = self.now[o.index]
                 continue
             reg = Signal(Fixed(o.fmt), name=port, attrs=self.owner("output", port))
-            with m.If(self.valid_at(sched.latency - 1)):
-                m.d.sync += reg.eq(self.at(o, sched.latency - 1))
+            v, enable = self.at(o, sched.latency - 1), self.valid_at(sched.latency - 1)
+            with m.If(enable):
+                m.d.sync += reg.eq(v)
             outs[port] = reg
         return outs, {k: v.as_value() for k, v in self.states.items()}
 
