@@ -216,6 +216,10 @@ class XilinxFamily(Family):
                 return t.ns("Tmult") + net + (carry(o.fmt.width) if wide else 0.0)
             if k == "rom":
                 return lut + t.ns("Tif5") + t.ns("Tifx")
+            if k == "vshift":  # a barrel shifter: one 4:1 multiplexer (two LUTs and a MUXF5) per two amount bits
+                return math.ceil(o.args[1].fmt.width / 2) * (lut + t.ns("Tif5"))
+            if k == "loop":  # the multiplexer that loads a carried register with its start or the body's result
+                return lut
             return 0.0  # inputs, state, constants, shifts, pass-throughs
 
         return OpDelays(delay, t.ns("Tcko") + t.ns("Tdick") + net)

@@ -256,6 +256,11 @@ class Block(ABC):
         return {s.name: s.fmt for s in self.datapath.states.values()}
 
     @property
+    def needs_valid(self) -> bool:
+        """The block acts on its ``valid`` strobe: it has state registers, or a serial loop that it starts."""
+        return bool(self.datapath.states) or bool(self.schedule.loops)
+
+    @property
     def latency(self) -> int:
         """Cycles from the block's (registered) inputs to its registered outputs."""
         return self.schedule.latency

@@ -38,8 +38,8 @@ import math
 import numpy as np
 
 from ..fixed import Format, Overflow, Rounding
-from ..ops import Val, select
-from ..spec.schema import FormatRef, Integer
+from ..ops import BIT, Val, select
+from ..spec.schema import Choice, FormatRef, Integer
 from ._base import Block
 
 
@@ -50,6 +50,7 @@ class Atan2(Block):
         "format": FormatRef(),
         "iterations": Integer(minimum=1, maximum=48, default=16),
         "width": Integer(minimum=8, maximum=64, default=24),
+        "architecture": Choice("parallel", "serial", default="parallel"),
     }
     WORDLENGTH_PARAMS = ("iterations", "width")
 
@@ -109,20 +110,29 @@ class Atan2(Block):
         y = select(left, (-ys).resize(w), ys).named("y0")
         pi, minus_pi, z0 = dp.const(self.pi, zf), dp.const(-self.pi, zf), dp.const(0, zf)
         z = select(left, select(ys >= zero, pi, minus_pi), z0).named("z0")
-        last = len(self.table) - 1
-        is_zero = None
-        for i, a in enumerate(self.table):
-            if i == self._zero_stage:  # atan2(0, 0) := 0 (see the module's docstring)
-                is_zero = ((x == zero) & (y == zero) if i == last else x == zero).named(f"zero{i + 1}")
-            up = (y >= zero).named(f"up{i}")
-            x_shifted, y_shifted = x.shift(-i).resize(w), y.shift(-i).resize(w)
-            angle = dp.const(a, zf)
-            x, y, z = (
-                select(up, x + y_shifted, x - y_shifted).resize(w).named(f"x{i + 1}"),
-                select(up, y - x_shifted, y + x_shifted).resize(w).named(f"y{i + 1}"),
-                select(up, z + angle, z - angle).resize(zf).named(f"z{i + 1}"),
+        zs, n = self._zero_stage, len(self.table)
+        reals = [v * 2.0**-zf.frac for v in self.table]
+
+        def rotate(i: Val, carried: tuple[Val, ...]) -> tuple[Val, ...]:
+            """One micro-rotation by ±atan(2^-i); in iteration ``_zero_stage`` it also tests for the zero
+            vector (see the module's docstring), a flag carried to the end."""
+            x, y, z, is_zero = carried
+            test = (x == zero) & (y == zero) if zs == n - 1 else x == zero
+            is_zero = select(i == dp.literal(zs, i.format), test.named("zero{next}"), is_zero)
+            up = (y >= zero).named("up{i}")
+            x_shifted, y_shifted = x >> i, y >> i
+            angle = dp.rom(self.table, reals, i, zf)
+            return (
+                select(up, x + y_shifted, x - y_shifted).resize(w).named("x{next}"),
+                select(up, y - x_shifted, y + x_shifted).resize(w).named("y{next}"),
+                select(up, z + angle, z - angle).resize(zf).named("z{next}"),
+                is_zero,
             )
-        assert is_zero is not None
+
+        serial = self.p["architecture"] == "serial"
+        _x, _y, z, is_zero = dp.loop(
+            n, (x, y, z, dp.literal(0, BIT)), rotate, names=("x", "y", "z", "zero"), serial=serial
+        )
         z = select(is_zero, z0, z).named("angle")
         angle = z.resize(self.p["format"], Rounding.ROUND, Overflow.SATURATE)
         dp.output("out", dp.ideal(_atan2, angle, ins["y"], ins["x"]).named("out"))

@@ -148,6 +148,10 @@ class _Emitter:
             return _const(o.fmt, o.attrs["raw"])
         if k == "state":
             return self.states[o.attrs["state"]]
+        if k == "loop":  # a serial loop's result: its carried register (ops.loop builds the loop)
+            from .loop import loop_value
+
+            return loop_value(self, o)
         return self.apply(o, [self.at(a, c) for a in (o.args[:1] if k == "ideal" else o.args)])
 
     def apply(self, o: Op, args: list[FixedValue]) -> FixedValue:
@@ -165,6 +169,8 @@ class _Emitter:
             return args[0].shift(o.attrs["n"])
         if k in ("ideal",):
             return args[0]
+        if k == "vshift":  # a barrel shifter; >> of a signed value shifts arithmetically (floor)
+            return FixedValue(o.fmt, args[0].raw >> args[1].raw)
         if k == "resize":
             return args[0].resize(o.fmt, o.attrs["rounding"], o.attrs["overflow"])
         if k == "compare":

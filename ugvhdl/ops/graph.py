@@ -9,6 +9,10 @@ bit-true model and the hardware are interpreters of this one description (``ugvh
 
 Formats follow the full-precision rules of :mod:`ugvhdl.fixed` (an add is one bit wider, a product the sum of
 the widths); only ``resize`` loses information. A comparison is a one-bit value (format ``u1.0``).
+
+An iteration (the CORDIC's micro-rotations) is :meth:`Datapath.loop`: its body is written once, as a function
+of the iteration index, and the loop is either unrolled into the datapath (the index a constant, folded away)
+or kept as one ``loop`` op whose body is a datapath of its own, reused in every iteration by the hardware.
 """
 
 from __future__ import annotations
@@ -19,7 +23,7 @@ from typing import Any
 
 from ..fixed import Format, Overflow, Rounding
 
-__all__ = ["BIT", "Datapath", "Op", "Val", "clamp", "select"]
+__all__ = ["BIT", "Datapath", "Loop", "Op", "Val", "clamp", "select"]
 
 #: The format of a one-bit value: a comparison, a flag.
 BIT = Format(False, 1, 0)
@@ -80,14 +84,22 @@ class Val:
         return self.op.fmt
 
     def named(self, name: str) -> Val:
-        """Give the op a name (its register's name in the hardware); returns self."""
-        self.op.name = name
+        """Give the op a name (its register's name in the hardware); returns self. Inside a loop body the name
+        may hold ``{i}`` and ``{next}``: the iteration and the one after it when the loop is unrolled
+        (``x{next}`` is ``x5`` in iteration 4), nothing and ``_next`` in the one body of a serial loop."""
+        self.op.name = self.dp._name(name)
         return self
 
     def _val(self, other: Any, what: str) -> Val:
         if isinstance(other, Val):
-            if other.dp is not self.dp:
-                raise ValueError(f"Cannot {what} values of two different datapaths.")
+            if other.dp is not self.dp and not (
+                (other.dp is self.dp.parent and other.op.kind == "const")
+                or (self.dp is other.dp.parent and self.op.kind == "const")
+            ):
+                raise ValueError(
+                    f"Cannot {what} values of two different datapaths (a loop body may use the constants of its "
+                    f"datapath, but other values only as carried values)."
+                )
             return other
         raise TypeError(
             f"Cannot {what} a {self.format} value and {other!r}: both operands must be datapath values; make "
@@ -120,6 +132,16 @@ class Val:
         if fmt == self.format:
             return self
         return self.dp.op("resize", fmt, (self,), rounding=Rounding.cast(rounding), overflow=Overflow.cast(overflow))
+
+    def __rshift__(self, amount: Any) -> Val:
+        """``floor(self / 2**amount)`` in the format of ``self``: by a constant ``int`` the bits move (no
+        hardware), by an unsigned integer value (a loop's iteration index) it is a barrel shifter."""
+        if isinstance(amount, int) and not isinstance(amount, bool):
+            return self.shift(-amount).resize(self.format)
+        a = self._val(amount, "shift")
+        if a.format.signed or a.format.frac != 0:
+            raise TypeError(f"A shift amount must be an unsigned integer value, not a {a.format} value.")
+        return self.dp.op("vshift", self.format, (self, a))
 
     def overflows(self, fmt: Format, rounding: Rounding = Rounding.TRUNCATE) -> Val:
         """One bit: the resize to ``fmt`` leaves its range (for overflow events; no hardware)."""
@@ -175,6 +197,17 @@ class Val:
         raise TypeError("A datapath value has no Python truth value; use select() to choose between values.")
 
 
+def _next_values(nxt: Sequence[Val], carried: tuple[Val, ...]) -> tuple[Val, ...]:
+    nxt = tuple(nxt)
+    if len(nxt) != len(carried):
+        raise ValueError(f"A loop body must return its {len(carried)} carried values, not {len(nxt)}.")
+    for j, (a, b) in enumerate(zip(nxt, carried, strict=True)):
+        if not isinstance(a, Val) or a.format != b.format:
+            got = a.format if isinstance(a, Val) else repr(a)
+            raise TypeError(f"The loop body returns {got} for carried value {j}, which is {b.format}; resize it.")
+    return nxt
+
+
 def select(cond: Val, a: Val, b: Val) -> Val:
     """``a`` where ``cond`` is 1, else ``b`` (a multiplexer); ``a`` and ``b`` must have one format."""
     if cond.format != BIT:
@@ -204,11 +237,29 @@ class State:
     next: Op | None = None
 
 
+@dataclass(eq=False)
+class Loop:
+    """A loop kept whole (``serial``): ``n`` runs of ``body``, a datapath whose inputs are the iteration index
+    ``i`` (format ``index``) and the carried values ``c0`` … and whose outputs ``c0`` … are their next values.
+    In the enclosing datapath every carried value's final value is one ``loop`` op (attrs ``loop``, ``j``)."""
+
+    n: int
+    body: Datapath
+    index: Format
+    #: The carried values' names: the names of their registers in the hardware.
+    names: tuple[str, ...]
+
+
 class Datapath:
     """The ops of one block, its inputs, outputs, state registers and overflow events."""
 
-    def __init__(self, owner: str = "") -> None:
+    def __init__(self, owner: str = "", parent: Datapath | None = None) -> None:
         self.owner = owner
+        #: The enclosing datapath of a loop body (whose constants the body may use).
+        self.parent = parent
+        #: While an unrolled loop body is built: the iteration (for the names ``{i}``, ``{next}``).
+        self._iteration: int | None = None
+        self._imported: dict[int, Op] = {}
         self.ops: list[Op] = []
         self.inputs: dict[str, Op] = {}
         self.outputs: dict[str, Op] = {}
@@ -217,10 +268,156 @@ class Datapath:
         self.events: dict[str, list[Op]] = {}
 
     def op(self, kind: str, fmt: Format, args: Sequence[Val] = (), **attrs: Any) -> Val:
+        for a in args:
+            if a.dp is not self and a.dp.parent is self:  # a constant of ours with a value of a loop body
+                return a.dp.op(kind, fmt, args, **attrs)
+        args = [a if a.dp is self else Val(self, self._import(a.op)) for a in args]
+        if any(a.op.index < 0 for a in args):  # a literal (an unrolled loop's index): fold, or make it an op
+            folded = self._fold(kind, fmt, args, attrs)
+            if folded is not None:
+                return folded
+            for a in args:
+                self._materialize(a.op)
         o = Op(kind, fmt, tuple(a.op for a in args), attrs, index=len(self.ops))
         o.name = f"{kind}{o.index}"
         self.ops.append(o)
         return Val(self, o)
+
+    def _name(self, name: str) -> str:
+        if self._iteration is not None:
+            return name.format(i=self._iteration, next=self._iteration + 1)
+        if self.parent is not None:
+            return name.format(i="", next="_next")
+        return name
+
+    def _import(self, o: Op) -> Op:
+        """A constant of the enclosing datapath, as a constant of this loop body."""
+        if self.parent is None or o.kind != "const":
+            raise ValueError(
+                f"A loop body cannot use the value '{o.name}' of the datapath around it; only its constants (pass "
+                f"the others in as carried values)."
+            )
+        if id(o) not in self._imported:
+            name = None if o.index < 0 else o.name  # a literal gets a constant's default name
+            self._imported[id(o)] = self.const(o.attrs["raw"], o.fmt, real=o.attrs["real"], name=name).op
+        return self._imported[id(o)]
+
+    def literal(self, raw: int, fmt: Format) -> Val:
+        """A constant that becomes an op only where it is used (operations on literals are folded): the index of
+        an unrolled loop, or a carried value's start that the unrolled iterations replace before reading it."""
+        if not fmt.contains_raw(raw):
+            raise ValueError(f"The constant {raw} does not fit {fmt}.")
+        return Val(self, Op("const", fmt, (), {"raw": int(raw), "real": float(raw * 2.0**-fmt.frac)}, "literal"))
+
+    def _materialize(self, o: Op) -> Op:
+        if o.index < 0:
+            o.index = len(self.ops)
+            o.name = f"const{o.index}" if o.name == "literal" else o.name
+            self.ops.append(o)
+        return o
+
+    def _fold(self, kind: str, fmt: Format, args: Sequence[Val], attrs: dict[str, Any]) -> Val | None:
+        """The result of an op on literals without an op: a literal, one of the arguments, or a constant; None
+        where the op needs hardware after all."""
+        lit = [a.op.index < 0 for a in args]
+        raw = [a.op.attrs.get("raw") if a.op.kind == "const" else None for a in args]
+        if kind == "compare" and None not in raw:
+            f = max(a.format.frac for a in args)
+            x, y = (r << (f - a.format.frac) for r, a in zip(raw, args, strict=True))
+            ops = {"<": x < y, "<=": x <= y, "==": x == y, "!=": x != y, ">": x > y, ">=": x >= y}
+            return self.literal(int(ops[attrs["op"]]), BIT)
+        if kind == "not" and lit[0]:
+            return self.literal(1 - raw[0], BIT)
+        if kind in ("and", "or"):
+            for j in (0, 1):
+                if lit[j]:
+                    absorbing = raw[j] == (0 if kind == "and" else 1)
+                    return args[j] if absorbing else args[1 - j]
+        if kind == "select" and lit[0]:
+            return args[1] if raw[0] else args[2]
+        if kind == "rom" and lit[0]:
+            k = min(raw[0], len(attrs["table"]) - 1)  # past the end: the last entry, as the hardware pads it
+            return self.const(attrs["table"][k], fmt, real=attrs["reals"][k])
+        if kind == "vshift" and lit[1] and not lit[0]:
+            return args[0] >> raw[1]
+        return None
+
+    def loop(
+        self,
+        n: int,
+        carried: Sequence[Val],
+        body: Callable[[Val, tuple[Val, ...]], Sequence[Val]],
+        *,
+        names: Sequence[str],
+        serial: bool = False,
+    ) -> tuple[Val, ...]:
+        """``n`` iterations of ``body(i, carried) -> next carried`` from the values ``carried``: their final
+        values. ``i`` is the iteration index, an unsigned integer value; the body may use it in ``rom``, in a
+        variable shift ``x >> i`` and in comparisons with constants, and it may use the constants of this
+        datapath. Formats of the carried values must not change.
+
+        Unrolled (``serial`` false), the body is built ``n`` times into this datapath with ``i`` a literal:
+        everything that depends on it alone is folded (a ROM read becomes its entry, a shift moves bits, a
+        ``select`` on ``i == k`` keeps one branch) and ops that the iteration's results do not use are dropped,
+        so the unrolled graph is what a Python loop over the iterations would build. Serial, the body is built
+        once into a datapath of its own, and each carried value's result is one ``loop`` op (:class:`Loop`):
+        the hardware reuses the one body ``n`` times."""
+        carried = tuple(carried)
+        names = tuple(names)
+        if n < 1:
+            raise ValueError(f"A loop needs at least one iteration, not {n}.")
+        if len(names) != len(carried):
+            raise ValueError(f"A loop with {len(carried)} carried values needs as many names, not {len(names)}.")
+        for v in carried:
+            if v.dp is not self:
+                raise ValueError("A loop's carried values must be values of the datapath that builds the loop.")
+        index = Format(False, max(1, (n - 1).bit_length()), 0)
+        if not serial:
+            vals = carried
+            for it in range(n):
+                start = len(self.ops)
+                self._iteration = it
+                try:
+                    vals = _next_values(body(self.literal(it, index), vals), vals)
+                finally:
+                    self._iteration = None
+                self._drop_dead(start, vals)
+            return vals
+        sub = Datapath(self.owner, parent=self)
+        i = sub.input("i", index).named("i")
+        cs = tuple(
+            sub.input(f"c{j}", v.format).named(name) for j, (v, name) in enumerate(zip(carried, names, strict=True))
+        )
+        nxt = _next_values(body(i, cs), cs)
+        if sub.states or sub.events or sub.outputs:
+            raise ValueError("A loop body cannot have state registers, overflow events or outputs of its own.")
+        for j, v in enumerate(nxt):
+            sub.output(f"c{j}", v if v.dp is sub else Val(sub, sub._import(v.op)))
+        lp = Loop(n, sub, index, names)
+        return tuple(
+            self.op("loop", v.format, carried, loop=lp, j=j).named(name)
+            for j, (v, name) in enumerate(zip(carried, names, strict=True))
+        )
+
+    def _drop_dead(self, start: int, vals: Sequence[Val]) -> None:
+        """Remove the ops built since ``start`` that ``vals`` do not depend on, renumbering the rest (an op's
+        default name follows its number), so that a folded branch leaves nothing behind."""
+        keep: set[int] = set()
+        stack = [v.op for v in vals]
+        while stack:
+            o = stack.pop()
+            if o.index >= start and id(o) not in keep:
+                keep.add(id(o))
+                stack.extend(o.args)
+        new = self.ops[:start]
+        for o in self.ops[start:]:
+            if id(o) in keep:
+                default = o.name == f"{o.kind}{o.index}"
+                o.index = len(new)
+                if default:
+                    o.name = f"{o.kind}{o.index}"
+                new.append(o)
+        self.ops = new
 
     def input(self, port: str, fmt: Format) -> Val:
         v = self.op("input", fmt, port=port).named(f"in_{port}")
@@ -246,6 +443,7 @@ class Datapath:
         return v
 
     def update(self, name: str, value: Val) -> None:
+        self._materialize(value.op)
         st = self.states[name]
         if value.format != st.fmt:
             raise TypeError(
@@ -254,11 +452,11 @@ class Datapath:
         st.next = value.op
 
     def output(self, port: str, value: Val) -> None:
-        self.outputs[port] = value.op
+        self.outputs[port] = self._materialize(value.op)
 
     def count(self, signal: str, flag: Val) -> None:
         """Count an overflow event of ``signal`` in every sample where ``flag`` is 1 (bit-true model only)."""
-        self.events.setdefault(signal, []).append(flag.op)
+        self.events.setdefault(signal, []).append(self._materialize(flag.op))
 
     def rom(self, raws: Sequence[int], reals: Sequence[float], index: Val, fmt: Format, name: str = "") -> Val:
         """A read-only table indexed by an unsigned value; ``reals`` is the table of the float model."""

@@ -21,7 +21,7 @@ import numpy as np
 
 from ..fixed import Format, Overflow, Rounding
 from ..fixed import model as fx
-from .graph import BIT, Datapath, Op
+from .graph import BIT, Datapath, Loop, Op
 
 __all__ = ["FixedModel", "FloatModel"]
 
@@ -68,6 +68,7 @@ class _Compiled(ABC):
     def __init__(self, dp: Datapath) -> None:
         self.dp = dp
         self.ns: dict[str, Any] = {"np": np, "fx": fx, "_raw": _raw, "_batch": _batch, "_fb": _float_batch}
+        self._loops: dict[Loop, str] = {}  # a loop -> the variable of its results (the first result computes)
         live = dp.live(self.model)
         scalar: set[int] = set()  # ops whose value may be a Python scalar (computed from constants only)
         lines = ["def step(ins, state, n):"]
@@ -91,6 +92,20 @@ class _Compiled(ABC):
         code = compile(self.source, f"<{self.model} model of block '{dp.owner}'>", "exec")
         exec(code, self.ns)  # the source is generated above from the op list, never from user text
         self.step: Callable[..., Any] = self.ns["step"]
+
+    def loop_expr(self, o: Op, a: list[str]) -> str:
+        """A ``loop`` result: the first result of a loop runs its body ``n`` times (into a tuple ``L<index>``
+        of all its results), the others read that tuple."""
+        lp: Loop = o.attrs["loop"]
+        if lp in self._loops:
+            return f"{self._loops[lp]}[{o.attrs['j']}]"
+        self._loops[lp] = name = f"L{o.index}"
+        run = self.bind(o, "LOOP", self.loop_runner(lp))
+        return f"({name} := {run}(({', '.join(a)},), n))[{o.attrs['j']}]"
+
+    @abstractmethod
+    def loop_runner(self, lp: Loop) -> Callable[[tuple[Any, ...], int], tuple[Any, ...]]:
+        """A function of the carried values' start and the batch size that runs the loop's body ``n`` times."""
 
     def bind(self, o: Op, key: str, value: Any) -> str:
         name = f"{key}{o.index}"
@@ -161,6 +176,10 @@ class FixedModel(_Compiled):
             return f"fx.neg({a[0]}, {self.bind(o, 'A', fa[0])})[0]"
         if k in ("shift", "ideal"):
             return a[0]
+        if k == "vshift":  # floor(x / 2**i): numpy's and Python's >> shift arithmetically
+            return f"{a[0]} >> {a[1]}"
+        if k == "loop":
+            return self.loop_expr(o, a)
         if k == "resize":
             return self._resize(o, a[0], fa[0], o.fmt, o.attrs["rounding"], o.attrs["overflow"])
         if k == "overflows":
@@ -185,6 +204,19 @@ class FixedModel(_Compiled):
             table = np.asarray(o.attrs["table"], dtype=np.int64 if _int64(_mag(o.fmt)) else object)
             return f"{self.bind(o, 'T', table)}[{a[0]}]"
         raise ValueError(f"The bit-true model has no rule for the op kind '{k}'.")
+
+    def loop_runner(self, lp: Loop) -> Callable[[tuple[Any, ...], int], tuple[Any, ...]]:
+        body = FixedModel(lp.body)
+        wide = [not _int64(_mag(o.fmt)) for o in lp.body.outputs.values()]
+        keys = list(lp.body.outputs)
+
+        def run(start: tuple[Any, ...], n: int) -> tuple[Any, ...]:
+            c = {k: _batch(v, n, w) for k, v, w in zip(keys, start, wide, strict=True)}
+            for it in range(lp.n):
+                c, _, _ = body.step({"i": it, **c}, {}, n)
+            return tuple(_batch(c[k], n, w) for k, w in zip(keys, wide, strict=True))
+
+        return run
 
     def _resize(self, o: Op, x: str, src: Format, dst: Format, rnd: Rounding, ovf: Overflow) -> str:
         d = src.frac - dst.frac
@@ -232,6 +264,18 @@ class FloatModel(_Compiled):
         # A discrete state (a waypoint index, a flag) holds integers in the float model too.
         return f"np.asarray(v{o.index}).astype(np.int64)" if discrete else self.result(o, scalar)
 
+    def loop_runner(self, lp: Loop) -> Callable[[tuple[Any, ...], int], tuple[Any, ...]]:
+        body = FloatModel(lp.body)
+        keys = list(lp.body.outputs)
+
+        def run(start: tuple[Any, ...], n: int) -> tuple[Any, ...]:
+            c = {k: _float_batch(v, n) for k, v in zip(keys, start, strict=True)}
+            for it in range(lp.n):
+                c, _ = body.step({"i": it, **c}, {}, n)
+            return tuple(_float_batch(c[k], n) for k in keys)
+
+        return run
+
     def expr(self, o: Op) -> str:
         k = o.kind
         a = [f"v{x.index}" for x in o.args]
@@ -241,6 +285,10 @@ class FloatModel(_Compiled):
             return a[0]
         if k == "shift":
             return f"{a[0]} * {2.0 ** o.attrs['n']!r}"
+        if k == "vshift":
+            return f"np.ldexp({a[0]}, -np.asarray({a[1]}, dtype=np.int64))"
+        if k == "loop":
+            return self.loop_expr(o, a)
         ops = {"add": "+", "sub": "-", "mul": "*"}
         if k in ops:
             return f"{a[0]} {ops[k]} {a[1]}"

@@ -8,6 +8,11 @@ block. Constants are wires and never registered; a state register is read in cyc
 of the cycle in which its next value is ready (one sample in flight at a time: the controller starts the next
 sample only after ``done``).
 
+A ``loop`` op (a serial :class:`~ugvhdl.ops.graph.Loop`) has its body scheduled on its own, with the same
+budget, into ``k`` cycles per iteration; the loop loads its carried registers at the end of its start cycle (the
+cycle its carried values are ready in, behind a load multiplexer: the op's delay), runs ``n·k`` cycles, and its
+results are registers from the cycle after that on.
+
 The result is a :class:`Schedule`. It maps every op to a cycle and to a functional unit; the default binds
 every op to its own unit (fully parallel hardware). Resource sharing (several ops on one unit in different
 cycles) is a schedule with a coarser binding, for the same emitter.
@@ -18,12 +23,28 @@ from __future__ import annotations
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
-from .graph import SOURCES, Datapath, Op
+from .graph import SOURCES, Datapath, Loop, Op
 
-__all__ = ["Schedule", "is_addsub", "schedule"]
+__all__ = ["LoopTiming", "Schedule", "is_addsub", "schedule"]
 
 #: The delay of an op in ns: one figure from every argument to the result, or one per (timed) argument.
 Delay = Callable[[Op], "float | tuple[float, ...]"]
+
+
+@dataclass
+class LoopTiming:
+    """Where a serial loop runs: it loads its carried registers at the end of cycle ``start``, then takes ``k``
+    cycles per iteration (its body's schedule), so its results are there from ``start + n·k + 1`` on."""
+
+    start: int
+    k: int
+    body: Schedule
+    n: int
+
+    @property
+    def done(self) -> int:
+        """The first cycle in which the carried registers hold the final values."""
+        return self.start + self.n * self.k + 1
 
 
 @dataclass
@@ -40,6 +61,12 @@ class Schedule:
     #: Op -> functional unit (an op's own index when nothing is shared).
     unit: dict[int, int] = field(default_factory=dict)
     budget_ns: float = 0.0
+    #: The serial loops: where each starts and how long an iteration takes.
+    loops: dict[Loop, LoopTiming] = field(default_factory=dict)
+
+    def read_cycle(self, o: Op) -> int:
+        """The cycle in which ``o`` reads its arguments: a loop reads its carried values' start when it starts."""
+        return self.loops[o.attrs["loop"]].start if o.kind == "loop" else self.cycle[o.index]
 
     @property
     def update_delay(self) -> int:
@@ -77,6 +104,7 @@ def schedule(dp: Datapath, delay: Delay, budget_ns: float) -> Schedule:
             uses[a.index] = uses.get(a.index, 0) + 1
     cycle: dict[int, int] = {}
     arrival: dict[int, float] = {}
+    loops: dict[Loop, LoopTiming] = {}
 
     def reach(o: Op, c: int) -> float:
         """When ``o``'s result is ready if it is computed in cycle ``c`` (arguments of earlier cycles are
@@ -95,6 +123,15 @@ def schedule(dp: Datapath, delay: Delay, budget_ns: float) -> Schedule:
             continue
         timed = [a for a in _timed_args(o) if a.kind != "const"]
         c = max((cycle[a.index] for a in timed), default=0)
+        if o.kind == "loop":
+            lp = o.attrs["loop"]
+            if lp not in loops:
+                if reach(o, c) > budget_ns and any(arrival[a.index] > 0 for a in timed if cycle[a.index] == c):
+                    c += 1  # the carried values and the load multiplexer do not fit one cycle: register them
+                body = schedule(lp.body, delay, budget_ns)
+                loops[lp] = LoopTiming(c, max(1, body.latency), body, lp.n)
+            cycle[o.index], arrival[o.index] = loops[lp].done, 0.0
+            continue
         t = reach(o, c)
         late = any(arrival[a.index] > 0 for a in timed if cycle[a.index] == c)
         if t > budget_ns and late and max(_arg_delays(o, delay), default=0.0) > 0:
@@ -110,10 +147,11 @@ def schedule(dp: Datapath, delay: Delay, budget_ns: float) -> Schedule:
         cycle[o.index], arrival[o.index] = c, t
     timed_outputs = [o for o in dp.outputs.values() if o.kind != "const"]
     latency = max((cycle[o.index] + 1 for o in timed_outputs), default=0)
-    _sink(dp, live, cycle, arrival, latency, lambda o: reach(o, cycle[o.index]))
-    _wiring_to_readers(dp, live, cycle, arrival, latency)
+    starts = {o.index: loops[o.attrs["loop"]].start for o in live if o.kind == "loop"}
+    _sink(dp, live, cycle, arrival, latency, lambda o: reach(o, cycle[o.index]), starts)
+    _wiring_to_readers(dp, live, cycle, arrival, latency, starts)
     update = {s.name: cycle[s.next.index] for s in dp.states.values() if s.next is not None}
-    return Schedule(cycle, arrival, latency, update, {o.index: o.index for o in live}, budget_ns)
+    return Schedule(cycle, arrival, latency, update, {o.index: o.index for o in live}, budget_ns, loops)
 
 
 def _sink(
@@ -123,6 +161,7 @@ def _sink(
     arrival: dict[int, float],
     latency: int,
     reach: Callable[[Op], float],
+    starts: dict[int, int],
 ) -> None:
     """Move ops off the critical path to a later cycle where that needs fewer register bits.
 
@@ -136,13 +175,13 @@ def _sink(
     for o in live:
         for a in _timed_args(o):
             readers[a.index].append(o.index)
-    pinned = {s.next.index for s in dp.states.values() if s.next is not None}
+    pinned = {s.next.index for s in dp.states.values() if s.next is not None} | set(starts)
     for o in dp.outputs.values():
         if o.kind != "const":
             readers[o.index].append(-1)  # read by the output register in the block's last cycle
 
     def read_at(r: int) -> int:
-        return latency - 1 if r == -1 else cycle[r]
+        return latency - 1 if r == -1 else starts.get(r, cycle[r])
 
     for o in reversed(live):
         i = o.index
@@ -167,7 +206,7 @@ def _sink(
 
 
 def _wiring_to_readers(
-    dp: Datapath, live: list[Op], cycle: dict[int, int], arrival: dict[int, float], latency: int
+    dp: Datapath, live: list[Op], cycle: dict[int, int], arrival: dict[int, float], latency: int, starts: dict[int, int]
 ) -> None:
     """A wiring op (bits of its argument) goes to the cycle of its first reader, taking its argument from the
     argument's registers; its readers' timing only improves (a registered argument is there at the start)."""
@@ -176,8 +215,9 @@ def _wiring_to_readers(
     while moved:  # a chain of wiring ops (a slice of a shift) moves step by step
         first: dict[int, int] = {}
         for o in live:
+            read = starts.get(o.index, cycle[o.index])
             for a in _timed_args(o):
-                first[a.index] = min(first.get(a.index, cycle[o.index]), cycle[o.index])
+                first[a.index] = min(first.get(a.index, read), read)
         for o in dp.outputs.values():
             first[o.index] = min(first.get(o.index, latency - 1), latency - 1)
         moved = False

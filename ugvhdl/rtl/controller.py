@@ -198,7 +198,7 @@ class ControllerTop(wiring.Component):
             for port, out in hw.outs.items():
                 signals[f"{name}.{port}"] = out
         for name, hw in self._hw.items():
-            if hw.block.state_formats:  # only blocks with state act on valid
+            if hw.block.needs_valid:  # only blocks with state or a serial loop act on valid
                 m.d.comb += hw.valid.eq(valid[g.start[name]])
             for e in g.inputs_of(name):
                 port = e.dst.port
