@@ -216,8 +216,11 @@ class XilinxFamily(Family):
                 return t.ns("Tmult") + net + (carry(o.fmt.width) if wide else 0.0)
             if k == "rom":
                 return lut + t.ns("Tif5") + t.ns("Tifx")
-            if k == "vshift":  # a barrel shifter: one 4:1 multiplexer (two LUTs and a MUXF5) per two amount bits
-                return math.ceil(o.args[1].fmt.width / 2) * (lut + t.ns("Tif5"))
+            if k == "vshift":
+                # A barrel shifter: one level of 2:1 multiplexers per amount bit, as yosys builds it before
+                # mapping (the mapped trees of MUXF5..MUXF8 are no faster: every level's select is a net with a
+                # fan-out of the whole width).
+                return o.args[1].fmt.width * lut
             if k == "loop":  # the multiplexer that loads a carried register with its start or the body's result
                 return lut
             return 0.0  # inputs, state, constants, shifts, pass-throughs
