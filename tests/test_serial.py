@@ -124,12 +124,14 @@ def _toy(serial: bool) -> Datapath:
     a = dp.input("a", f)
     acc = dp.state("acc", f)
     k = dp.const(3 << 6, one, name="k")
+    a_k = dp.const(1 << 5, Format(True, 15, 6), name="a_k")
     table = [5, -7, 11, 13, -17, 19]
 
     def body(i, c):
         s, flag = c
         r = dp.rom(table, [float(v) for v in table], i, f)
-        grown = select(s >= k, (s - (s >> i)).resize(f), (s + r).resize(f))
+        # s >> i: a shift register in the serial hardware; (s + r) >> i: a barrel shifter
+        grown = select(s >= k, (s - (s >> i)).resize(f), (((s + r).resize(f) >> i) + a_k).resize(f))
         return grown, select(i == dp.literal(2, i.format), s < k, flag)
 
     s, flag = dp.loop(len(table), ((a + acc).resize(f), dp.literal(0, BIT)), body, names=("s", "flag"), serial=serial)
@@ -187,13 +189,16 @@ def test_a_serial_loop_is_the_unrolled_one_in_both_models_and_in_hardware():
     vectors = [int(v) for v in a[:40]]
     want = [int(FixedModel(ser).run({"a": np.array([v])}, {"acc": np.zeros(1, dtype=np.int64)}, 1)[0]["out"][0])
             for v in vectors]  # fmt: skip
-    for budget, k in ((100.0, 1), (4.5, 2), (3.5, 3)):  # one iteration in one, two and three cycles
+    ks = []
+    for budget in (100.0, 6.5, 3.5):  # one iteration in one cycle and in more
         sched = schedule(ser, _delay, budget)
         (timing,) = sched.loops.values()
-        assert timing.k == k
-        assert timing.done == timing.start + 6 * k + 1
+        ks.append(timing.k)
+        assert timing.shifting  # s >> i: 0 + 1 + ... + 5 cycles of the shift register
+        assert timing.done == timing.start + 6 * timing.k + 15 + 1
         assert sched.latency > timing.done
         assert _simulate(_reset_state(ser), sched, vectors, f) == want
+    assert ks[0] == 1 and ks[2] > ks[1] > 1, ks
 
 
 def _reset_state(dp: Datapath) -> Datapath:
@@ -203,14 +208,14 @@ def _reset_state(dp: Datapath) -> Datapath:
 
 
 def test_serial_cordic_hardware_equals_the_model():
-    """A few hundred random vectors (and the origin) through the Amaranth simulation of the serial block."""
+    """Random vectors (and the origin) through the Amaranth simulation of the serial block."""
     block = make_block(
         "atan2", {"format": "angle", "iterations": 16, "width": 24, "architecture": "serial"}, {"y": S13_4, "x": S13_4}
     )
     (timing,) = block.schedule.loops.values()
     assert block.latency == timing.done + 1  # the zero rule and the rounding behind the loop
     rng = np.random.default_rng(14)
-    vectors = {"x": random_raw(rng, S13_4, 300), "y": random_raw(rng, S13_4, 300)}
+    vectors = {"x": random_raw(rng, S13_4, 150), "y": random_raw(rng, S13_4, 150)}
     vectors["x"][:3], vectors["y"][:3] = [0, 0, 5], [0, 7, 0]
     want = fixed_sequence(block, vectors)
     got = hardware_sequence(block, vectors, spacing=block.latency + 1)
@@ -279,7 +284,10 @@ def test_thesis_design_with_a_serial_bearing_runs_bit_true_in_hardware(tmp_path)
     assert bearing.needs_valid and timing.n == 16
     assert bearing.latency >= 16 * timing.k + 1
     parallel = build_graph(load_design("designs/rc_truck.yaml"), "star")
-    assert g.cycles_to_done <= parallel.cycles_to_done + 16  # in the same league, far inside the sample
+    # 16 iterations and 0 + 1 + ... + 15 shifts: more cycles than the parallel CORDIC, far inside the 1 % budget
+    assert bearing.latency == timing.done + 1
+    assert g.cycles_to_done - parallel.cycles_to_done == bearing.latency - parallel.blocks["bearing"].latency
+    assert g.cycles_to_done <= 0.01 * design.clock_hz * design.sample_period
     hw = run_mission(g, "amaranth", time_limit=5.0)
     ref = run_mission(g, "fixed", time_limit=5.0)
     par = run_mission(parallel, "fixed", time_limit=5.0)

@@ -249,6 +249,20 @@ class Loop:
     #: The carried values' names: the names of their registers in the hardware.
     names: tuple[str, ...]
 
+    @property
+    def shifted(self) -> dict[int, list[Op]]:
+        """The body's shifts of a carried value by the index, by carried value (``c<j>`` -> its ``vshift`` ops):
+        the hardware makes each a shift register that shifts by one bit per cycle before the iteration's body
+        runs (``i`` cycles in iteration ``i``) instead of a barrel shifter."""
+        found: dict[int, list[Op]] = {}
+        for o in self.body.ops:
+            if o.kind != "vshift":
+                continue
+            x, amount = o.args
+            if x.kind == "input" and x.attrs["port"] != "i" and amount.kind == "input" and amount.attrs["port"] == "i":
+                found.setdefault(int(x.attrs["port"][1:]), []).append(o)
+        return found
+
 
 class Datapath:
     """The ops of one block, its inputs, outputs, state registers and overflow events."""

@@ -10,6 +10,12 @@ cycles, a ``phase`` counter:
   counts up; after the ``n``-th iteration ``busy`` falls and the registers hold the final values (the loop's
   results, from ``LoopTiming.done`` on) until the next sample starts the loop again.
 
+A shift of a carried value by the index (``x >> i``, the CORDIC's) is not a barrel shifter: a shift register
+``x_shifted`` loads with ``x`` and shifts right by one bit per cycle while a second counter ``j`` counts up to
+``i``, and only then does the body run (``i`` more cycles in iteration ``i``). It costs one LUT and one
+flip-flop per bit where a barrel shifter mapped by yosys/ABC9 costs several LUTs per bit, and the cycles are
+free: a sample has millions of them.
+
 The body is built from its own schedule: a value it reads in a later cycle of the iteration passes through
 free-running registers, which hold the right value because the carried registers and ``i`` do not change within
 an iteration.
@@ -21,7 +27,7 @@ from typing import TYPE_CHECKING
 
 from amaranth.hdl import Const, Signal, unsigned
 
-from ..fixed import Fixed, FixedValue
+from ..fixed import Fixed, FixedValue, select
 from .graph import Loop, Op
 
 if TYPE_CHECKING:
@@ -48,36 +54,59 @@ def _build(em: _Emitter, o: Op, lp: Loop) -> list[FixedValue]:
     ]
     i = Signal(unsigned(lp.index.width), name="i", attrs=em.owner("loop", "i"))
     busy = Signal(name="busy", attrs=em.owner("loop", "busy"))
+    # A shift register per carried value that the body shifts by the index: loaded with the carried value, then
+    # shifted by one bit per cycle while the shift count ``j`` catches up with ``i``.
+    shifters = {
+        c: Signal(Fixed(init[c].format), name=f"{lp.names[c]}_shifted", attrs=em.owner("loop", lp.names[c]))
+        for c in lp.shifted
+    }
     ins = {"i": FixedValue(lp.index, i), **{f"c{j}": r for j, r in enumerate(regs)}}
-    nxt = _body(em, lp, t.body, ins, t.k)
+    nxt = _body(em, lp, t.body, ins, t.k, {id(v): shifters[c] for c, ops in lp.shifted.items() for v in ops})
     phase = Signal(range(t.k), name="phase", attrs=em.owner("loop", "phase")) if t.k > 1 else None
+    j = Signal(unsigned(lp.index.width), name="j", attrs=em.owner("loop", "j")) if shifters else None
+    shifting = (j != i) if j is not None else Const(0)
+    last = (phase == t.k - 1) if phase is not None else Const(1)
+    step = busy & ~shifting & last  # the end of an iteration: the body's results are ready
+    for c, (r, v, w) in enumerate(zip(regs, init, nxt, strict=True)):
+        load = Signal(Fixed(v.format), name=f"{lp.names[c]}_load")
+        m.d.comb += load.eq(select(start, v, w))
+        with m.If(start | step):
+            m.d.sync += r.eq(load)
+        if c in shifters:
+            s = shifters[c]
+            with m.If(start | step):
+                m.d.sync += s.eq(load)
+            with m.Elif(busy & shifting):
+                m.d.sync += s.as_value().eq(s.as_value() >> 1)  # arithmetic for a signed value: floor
     with m.If(start):
-        m.d.sync += [r.eq(v) for r, v in zip(regs, init, strict=True)]
         m.d.sync += [i.eq(0), busy.eq(1)]
         if phase is not None:
             m.d.sync += phase.eq(0)
+        if j is not None:
+            m.d.sync += j.eq(0)
     with m.Elif(busy):
-        if phase is None:
-            _step(m, lp, regs, nxt, i, busy)
-        else:
-            with m.If(phase == t.k - 1):
+        with m.If(shifting):
+            if j is not None:
+                m.d.sync += j.eq(j + 1)
+        with m.Elif(last):
+            m.d.sync += i.eq(i + 1)
+            if j is not None:
+                m.d.sync += j.eq(0)
+            if phase is not None:
                 m.d.sync += phase.eq(0)
-                _step(m, lp, regs, nxt, i, busy)
-            with m.Else():
+            with m.If(i == lp.n - 1):
+                m.d.sync += busy.eq(0)
+        with m.Else():
+            if phase is not None:
                 m.d.sync += phase.eq(phase + 1)
     return regs
 
 
-def _step(m, lp: Loop, regs: list, nxt: list[FixedValue], i: Signal, busy: Signal) -> None:
-    """The end of one iteration: the body's results into the carried registers, the next index."""
-    m.d.sync += [r.eq(v) for r, v in zip(regs, nxt, strict=True)]
-    m.d.sync += i.eq(i + 1)
-    with m.If(i == lp.n - 1):
-        m.d.sync += busy.eq(0)
-
-
-def _body(em: _Emitter, lp: Loop, sched, ins: dict[str, FixedValue], k: int) -> list[FixedValue]:
-    """The body's results in the last cycle of an iteration, from the registers ``ins``."""
+def _body(
+    em: _Emitter, lp: Loop, sched, ins: dict[str, FixedValue], k: int, shifted: dict[int, FixedValue]
+) -> list[FixedValue]:
+    """The body's results in the last cycle of an iteration, from the registers ``ins`` (and the shift
+    registers ``shifted``, by the id of the shift op they stand for)."""
     from .emit import _WIRES, _const, _Emitter
 
     body = lp.body
@@ -115,6 +144,8 @@ def _body(em: _Emitter, lp: Loop, sched, ins: dict[str, FixedValue], k: int) -> 
     for o in live:
         if o.kind == "input":
             v = ins[o.attrs["port"]]
+        elif id(o) in shifted:
+            v = shifted[id(o)]
         elif o.kind == "const":
             v = _const(o.fmt, o.attrs["raw"])
         else:

@@ -10,8 +10,9 @@ sample only after ``done``).
 
 A ``loop`` op (a serial :class:`~ugvhdl.ops.graph.Loop`) has its body scheduled on its own, with the same
 budget, into ``k`` cycles per iteration; the loop loads its carried registers at the end of its start cycle (the
-cycle its carried values are ready in, behind a load multiplexer: the op's delay), runs ``n·k`` cycles, and its
-results are registers from the cycle after that on.
+cycle its carried values are ready in, behind a load multiplexer: the op's delay), runs ``n·k`` cycles (plus
+the cycles of its shift registers, :attr:`LoopTiming.cycles`), and its results are registers from the cycle
+after that on. A shift of a carried value by the index is a shift register's output there: no delay.
 
 The result is a :class:`Schedule`. It maps every op to a cycle and to a functional unit; the default binds
 every op to its own unit (fully parallel hardware). Resource sharing (several ops on one unit in different
@@ -34,17 +35,25 @@ Delay = Callable[[Op], "float | tuple[float, ...]"]
 @dataclass
 class LoopTiming:
     """Where a serial loop runs: it loads its carried registers at the end of cycle ``start``, then takes ``k``
-    cycles per iteration (its body's schedule), so its results are there from ``start + n·k + 1`` on."""
+    cycles per iteration (its body's schedule), plus ``i`` cycles before iteration ``i`` where the body shifts
+    a carried value by the index (``shifting``: a shift register, one bit per cycle), so its results are there
+    from ``start + cycles + 1`` on."""
 
     start: int
     k: int
     body: Schedule
     n: int
+    shifting: bool = False
+
+    @property
+    def cycles(self) -> int:
+        """Cycles from the load to the last iteration's result: ``n·k``, plus ``0 + 1 + … + (n-1)`` shifts."""
+        return self.n * self.k + (self.n * (self.n - 1) // 2 if self.shifting else 0)
 
     @property
     def done(self) -> int:
         """The first cycle in which the carried registers hold the final values."""
-        return self.start + self.n * self.k + 1
+        return self.start + self.cycles + 1
 
 
 @dataclass
@@ -128,8 +137,9 @@ def schedule(dp: Datapath, delay: Delay, budget_ns: float) -> Schedule:
             if lp not in loops:
                 if reach(o, c) > budget_ns and any(arrival[a.index] > 0 for a in timed if cycle[a.index] == c):
                     c += 1  # the carried values and the load multiplexer do not fit one cycle: register them
-                body = schedule(lp.body, delay, budget_ns)
-                loops[lp] = LoopTiming(c, max(1, body.latency), body, lp.n)
+                shifts = {id(v) for ops in lp.shifted.values() for v in ops}
+                body = schedule(lp.body, lambda v, s=shifts: 0.0 if id(v) in s else delay(v), budget_ns)
+                loops[lp] = LoopTiming(c, max(1, body.latency), body, lp.n, bool(shifts))
             cycle[o.index], arrival[o.index] = loops[lp].done, 0.0
             continue
         t = reach(o, c)
