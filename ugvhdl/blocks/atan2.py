@@ -1,4 +1,4 @@
-"""atan2 by a CORDIC in vectoring mode: one micro-rotation per iteration, pipelined by the schedule.
+"""atan2 by a CORDIC in vectoring mode: one micro-rotation per iteration, unrolled and pipelined or word-serial.
 
 The float face is ``numpy.arctan2``; the bit-true and hardware faces run the same integer iterations:
 
@@ -25,6 +25,13 @@ them; testing them would keep them. With fewer than three iterations the last on
 "The zero vector" is what the CORDIC sees: exactly x = y = 0 unless the inputs are shifted right into the
 datapath (``width`` too small for them), in which case vectors shorter than one datapath LSB in the positive
 quadrant count as zero too.
+
+The micro-rotations are one :meth:`~ugvhdl.ops.Datapath.loop` over the iteration index ``i`` (the shifts are
+``x >> i``, the angle a ROM read at ``i``, the zero test a flag carried from iteration ``_zero_stage`` on), so
+``architecture`` picks the hardware without touching the arithmetic: ``parallel`` unrolls the loop (the index
+folded away: the ops of a Python loop over the stages, pipelined by the schedule), ``serial`` builds one
+micro-rotation and reuses it ``iterations`` times under a counter, its shifts by ``i`` shift registers (see
+``ugvhdl.ops.loop``). Both give the same integers.
 
 Worst-case angle error (:meth:`Atan2.error_bound`): the residual of the last micro-rotation, atan(2^-(n-1)),
 plus the rounding of the n table entries and of the output, plus the truncation of the shifted x/y values,

@@ -135,7 +135,8 @@ class Val:
 
     def __rshift__(self, amount: Any) -> Val:
         """``floor(self / 2**amount)`` in the format of ``self``: by a constant ``int`` the bits move (no
-        hardware), by an unsigned integer value (a loop's iteration index) it is a barrel shifter."""
+        hardware); by an unsigned integer value it is a barrel shifter, or, for a carried value shifted by the
+        index of a serial loop, a shift register (``ugvhdl.ops.loop``)."""
         if isinstance(amount, int) and not isinstance(amount, bool):
             return self.shift(-amount).resize(self.format)
         a = self._val(amount, "shift")
