@@ -194,8 +194,8 @@ def test_a_serial_loop_is_the_unrolled_one_in_both_models_and_in_hardware():
         sched = schedule(ser, _delay, budget)
         (timing,) = sched.loops.values()
         ks.append(timing.k)
-        assert timing.shifting  # s >> i: 0 + 1 + ... + 5 cycles of the shift register
-        assert timing.done == timing.start + 6 * timing.k + 15 + 1
+        assert timing.shifting  # s >> i: a copy and 0 + 1 + ... + 5 shifts of the shift register
+        assert timing.done == timing.start + 6 * timing.k + 21 + 1
         assert sched.latency > timing.done
         assert _simulate(_reset_state(ser), sched, vectors, f) == want
     assert ks[0] == 1 and ks[2] > ks[1] > 1, ks
@@ -284,7 +284,7 @@ def test_thesis_design_with_a_serial_bearing_runs_bit_true_in_hardware(tmp_path)
     assert bearing.needs_valid and timing.n == 16
     assert bearing.latency >= 16 * timing.k + 1
     parallel = build_graph(load_design("designs/rc_truck.yaml"), "star")
-    # 16 iterations and 0 + 1 + ... + 15 shifts: more cycles than the parallel CORDIC, far inside the 1 % budget
+    # 16 iterations, each behind a copy and i shifts: more cycles than the parallel CORDIC, far inside the 1 % budget
     assert bearing.latency == timing.done + 1
     assert g.cycles_to_done - parallel.cycles_to_done == bearing.latency - parallel.blocks["bearing"].latency
     assert g.cycles_to_done <= 0.01 * design.clock_hz * design.sample_period

@@ -175,6 +175,10 @@ class _Emitter:
             return args[0].resize(o.fmt, o.attrs["rounding"], o.attrs["overflow"])
         if k == "compare":
             b = o.args[1]
+            if b.kind == "const" and b.attrs["raw"] == 0 and o.attrs["op"] in ("<", ">=") and o.args[0].fmt.signed:
+                # The sign bit: yosys builds "x >= 0" as a carry chain (a comparator) otherwise.
+                sign = args[0].raw[-1]
+                return FixedValue(BIT, sign if o.attrs["op"] == "<" else ~sign)
             if b.kind == "const" and b.attrs["raw"] == 0 and o.attrs["op"] in ("==", "!="):
                 # Not "x == 0": Verilator lints the "!x" it becomes.
                 nonzero = args[0].raw.any()

@@ -11,8 +11,9 @@ cycles, a ``phase`` counter:
   results, from ``LoopTiming.done`` on) until the next sample starts the loop again.
 
 A shift of a carried value by the index (``x >> i``, the CORDIC's) is not a barrel shifter: a shift register
-``x_shifted`` loads with ``x`` and shifts right by one bit per cycle while a second counter ``j`` counts up to
-``i``, and only then does the body run (``i`` more cycles in iteration ``i``). It costs one LUT and one
+``x_shifted`` copies ``x`` in the first cycle of an iteration and then shifts right by one bit per cycle while a
+second counter ``j`` counts up to ``i``, and only then does the body run (``i + 1`` more cycles in iteration
+``i``). It costs one LUT and one
 flip-flop per bit where a barrel shifter mapped by yosys/ABC9 costs several LUTs per bit, and the cycles are
 free: a sample has millions of them.
 
@@ -27,7 +28,7 @@ from typing import TYPE_CHECKING
 
 from amaranth.hdl import Const, Signal, unsigned
 
-from ..fixed import Fixed, FixedValue, select
+from ..fixed import Fixed, FixedValue
 from .graph import Loop, Op
 
 if TYPE_CHECKING:
@@ -64,34 +65,39 @@ def _build(em: _Emitter, o: Op, lp: Loop) -> list[FixedValue]:
     nxt = _body(em, lp, t.body, ins, t.k, {id(v): shifters[c] for c, ops in lp.shifted.items() for v in ops})
     phase = Signal(range(t.k), name="phase", attrs=em.owner("loop", "phase")) if t.k > 1 else None
     j = Signal(unsigned(lp.index.width), name="j", attrs=em.owner("loop", "j")) if shifters else None
-    shifting = (j != i) if j is not None else Const(0)
+    # The first cycle of an iteration copies the carried values into the shift registers (from registers: the
+    # adders' paths end at the carried registers, not at the shift registers).
+    copy = Signal(name="copy", attrs=em.owner("loop", "copy")) if shifters else None
+    shifting = ((j != i) | copy) if j is not None and copy is not None else Const(0)
     last = (phase == t.k - 1) if phase is not None else Const(1)
     step = busy & ~shifting & last  # the end of an iteration: the body's results are ready
     for c, (r, v, w) in enumerate(zip(regs, init, nxt, strict=True)):
-        load = Signal(Fixed(v.format), name=f"{lp.names[c]}_load")
-        m.d.comb += load.eq(select(start, v, w))
-        with m.If(start | step):
-            m.d.sync += r.eq(load)
+        with m.If(start):
+            m.d.sync += r.eq(v)
+        with m.Elif(step):
+            m.d.sync += r.eq(w)
         if c in shifters:
-            s = shifters[c]
-            with m.If(start | step):
-                m.d.sync += s.eq(load)
+            sh = shifters[c]
+            with m.If(copy):
+                m.d.sync += sh.eq(r)
             with m.Elif(busy & shifting):
-                m.d.sync += s.as_value().eq(s.as_value() >> 1)  # arithmetic for a signed value: floor
+                m.d.sync += sh.as_value().eq(sh.as_value() >> 1)  # arithmetic for a signed value: floor
     with m.If(start):
         m.d.sync += [i.eq(0), busy.eq(1)]
         if phase is not None:
             m.d.sync += phase.eq(0)
-        if j is not None:
-            m.d.sync += j.eq(0)
+        if j is not None and copy is not None:
+            m.d.sync += [j.eq(0), copy.eq(1)]
     with m.Elif(busy):
         with m.If(shifting):
-            if j is not None:
-                m.d.sync += j.eq(j + 1)
+            if j is not None and copy is not None:
+                m.d.sync += copy.eq(0)
+                with m.If(~copy):
+                    m.d.sync += j.eq(j + 1)
         with m.Elif(last):
             m.d.sync += i.eq(i + 1)
-            if j is not None:
-                m.d.sync += j.eq(0)
+            if j is not None and copy is not None:
+                m.d.sync += [j.eq(0), copy.eq(1)]
             if phase is not None:
                 m.d.sync += phase.eq(0)
             with m.If(i == lp.n - 1):

@@ -35,9 +35,9 @@ Delay = Callable[[Op], "float | tuple[float, ...]"]
 @dataclass
 class LoopTiming:
     """Where a serial loop runs: it loads its carried registers at the end of cycle ``start``, then takes ``k``
-    cycles per iteration (its body's schedule), plus ``i`` cycles before iteration ``i`` where the body shifts
-    a carried value by the index (``shifting``: a shift register, one bit per cycle), so its results are there
-    from ``start + cycles + 1`` on."""
+    cycles per iteration (its body's schedule), plus ``i + 1`` cycles before iteration ``i`` where the body
+    shifts a carried value by the index (``shifting``: a shift register that copies the value, then shifts it by
+    one bit per cycle), so its results are there from ``start + cycles + 1`` on."""
 
     start: int
     k: int
@@ -47,8 +47,9 @@ class LoopTiming:
 
     @property
     def cycles(self) -> int:
-        """Cycles from the load to the last iteration's result: ``n·k``, plus ``0 + 1 + … + (n-1)`` shifts."""
-        return self.n * self.k + (self.n * (self.n - 1) // 2 if self.shifting else 0)
+        """Cycles from the load to the last iteration's result: ``n·k``, plus, with shift registers, a copy and
+        ``i`` shifts before iteration ``i``."""
+        return self.n * self.k + (self.n * (self.n + 1) // 2 if self.shifting else 0)
 
     @property
     def done(self) -> int:
