@@ -222,7 +222,7 @@ def test_serial_cordic_hardware_equals_the_model():
     assert got["out"] == want["out"]
 
 
-@pytest.mark.parametrize("budget", [3.0, 4.0])
+@pytest.mark.parametrize("budget", [2.0, 3.0])
 def test_serial_cordic_takes_more_cycles_per_iteration_when_the_clock_asks(budget):
     """A micro-rotation that does not fit the clock period gets registers inside the body: k > 1."""
     from ugvhdl.back.family import family

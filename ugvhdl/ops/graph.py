@@ -264,6 +264,22 @@ class Loop:
                 found.setdefault(int(x.attrs["port"][1:]), []).append(o)
         return found
 
+    @property
+    def indexed(self) -> list[Op]:
+        """The body's values that depend on the index alone (a ROM read at ``i``, ``i == k``) and that a value
+        depending on the carried ones reads: where the loop has shift registers, the hardware computes them in
+        the iteration's first cycle (the copy) and reads them from registers."""
+        alone: set[int] = set()
+        for o in self.body.ops:
+            if o.kind == "input":
+                if o.attrs["port"] == "i":
+                    alone.add(o.index)
+            elif o.kind != "const" and all(a.index in alone or a.kind == "const" for a in o.args):
+                alone.add(o.index)
+        read = {a.index for o in self.body.ops if o.index not in alone for a in o.args}
+        read |= {o.index for o in self.body.outputs.values()}
+        return [o for o in self.body.ops if o.index in alone and o.index in read and o.kind != "input"]
+
 
 class Datapath:
     """The ops of one block, its inputs, outputs, state registers and overflow events."""

@@ -62,12 +62,14 @@ def _build(em: _Emitter, o: Op, lp: Loop) -> list[FixedValue]:
         for c in lp.shifted
     }
     ins = {"i": FixedValue(lp.index, i), **{f"c{j}": r for j, r in enumerate(regs)}}
-    nxt = _body(em, lp, t.body, ins, t.k, {id(v): shifters[c] for c, ops in lp.shifted.items() for v in ops})
+    # The first cycle of an iteration copies the carried values into the shift registers (from registers: the
+    # adders' paths end at the carried registers, not at the shift registers) and computes what depends on the
+    # index alone into registers (the angle table's entry).
+    copy = Signal(name="copy", attrs=em.owner("loop", "copy")) if shifters else None
+    shifted = {id(v): shifters[c] for c, ops in lp.shifted.items() for v in ops}
+    nxt = _body(em, lp, t.body, ins, t.k, shifted, copy)
     phase = Signal(range(t.k), name="phase", attrs=em.owner("loop", "phase")) if t.k > 1 else None
     j = Signal(unsigned(lp.index.width), name="j", attrs=em.owner("loop", "j")) if shifters else None
-    # The first cycle of an iteration copies the carried values into the shift registers (from registers: the
-    # adders' paths end at the carried registers, not at the shift registers).
-    copy = Signal(name="copy", attrs=em.owner("loop", "copy")) if shifters else None
     shifting = ((j != i) | copy) if j is not None and copy is not None else Const(0)
     last = (phase == t.k - 1) if phase is not None else Const(1)
     step = busy & ~shifting & last  # the end of an iteration: the body's results are ready
@@ -109,10 +111,17 @@ def _build(em: _Emitter, o: Op, lp: Loop) -> list[FixedValue]:
 
 
 def _body(
-    em: _Emitter, lp: Loop, sched, ins: dict[str, FixedValue], k: int, shifted: dict[int, FixedValue]
+    em: _Emitter,
+    lp: Loop,
+    sched,
+    ins: dict[str, FixedValue],
+    k: int,
+    shifted: dict[int, FixedValue],
+    copy: Signal | None,
 ) -> list[FixedValue]:
     """The body's results in the last cycle of an iteration, from the registers ``ins`` (and the shift
-    registers ``shifted``, by the id of the shift op they stand for)."""
+    registers ``shifted``, by the id of the shift op they stand for; with them, the values that depend on the
+    index alone are registered in the ``copy`` cycle)."""
     from .emit import _WIRES, _const, _Emitter
 
     body = lp.body
@@ -142,6 +151,7 @@ def _body(
         return chain[d]
 
     live = body.live()
+    indexed = {id(o) for o in lp.indexed} if copy is not None else set()
     same: dict[int, int] = {}
     for o in live:
         for a in o.args:
@@ -156,7 +166,12 @@ def _body(
             v = _const(o.fmt, o.attrs["raw"])
         else:
             v = ex.apply(o, [at(a, cyc[o.index]) for a in o.args])
-            if o.kind not in _WIRES and same.get(o.index, 0) > 1:  # built once (see emit's run)
+            if id(o) in indexed:
+                reg = Signal(Fixed(o.fmt), name=f"{o.name}_reg", attrs=em.owner("loop", o.name))
+                with em.m.If(copy):
+                    em.m.d.sync += reg.eq(v)
+                v = reg
+            elif o.kind not in _WIRES and same.get(o.index, 0) > 1:  # built once (see emit's run)
                 w = Signal(Fixed(o.fmt), name=o.name)
                 em.m.d.comb += w.eq(v)
                 v = w

@@ -84,6 +84,18 @@ class Schedule:
         return max((c + 1 for c in self.update.values()), default=1)
 
 
+def _index_cone(lp: Loop) -> list[Op]:
+    """The body's ops behind :attr:`Loop.indexed`: they depend on the index alone."""
+    cone: dict[int, Op] = {}
+    stack = list(lp.indexed)
+    while stack:
+        o = stack.pop()
+        if o.index not in cone and o.kind not in SOURCES:
+            cone[o.index] = o
+            stack.extend(o.args)
+    return list(cone.values())
+
+
 def _timed_args(o: Op) -> tuple[Op, ...]:
     """The arguments whose values the op's hardware uses (an ``ideal`` op only passes on its first)."""
     return o.args[:1] if o.kind == "ideal" else o.args
@@ -138,7 +150,10 @@ def schedule(dp: Datapath, delay: Delay, budget_ns: float) -> Schedule:
             if lp not in loops:
                 if reach(o, c) > budget_ns and any(arrival[a.index] > 0 for a in timed if cycle[a.index] == c):
                     c += 1  # the carried values and the load multiplexer do not fit one cycle: register them
+                # A shift register's output, and what the copy cycle computes from the index, are registers.
                 shifts = {id(v) for ops in lp.shifted.values() for v in ops}
+                if shifts:
+                    shifts |= {id(v) for v in _index_cone(lp)}
                 body = schedule(lp.body, lambda v, s=shifts: 0.0 if id(v) in s else delay(v), budget_ns)
                 loops[lp] = LoopTiming(c, max(1, body.latency), body, lp.n, bool(shifts))
             cycle[o.index], arrival[o.index] = loops[lp].done, 0.0
