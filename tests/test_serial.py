@@ -298,3 +298,17 @@ def test_thesis_design_with_a_serial_bearing_runs_bit_true_in_hardware(tmp_path)
     assert hw.cycles == hw.samples * g.cycles_to_done
     assert hw.summary()["bit_true_check"]["agree"]
     assert math.isfinite(bearing.error_bound(1.0))
+
+
+def test_a_loop_body_uses_only_its_carried_values_and_constants():
+    f = Format(True, 12, 4)
+    for serial in (False, True):
+        dp = Datapath("t")
+        a, b = dp.input("a", f), dp.input("b", f)
+        if serial:  # unrolled, the body is built into the datapath itself and may read anything
+            with pytest.raises(ValueError, match="only as carried values"):
+                dp.loop(2, (a,), lambda i, c, b=b: ((c[0] + b).resize(f),), names=("a",), serial=True)
+        with pytest.raises(TypeError, match=r"returns s13\.4 for carried value 0, which is s12\.4; resize it"):
+            dp.loop(2, (a,), lambda i, c: (c[0] + c[0],), names=("a",), serial=serial)
+        with pytest.raises(ValueError, match="needs as many names"):
+            dp.loop(2, (a,), lambda i, c: c, names=(), serial=serial)
