@@ -298,6 +298,10 @@ def test_thesis_design_with_a_serial_bearing_runs_bit_true_in_hardware(tmp_path)
     assert hw.cycles == hw.samples * g.cycles_to_done
     assert hw.summary()["bit_true_check"]["agree"]
     assert math.isfinite(bearing.error_bound(1.0))
+    from ugvhdl.back.lint import lint_verilog
+    from ugvhdl.back.verilog import controller_verilog
+
+    assert lint_verilog(controller_verilog(g, "rc_truck"), "rc_truck") == []
 
 
 def test_a_loop_body_uses_only_its_carried_values_and_constants():
