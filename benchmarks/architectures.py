@@ -4,7 +4,10 @@ For each architecture of ``bearing`` (``designs/rc_truck.yaml``, block type ``at
 build`` machinery (yosys per family, the timing estimate per target) on the whole controller, and the same
 synthesis on the bearing block alone (its module with its ports, out of context), so that the block's share is
 measured rather than estimated by difference. Run from the repository: ``python benchmarks/architectures.py``
-(``--targets`` to choose, ``--block-only`` to skip the whole design).
+(``--targets`` to choose, ``--block-only`` to skip the whole design); it takes minutes (yosys runs per family).
+
+The serial CORDIC takes 154 cycles instead of 18; the controller balances the other paths against it with delay
+chains, whose flip-flops the script prints separately (they are not the block's).
 """
 
 from __future__ import annotations
@@ -55,6 +58,8 @@ def measure(architecture: str, targets: tuple[str, ...], whole: bool = True) -> 
         row: dict[str, Any] = {
             "latency": g.blocks["bearing"].latency,
             "cycles_to_done": g.cycles_to_done,
+            # The controller's delay chains that balance the other paths against the bearing's latency.
+            "balancing_bits": sum(e.delay * g.formats[e.src].width for e in g.edges),
             "block": {},
             "design": {},
         }
@@ -83,6 +88,8 @@ def main() -> None:
                 lat = row["latency"] if what == "block" else row["cycles_to_done"]
                 f = f"{fmax:9.1f}" if fmax else f"{'-':>9}"
                 print(f"{a:12} {tname:14} {what:8} {luts:6d} {ffs:6d} {f}  {lat}")
+    for a, row in rows.items():
+        print(f"{a}: {row['balancing_bits']} of the design's flip-flops are balancing delay chains")
 
 
 if __name__ == "__main__":
