@@ -253,8 +253,8 @@ class Loop:
     @property
     def shifted(self) -> dict[int, list[Op]]:
         """The body's shifts of a carried value by the index, by carried value (``c<j>`` -> its ``vshift`` ops):
-        the hardware makes each a shift register that shifts by one bit per cycle before the iteration's body
-        runs (``i`` cycles in iteration ``i``) instead of a barrel shifter."""
+        the hardware makes each a shift register that copies the value and shifts it by one bit per cycle before
+        the iteration's body runs (``i + 1`` cycles in iteration ``i``) instead of a barrel shifter."""
         found: dict[int, list[Op]] = {}
         for o in self.body.ops:
             if o.kind != "vshift":
