@@ -247,6 +247,13 @@ class XilinxFamily(Family):
                 return t.ns("Tmult") + net(1) + join
             if k == "rom":
                 return lut + t.ns("Tif5") + t.ns("Tifx")
+            if k == "vshift":
+                # A barrel shifter: one level of 2:1 multiplexers per amount bit, as yosys builds it before
+                # mapping (the mapped trees of MUXF5..MUXF8 are no faster: every level's select is a net with a
+                # fan-out of the whole width).
+                return o.args[1].fmt.width * lut
+            if k == "loop":  # the multiplexer that loads a carried register with its start or the body's result
+                return lut
             return 0.0  # inputs, state, constants, shifts, pass-throughs
 
         return OpDelays(delay, t.ns("Tcko") + t.ns("Tdick"), net=net, name=f"{self.name}{self.norm_speed(speed)}")

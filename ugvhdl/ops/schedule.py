@@ -11,6 +11,12 @@ the estimate does. Constants are wires and never registered; a state register is
 of the cycle in which its next value is ready (one sample in flight at a time: the controller starts the next
 sample only after ``done``).
 
+A ``loop`` op (a serial :class:`~ugvhdl.ops.graph.Loop`) has its body scheduled on its own, with the same
+corners, into ``k`` cycles per iteration; the loop loads its carried registers at the end of its start cycle
+(the cycle its carried values are ready in, behind a load multiplexer: the op's delay), runs ``n·k`` cycles
+(plus the cycles of its shift registers, :attr:`LoopTiming.cycles`), and its results are registers from the
+cycle after that on. A shift of a carried value by the index is a shift register's output there: no delay.
+
 The result is a :class:`Schedule`. It maps every op to a cycle and to a functional unit; the default binds
 every op to its own unit (fully parallel hardware). Resource sharing (several ops on one unit in different
 cycles) is a schedule with a coarser binding, for the same emitter.
@@ -21,9 +27,9 @@ from __future__ import annotations
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
-from .graph import SOURCES, Datapath, Op
+from .graph import SOURCES, Datapath, Loop, Op
 
-__all__ = ["Corner", "Schedule", "arrivals", "fanout", "is_addsub", "is_bits", "schedule"]
+__all__ = ["Corner", "LoopTiming", "Schedule", "arrivals", "fanout", "is_addsub", "is_bits", "schedule"]
 
 #: The delay of an op in ns: one figure from every argument to the result, or one per (timed) argument. It is
 #: the op's logic only; the net its result drives is the corner's ``net`` of the op's fanout.
@@ -39,6 +45,31 @@ class Corner:
     budget_ns: float
     net: Callable[[int], float] | None = None
     name: str = ""
+
+
+@dataclass
+class LoopTiming:
+    """Where a serial loop runs: it loads its carried registers at the end of cycle ``start``, then takes ``k``
+    cycles per iteration (its body's schedule), plus ``i + 1`` cycles before iteration ``i`` where the body
+    shifts a carried value by the index (``shifting``: a shift register that copies the value, then shifts it by
+    one bit per cycle), so its results are there from ``start + cycles + 1`` on."""
+
+    start: int
+    k: int
+    body: Schedule
+    n: int
+    shifting: bool = False
+
+    @property
+    def cycles(self) -> int:
+        """Cycles from the load to the last iteration's result: ``n·k``, plus, with shift registers, a copy and
+        ``i`` shifts before iteration ``i``."""
+        return self.n * self.k + (self.n * (self.n + 1) // 2 if self.shifting else 0)
+
+    @property
+    def done(self) -> int:
+        """The first cycle in which the carried registers hold the final values."""
+        return self.start + self.cycles + 1
 
 
 @dataclass
@@ -59,6 +90,8 @@ class Schedule:
     arrivals: tuple[dict[int, float], ...] = ()
     corners: tuple[str, ...] = ()
     budgets: tuple[float, ...] = ()
+    #: The serial loops: where each starts and how long an iteration takes.
+    loops: dict[Loop, LoopTiming] = field(default_factory=dict)
 
     def over_budget(self, dp: Datapath) -> list[tuple[str, str, float, float]]:
         """(op name, corner, arrival, budget) of the ops that end later than the budget of their cycle: each
@@ -72,10 +105,26 @@ class Schedule:
                     out.append((o.name, name, t, budget))
         return out
 
+    def read_cycle(self, o: Op) -> int:
+        """The cycle in which ``o`` reads its arguments: a loop reads its carried values' start when it starts."""
+        return self.loops[o.attrs["loop"]].start if o.kind == "loop" else self.cycle[o.index]
+
     @property
     def update_delay(self) -> int:
         """Cycles from the block's start until every state register holds its new value."""
         return max((c + 1 for c in self.update.values()), default=1)
+
+
+def _index_cone(lp: Loop) -> list[Op]:
+    """The body's ops behind :attr:`Loop.indexed`: they depend on the index alone."""
+    cone: dict[int, Op] = {}
+    stack = list(lp.indexed)
+    while stack:
+        o = stack.pop()
+        if o.index not in cone and o.kind not in SOURCES:
+            cone[o.index] = o
+            stack.extend(o.args)
+    return list(cone.values())
 
 
 def _timed_args(o: Op) -> tuple[Op, ...]:
@@ -188,6 +237,7 @@ def schedule(dp: Datapath, delay: Delay | list[Corner] | tuple[Corner, ...], bud
     arrival: list[dict[int, float]] = [{} for _ in corners]
     ds = [{o.index: _arg_delays(o, k.delay) for o in live} for k in corners]
     launch = [_launch(live, fo, k) for k in corners]
+    loops: dict[Loop, LoopTiming] = {}
 
     def reach(o: Op, c: int) -> list[float]:
         """When ``o``'s result is ready at each corner if it is computed in cycle ``c``: its latest argument
@@ -215,6 +265,25 @@ def schedule(dp: Datapath, delay: Delay | list[Corner] | tuple[Corner, ...], bud
             continue
         timed = [a for a in _timed_args(o) if a.kind != "const"]
         c = max((cycle[a.index] for a in timed), default=0)
+        if o.kind == "loop":
+            lp = o.attrs["loop"]
+            if lp not in loops:
+                if not fits(reach(o, c)) and any(
+                    arr[a.index] > 0 for arr in arrival for a in timed if cycle[a.index] == c
+                ):
+                    c += 1  # the carried values and the load multiplexer do not fit one cycle: register them
+                # A shift register's output, and what the copy cycle computes from the index, are registers.
+                shifts = {id(v) for ops in lp.shifted.values() for v in ops}
+                if shifts:
+                    shifts |= {id(v) for v in _index_cone(lp)}
+                body_corners = [
+                    Corner(lambda v, s=shifts, d=k.delay: 0.0 if id(v) in s else d(v), k.budget_ns, k.net, k.name)
+                    for k in corners
+                ]
+                body = schedule(lp.body, body_corners)
+                loops[lp] = LoopTiming(c, max(1, body.latency), body, lp.n, bool(shifts))
+            put(o, loops[lp].done, [0.0] * len(corners))
+            continue
         t = reach(o, c)
         late = any(arrival[k][a.index] > 0 for a in timed if cycle[a.index] == c for k in range(len(corners)))
         if not fits(t) and late and max(max(d[o.index], default=0.0) for d in ds) > 0:
@@ -234,7 +303,8 @@ def schedule(dp: Datapath, delay: Delay | list[Corner] | tuple[Corner, ...], bud
         put(o, c, t)
     timed_outputs = [o for o in dp.outputs.values() if o.kind != "const"]
     latency = max((cycle[o.index] + 1 for o in timed_outputs), default=0)
-    _wiring_to_readers(dp, live, cycle, latency, lambda o: put(o, cycle[o.index]))
+    starts = {o.index: loops[o.attrs["loop"]].start for o in live if o.kind == "loop"}
+    _wiring_to_readers(dp, live, cycle, latency, lambda o: put(o, cycle[o.index]), starts)
     update = {s.name: cycle[s.next.index] for s in dp.states.values() if s.next is not None}
     tight = min(range(len(corners)), key=lambda k: corners[k].budget_ns)
     return Schedule(
@@ -247,6 +317,7 @@ def schedule(dp: Datapath, delay: Delay | list[Corner] | tuple[Corner, ...], bud
         tuple(arrival),
         tuple(k.name for k in corners),
         tuple(k.budget_ns for k in corners),
+        loops,
     )
 
 
@@ -259,13 +330,20 @@ def arrivals(dp: Datapath, cycle: dict[int, int], corner: Corner) -> dict[int, f
     arr: dict[int, float] = {}
     for o in live:
         arr[o.index] = (
-            0.0 if o.kind in SOURCES else _reach(o, cycle[o.index], cycle, arr, launch, _arg_delays(o, corner.delay))
+            0.0
+            if o.kind in SOURCES or o.kind == "loop"
+            else _reach(o, cycle[o.index], cycle, arr, launch, _arg_delays(o, corner.delay))
         )
     return arr
 
 
 def _wiring_to_readers(
-    dp: Datapath, live: list[Op], cycle: dict[int, int], latency: int, place: Callable[[Op], None]
+    dp: Datapath,
+    live: list[Op],
+    cycle: dict[int, int],
+    latency: int,
+    place: Callable[[Op], None],
+    starts: dict[int, int],
 ) -> None:
     """A wiring op (bits of its argument) goes to the cycle of its first reader, taking its argument from the
     argument's registers; its readers' timing only improves (a registered argument is there at the start)."""
@@ -274,8 +352,9 @@ def _wiring_to_readers(
     while moved:  # a chain of wiring ops (a slice of a shift) moves step by step
         first: dict[int, int] = {}
         for o in live:
+            read = starts.get(o.index, cycle[o.index])
             for a in _timed_args(o):
-                first[a.index] = min(first.get(a.index, cycle[o.index]), cycle[o.index])
+                first[a.index] = min(first.get(a.index, read), read)
         for o in dp.outputs.values():
             first[o.index] = min(first.get(o.index, latency - 1), latency - 1)
         moved = False

@@ -1,0 +1,179 @@
+"""The hardware of a serial loop: one body, reused in every iteration, under a small counter.
+
+A :class:`~ugvhdl.ops.graph.Loop` kept whole becomes carried registers (named after the carried values), an
+iteration counter ``i`` (the body's index input), a ``busy`` flag and, where one iteration takes ``k > 1``
+cycles, a ``phase`` counter:
+
+* in the cycle the schedule starts the loop (``LoopTiming.start``), the block's ``valid`` strobe (delayed to
+  that cycle) loads the carried registers with their start values, clears ``i`` and sets ``busy``;
+* while ``busy``, the carried registers load the body's results at the end of every ``k``-th cycle and ``i``
+  counts up; after the ``n``-th iteration ``busy`` falls and the registers hold the final values (the loop's
+  results, from ``LoopTiming.done`` on) until the next sample starts the loop again.
+
+A shift of a carried value by the index (``x >> i``, the CORDIC's) is not a barrel shifter: a shift register
+``x_shifted`` copies ``x`` in the first cycle of an iteration and then shifts right by one bit per cycle while a
+second counter ``j`` counts up to ``i``, and only then does the body run (``i + 1`` more cycles in iteration
+``i``). It costs one LUT and one
+flip-flop per bit where a barrel shifter mapped by yosys/ABC9 costs several LUTs per bit, and the cycles are
+free: a sample has millions of them.
+
+The body is built from its own schedule: a value it reads in a later cycle of the iteration passes through
+free-running registers, which hold the right value because the carried registers and ``i`` do not change within
+an iteration.
+"""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING
+
+from amaranth.hdl import Const, Signal, unsigned
+
+from ..fixed import Fixed, FixedValue
+from .graph import Loop, Op
+
+if TYPE_CHECKING:
+    from .emit import _Emitter
+
+__all__ = ["loop_value"]
+
+
+def loop_value(em: _Emitter, o: Op) -> FixedValue:
+    """The register of the loop result ``o`` (built with its loop the first time one of its results is read)."""
+    lp: Loop = o.attrs["loop"]
+    built: dict[Loop, list[FixedValue]] = em.__dict__.setdefault("_loop_registers", {})
+    if lp not in built:
+        built[lp] = _build(em, o, lp)
+    return built[lp][o.attrs["j"]]
+
+
+def _build(em: _Emitter, o: Op, lp: Loop) -> list[FixedValue]:
+    m, t = em.m, em.sched.loops[lp]
+    start = em.valid_at(t.start)
+    init = [em.at(a, t.start) for a in o.args]
+    regs = [
+        Signal(Fixed(v.format), name=name, attrs=em.owner("loop", name)) for v, name in zip(init, lp.names, strict=True)
+    ]
+    i = Signal(unsigned(lp.index.width), name="i", attrs=em.owner("loop", "i"))
+    busy = Signal(name="busy", attrs=em.owner("loop", "busy"))
+    # A shift register per carried value that the body shifts by the index: loaded with the carried value, then
+    # shifted by one bit per cycle while the shift count ``j`` catches up with ``i``.
+    shifters = {
+        c: Signal(Fixed(init[c].format), name=f"{lp.names[c]}_shifted", attrs=em.owner("loop", lp.names[c]))
+        for c in lp.shifted
+    }
+    ins = {"i": FixedValue(lp.index, i), **{f"c{j}": r for j, r in enumerate(regs)}}
+    # The first cycle of an iteration copies the carried values into the shift registers (from registers: the
+    # adders' paths end at the carried registers, not at the shift registers) and computes what depends on the
+    # index alone into registers (the angle table's entry).
+    copy = Signal(name="copy", attrs=em.owner("loop", "copy")) if shifters else None
+    shifted = {id(v): shifters[c] for c, ops in lp.shifted.items() for v in ops}
+    nxt = _body(em, lp, t.body, ins, t.k, shifted, copy)
+    phase = Signal(range(t.k), name="phase", attrs=em.owner("loop", "phase")) if t.k > 1 else None
+    j = Signal(unsigned(lp.index.width), name="j", attrs=em.owner("loop", "j")) if shifters else None
+    shifting = ((j != i) | copy) if j is not None and copy is not None else Const(0)
+    last = (phase == t.k - 1) if phase is not None else Const(1)
+    step = busy & ~shifting & last  # the end of an iteration: the body's results are ready
+    for c, (r, v, w) in enumerate(zip(regs, init, nxt, strict=True)):
+        with m.If(start):
+            m.d.sync += r.eq(v)
+        with m.Elif(step):
+            m.d.sync += r.eq(w)
+        if c in shifters:
+            sh = shifters[c]
+            with m.If(copy):
+                m.d.sync += sh.eq(r)
+            with m.Elif(busy & shifting):
+                m.d.sync += sh.as_value().eq(sh.as_value() >> 1)  # arithmetic for a signed value: floor
+    with m.If(start):
+        m.d.sync += [i.eq(0), busy.eq(1)]
+        if phase is not None:
+            m.d.sync += phase.eq(0)
+        if j is not None and copy is not None:
+            m.d.sync += [j.eq(0), copy.eq(1)]
+    with m.Elif(busy):
+        with m.If(shifting):
+            if j is not None and copy is not None:
+                m.d.sync += copy.eq(0)
+                with m.If(~copy):
+                    m.d.sync += j.eq(j + 1)
+        with m.Elif(last):
+            m.d.sync += i.eq(i + 1)
+            if j is not None and copy is not None:
+                m.d.sync += [j.eq(0), copy.eq(1)]
+            if phase is not None:
+                m.d.sync += phase.eq(0)
+            with m.If(i == lp.n - 1):
+                m.d.sync += busy.eq(0)
+        with m.Else():
+            if phase is not None:
+                m.d.sync += phase.eq(phase + 1)
+    return regs
+
+
+def _body(
+    em: _Emitter,
+    lp: Loop,
+    sched,
+    ins: dict[str, FixedValue],
+    k: int,
+    shifted: dict[int, FixedValue],
+    copy: Signal | None,
+) -> list[FixedValue]:
+    """The body's results in the last cycle of an iteration, from the registers ``ins`` (and the shift
+    registers ``shifted``, by the id of the shift op they stand for; with them, the values that depend on the
+    index alone are registered in the ``copy`` cycle)."""
+    from .emit import _WIRES, _const, _Emitter
+
+    body = lp.body
+    # Only for its expressions (``apply``); the registers between the body's cycles are made here.
+    ex = _Emitter(em.m, body, sched, ins, Const(0))
+    cyc = sched.cycle
+    now: dict[int, FixedValue] = {}
+    chains: dict[int, list[FixedValue]] = {}
+
+    def at(a: Op, c: int) -> FixedValue:
+        if a.kind == "const":
+            return now[a.index]
+        d = c - cyc[a.index]
+        if d > 0 and a.is_wiring:  # bits of another value: from that value's registers
+            return ex.apply(a, [at(x, c) for x in a.args[: 2 if a.kind == "compare" else 1]])
+        chain = chains.setdefault(a.index, [now[a.index]])
+        while len(chain) <= d:
+            n = len(chain)
+            reg = Signal(
+                Fixed(a.fmt),
+                name=a.name if n == 1 else f"{a.name}_d{n}",
+                reset_less=True,
+                attrs=em.owner("loop", a.name),
+            )
+            em.m.d.sync += reg.eq(chain[-1])
+            chain.append(reg)
+        return chain[d]
+
+    live = body.live()
+    indexed = {id(o) for o in lp.indexed} if copy is not None else set()
+    same: dict[int, int] = {}
+    for o in live:
+        for a in o.args:
+            if cyc[a.index] == cyc[o.index]:
+                same[a.index] = same.get(a.index, 0) + 1
+    for o in live:
+        if o.kind == "input":
+            v = ins[o.attrs["port"]]
+        elif id(o) in shifted:
+            v = shifted[id(o)]
+        elif o.kind == "const":
+            v = _const(o.fmt, o.attrs["raw"])
+        else:
+            v = ex.apply(o, [at(a, cyc[o.index]) for a in o.args])
+            if id(o) in indexed:
+                reg = Signal(Fixed(o.fmt), name=f"{o.name}_reg", attrs=em.owner("loop", o.name))
+                with em.m.If(copy):
+                    em.m.d.sync += reg.eq(v)
+                v = reg
+            elif o.kind not in _WIRES and same.get(o.index, 0) > 1:  # built once (see emit's run)
+                w = Signal(Fixed(o.fmt), name=o.name)
+                em.m.d.comb += w.eq(v)
+                v = w
+        now[o.index] = v
+    return [at(o, k - 1) for o in body.outputs.values()]
