@@ -110,7 +110,11 @@ def _ops(dp: Datapath) -> list[tuple]:
 def test_the_unrolled_loop_is_the_python_loop_op_for_op(iterations):
     """Folding the index away leaves exactly the ops (kinds, formats, names, numbers) of a Python loop, so the
     parallel registers, their names and the Verilog do not change."""
-    block = make_block("atan2", {"format": "angle", "iterations": iterations, "width": 24}, {"y": S13_4, "x": S13_4})
+    block = make_block(
+        "atan2",
+        {"format": "angle", "iterations": iterations, "width": 24, "architecture": "parallel"},
+        {"y": S13_4, "x": S13_4},
+    )
     ref = Datapath(block.name)
     _python_loop_atan2(block, ref, {p: ref.input(p, f) for p, f in block.in_formats.items()})
     assert _ops(block.datapath) == _ops(ref)
@@ -222,16 +226,17 @@ def test_serial_cordic_hardware_equals_the_model():
     assert got["out"] == want["out"]
 
 
-@pytest.mark.parametrize("budget", [2.0, 3.0])
+@pytest.mark.parametrize("budget", [5.0, 10.0])
 def test_serial_cordic_takes_more_cycles_per_iteration_when_the_clock_asks(budget):
-    """A micro-rotation that does not fit the clock period gets registers inside the body: k > 1."""
+    """A micro-rotation that does not fit the clock period (here a period of ``budget`` ns on Spartan-3A -4,
+    the sign test's net to every bit of the adder-subtractors included) gets registers inside the body: k > 1."""
     from ugvhdl.back.family import family
 
     block = make_block(
         "atan2", {"format": "angle", "iterations": 8, "width": 16, "architecture": "serial"}, {"y": S13_4, "x": S13_4}
     )
     dp = block.datapath
-    sched = schedule(dp, family("xc2vp").op_delays("-7").delay, budget)
+    sched = schedule(dp, [family("xc3sa").op_delays("-4").corner(budget)])
     (timing,) = sched.loops.values()
     assert timing.k >= 2
     assert sched.latency >= 8 * timing.k + 1

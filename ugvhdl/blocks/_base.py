@@ -120,6 +120,9 @@ class Block(ABC):
     #: How a signal of this block is quantised when the error budget measures it alone (``rounding`` param
     #: by default; constants and tables are rounded to nearest).
     BUDGET_ROUNDING: ClassVar[Rounding | None] = None
+    #: The hardware forms the block type offers for one arithmetic (``architecture:``), smallest first; the
+    #: graph picks one per block (``Block.architecture``). Empty: one form only.
+    ARCHITECTURES: ClassVar[tuple[str, ...]] = ()
     #: The block's ports follow the design's text, not only its type (an ``expr`` block names them in its
     #: ``inputs:`` and ``outputs:``, a ``matvec`` has one per matrix column and row); :meth:`ports` tells them.
     VARIABLE_PORTS: ClassVar[bool] = False
@@ -167,6 +170,8 @@ class Block(ABC):
         self.clock_hz = design.clock_hz if clock_hz is None else float(clock_hz)
         self.name = spec.name
         self.p = spec.params
+        #: The hardware form, once the graph has chosen it (see :attr:`architecture`).
+        self.chosen_architecture: str | None = None
         self.design = design
         self.mission = mission
         self.in_formats: dict[str, Format] = {}
@@ -181,6 +186,29 @@ class Block(ABC):
             ports = self.ports(None, spec.params)
             assert ports is not None, "a loaded block has valid parameters"
             self.INPUTS, self.OUTPUTS = ports  # type: ignore[misc]
+
+    # --- the hardware form -----------------------------------------------------------------------------------
+
+    def asked_architecture(self, override: str | None = None) -> str:
+        """The architecture asked for: ``override`` (``build --architecture``), else the block's own, else the
+        design's (``auto`` by default)."""
+        return override or self.p.get("architecture") or self.design.architecture
+
+    def choose_architecture(self, override: str | None = None, smallest: bool = True) -> str | None:
+        """The hardware form for what is asked (None for a type with one form): ``auto`` is the type's
+        smallest form (the first of its ``ARCHITECTURES``), or its fastest (the last) when ``smallest`` is
+        false; the graph decides that from the cycles the controller would take."""
+        if not self.ARCHITECTURES:
+            return None
+        asked = self.asked_architecture(override)
+        if asked == "auto":
+            return self.ARCHITECTURES[0 if smallest else -1]
+        return asked if asked in self.ARCHITECTURES else self.ARCHITECTURES[-1]
+
+    @property
+    def architecture(self) -> str | None:
+        """The hardware form the block is built in: the graph's choice, else what the block asks for."""
+        return self.chosen_architecture if self.chosen_architecture is not None else self.choose_architecture()
 
     # --- locations and errors -----------------------------------------------------------------------------
 

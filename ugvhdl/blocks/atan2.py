@@ -46,6 +46,7 @@ import numpy as np
 
 from ..fixed import Format, Overflow, Rounding
 from ..ops import BIT, Val, select
+from ..spec.design import ARCHITECTURES
 from ..spec.schema import Choice, FormatRef, Integer
 from ._base import Block
 
@@ -57,9 +58,10 @@ class Atan2(Block):
         "format": FormatRef(),
         "iterations": Integer(minimum=1, maximum=48, default=16),
         "width": Integer(minimum=8, maximum=64, default=24),
-        "architecture": Choice("parallel", "serial", default="parallel"),
+        "architecture": Choice(*ARCHITECTURES, default=None),
     }
     WORDLENGTH_PARAMS = ("iterations", "width")
+    ARCHITECTURES = ("serial", "parallel")
 
     def infer(self, in_formats):
         self.in_formats = dict(in_formats)
@@ -136,7 +138,7 @@ class Atan2(Block):
                 is_zero,
             )
 
-        serial = self.p["architecture"] == "serial"
+        serial = self.architecture == "serial"
         _x, _y, z, is_zero = dp.loop(
             n, (x, y, z, dp.literal(0, BIT)), rotate, names=("x", "y", "z", "zero"), serial=serial
         )

@@ -183,6 +183,7 @@ class Graph:
                     "type": b.TYPE,
                     "start": self.start[name],
                     "latency": b.latency,
+                    **({"architecture": b.architecture} if b.architecture is not None else {}),
                     "over_budget": _over_budget(b),
                     "outputs": {k: str(v) for k, v in b.out_formats.items()},
                     "constants": {
@@ -314,6 +315,11 @@ def _over_budget(block: Block) -> dict[str, dict[str, Any]]:
     return dict(sorted(out.items()))
 
 
+#: The share of a sample period that ``architecture: auto`` lets the controller take from start to done: the
+#: rest keeps free-running operation and hardware in the loop far from the next sample.
+AUTO_CYCLE_SHARE = 0.01
+
+
 def build_graph(
     design: Design,
     mission: str | None = None,
@@ -321,6 +327,8 @@ def build_graph(
     family: str | None = None,
     targets: tuple[str, ...] | None = None,
     clock_hz: float | None = None,
+    architecture: str | None = None,
+    _smallest: bool = True,
 ) -> Graph:
     """Run the passes for one mission (the planner's waypoint ROM); the default is the design's first mission.
 
@@ -330,6 +338,9 @@ def build_graph(
     the default targets when it is None (what simulation and HIL use, so they match the default build).
     ``clock_hz`` is the clock the core runs at (a board's oscillator or PLL), for the schedule and the
     cycles of a sample period; the design's ``clock_hz`` by default.
+    ``architecture`` (``auto``, ``parallel``, ``serial``) overrides the design's and its blocks' choice of
+    hardware form (``Block.choose_architecture``: ``auto`` is the smallest form, unless the controller then
+    takes more than :data:`AUTO_CYCLE_SHARE` of a sample period).
     """
     if mission is None:
         mission = next(iter(design.missions))
@@ -357,6 +368,8 @@ def build_graph(
         )
         for name in order
     }
+    for b in blocks.values():
+        b.chosen_architecture = b.choose_architecture(architecture, _smallest)
 
     formats: dict[str, Format] = {name: p.format for name, p in design.inputs.items()}
     errors: list[DesignError] = []
@@ -433,6 +446,17 @@ def build_graph(
         targets = DEFAULT_TARGETS
     graph = Graph(design, ms, blocks, edges, formats, start, latency, family=family, clock_hz=clock, targets=targets)
     need = graph.cycles_to_done
+    auto = [b for b in blocks.values() if b.ARCHITECTURES and b.asked_architecture(architecture) == "auto"]
+    if (
+        _smallest
+        and need > AUTO_CYCLE_SHARE * graph.cycles_per_sample
+        and any(b.architecture != b.ARCHITECTURES[-1] for b in auto)
+    ):
+        # The smallest forms take too many cycles: ``auto`` takes the fastest ones instead.
+        return build_graph(
+            design, mission, family=family, targets=targets, clock_hz=clock_hz, architecture=architecture,
+            _smallest=False,
+        )  # fmt: skip
     if graph.cycles_per_sample < need:
         node = design.root.value.get("sample_period")
         raise DesignErrors(

@@ -71,6 +71,8 @@ OUTPUT_PORTS = RCTruckPlant.driven_names()
 #: The controller core's own ports beside the gateways (``rtl.controller.controller_signature``): no input or
 #: output may take these names, since every port is a member of one Amaranth signature and an attribute.
 CORE_PORTS = ("start", "done", "waypoint", "arrived")
+#: The values of ``architecture:`` (the design's, a block's and ``build --architecture``).
+ARCHITECTURES = ("auto", "parallel", "serial")
 
 
 @dataclass(frozen=True)
@@ -166,6 +168,9 @@ class Design:
     #: ``sensors:`` (input name -> SensorSpec) and ``uncertainty:`` (name -> Distribution); see spec/sensing.py.
     sensors: dict[str, Any] = field(default_factory=dict)
     uncertainty: dict[str, Any] = field(default_factory=dict)
+    #: ``architecture:``, the hardware form of blocks that have several (``ARCHITECTURES``): ``parallel``,
+    #: ``serial`` or ``auto`` (the smallest whose cycles fit the budget; see ``ugvhdl.ir.graph``).
+    architecture: str = "auto"
 
     @property
     def cycles_per_sample(self) -> int:
@@ -232,6 +237,7 @@ class Design:
             "clock_hz": self.clock_hz,
             "sample_period": self.sample_period,
             "time_limit": self.time_limit,
+            "architecture": self.architecture,
             "plant": {"model": self.plant.model, "params": self.plant.params, "initial": self.plant.initial},
             "missions": {m.name: {"x": m.x, "y": m.y} for m in self.missions.values()},
             "formats": {k: str(v) for k, v in self.formats.items()},
@@ -783,6 +789,7 @@ def parse_design(root: Node, path: str, text: str = "") -> Design:
         "clock_hz": Number(minimum=MIN_CLOCK_HZ, maximum=MAX_CLOCK_HZ),
         "sample_period": Number(positive=True, maximum=MAX_SAMPLE_PERIOD_S),
         "time_limit": Number(positive=True, maximum=MAX_TIME_LIMIT_S, default=600.0),
+        "architecture": Choice(*ARCHITECTURES, default="auto"),
         "plant": _Pass(),
         "missions": _Pass(),
         "formats": _Pass(default=None),
@@ -862,6 +869,7 @@ def parse_design(root: Node, path: str, text: str = "") -> Design:
         digest=hashlib.sha256(text.encode()).hexdigest(),
         sensors=sensors,
         uncertainty=uncertainty,
+        architecture=top["architecture"],
     )
 
 
