@@ -361,10 +361,11 @@ class Block(ABC):
         return outs, {"_n": n, **new}
 
     def elaborate(
-        self, m: Module, ins: Mapping[str, FixedValue], valid: Value
+        self, m: Module, ins: Mapping[str, FixedValue], valid: Value, ready: Value | None = None
     ) -> tuple[dict[str, FixedValue], dict[str, Value]]:
-        """Build the hardware; returns the outputs (``latency`` cycles after ``ins``) and the state registers."""
-        return emit(m, self.datapath, self.schedule, ins, valid)
+        """Build the hardware; returns the outputs (``latency`` cycles after ``ins``) and the state registers.
+        ``ready`` is driven high in the cycle the outputs are there."""
+        return emit(m, self.datapath, self.schedule, ins, valid, ready)
 
 
 def _batch_size(ins: Signals, state: Signals) -> int:

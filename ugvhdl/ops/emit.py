@@ -53,7 +53,15 @@ class _Emitter:
             s.name: Signal(Fixed(s.fmt), name=s.name, init=s.init, attrs=self.owner("state", s.name))
             for s in dp.states.values()
         }
-        self.valid = [valid]
+        #: Cycle -> the strobe that is high in it: ``valid`` in cycle 0, a chain of registers from there on,
+        #: restarted by a serial loop's own "finished" strobe in the cycle its results are ready (so a loop of
+        #: a hundred cycles costs no hundred flip-flops of strobe).
+        self.valid: dict[int, Value] = {0: valid}
+        self.loop_finished: dict[object, Signal] = {}
+        for lp, t in sched.loops.items():
+            done = Signal(name=f"{lp.names[0]}_finished", attrs=self.owner("valid", f"{lp.names[0]}_finished"))
+            self.loop_finished[lp] = done
+            self.valid.setdefault(t.done, done)
         self.rewired: dict[tuple[int, int], FixedValue] = {}
         self._state_of_next = {s.next.index: s.name for s in dp.states.values() if s.next is not None}
 
@@ -62,11 +70,14 @@ class _Emitter:
         return {"ugvhdl_block": self.dp.owner, "ugvhdl_role": role, "ugvhdl_op": op}
 
     def valid_at(self, c: int) -> Value:
-        while len(self.valid) <= c:
-            n = len(self.valid)
-            v = Signal(name=f"valid{n}", attrs=self.owner("valid", f"valid{n}"))
-            self.m.d.sync += v.eq(self.valid[-1])
-            self.valid.append(v)
+        """The strobe that is high in cycle ``c`` of the block's sample."""
+        if c not in self.valid:
+            base = max(k for k in self.valid if k < c)
+            v = self.valid[base]
+            for n in range(base + 1, c + 1):
+                reg = Signal(name=f"valid{n}", attrs=self.owner("valid", f"valid{n}"))
+                self.m.d.sync += reg.eq(v)
+                self.valid[n] = v = reg
         return self.valid[c]
 
     def at(self, o: Op, c: int) -> FixedValue:
@@ -215,8 +226,18 @@ class _Emitter:
 
 
 def emit(
-    m: Module, dp: Datapath, sched: Schedule, ins: Mapping[str, FixedValue], valid: Value
+    m: Module,
+    dp: Datapath,
+    sched: Schedule,
+    ins: Mapping[str, FixedValue],
+    valid: Value,
+    ready: Signal | None = None,
 ) -> tuple[dict[str, FixedValue], dict[str, Signal]]:
     """Build ``dp`` into ``m``: the registered outputs and the state registers. ``valid`` is high in the
-    cycle in which the inputs belong to a new sample; state registers load only then (delayed to their cycle)."""
-    return _Emitter(m, dp, sched, ins, valid).run()
+    cycle in which the inputs belong to a new sample; state registers load only then (delayed to their cycle).
+    ``ready``, if given, is driven high in the cycle the outputs are there (``latency`` cycles after ``valid``)."""
+    em = _Emitter(m, dp, sched, ins, valid)
+    outs, states = em.run()
+    if ready is not None:
+        m.d.comb += ready.eq(em.valid_at(sched.latency))
+    return outs, states

@@ -84,6 +84,8 @@ def _build(em: _Emitter, o: Op, lp: Loop) -> list[FixedValue]:
                 m.d.sync += sh.eq(r)
             with m.Elif(busy & shifting):
                 m.d.sync += sh.as_value().eq(sh.as_value() >> 1)  # arithmetic for a signed value: floor
+    # High in the cycle the results are there (``LoopTiming.done``): where the block's strobes go on from.
+    m.d.sync += em.loop_finished[lp].eq(step & (i == lp.n - 1))
     with m.If(start):
         m.d.sync += [i.eq(0), busy.eq(1)]
         if phase is not None:

@@ -45,6 +45,8 @@ class BlockHardware(Elaboratable):
         self.block = block
         #: High in the cycle in which the block's inputs belong to a new sample: its registers load from it on.
         self.valid = Signal(name="valid")
+        #: High in the cycle the block's outputs are there (its ``latency`` cycles after ``valid``).
+        self.ready = Signal(name="ready")
         self.ins = {p: _port_signal(f, f"in_{p}") for p, f in in_formats.items()}
         self.outs = {p: _port_signal(f, p) for p, f in block.out_formats.items()}
         #: The state registers as ports of the block (so that the top can read them before elaboration).
@@ -56,7 +58,7 @@ class BlockHardware(Elaboratable):
 
     def elaborate(self, platform: object) -> Module:
         m = Module()
-        outs, state = self.block.elaborate(m, dict(self.ins), self.valid)
+        outs, state = self.block.elaborate(m, dict(self.ins), self.valid, self.ready)
         for k, v in state.items():
             reg = v.as_value() if isinstance(v, FixedValue) else v
             if not isinstance(reg, Signal):
@@ -168,11 +170,25 @@ class ControllerTop(wiring.Component):
             with m.If(self.start):
                 m.d.sync += reg.eq(port)
             latched[name] = reg
-        valid = [Signal(name=f"valid{t}") for t in range(g.latency + 1)]
+        # The strobe of each cycle of the sample: the latched start in cycle 0, and each block's ``ready`` in
+        # the cycle its outputs are there (where the blocks behind it start); registers only between those.
+        valid: dict[int, Value] = {0: Signal(name="valid0")}
         m.d.sync += valid[0].eq(self.start)
-        for t in range(1, g.latency + 1):
-            m.d.sync += valid[t].eq(valid[t - 1])
-        m.d.sync += self.done.eq(valid[g.latency])
+        for name, hw in self._hw.items():
+            if hw.block.latency > 0:
+                valid.setdefault(g.start[name] + hw.block.latency, hw.ready)
+
+        def valid_at(t: int) -> Value:
+            if t not in valid:
+                base = max(k for k in valid if k < t)
+                v = valid[base]
+                for n in range(base + 1, t + 1):
+                    reg = Signal(name=f"valid{n}")
+                    m.d.sync += reg.eq(v)
+                    valid[n] = v = reg
+            return valid[t]
+
+        m.d.sync += self.done.eq(valid_at(g.latency))
 
         signals: dict[str, FixedValue] = dict(latched)
         for name, hw in self._hw.items():
@@ -180,7 +196,7 @@ class ControllerTop(wiring.Component):
             for port, out in hw.outs.items():
                 signals[f"{name}.{port}"] = out
         for name, hw in self._hw.items():
-            m.d.comb += hw.valid.eq(valid[g.start[name]])
+            m.d.comb += hw.valid.eq(valid_at(g.start[name]))
             for e in g.inputs_of(name):
                 port = e.dst.port
                 src = signals[e.src]
@@ -192,6 +208,6 @@ class ControllerTop(wiring.Component):
             state = self._hw[g.planner].state
             m.d.comb += [self.waypoint.eq(state["index"].as_value()), self.arrived.eq(state["arrived"].as_value())]
         for name, e in g.output_edges().items():
-            with m.If(valid[g.latency]):
+            with m.If(valid_at(g.latency)):
                 m.d.sync += self.outputs[name].eq(signals[e.src])
         return m
