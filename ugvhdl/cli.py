@@ -22,6 +22,7 @@ from . import _options as opt
 from ._backends import BACKEND_NAMES, backend_help
 from ._progress import StatusLine, bar
 from .errors import DesignError, DesignErrors, DesignNote, DesignWarning
+from .limits import ARCHITECTURES
 
 
 def _fail(errors: DesignErrors) -> None:
@@ -48,6 +49,7 @@ def _graph(
     pins: str | None = None,
     clock_hz=None,
     targets: tuple[str, ...] | None = None,
+    architecture: str | None = None,
 ):
     """The controller graph of ``mission``; with ``board``, as that board's build makes it (its family, speed
     grade and core clock: ``ugvhdl.back.board_build.board_graph``), else scheduled for ``targets`` (the
@@ -56,12 +58,12 @@ def _graph(
 
     try:
         if board is None:
-            graph = build_graph(design, mission, targets=targets)
+            graph = build_graph(design, mission, targets=targets, architecture=architecture)
         else:
             from .back.board_build import board_graph
 
             try:
-                graph = board_graph(design, mission, board, pins=pins, clock_hz=clock_hz)
+                graph = board_graph(design, mission, board, pins=pins, clock_hz=clock_hz, architecture=architecture)
             except (DesignError, DesignErrors):
                 raise
             except ValueError as exc:
@@ -452,6 +454,13 @@ def compare(run_a: str, run_b: str, design_path: str | None, out: str | None, fo
     show_default=True,
     help="frame: a sample per sensor frame (hardware in the loop); timer: every sample period (stand-alone).",
 )
+@click.option(
+    "--architecture",
+    type=click.Choice(ARCHITECTURES),
+    help="Hardware form of the blocks that have several (the CORDIC): serial (one stage reused), parallel "
+    "(unrolled, pipelined) or auto (the smallest that finishes within 1 % of a sample period) [the design's "
+    "'architecture:', auto by default].",
+)
 @_force
 def build(
     design: str,
@@ -465,6 +474,7 @@ def build(
     baud: float,
     strobe: str,
     clock_hz: float | None,
+    architecture: str | None,
     force: bool,
 ) -> None:
     """Compile DESIGN: the controller core as Verilog, and per target a resource and timing report.
@@ -495,7 +505,7 @@ def build(
     if clock_hz is not None and board is None:
         raise click.UsageError("--clock-hz is the core clock of a board build; it needs --board.")
     d = _load(design)
-    g = _graph(d, mission, board, pins, clock_hz)
+    g = _graph(d, mission, board, pins, clock_hz, architecture=architecture)
     targets = tuple(dict.fromkeys(targets)) or DEFAULT_TARGETS
     if board is not None:
         from .back.board_build import check_board
@@ -503,7 +513,9 @@ def build(
         check = functools.partial(check_board, clock_hz=clock_hz)
         targets = tuple(dict.fromkeys((*targets, _board_check(check, g, board, pins, baud, strobe))))
     elif targets != g.targets:
-        g = _graph(d, mission, targets=targets)  # one Verilog for all the targets: scheduled for every one of them
+        g = _graph(
+            d, mission, targets=targets, architecture=architecture
+        )  # one Verilog for all the targets: scheduled for every one of them
     folder = Path(out) if out else Path("build") / d.name
     say = _say()
     with _output(folder, "build", force, reads=(design, pins)) as tmp, _tool_errors():

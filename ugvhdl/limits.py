@@ -9,6 +9,7 @@ imports nothing, so the command line can build its option types without loading 
 from __future__ import annotations
 
 __all__ = [
+    "ARCHITECTURES",
     "MAX_BAUD",
     "MAX_CLOCK_HZ",
     "MAX_CYCLES_PER_SAMPLE",
@@ -43,3 +44,7 @@ MAX_RETRIES = 1000
 MAX_FORMAT_WIDTH = 64
 #: Largest input file (design, pin file) that ugvhdl reads; the real ones are a few kB.
 MAX_INPUT_BYTES = 10_000_000
+
+#: The values of ``architecture:`` (a design's, a block's, ``build --architecture``): the hardware form of
+#: blocks that have several. Here, beside the limits, because the CLI checks it without loading a design.
+ARCHITECTURES = ("auto", "parallel", "serial")

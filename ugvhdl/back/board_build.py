@@ -89,6 +89,7 @@ def board_graph(
     *,
     pins: str | os.PathLike | None = None,
     clock_hz: float | None = None,
+    architecture: str | None = None,
 ) -> Graph:
     """The controller graph of ``design`` as a board build makes it: for the board's family and speed grade
     (gain widths, operation delays) and for the core clock of :func:`board_clock`. ``ugvhdl hil`` builds the
@@ -96,7 +97,9 @@ def board_graph(
     platform = board_platform(board, pins)
     core_hz, _pll = board_clock(platform, clock_hz)
     target = TARGETS[board_target(platform)]
-    return build_graph(design, mission, family=target.family, targets=(target.name,), clock_hz=core_hz)
+    return build_graph(
+        design, mission, family=target.family, targets=(target.name,), clock_hz=core_hz, architecture=architecture
+    )
 
 
 def check_board(

@@ -45,8 +45,8 @@ import math
 import numpy as np
 
 from ..fixed import Format, Overflow, Rounding
+from ..limits import ARCHITECTURES
 from ..ops import BIT, Val, select
-from ..spec.design import ARCHITECTURES
 from ..spec.schema import Choice, FormatRef, Integer
 from ._base import Block
 

@@ -20,7 +20,14 @@ from typing import Any
 
 from ..errors import DesignError, DesignErrors, Location
 from ..fixed import Format, Overflow, Rounding
-from ..limits import MAX_CLOCK_HZ, MAX_CYCLES_PER_SAMPLE, MAX_SAMPLE_PERIOD_S, MAX_TIME_LIMIT_S, MIN_CLOCK_HZ
+from ..limits import (
+    ARCHITECTURES,
+    MAX_CLOCK_HZ,
+    MAX_CYCLES_PER_SAMPLE,
+    MAX_SAMPLE_PERIOD_S,
+    MAX_TIME_LIMIT_S,
+    MIN_CLOCK_HZ,
+)
 from ..plant.model import PLANT_MODELS, Plant, RCTruckPlant
 from ._yaml import Node, parse_yaml, read_design_text
 from .schema import (
@@ -71,8 +78,6 @@ OUTPUT_PORTS = RCTruckPlant.driven_names()
 #: The controller core's own ports beside the gateways (``rtl.controller.controller_signature``): no input or
 #: output may take these names, since every port is a member of one Amaranth signature and an attribute.
 CORE_PORTS = ("start", "done", "waypoint", "arrived")
-#: The values of ``architecture:`` (the design's, a block's and ``build --architecture``).
-ARCHITECTURES = ("auto", "parallel", "serial")
 
 
 @dataclass(frozen=True)
