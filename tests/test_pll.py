@@ -155,7 +155,8 @@ def test_board_graph_is_made_for_the_board(proposed):
     # At 12 MHz the iCE40 schedule needs fewer cycles than the thesis' 100 MHz one.
     default = build_graph(proposed)
     assert g.latency < default.latency and default.clock_hz == 100e6 and default.family is None
-    assert g.summary()["built_for"] == {"family": "ice40", "targets": ["ice40up5k-sg48"], "clock_hz": 12e6}
+    assert g.summary()["built_for"] == {"family": "ice40", "clock_hz": 12e6}
+    assert g.summary()["scheduled_for"] == ["ice40up5k-sg48"]
     assert "built_for" not in default.summary()
     g48 = board_graph(proposed, None, "icebreaker", clock_hz=48e6)
     assert g48.clock_hz == 48e6 and g.latency <= g48.latency

@@ -168,7 +168,7 @@ class Graph:
 
     def summary(self) -> dict[str, Any]:
         built_for = (
-            {"built_for": {"family": self.family, "targets": list(self.targets), "clock_hz": self.clock_hz}}
+            {"built_for": {"family": self.family, "clock_hz": self.clock_hz}}  # the targets: scheduled_for
             if self.family is not None or self.clock_hz != self.design.clock_hz
             else {}
         )
