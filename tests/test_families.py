@@ -315,11 +315,13 @@ def test_bitstreams_of_both_open_boards(tmp_path):
     assert worst["block"] in r_blocks("designs/rc_truck.yaml") and isinstance(worst["line"], int)
     assert (folder / "program.sh").read_text().endswith("exec openFPGALoader -b ulx3s top.bit\n")
     assert "routed: Fmax" in result.output and "openFPGALoader -b ulx3s top.bit" in result.output
-    # The thesis design does not fit the iCE40UP5K: a clear error, nothing written.
-    result = _board("designs/rc_truck.yaml", "icebreaker", tmp_path / "ib")
-    assert result.exit_code == 1
-    assert "place and route failed: The board top does not fit the ice40up5k: it needs" in result.output
-    assert "ICESTORM_LC of 5280" in result.output and not (tmp_path / "ib").exists()
+    # The thesis design fits the iCE40UP5K (the serial CORDIC), at the board's 12 MHz.
+    result = _board("designs/rc_truck.yaml", "icebreaker", tmp_path / "thesis")
+    assert result.exit_code == 0, result.output
+    r = json.loads((tmp_path / "thesis" / "icebreaker" / "report.json").read_text())
+    assert r["timing"]["meets_clock"] and r["clock_mhz"] == 12.0
+    used = r["resources_routed"]["ICESTORM_LC"]
+    assert used["used"] <= used["available"] == 5280
     # The word-length proposal fits: the iCEBreaker bitstream, its core at 24 MHz from the PLL.
     pll = ("--clock-hz", "24e6")
     result = _board("designs/rc_truck_proposed.yaml", "icebreaker", tmp_path / "ib", *pll)

@@ -146,7 +146,7 @@ def test_open_families_have_operation_delays():
 
 def test_board_graph_is_made_for_the_board(proposed):
     g = board_graph(proposed, None, "icebreaker")
-    assert (g.family, g.speed, g.clock_hz) == ("ice40", "up5k", 12e6)
+    assert (g.family, g.targets, g.clock_hz) == ("ice40", ("ice40up5k-sg48",), 12e6)
     pi = g.blocks["speed_ctl"]
     assert pi.kp_fmt.width == 16 and pi.ki_fmt.width == 16
     blk = next(iter(g.blocks.values()))
@@ -186,7 +186,7 @@ def test_icebreaker_top_with_its_pll(proposed, tmp_path):
     facts = json.loads((tmp_path / "ib" / "board.json").read_text())
     assert facts["pll"]["params"] == {"DIVF": 63, "DIVQ": 5, "DIVR": 0, "FEEDBACK_PATH": "SIMPLE", "FILTER_RANGE": 1}
     assert facts["uart_divisor"] == round(24e6 / 115200) and facts["sample_period_cycles"] == 2_400_000
-    assert facts["graph"] == {"family": "ice40", "speed": "up5k", "clock_hz": 24e6}
+    assert facts["graph"] == {"family": "ice40", "targets": ["ice40up5k-sg48"], "clock_hz": 24e6}
     readme = (tmp_path / "ib" / "README.txt").read_text()
     assert "--board icebreaker --clock-hz 2.4e+07 --port /dev/ttyUSB0" in readme
     assert "board clock 12 MHz -> SB_PLL40_PAD PLL -> core clock 24 MHz" in readme

@@ -77,9 +77,9 @@ def test_cost_cache_key_holds_the_rom_contents_of_any_block():
     a, b = (build_graph(design, m) for m in list(design.missions)[:2])
     planner = a.planner
     assert planner is not None
-    assert _signature(a, planner, {}, True) != _signature(b, planner, {}, True)  # other waypoints, other ROM
+    assert _signature(a, planner, True) != _signature(b, planner, True)  # other waypoints, other ROM
     others = [n for n in a.blocks if n != planner]
-    assert all(_signature(a, n, {}, False) == _signature(b, n, {}, False) for n in others)
+    assert all(_signature(a, n, False) == _signature(b, n, False) for n in others)
 
 
 def test_the_speed_set_point_is_any_constant_output_compared_with_the_velocity():

@@ -198,6 +198,7 @@ def test_sign_tests_are_the_sign_bit_in_hardware():
         for v in xs:
             ctx.set(x_in.as_value(), v)
             ctx.set(u_in.as_value(), 7)
+            ctx.set(valid, 1)  # the output registers load in the sample's cycle
             await ctx.tick()
             got = {p: ctx.get(outs[p].as_value()) for p in outs}
             assert got == {"neg": int(v < 0), "nonneg": int(v >= 0), "uneg": 0, "unonneg": 1}

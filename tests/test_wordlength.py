@@ -418,7 +418,7 @@ def test_cost_features_count_each_cordic_stage_as_adder_subtractors():
     from ugvhdl.rtl.controller import block_hardware
     from ugvhdl.wordlength.cost import _CELL, _CONNECT, _PARAM, _wires
 
-    g = build_graph(parse_design_text(RC_TRUCK.read_text(), str(RC_TRUCK)), "star")
+    g = build_graph(parse_design_text(RC_TRUCK.read_text(), str(RC_TRUCK)), "star", architecture="parallel")
     hw = block_hardware(g, "bearing", False)
     ports = [hw.valid, *(s.as_value() for s in hw.ins.values()), *(s.as_value() for s in hw.outs.values())]
     text = rtlil.convert(hw, name="block", ports=ports, emit_src=False)
