@@ -68,7 +68,7 @@ def test_trace_has_raw_integers_for_bit_true_backends():
     assert "wall" not in " ".join(row)
 
 
-@pytest.mark.slow
+@pytest.mark.slow(minutes=2)  # the serial CORDIC: about 180 clock cycles per sample in Amaranth's simulator
 @pytest.mark.parametrize("mission", MISSIONS)
 def test_amaranth_equals_fixed_bit_for_bit_over_the_whole_mission(mission):
     hw = run_mission(graph(mission), "amaranth")
