@@ -6,8 +6,8 @@ synthesis on the bearing block alone (its module with its ports, out of context)
 measured rather than estimated by difference. Run from the repository: ``python benchmarks/architectures.py``
 (``--targets`` to choose, ``--block-only`` to skip the whole design); it takes minutes (yosys runs per family).
 
-The serial CORDIC takes 154 cycles instead of 18; the controller balances the other paths against it with delay
-chains, whose flip-flops the script prints separately (they are not the block's).
+The serial CORDIC takes about 170 cycles instead of 18 (far inside a sample); registers hold for the sample, so
+the other paths need no delay chains to wait for it.
 """
 
 from __future__ import annotations
@@ -45,7 +45,7 @@ def design_with(architecture: str, folder: Path, block: str = "bearing") -> Path
 def block_verilog(graph: Any, name: str) -> str:
     """The block alone as a Verilog module: its inputs, ``valid``, its outputs and state as ports."""
     b = graph.blocks[name]
-    hw = BlockHardware(b, {}, dict(b.in_formats))
+    hw = BlockHardware(b, dict(b.in_formats))
     ports = [hw.valid, *(s.as_value() for s in hw.ins.values()), *(s.as_value() for s in hw.outs.values())]
     ports += [s.as_value() for s in hw.state.values()]
     return verilog.convert(hw, name=name, ports=ports, emit_src=False)
@@ -58,8 +58,6 @@ def measure(architecture: str, targets: tuple[str, ...], whole: bool = True) -> 
         row: dict[str, Any] = {
             "latency": g.blocks["bearing"].latency,
             "cycles_to_done": g.cycles_to_done,
-            # The controller's delay chains that balance the other paths against the bearing's latency.
-            "balancing_bits": sum(e.delay * g.formats[e.src].width for e in g.edges),
             "block": {},
             "design": {},
         }
@@ -88,8 +86,6 @@ def main() -> None:
                 lat = row["latency"] if what == "block" else row["cycles_to_done"]
                 f = f"{fmax:9.1f}" if fmax else f"{'-':>9}"
                 print(f"{a:12} {tname:14} {what:8} {luts:6d} {ffs:6d} {f}  {lat}")
-    for a, row in rows.items():
-        print(f"{a}: {row['balancing_bits']} of the design's flip-flops are balancing delay chains")
 
 
 if __name__ == "__main__":
