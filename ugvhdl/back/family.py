@@ -182,12 +182,9 @@ class Family(ABC):
         """True for a connection on a dedicated wire (inside a logic element or along a chain): no net delay."""
         return False
 
+    @abstractmethod
     def op_delays(self, speed: str) -> OpDelays:
-        """The delay of each datapath operation before mapping, for the scheduling pass (``ugvhdl.ops``).
-
-        Families without a model raise ``NotImplementedError``; the graph then schedules for the thesis'
-        family."""
-        raise NotImplementedError(f"There is no operation delay model for {self.title} ({self.name}).")
+        """The delay of each datapath operation before mapping, for the scheduling pass (``ugvhdl.ops``)."""
 
     # -- place and route ---------------------------------------------------------------------------------
 

@@ -376,27 +376,11 @@ def _batch_size(ins: Signals, state: Signals) -> int:
 
 
 def _op_delays(block: Block) -> list[Any]:
-    """The operation delay models of the block's targets (every distinct family and speed grade); a family
-    without a model (iCE40, ECP5) is scheduled for the default targets' corners instead."""
+    """The operation delay models of the block's targets: one per distinct family and speed grade."""
     from ..back.family import family
     from ..back.targets import DEFAULT_TARGETS, corners
 
-    found = []
-    for fam, speed in corners(block.targets or DEFAULT_TARGETS):
-        try:
-            found.append(family(fam).op_delays(speed))
-        except NotImplementedError:
-            continue
-    if not found:
-        return _op_delays_default()
-    return found
-
-
-def _op_delays_default() -> list[Any]:
-    from ..back.family import family
-    from ..back.targets import DEFAULT_TARGETS, corners
-
-    return [family(fam).op_delays(speed) for fam, speed in corners(DEFAULT_TARGETS)]
+    return [family(fam).op_delays(speed) for fam, speed in corners(block.targets or DEFAULT_TARGETS)]
 
 
 def _mult_width(block: Block) -> int:
