@@ -2,16 +2,18 @@
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from typing import Any
 
 import numpy as np
 import yaml
+from amaranth.hdl import Module, Signal
 from amaranth.sim import Simulator
 
 from ugvhdl.blocks import BLOCK_TYPES, Block, Events
 from ugvhdl.errors import Location
-from ugvhdl.fixed import Format
+from ugvhdl.fixed import Fixed, Format
+from ugvhdl.ops import Datapath, Schedule, emit
 from ugvhdl.rtl.controller import BlockHardware
 from ugvhdl.spec import MissionSpec, load_design, parse_yaml
 from ugvhdl.spec.schema import Context, Record
@@ -97,3 +99,33 @@ def hardware_sequence(block: Block, vectors: Mapping[str, np.ndarray], spacing: 
 
 def random_raw(rng: np.random.Generator, fmt: Format, n: int) -> np.ndarray:
     return rng.integers(fmt.min_raw, fmt.max_raw, size=n, endpoint=True, dtype=np.int64)
+
+
+def datapath_sequence(dp: Datapath, sched: Schedule, vectors: Mapping[str, Sequence[int]], port: str = "out"):
+    """Emit ``dp`` with ``sched`` and drive it one sample at a time, as the controller runs a block (``valid``
+    for one cycle, the output read once the latency and the state updates have passed): the raw values of
+    output ``port``, one per sample."""
+    m = Module()
+    ins = {p: Signal(Fixed(o.fmt), name=f"in_{p}") for p, o in dp.inputs.items()}
+    valid = Signal()
+    outs, _ = emit(m, dp, sched, ins, valid)
+    sim = Simulator(m)
+    sim.add_clock(1e-8)
+    n = len(next(iter(vectors.values())))
+    got: list[int] = []
+
+    async def bench(ctx):
+        for k in range(n):
+            for p, v in vectors.items():
+                ctx.set(ins[p].as_value(), int(v[k]))
+            ctx.set(valid, 1)
+            await ctx.tick()
+            ctx.set(valid, 0)
+            for _ in range(max(sched.latency, sched.update_delay) - 1):
+                await ctx.tick()
+            got.append(ctx.get(outs[port].as_value()))
+            await ctx.tick()
+
+    sim.add_testbench(bench)
+    sim.run()
+    return got

@@ -4,12 +4,11 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from amaranth.hdl import Module, Signal
-from amaranth.sim import Simulator
+from blockkit import datapath_sequence
 
-from ugvhdl.fixed import Fixed, Format, Overflow, Rounding
+from ugvhdl.fixed import Format, Overflow, Rounding
 from ugvhdl.fixed import model as fx
-from ugvhdl.ops import Datapath, FixedModel, FloatModel, emit, schedule, select
+from ugvhdl.ops import Datapath, FixedModel, FloatModel, schedule, select
 
 S32_16 = Format.parse("s32.16")
 S64_20 = Format.parse("s64.20")
@@ -78,23 +77,4 @@ def test_schedule_cuts_where_the_clock_says_and_the_hardware_keeps_the_model():
         acc = acc["acc"]
         want.append(int(outs["out"][0]))
     for sched in (slow, fast):
-        m = Module()
-        x_in, valid = Signal(Fixed(S32_16)), Signal()
-        outs, _ = emit(m, dp, sched, {"x": x_in}, valid)
-        sim = Simulator(m)
-        sim.add_clock(1e-8)
-        got = []
-
-        async def bench(ctx, sched=sched, got=got, outs=outs, x_in=x_in, valid=valid):
-            for x in xs:  # one sample at a time, as the controller does (start to done)
-                ctx.set(x_in.as_value(), x)
-                ctx.set(valid, 1)
-                await ctx.tick()
-                ctx.set(valid, 0)
-                for _ in range(max(sched.latency, sched.update_delay) - 1):
-                    await ctx.tick()
-                got.append(ctx.get(outs["out"].as_value()))
-
-        sim.add_testbench(bench)
-        sim.run()
-        assert got == want
+        assert datapath_sequence(dp, sched, {"x": xs}) == want

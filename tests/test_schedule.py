@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 from amaranth.hdl import Module, Signal
 from amaranth.sim import Simulator
+from blockkit import datapath_sequence
 from click.testing import CliRunner
 
 from ugvhdl.back.family import family
@@ -152,25 +153,7 @@ def test_split_product_of_a_constant_and_the_hardware_agree():
     rng = np.random.default_rng(5)
     xs = [int(v) for v in _dense(fmt, 12, rng)]
     want = [int(v) for v in FixedModel(dp).run({"x": np.array(xs, dtype=np.int64)}, {}, len(xs))[0]["y"]]
-    m = Module()
-    x_in, valid = Signal(Fixed(fmt)), Signal()
-    outs, _ = emit(m, low, sched, {"x": x_in}, valid)
-    sim = Simulator(m)
-    sim.add_clock(1e-8)
-    got = []
-
-    async def bench(ctx):
-        for v in xs:
-            ctx.set(x_in.as_value(), v)
-            ctx.set(valid, 1)
-            await ctx.tick()
-            ctx.set(valid, 0)
-            for _ in range(sched.latency - 1):
-                await ctx.tick()
-            got.append(ctx.get(outs["y"].as_value()))
-
-    sim.add_testbench(bench)
-    sim.run()
+    got = datapath_sequence(low, sched, {"x": xs}, "y")
     assert got == want
 
 

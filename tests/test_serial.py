@@ -11,14 +11,12 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from amaranth.hdl import Module, Signal
-from amaranth.sim import Simulator
-from blockkit import fixed_sequence, hardware_sequence, make_block, random_raw
+from blockkit import datapath_sequence, fixed_sequence, hardware_sequence, make_block, random_raw
 
 from ugvhdl.blocks import Events
-from ugvhdl.fixed import Fixed, Format
+from ugvhdl.fixed import Format
 from ugvhdl.ir import build_graph
-from ugvhdl.ops import BIT, Datapath, FixedModel, FloatModel, emit, schedule, select
+from ugvhdl.ops import BIT, Datapath, FixedModel, FloatModel, schedule, select
 from ugvhdl.sim import run_mission
 from ugvhdl.spec import load_design
 
@@ -144,31 +142,6 @@ def _toy(serial: bool) -> Datapath:
     return dp
 
 
-def _simulate(dp: Datapath, sched, vectors: list[int], fmt: Format) -> list[int]:
-    """One sample at a time, as the controller runs a block: valid for one cycle, outputs after the latency."""
-    m = Module()
-    a_in, valid = Signal(Fixed(fmt)), Signal()
-    outs, _ = emit(m, dp, sched, {"a": a_in}, valid)
-    sim = Simulator(m)
-    sim.add_clock(1e-8)
-    got: list[int] = []
-
-    async def bench(ctx):
-        for v in vectors:
-            ctx.set(a_in.as_value(), v)
-            ctx.set(valid, 1)
-            await ctx.tick()
-            ctx.set(valid, 0)
-            for _ in range(max(sched.latency, sched.update_delay) - 1):
-                await ctx.tick()
-            got.append(ctx.get(outs["out"].as_value()))
-            await ctx.tick()
-
-    sim.add_testbench(bench)
-    sim.run()
-    return got
-
-
 def _delay(o):
     return {"add": 3.0, "sub": 3.0, "select": 1.0, "compare": 3.0, "vshift": 2.0, "rom": 1.0, "loop": 1.0}.get(
         o.kind, 0.0
@@ -201,7 +174,7 @@ def test_a_serial_loop_is_the_unrolled_one_in_both_models_and_in_hardware():
         assert timing.shifting  # s >> i: a copy and 0 + 1 + ... + 5 shifts of the shift register
         assert timing.done == timing.start + 6 * timing.k + 21 + 1
         assert sched.latency > timing.done
-        assert _simulate(_reset_state(ser), sched, vectors, f) == want
+        assert datapath_sequence(_reset_state(ser), sched, {"a": vectors}) == want
     assert ks[0] == 1 and ks[2] > ks[1] > 1, ks
 
 
@@ -244,28 +217,7 @@ def test_serial_cordic_takes_more_cycles_per_iteration_when_the_clock_asks(budge
     x, y = random_raw(rng, S13_4, 25), random_raw(rng, S13_4, 25)
     want = FixedModel(dp).run({"x": x, "y": y}, {}, len(x))[0]["out"].tolist()
 
-    m = Module()
-    ins = {p: Signal(Fixed(f)) for p, f in block.in_formats.items()}
-    valid = Signal()
-    outs, _ = emit(m, dp, sched, ins, valid)
-    sim = Simulator(m)
-    sim.add_clock(1e-8)
-    got: list[int] = []
-
-    async def bench(ctx):
-        for xv, yv in zip(x, y, strict=True):
-            ctx.set(ins["x"].as_value(), int(xv))
-            ctx.set(ins["y"].as_value(), int(yv))
-            ctx.set(valid, 1)
-            await ctx.tick()
-            ctx.set(valid, 0)
-            for _ in range(sched.latency - 1):
-                await ctx.tick()
-            got.append(ctx.get(outs["out"].as_value()))
-            await ctx.tick()
-
-    sim.add_testbench(bench)
-    sim.run()
+    got = datapath_sequence(dp, sched, {"x": x, "y": y})
     assert got == want
 
 
