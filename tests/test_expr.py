@@ -13,7 +13,6 @@ import pytest
 from blockkit import fixed_sequence, hardware_sequence, random_raw
 
 from ugvhdl.blocks import Events
-from ugvhdl.blocks.expr import union_format
 from ugvhdl.errors import DesignErrors
 from ugvhdl.fixed import Format
 from ugvhdl.ir import build_graph
@@ -519,10 +518,10 @@ def round_half_away(x: Fraction) -> int:
     return int(x + Fraction(1, 2)) if x >= 0 else -int(-x + Fraction(1, 2))
 
 
-def test_union_format_holds_both():
-    assert union_format(Format(False, 8, 0), Format(True, 4, 2)) == Format(True, 11, 2)
-    assert union_format(Format(True, 32, 16), Format(True, 33, 16)) == Format(True, 33, 16)
-    assert union_format(Format(False, 1, 3), Format(False, 2, 0)) == Format(False, 5, 3)
+def test_format_union_holds_both():
+    assert Format(False, 8, 0).union(Format(True, 4, 2)) == Format(True, 11, 2)
+    assert Format(True, 32, 16).union(Format(True, 33, 16)) == Format(True, 33, 16)
+    assert Format(False, 1, 3).union(Format(False, 2, 0)) == Format(False, 5, 3)
 
 
 # --- the thesis controller in expr blocks ----------------------------------------------------------------------

@@ -57,7 +57,7 @@ from ..spec.schema import (
 )
 from ._base import Block, auto_gain_format
 
-__all__ = ["ExprBlock", "Program", "union_format"]
+__all__ = ["ExprBlock", "Program"]
 
 #: The functions of the grammar and their numbers of arguments.
 FUNCTIONS: dict[str, tuple[int, int, str]] = {
@@ -114,14 +114,6 @@ _SYNTAX_NAMES = {
 }
 
 
-def union_format(*fmts: Format) -> Format:
-    """The smallest format that holds every value of each of ``fmts`` exactly (signed if any is)."""
-    signed = any(f.signed for f in fmts)
-    frac = max(f.frac for f in fmts)
-    ints = max(f.int_bits + (1 if signed and not f.signed else 0) for f in fmts)
-    return Format(signed, max(1, ints + frac), frac)
-
-
 def widen(v: Val, fmt: Format) -> Val:
     """``v`` in ``fmt``, which holds it exactly (no rounding, no overflow)."""
     if v.op.kind == "const" and fmt != v.format:
@@ -159,7 +151,7 @@ def arith(kind: str, a: Val, b: Val | None = None, n: int = 0) -> Val:
 
 def holds(dst: Format, src: Format) -> bool:
     """Every value of ``src`` is exactly a value of ``dst``."""
-    return union_format(dst, src) == dst
+    return dst.union(src) == dst
 
 
 def _char_col(line: str, byte_col: int) -> int:
@@ -698,7 +690,7 @@ class _Translate:
             return None
         if c is None or a is None or b is None:
             return None
-        fmt = union_format(a.format, b.format)
+        fmt = a.format.union(b.format)
         return select(c, widen(a, fmt), widen(b, fmt))
 
     def e_Call(self, n: ast.Call) -> Val | None:
@@ -733,7 +725,7 @@ class _Translate:
         vals = [self.expr(a) for a in n.args]
         if any(v is None for v in vals):
             return None
-        fmt = union_format(*(v.format for v in vals))  # type: ignore[union-attr]
+        fmt = Format.union(*(v.format for v in vals))  # type: ignore[union-attr]
         vs = [widen(v, fmt) for v in vals]  # type: ignore[arg-type]
         if name == "abs":
             x = vals[0]

@@ -12,7 +12,6 @@ from __future__ import annotations
 from ..ops import select
 from ..spec.schema import Choice
 from ._base import Block, output_resize_params
-from ._signals import aligned, common_format
 
 
 class MinMax(Block):
@@ -22,11 +21,11 @@ class MinMax(Block):
 
     def infer(self, in_formats):
         self.in_formats = dict(in_formats)
-        self.data_format = common_format(in_formats["a"], in_formats["b"])
+        self.data_format = in_formats["a"].union(in_formats["b"])
         self.out_formats = {"out": self.p["format"] or self.data_format}
         return self.out_formats
 
     def build(self, dp, ins):
-        a, b = aligned(ins["a"], self.data_format), aligned(ins["b"], self.data_format)
+        a, b = ins["a"].resize(self.data_format), ins["b"].resize(self.data_format)
         a_first = (a < b if self.p["function"] == "min" else a > b).named("a_first")
         dp.output("out", self.resize_out(dp, select(a_first, a, b).named("chosen")))

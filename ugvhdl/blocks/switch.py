@@ -17,7 +17,6 @@ from __future__ import annotations
 from ..ops import select
 from ..spec.schema import Choice, Number
 from ._base import Block, output_resize_params
-from ._signals import aligned, common_format
 
 
 class Switch(Block):
@@ -40,7 +39,7 @@ class Switch(Block):
             )
         if crit != "nonzero":
             self.constant("threshold", 0.0 if thr is None else thr, in_formats["cond"], "threshold")
-        self.data_format = common_format(in_formats["a"], in_formats["b"])
+        self.data_format = in_formats["a"].union(in_formats["b"])
         self.out_formats = {"out": self.p["format"] or self.data_format}
         return self.out_formats
 
@@ -52,5 +51,5 @@ class Switch(Block):
             thr = self.const(dp, "threshold")
             passes = cond >= thr if crit == "at_least" else cond > thr
         f = self.data_format
-        out = select(passes.named("passes"), aligned(ins["a"], f), aligned(ins["b"], f)).named("chosen")
+        out = select(passes.named("passes"), ins["a"].resize(f), ins["b"].resize(f)).named("chosen")
         dp.output("out", self.resize_out(dp, out))

@@ -158,6 +158,15 @@ class Format:
 
     # -- full-precision result rules ----------------------------------------------------------------------
 
+    def union(self, *others: Format) -> Format:
+        """The smallest format that holds every value of this one and of ``others`` exactly (signed if any
+        is): where a multiplexer or a comparison between them needs no rounding and cannot overflow."""
+        fmts = (self, *others)
+        signed = any(f.signed for f in fmts)
+        frac = max(f.frac for f in fmts)
+        ints = max(f.int_bits + (1 if signed and not f.signed else 0) for f in fmts)
+        return Format(signed, max(1, ints + frac), frac)
+
     def add_result(self, other: Format) -> Format:
         """Format of ``self + other``: frac = max, int = max + 1 (unsigned only if both are)."""
         frac = max(self.frac, other.frac)
