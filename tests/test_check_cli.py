@@ -33,7 +33,8 @@ def _broken(tmp_path: Path) -> tuple[Path, list[str]]:
         f"{at('100e6')}: error: 'clock_hz' must be a number, not the text '100e6'; YAML 1.1 reads 100e6 as text, "
         "so write it as 100.0e+6.",
         f"{at('planner, b: x')}: error: input 'a' of block 'dx' is connected to block 'planner', which has several "
-        "outputs; name one: 'planner.x_sp', 'planner.y_sp', 'planner.index' or 'planner.arrived'.",
+        "outputs; name one: 'planner.x_sp', 'planner.y_sp', 'planner.index', 'planner.arrived', "
+        "'planner.x_from' or 'planner.y_from'.",
         f"{at('type: atan', 6)}: error: block 'bearing' has the unknown type 'atan'; did you mean 'atan2'?",
         "3 errors found.",
     ]

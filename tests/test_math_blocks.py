@@ -82,6 +82,30 @@ def test_sin_cos_hardware_equals_model():
     assert abs(random["sin"][4] / 2**16 + 1) <= block.error_bound()
 
 
+def test_sin_cos_architectures_give_the_same_integers_on_every_input():
+    fin = F("s14.10")
+    params = {"format": "s18.16", "iterations": 14, "width": 22}
+    base = make_block("sin_cos", {**params, "architecture": "parallel"}, {"in": fin})
+    block = make_block("sin_cos", {**params, "architecture": "serial"}, {"in": fin})
+    assert not any(o.kind == "loop" for o in base.datapath.live())
+    assert any(o.kind == "loop" for o in block.datapath.live())
+    x = every_raw(fin)
+    want, _ = base.fixed_step({"in": x}, {}, Events())
+    got, _ = block.fixed_step({"in": x}, {}, Events())
+    for port in ("sin", "cos"):
+        np.testing.assert_array_equal(np.asarray(got[port]), np.asarray(want[port]))
+
+
+def test_serial_sin_cos_hardware_equals_model():
+    fin = F("s16.12")
+    block = make_block(
+        "sin_cos", {"format": "s18.16", "iterations": 12, "width": 20, "architecture": "serial"}, {"in": fin}
+    )
+    special = [round(v * 4096) for v in (0, math.pi, -math.pi, math.pi / 2, -math.pi / 2)] + [fin.min_raw, fin.max_raw]
+    random = agree(block, n=40, special={"in": special})
+    assert abs(random["cos"][0] / 2**16 - 1) <= block.error_bound()
+
+
 # --- lookup -----------------------------------------------------------------------------------------------------
 
 LOOKUPS = [

@@ -664,7 +664,8 @@ CASES = [
         [("inputs: {a: planner.x_sp, b: x}", "inputs: {a: §planner, b: x}")],
         [
             "{0}: error: input 'a' of block 'dx' is connected to block 'planner', which has several outputs; name "
-            "one: 'planner.x_sp', 'planner.y_sp', 'planner.index' or 'planner.arrived'."
+            "one: 'planner.x_sp', 'planner.y_sp', 'planner.index', 'planner.arrived', "
+            "'planner.x_from' or 'planner.y_from'."
         ],
         False,
     ),
@@ -1280,7 +1281,13 @@ def test_a_constant_that_loses_its_value_is_a_warning(changes, expected):
 
 
 @pytest.mark.parametrize(
-    "path", ["designs/rc_truck.yaml", "designs/rc_truck_proposed.yaml", "designs/rc_truck_expr.yaml"]
+    "path",
+    [
+        "designs/rc_truck.yaml",
+        "designs/rc_truck_proposed.yaml",
+        "designs/rc_truck_expr.yaml",
+        "designs/pure_pursuit.yaml",
+    ],
 )
 def test_the_thesis_designs_have_no_warnings(path):
     design = load_design(path)

@@ -1,10 +1,13 @@
 """The waypoint mission planner of figure 13, with the squared distance of equation 6.1.
 
-The waypoint index is the block's state register. Each sample the planner outputs the current waypoint and,
+The waypoint index is the block's state register. Each sample the planner outputs the current waypoint (and
+the one before it, where the segment it is on starts: a path follower's input) and,
 if the truck is closer than ``threshold`` (``dx² + dy² < threshold²``, no square root), moves to the next
 one; at the last waypoint it holds it and sets ``arrived``. The index register starts at 0, the first
 waypoint: the index is read at the start of the sample and updated at its end, so the thesis' "-1" start
-value (chapter 6.4) is not needed. The waypoints are a ROM, in the float model the mission's own values.
+value (chapter 6.4) is not needed. The waypoints are a ROM, in the float model the mission's own values. The
+segment to the first waypoint starts where the plant's ``initial`` pose puts the truck (the planned start;
+a Monte Carlo run that moves the start still follows the planned segment).
 """
 
 from __future__ import annotations
@@ -19,7 +22,7 @@ from ._base import Block
 class MissionPlanner(Block):
     TYPE = "mission_planner"
     INPUTS = ("x", "y")
-    OUTPUTS = ("x_sp", "y_sp", "index", "arrived")
+    OUTPUTS = ("x_sp", "y_sp", "index", "arrived", "x_from", "y_from")
     PARAMS = {"format": FormatRef(), "threshold": Number(positive=True, maximum=1e6)}
     INPUT_FORMAT_PARAM = "format"
     ROLE = "planner"
@@ -48,6 +51,7 @@ class MissionPlanner(Block):
         if errors:
             raise DesignErrors(errors)
         self.n = len(self.wx)
+        self.start = self._start(fmt)
         self.diff_fmt = fmt.sub_result(fmt)
         self.sq_fmt = self.diff_fmt.mul_result(self.diff_fmt)
         self.d2_fmt = self.sq_fmt.add_result(self.sq_fmt)
@@ -56,8 +60,26 @@ class MissionPlanner(Block):
         )
         ibits = max(1, (self.n - 1).bit_length())
         self.index_fmt = Format(False, ibits, 0)
-        self.out_formats = {"x_sp": fmt, "y_sp": fmt, "index": self.index_fmt, "arrived": Format(False, 1, 0)}
+        self.out_formats = {
+            "x_sp": fmt,
+            "y_sp": fmt,
+            "index": self.index_fmt,
+            "arrived": Format(False, 1, 0),
+            "x_from": fmt,
+            "y_from": fmt,
+        }
         return self.out_formats
+
+    def _start(self, fmt):
+        """The planned start position (the plant's initial x, y) in ``fmt``, raw and real; saturated into the
+        format when the truck starts outside it (``check`` warns about that start already)."""
+        raw, real = [], []
+        for axis in ("x", "y"):
+            v = float(self.design.plant.initial.get(axis, 0.0))
+            v = min(max(v, fmt.min_real), fmt.max_real)
+            raw.append(quantize_constant(v, fmt)[0])
+            real.append(v)
+        return tuple(raw), tuple(real)
 
     def build(self, dp, ins):
         fmt, bit = self.p["format"], self.out_formats["arrived"]
@@ -65,6 +87,9 @@ class MissionPlanner(Block):
         arrived = dp.state("arrived", bit, discrete=True)
         x_sp = dp.rom(self.wx, self.mission.x, index, fmt, name="x_sp")
         y_sp = dp.rom(self.wy, self.mission.y, index, fmt, name="y_sp")
+        (sx, sy), (rx, ry) = self.start
+        x_from = dp.rom([sx, *self.wx[:-1]], [rx, *self.mission.x[:-1]], index, fmt, name="x_from")
+        y_from = dp.rom([sy, *self.wy[:-1]], [ry, *self.mission.y[:-1]], index, fmt, name="y_from")
         dx, dy = (x_sp - ins["x"]).named("dx"), (y_sp - ins["y"]).named("dy")
         d2 = ((dx * dx).named("dx2") + (dy * dy).named("dy2")).named("d2")
         thr2 = self.const(dp, "threshold²").named("threshold2")
@@ -73,5 +98,6 @@ class MissionPlanner(Block):
         one = dp.const(1, self.index_fmt)
         dp.update("index", select(near & ~last, (index + one).resize(self.index_fmt), index).named("index_next"))
         dp.update("arrived", select(near & last, dp.const(1, bit), arrived).named("arrived_next"))
-        for port, v in (("x_sp", x_sp), ("y_sp", y_sp), ("index", index), ("arrived", arrived)):
+        outs = {"x_sp": x_sp, "y_sp": y_sp, "index": index, "arrived": arrived, "x_from": x_from, "y_from": y_from}
+        for port, v in outs.items():
             dp.output(port, v)

@@ -1,4 +1,4 @@
-"""Sine and cosine of an angle by a CORDIC in rotation mode, pipelined by the schedule.
+"""Sine and cosine of an angle by a CORDIC in rotation mode: unrolled and pipelined, or word-serial.
 
 The float face is ``numpy.sin``/``numpy.cos`` of the input; the bit-true and hardware faces run the same integer
 iterations:
@@ -14,6 +14,9 @@ iterations:
 4. x is the cosine and y the sine, negated after a rotation by π, rounded to nearest into ``format``
    (saturating: a result just above 1 is clipped where ``format`` has no room for it).
 
+The micro-rotations are one :meth:`~ugvhdl.ops.Datapath.loop`, as in ``atan2``: ``parallel`` unrolls it,
+``serial`` reuses one micro-rotation under a counter; both give the same integers.
+
 Worst-case error of either output (:meth:`SinCos.error_bound`): the angle left after the last micro-rotation,
 atan(2^-(n-1)), plus the angle's quantisation (the input's truncation, half a step for each of the n table
 entries and for π and 2π), plus the truncations in the x/y datapath, at most √2 steps per iteration grown by at
@@ -27,8 +30,9 @@ import math
 import numpy as np
 
 from ..fixed import Format, Overflow, Rounding
-from ..ops import select
-from ..spec.schema import FormatRef, Integer
+from ..limits import ARCHITECTURES
+from ..ops import Val, select
+from ..spec.schema import Choice, FormatRef, Integer
 from ._base import Block
 
 __all__ = ["SinCos"]
@@ -42,8 +46,10 @@ class SinCos(Block):
         "format": FormatRef(),
         "iterations": Integer(minimum=1, maximum=48, default=16),
         "width": Integer(minimum=8, maximum=64, default=24),
+        "architecture": Choice(*ARCHITECTURES, default=None),
     }
     WORDLENGTH_PARAMS = ("iterations", "width")
+    ARCHITECTURES = ("serial", "parallel")
     BUDGET_ROUNDING = Rounding.ROUND  # both outputs are rounded to nearest
 
     def infer(self, in_formats):
@@ -103,15 +109,23 @@ class SinCos(Block):
         z = select(left, (z - pi).resize(zf), select(right, (z + pi).resize(zf), z)).named("z0")
         x, y = dp.const(self.x0, w), dp.const(0, w)
         zero = dp.const(0, zf)
-        for i, step in enumerate(self.table):
-            up = (z >= zero).named(f"up{i}")
-            xs, ys = x.shift(-i).resize(w), y.shift(-i).resize(w)
-            angle = dp.const(step, zf)
-            x, y, z = (
-                select(up, x - ys, x + ys).resize(w).named(f"x{i + 1}"),
-                select(up, y + xs, y - xs).resize(w).named(f"y{i + 1}"),
-                select(up, z - angle, z + angle).resize(zf).named(f"z{i + 1}"),
+        reals = [v * 2.0**-zf.frac for v in self.table]
+
+        def rotate(i: Val, carried: tuple[Val, ...]) -> tuple[Val, ...]:
+            """One micro-rotation by ±atan(2^-i) toward z = 0."""
+            x, y, z = carried
+            up = (z >= zero).named("up{i}")
+            xs, ys = x >> i, y >> i
+            angle = dp.rom(self.table, reals, i, zf)
+            return (
+                select(up, x - ys, x + ys).resize(w).named("x{next}"),
+                select(up, y + xs, y - xs).resize(w).named("y{next}"),
+                select(up, z - angle, z + angle).resize(zf).named("z{next}"),
             )
+
+        x, y, _z = dp.loop(
+            len(self.table), (x, y, z), rotate, names=("x", "y", "z"), serial=self.architecture == "serial"
+        )
         out = self.p["format"]
 
         def result(v, name):
