@@ -34,7 +34,7 @@ from dataclasses import dataclass
 from fractions import Fraction
 from typing import Any
 
-from ..errors import DesignError, DesignErrors, DesignWarning, Location
+from ..errors import DesignError, DesignErrors, DesignNote, DesignWarning, Location
 from ..fixed import Format, Overflow, Rounding
 from ..ops import BIT, Datapath, Val, clamp, select
 from ..ops.graph import SOURCES
@@ -47,7 +47,9 @@ from ..spec.schema import (
     Context,
     Field,
     FormatRef,
+    Integer,
     Number,
+    Record,
     check_format_text,
     closest,
     describe,
@@ -56,6 +58,7 @@ from ..spec.schema import (
     short,
 )
 from ._base import Block, auto_gain_format
+from ._kalman import steady_state_gain
 
 __all__ = ["ExprBlock", "Program"]
 
@@ -169,6 +172,8 @@ class ExprParam:
     format: Format | None
     loc: Location
     text: str | None = None
+    #: How the value was derived at check time (a Kalman gain), for the note ``check`` prints; None if written.
+    derived: str | None = None
 
     def to_json(self) -> Any:
         return {"value": self.value, "format": None if self.format is None else str(self.format)}
@@ -254,12 +259,21 @@ class _Params(Field):
         for name, sub in entries.items():
             pwhat = f"parameter '{name}'"
             vnode, fnode = sub, None
+            if isinstance(sub.value, dict) and "kalman" in sub.value:
+                kalman = _kalman_param(name, sub, ctx, pwhat)
+                if kalman is INVALID:
+                    bad = True
+                else:
+                    out[name] = kalman
+                continue
             if isinstance(sub.value, dict):
                 extra = [k for k in sub.value if k not in ("value", "format")]
                 for k in extra:
-                    ctx.error(f"unknown key '{k}' in {pwhat}; its keys are 'value' and 'format'.", sub.key_locs[k])
+                    keys = "did you mean 'kalman'?" if closest(k, ["kalman"]) else "its keys are 'value' and 'format'."
+                    ctx.error(f"unknown key '{k}' in {pwhat}; {keys}", sub.key_locs[k])
                 if "value" not in sub.value:
-                    ctx.error(f"{pwhat} is missing the required key 'value'.", sub.where)
+                    if not any(closest(k, ["kalman"]) for k in extra):  # one typo, one error
+                        ctx.error(f"{pwhat} is missing the required key 'value'.", sub.where)
                     bad = True
                     continue
                 bad |= bool(extra)
@@ -272,6 +286,32 @@ class _Params(Field):
                 continue
             out[name] = ExprParam(name, value, fmt, vnode.loc, vnode.text)
         return INVALID if bad else out
+
+
+_KALMAN_FIELDS = {
+    "process": Number(minimum=0.0, maximum=1e6),
+    "measurement": Number(positive=True, maximum=1e6),
+    "every": Integer(minimum=1, maximum=1_000_000, default=1),
+}
+
+
+def _kalman_param(name: str, sub: Node, ctx: Context, pwhat: str) -> Any:
+    """``{kalman: {process, measurement, every}, format}``: the steady-state Kalman gain (``blocks._kalman``)."""
+    extra = [k for k in sub.value if k not in ("kalman", "format")]
+    for k in extra:
+        ctx.error(f"unknown key '{k}' in {pwhat}; with 'kalman' its keys are 'kalman' and 'format'.", sub.key_locs[k])
+    knode = sub.value["kalman"]
+    noise = Record(_KALMAN_FIELDS).check(knode, ctx, f"the Kalman filter of {pwhat}")
+    fnode = sub.value.get("format")
+    fmt = FormatRef().check(fnode, ctx, f"the format of {pwhat}") if fnode is not None else None
+    if extra or noise is INVALID or fmt is INVALID:
+        return INVALID
+    gain = steady_state_gain(noise["process"], noise["measurement"], noise["every"])
+    how = (
+        f"the steady-state Kalman gain {gain:.6g} for a random walk of {noise['process']:g} per sample measured "
+        f"with {noise['measurement']:g} every {noise['every']} sample{'s' if noise['every'] != 1 else ''}"
+    )
+    return ExprParam(name, gain, fmt, knode.loc, None, how)
 
 
 class _Outputs(Field):
@@ -910,6 +950,15 @@ class ExprBlock(Block):
                 self.constant(name, p.value, fmt, f"params.{name}")
             except DesignError as exc:
                 errors.append(exc)
+                continue
+            if p.derived is not None:
+                q = self.constants[name][1]
+                self.remarks.append(
+                    DesignNote(
+                        f"block '{self.name}' (expr): its {name} is {p.derived}, quantised to {q:.6g} in {fmt}.",
+                        self.loc(f"params.{name}"),
+                    )
+                )
         for name, s in self.states.items():
             try:
                 self.state_inits[name] = self.constant(f"initial value of {name}", s.init, s.format, f"state.{name}")
