@@ -23,6 +23,7 @@ from ..blocks import BLOCK_TYPES, Block
 from ..errors import DesignError, DesignErrors, DesignWarning, Location
 from ..fixed import Format, Overflow
 from ..spec.design import Connection, Design, MissionSpec
+from .method import method_warnings
 
 __all__ = ["Edge", "Graph", "Ref", "Sink", "build_graph"]
 
@@ -469,7 +470,12 @@ def build_graph(
             ]
         )
     remarks = sorted(
-        [*(r for b in blocks.values() for r in b.remarks), *_initial_outside(design), *_unused(design, edges)],
+        [
+            *(r for b in blocks.values() for r in b.remarks),
+            *_initial_outside(design),
+            *_unused(design, edges),
+            *method_warnings(graph),  # the thesis' design method (chapters 5 and 6.2)
+        ],
         key=lambda r: (r.loc or Location("", 0, 0), r.message),
     )
     graph.remarks = remarks
