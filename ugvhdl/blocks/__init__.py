@@ -26,6 +26,6 @@ from . import (  # noqa: F401 (importing a block module registers its type in BL
     switch,
     wrap_angle,
 )
-from ._base import BLOCK_TYPES, Block, Events
+from ._base import BLOCK_TYPES, HELD, Block, Events
 
-__all__ = ["BLOCK_TYPES", "Block", "Events"]
+__all__ = ["BLOCK_TYPES", "HELD", "Block", "Events"]

@@ -29,10 +29,12 @@ from ..fixed import FixedValue, Format, FormatError, Overflow, Rounding, quantiz
 from ..ops import Datapath, FixedModel, FloatModel, Schedule, Val, emit, lower, schedule
 from ..spec._yaml import Node
 from ..spec.design import BlockSpec, Design, MissionSpec
+from ..spec.rates import Rate
 from ..spec.schema import Choice, Context, Field, FormatRef, gain_unit
 
 __all__ = [
     "BLOCK_TYPES",
+    "HELD",
     "QUANTISATION_WARNING",
     "Block",
     "Events",
@@ -43,6 +45,10 @@ __all__ = [
 ]
 
 Signals = dict[str, Any]  # port name -> numpy array (float or raw integers)
+
+#: The prefix of the state entry that holds an output of a block at a lower rate between its samples
+#: (``held_out``): the block's output register, which the hardware does not load on the samples it skips.
+HELD = "held_"
 
 #: A constant whose quantised value is further than this (relative) from the value written gets a warning.
 QUANTISATION_WARNING = 0.10
@@ -318,8 +324,67 @@ class Block(ABC):
 
     @property
     def state_formats(self) -> dict[str, Format]:
-        """The block's state registers (those its datapath declares) and their formats."""
-        return {s.name: s.fmt for s in self.datapath.states.values()}
+        """The block's state registers (those its datapath declares) and their formats; a block at a lower rate
+        adds the output registers that hold its outputs between its samples (``held_out``)."""
+        held = {f"{HELD}{p}": self.datapath.outputs[p].fmt for p in self.held_ports}
+        return {s.name: s.fmt for s in self.datapath.states.values()} | held
+
+    # --- several rates ---------------------------------------------------------------------------------------
+
+    @property
+    def rate(self) -> Rate:
+        """On which samples the block computes (``rate: 1/k``; every sample by default)."""
+        return self.spec.rate
+
+    @property
+    def held_ports(self) -> tuple[str, ...]:
+        """The outputs that a block at a lower rate holds between its samples: all but constants (wires)."""
+        if not self.rate.multirate:
+            return ()
+        return tuple(p for p, o in self.datapath.outputs.items() if o.kind != "const")
+
+    def computes(self, state: Signals) -> Any:
+        """Whether the block computes in the sample that ``state`` is the state before (per truck, or for all):
+        True for a block on every sample, else where its sample count n has n mod k = phase."""
+        if not self.rate.multirate:
+            return True
+        return np.asarray(state.get("_sample", 0), dtype=np.int64) % self.rate.every == self.rate.phase
+
+    def _rate_state(self, st: Signals, n: int, zero: Any) -> Signals:
+        """The initial state of a block at a lower rate: the sample count and its output registers at reset
+        (0: the hardware's output registers start at 0, so a block that has not computed yet reads 0)."""
+        if self.rate.multirate:
+            st["_sample"] = np.zeros(n, dtype=np.int64)
+            for p in self.held_ports:
+                st[f"{HELD}{p}"] = zero(n, self.datapath.outputs[p].fmt)
+        return st
+
+    def _rate_step(
+        self, outs: Signals, new: Signals, state: Signals, events: Events | None, masks: Mapping[str, Any]
+    ) -> tuple[Signals, Signals]:
+        """The outputs and new state of one sample: those just computed on the block's own samples, the held
+        outputs and the old state on the others (per truck: a bit-true check evaluates a run of samples as one
+        batch). Overflow events count only where the block computed."""
+        if not self.rate.multirate:
+            if events is not None:
+                for signal, mask in masks.items():
+                    events.count(signal, mask)
+            return outs, new
+        active = self.computes(state)
+        new["_sample"] = np.asarray(state.get("_sample", 0), dtype=np.int64) + 1
+        if events is not None:
+            for signal, mask in masks.items():
+                events.count(signal, np.logical_and(mask, active))
+        if active.all():
+            pass
+        elif not active.any():
+            outs = {p: state[f"{HELD}{p}"] if p in self.held_ports else v for p, v in outs.items()}
+            new.update({k: state[k] for k in self.datapath.states})
+        else:
+            outs = {p: np.where(active, v, state[f"{HELD}{p}"]) if p in self.held_ports else v for p, v in outs.items()}
+            new.update({k: np.where(active, new[k], state[k]) for k in self.datapath.states})
+        new.update({f"{HELD}{p}": outs[p] for p in self.held_ports})
+        return outs, new
 
     @property
     def latency(self) -> int:
@@ -338,27 +403,25 @@ class Block(ABC):
         for s in self.datapath.states.values():
             # a real quantity starts at its raw initial value's real value (a delay line's initial output)
             st[s.name] = np.full(n, s.init, dtype=np.int64) if s.discrete else np.full(n, s.init * s.fmt.resolution)
-        return st
+        return self._rate_state(st, n, lambda n, fmt: np.zeros(n))
 
     def float_step(self, ins: Signals, state: Signals) -> tuple[Signals, Signals]:
         """The reference behaviour of one sample: outputs and the new state, in float64."""
         n = _batch_size(ins, state)
         outs, new = self._faces()[2].run(ins, state, n)
-        return outs, {"_n": n, **new}
+        return self._rate_step(outs, {"_n": n, **new}, state, None, {})
 
     def fixed_state(self, n: int) -> Signals:
         st: Signals = {"_n": n}
         for s in self.datapath.states.values():
             st[s.name] = np.full(n, s.init, dtype=np.int64 if s.fmt.width <= 62 else object)
-        return st
+        return self._rate_state(st, n, lambda n, fmt: np.full(n, 0, dtype=np.int64 if fmt.width <= 62 else object))
 
     def fixed_step(self, ins: Signals, state: Signals, events: Events) -> tuple[Signals, Signals]:
         """The bit-true behaviour of one sample on raw integers; overflow events go to ``events``."""
         n = _batch_size(ins, state)
         outs, new, masks = self._faces()[3].run(ins, state, n)
-        for signal, mask in masks.items():
-            events.count(signal, mask)
-        return outs, {"_n": n, **new}
+        return self._rate_step(outs, {"_n": n, **new}, state, events, masks)
 
     def elaborate(
         self, m: Module, ins: Mapping[str, FixedValue], valid: Value, ready: Value | None = None

@@ -183,6 +183,7 @@ class Graph:
                     "type": b.TYPE,
                     "start": self.start[name],
                     "latency": b.latency,
+                    **({"rate": b.rate.to_json()} if b.rate.multirate else {}),
                     **({"architecture": b.architecture} if b.architecture is not None else {}),
                     "over_budget": _over_budget(b),
                     "outputs": {k: str(v) for k, v in b.out_formats.items()},
@@ -429,6 +430,11 @@ def build_graph(
             )
     if errors:
         raise DesignErrors(errors)
+    from .rates import check_rates
+
+    rate_errors, rate_warnings = check_rates(design, blocks, edges)
+    if rate_errors:
+        raise DesignErrors(rate_errors)
 
     start: dict[str, int] = {}
 
@@ -469,7 +475,12 @@ def build_graph(
             ]
         )
     remarks = sorted(
-        [*(r for b in blocks.values() for r in b.remarks), *_initial_outside(design), *_unused(design, edges)],
+        [
+            *(r for b in blocks.values() for r in b.remarks),
+            *_initial_outside(design),
+            *_unused(design, edges),
+            *rate_warnings,
+        ],
         key=lambda r: (r.loc or Location("", 0, 0), r.message),
     )
     graph.remarks = remarks

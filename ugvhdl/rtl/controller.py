@@ -22,16 +22,23 @@ from __future__ import annotations
 
 from collections.abc import Iterator
 
-from amaranth.hdl import Elaboratable, Module, Shape, Signal, Value
+from amaranth.hdl import Elaboratable, Module, Mux, Shape, Signal, Value
 from amaranth.lib import wiring
 from amaranth.lib.wiring import In, Out
 
-from ..blocks import Block
+from ..blocks import HELD, Block
 from ..fixed import Fixed, FixedValue, Format
 from ..ir import Graph
 from ..spec.design import CORE_PORTS
 
-__all__ = ["BlockHardware", "ControllerTop", "block_hardware", "controller_signature", "signature_ports"]
+__all__ = [
+    "BlockHardware",
+    "ControllerTop",
+    "block_hardware",
+    "controller_signature",
+    "sample_counters",
+    "signature_ports",
+]
 
 
 def _port_signal(fmt: Format, name: str) -> FixedValue:
@@ -59,6 +66,8 @@ class BlockHardware(Elaboratable):
     def elaborate(self, platform: object) -> Module:
         m = Module()
         outs, state = self.block.elaborate(m, dict(self.ins), self.valid, self.ready)
+        # A block at a lower rate holds its outputs in their registers between its samples: state to report.
+        state = {**state, **{f"{HELD}{p}": outs[p] for p in self.block.held_ports}}
         for k, v in state.items():
             reg = v.as_value() if isinstance(v, FixedValue) else v
             if not isinstance(reg, Signal):
@@ -77,6 +86,25 @@ def block_hardware(graph: Graph, name: str, expose_state: bool) -> BlockHardware
     return BlockHardware(
         graph.blocks[name], {p: graph.edge_format(e) for p, e in edges.items()}, expose_state=expose_state
     )
+
+
+def sample_counters(m: Module, graph: Graph, start: Value) -> dict[str, Value]:
+    """Per block at a lower rate, high in the samples it computes in: for one at rate 1/k, phase p, the
+    sample counter of k (``sample_mod<k>``, n mod k in sample n: it counts every ``start``,
+    from k-1 at reset, so that it is 0 in the first sample) equals p. One counter per k and one comparator per
+    block: a single counter would need the least common multiple of every k, and a modulo per block."""
+    counters: dict[int, Signal] = {}
+    computes: dict[str, Value] = {}
+    for name, b in graph.blocks.items():
+        k = b.rate.every
+        if k == 1:
+            continue
+        if k not in counters:
+            c = counters[k] = Signal(range(k), name=f"sample_mod{k}", init=k - 1)
+            with m.If(start):
+                m.d.sync += c.eq(Mux(c == k - 1, 0, c + 1))
+        computes[name] = counters[k] == b.rate.phase
+    return computes
 
 
 def controller_signature(graph: Graph) -> wiring.Signature:
@@ -175,8 +203,9 @@ class ControllerTop(wiring.Component):
         valid: dict[int, Value] = {0: Signal(name="valid0")}
         m.d.sync += valid[0].eq(self.start)
         for name, hw in self._hw.items():
-            if hw.block.latency > 0:
+            if hw.block.latency > 0 and not hw.block.rate.multirate:  # a slower block's ready skips samples
                 valid.setdefault(g.start[name] + hw.block.latency, hw.ready)
+        computes = sample_counters(m, g, self.start)
 
         def valid_at(t: int) -> Value:
             if t not in valid:
@@ -196,7 +225,8 @@ class ControllerTop(wiring.Component):
             for port, out in hw.outs.items():
                 signals[f"{name}.{port}"] = out
         for name, hw in self._hw.items():
-            m.d.comb += hw.valid.eq(valid_at(g.start[name]))
+            strobe = valid_at(g.start[name])
+            m.d.comb += hw.valid.eq(strobe & computes[name] if name in computes else strobe)
             for e in g.inputs_of(name):
                 port = e.dst.port
                 src = signals[e.src]

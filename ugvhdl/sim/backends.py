@@ -144,7 +144,10 @@ def evaluate_fixed(graph: Graph, raw_in: Arrays, states: dict[str, Arrays], even
 
     def resize_edge(v, src_fmt, e):
         r = e.conn.resize
-        events.count(str(e.dst), overflows(v, src_fmt, r.format, r.rounding))
+        flags = overflows(v, src_fmt, r.format, r.rounding)
+        if e.dst.block is not None:  # a block at a lower rate uses its input only on its own samples
+            flags = np.logical_and(flags, graph.blocks[e.dst.block].computes(states[e.dst.block]))
+        events.count(str(e.dst), flags)
         return resize(v, src_fmt, r.format, r.rounding, r.overflow)
 
     return evaluate(graph, raw_in, states, lambda b, i, s: b.fixed_step(i, s, events), resize_edge)
@@ -252,6 +255,8 @@ class BitTrueCheck:
         states = {}
         for b, blk in g.blocks.items():
             st = blk.fixed_state(n)
+            if "_sample" in st:  # a block at a lower rate: which samples of the run it computes on
+                st["_sample"] = np.arange(self.samples, self.samples + n, dtype=np.int64)
             for k in self._keys[b]:
                 before = [self._state[b][k]] + [int(r.state[f"{b}.{k}"][0]) for r in pending[:-1]]
                 st[k] = np.array(before, dtype=np.int64)

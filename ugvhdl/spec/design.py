@@ -30,6 +30,7 @@ from ..limits import (
 )
 from ..plant.model import PLANT_MODELS, Plant, RCTruckPlant
 from ._yaml import Node, parse_yaml, read_design_text
+from .rates import EVERY_SAMPLE, TRANSITIONS, Rate, check_rate
 from .schema import (
     INVALID,
     NAME_PATTERN,
@@ -94,6 +95,8 @@ class Connection:
     source: str  # "input", "block.port" (resolved: never a bare block name)
     loc: Location
     resize: Resize | None = None
+    #: An explicit rate transition (``hold`` or ``sample``, see :mod:`ugvhdl.spec.rates`), or None.
+    transition: str | None = None
 
 
 @dataclass
@@ -106,6 +109,8 @@ class BlockSpec:
     param_locs: dict[str, Location] = field(default_factory=dict)
     #: Each scalar parameter as written in the file (a format's name, say, where ``params`` has the Format).
     param_text: dict[str, str] = field(default_factory=dict)
+    #: On which samples the block computes (``rate: 1/k``, ``phase``; :mod:`ugvhdl.spec.rates`).
+    rate: Rate = EVERY_SAMPLE
 
 
 @dataclass
@@ -207,6 +212,8 @@ class Design:
             if c is None:
                 return None
             out: dict[str, Any] = {"from": c.source}
+            if c.transition is not None:
+                out["transition"] = c.transition
             if c.resize is not None:
                 out["resize"] = {
                     "format": str(c.resize.format),
@@ -253,6 +260,7 @@ class Design:
                     "name": b.name,
                     "type": b.type,
                     "inputs": {k: conn(c) for k, c in b.inputs.items()},
+                    **({"rate": b.rate.to_json()} if b.rate.multirate else {}),
                     **{k: value(v) for k, v in b.params.items()},
                 }
                 for b in self.blocks
@@ -284,8 +292,9 @@ _NO_OUTPUT_RESIZE = (
     "(with the block's 'format', 'rounding' and 'overflow')."
 )
 _INPUT = Record(_PORT_FIELDS, expected="a mapping with its 'format' (and 'rounding', 'overflow')")
+_TRANSITION = Choice(*TRANSITIONS, default=None)
 _OUTPUT = Record(
-    {"from": SignalRef(), "format": FormatRef()},
+    {"from": SignalRef(), "format": FormatRef(), "transition": _TRANSITION},
     expected="a mapping with 'from' and 'format'",
     refuse={k: _NO_OUTPUT_RESIZE.format(key=k) for k in ("rounding", "overflow")},
 )
@@ -295,8 +304,11 @@ _RESIZE_CONN = Record(
         "format": FormatRef(),
         "rounding": Choice(*ROUNDINGS, default="truncate"),
         "overflow": Choice(*OVERFLOWS, default="wrap"),
+        "transition": _TRANSITION,
     }
 )
+#: A connection that only says how it crosses rates: ``{from: slow, transition: hold}``.
+_TRANSITION_CONN = Record({"from": SignalRef(), "transition": Choice(*TRANSITIONS)})
 
 
 def _plant_class(plant_node: Node | None) -> type[Plant]:
@@ -503,7 +515,7 @@ def _check_ports(node: Node, ctx: Context, what: str, plant: type[Plant], record
         v = record.check(pnode, ctx, child(what, name))
         if v is INVALID:
             continue
-        src = Connection(v["from"], pnode.value["from"].loc) if "from" in v else None
+        src = Connection(v["from"], pnode.value["from"].loc, None, v.get("transition")) if "from" in v else None
         rounding = Rounding(v.get("rounding", "round"))
         overflow = Overflow(v.get("overflow", "saturate"))
         text = pnode.value["format"].value
@@ -522,11 +534,14 @@ def _declared_inputs(node: Node | None, plant: type[Plant]) -> tuple[str, ...]:
 
 def _check_connection(node: Node, ctx: Context, what: str) -> Connection | None:
     if isinstance(node.value, dict):
+        if "transition" in node.value and not {"format", "rounding", "overflow"} & set(node.value):
+            v = _TRANSITION_CONN.check(node, ctx, f"the connection of {what}")
+            return None if v is INVALID else Connection(v["from"], node.value["from"].loc, None, v["transition"])
         v = _RESIZE_CONN.check(node, ctx, f"the connection of {what}")
         if v is INVALID:
             return None
         resize = Resize(v["format"], Rounding(v["rounding"]), Overflow(v["overflow"]))
-        return Connection(v["from"], node.value["from"].loc, resize)
+        return Connection(v["from"], node.value["from"].loc, resize, v["transition"])
     v = SignalRef().check(node, ctx, what)
     return None if v is INVALID else Connection(v, node.loc)
 
@@ -541,6 +556,7 @@ class _Block:
     node: Node
     inputs: dict[str, Connection]
     params: Any  # dict, or INVALID
+    rate: Rate = EVERY_SAMPLE
 
 
 def _check_blocks(
@@ -610,6 +626,7 @@ def _check_blocks(
             declared[name] = cls
         typed = f"{label} ({cls.TYPE})"
         fields: dict[str, Field] = {"name": _Pass(default=None), "type": _Pass()}  # 'name' is checked above
+        fields |= {"rate": _Pass(default=None), "phase": _Pass(default=None)}  # checked by check_rate
         refuse = {}
         if cls.INPUTS or cls.VARIABLE_PORTS:
             fields["inputs"] = _Pass(default=None)
@@ -617,6 +634,7 @@ def _check_blocks(
             refuse["inputs"] = f"{typed} has no inputs; remove 'inputs'."
         fields |= dict(cls.PARAMS)
         params = Record(fields, key_noun="parameter", refuse=refuse).check_keys(bnode, ctx, label, fields)
+        rate = check_rate(b.get("rate"), b.get("phase"), ctx, label)
         cls.check_spec(bnode, params, ctx, label)
         ports = cls.ports(bnode, params)
         if ports is None:
@@ -654,7 +672,7 @@ def _check_blocks(
                     c = _check_connection(inode.value[port], ctx, f"input '{port}' of {label}")
                     if c is not None:
                         inputs[port] = c
-        blocks.append(_Block(name, label, cls, bnode, inputs, params))
+        blocks.append(_Block(name, label, cls, bnode, inputs, params, rate))
     return blocks, declared
 
 
@@ -844,7 +862,7 @@ def parse_design(root: Node, path: str, text: str = "") -> Design:
     assert plant is not None
     blocks = []
     for b in pending:
-        plist = {k: v for k, v in b.params.items() if k not in ("name", "type", "inputs")}
+        plist = {k: v for k, v in b.params.items() if k not in ("name", "type", "inputs", "rate", "phase")}
         raw = b.node.value
         blocks.append(
             BlockSpec(
@@ -855,6 +873,7 @@ def parse_design(root: Node, path: str, text: str = "") -> Design:
                 b.node.loc,
                 {k: raw[k].loc for k in plist if k in raw},
                 {k: raw[k].text for k in plist if k in raw and raw[k].text is not None},
+                b.rate,
             )
         )
     return Design(
