@@ -78,6 +78,19 @@ def test_a_rate_inside_a_subsystem_at_a_rate():
     assert Rate(1, 0).within(Rate(4, 3)) == Rate(4, 3) and Rate(5, 2).within(EVERY_SAMPLE) == Rate(5, 2)
 
 
+def test_a_gain_per_second_is_per_sample_of_the_block():
+    """At 1/3 of 0.1 s the block's sample period is 0.3 s: ki 0.02 /s is 0.006 per sample of the block."""
+    text, locs = _edit(("    ki: 0.006\n", "    ki: §0.02 /s\n"))
+    g = build_graph(parse_design_text(text, FILE))
+    block = g.blocks["speed_ctl"]
+    assert block.p["ki"] == pytest.approx(0.006) and block.sample_period == pytest.approx(0.3)
+    assert [str(r) for r in block.remarks] == [
+        f"{locs[0]}: note: block 'speed_ctl' (pi_controller): its ki 0.02 /s is 0.006 per sample (times the sample "
+        f"period of 0.3 s), quantised to {block.constants['ki'][1]:.6g} in s18.17."
+    ]
+    assert build_graph(load_design(DESIGN)).blocks["speed_ctl"].p["ki"] == 0.006
+
+
 def _edit(*changes: tuple[str, str]) -> tuple[str, list[str]]:
     text = BASE
     for old, new in changes:
@@ -302,3 +315,37 @@ def test_verilator_equals_fixed_on_the_whole_mission():
     assert _raw_rows(hw) == _raw_rows(ref)
     assert hw.summary()["overflow_events"] == ref.summary()["overflow_events"]
     assert hw.summary()["bit_true_check"]["agree"]
+
+
+def test_the_messages_in_the_format_reference_are_those_given():
+    """The warning and errors that docs/design-format.md shows under "Several rates" are word for word (and at
+    the places) what tests/data/multirate.yaml with those mistakes gets."""
+    doc = Path("docs/design-format.md").read_text(encoding="utf-8").split("## Several rates", 1)[1]
+    doc = doc.split("\n## ", 1)[0]
+    shown = [line.replace("design.yaml:", f"{FILE}:") for line in doc.splitlines() if line.startswith("design.yaml:")]
+    given = []
+    for _, changes, expected in CASES + GRAPH_CASES:
+        text, locs = _edit(*changes)
+        given.append(f"{locs[0]}: error: {expected}")
+    given += [str(r).replace(f"{DESIGN}:", f"{FILE}:") for r in _graph().remarks]
+    assert len(shown) == 5 and set(shown) <= set(given), set(shown) - set(given)
+
+
+@pytest.mark.slow(minutes=2)
+def test_hil_on_the_simulated_board_equals_fixed():
+    """The board top (its own reset on the restart frame) behind a pty, and the host's bit-true model beside it,
+    which carries the held outputs the board does not report."""
+    from ugvhdl.hil import BoardServer, HilBackend, SimulatedBoard
+
+    g = _graph()
+    board = SimulatedBoard(g)
+    try:
+        with BoardServer(board, "pty") as server, HilBackend(g, port=server.port, timeout=1.0) as hil:
+            run = run_mission(g, hil, time_limit=40 * g.design.sample_period)
+    finally:
+        board.close()
+    ref = _run("fixed", 40)
+    names = [c for c in ref.rows[0] if c.startswith(("in_", "out_"))] + ["waypoint"]
+    assert run.samples == 40 and [[r[c] for c in names] for r in run.rows] == [[r[c] for c in names] for r in ref.rows]
+    assert run.summary()["bit_true_check"] == {"samples": 40, "agree": True, "first_divergence": None}
+    assert run.summary()["overflow_events"] == ref.summary()["overflow_events"]

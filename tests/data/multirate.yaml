@@ -5,7 +5,7 @@ description: >
   at 1/2, the speed loop at 1/3 behind a ramp of the set point at 1/3, the heading loop on every sample. Each
   crossing between rates is explicit but one, which gets the warning; the tests fly it on every backend.
 
-clock_hz: 1_000_000
+clock_hz: 50_000_000
 sample_period: 0.1
 time_limit: 120.0
 

@@ -255,7 +255,7 @@ class Block(ABC):
             self.remarks.append(
                 DesignNote(
                     f"block '{self.name}' ({self.TYPE}): its {name} {written.strip()} is {value:.6g} per sample "
-                    f"({how} the sample period of {self.design.sample_period:g} s), quantised to {q:.6g} in {fmt}.",
+                    f"({how} the sample period of {self.sample_period:g} s), quantised to {q:.6g} in {fmt}.",
                     self.loc(param),
                 )
             )
@@ -335,6 +335,12 @@ class Block(ABC):
     def rate(self) -> Rate:
         """On which samples the block computes (``rate: 1/k``; every sample by default)."""
         return self.spec.rate
+
+    @property
+    def sample_period(self) -> float:
+        """Seconds between two samples the block computes on: the design's sample period, times k at rate 1/k
+        (gains per second and transfer functions are discretised with it)."""
+        return self.design.sample_period * self.rate.every
 
     @property
     def held_ports(self) -> tuple[str, ...]:

@@ -155,11 +155,11 @@ class DiscreteTF(Block):
                     "its continuous transfer function (domain: s) needs a method: tustin or zoh.", "domain"
                 )
             fn = tustin if p["method"] == "tustin" else zoh
-            num, den = fn(num, den, self.design.sample_period)
+            num, den = fn(num, den, self.sample_period)
             self.remarks.append(
                 DesignNote(
                     f"block '{self.name}' ({self.TYPE}): its continuous transfer function discretised by "
-                    f"{p['method']} with the sample period of {self.design.sample_period:g} s is num "
+                    f"{p['method']} with the sample period of {self.sample_period:g} s is num "
                     f"[{_coefs(num)}], den [{_coefs(den)}] in powers of z.",
                     self.loc("domain"),
                 )

@@ -73,7 +73,7 @@ class PID(Block):
             raise self.error("its tracking gain kb is used only with anti_windup: back_calculation.", "kb")
         if aw != "none" and p["ki"] == 0.0:
             self.warn(f"its anti-windup '{aw}' has no integral to act on: ki is 0.", "anti_windup")
-        self.a = p["tf"] / (p["tf"] + self.design.sample_period)
+        self.a = p["tf"] / (p["tf"] + self.sample_period)
         self.b = (1.0 - self.a) * p["kd"]
         gains = {"kp": p["kp"], "ki": p["ki"], "d_pole": self.a, "d_gain": self.b}
         if aw == "back_calculation":
@@ -110,7 +110,7 @@ class PID(Block):
         self.remarks.append(
             DesignNote(
                 f"block '{self.name}' ({self.TYPE}): its kd {written.strip()} is {self.p['kd']:.6g} per sample "
-                f"(divided by the sample period of {self.design.sample_period:g} s); with the filter's "
+                f"(divided by the sample period of {self.sample_period:g} s); with the filter's "
                 f"a = tf/(tf + T) = {self.a:.6g} its derivative gain (1 − a)·kd is {self.b:.6g}, quantised to "
                 f"{q:.6g} in {fmt}.",
                 self.loc("kd"),

@@ -633,8 +633,12 @@ def _check_blocks(
         else:
             refuse["inputs"] = f"{typed} has no inputs; remove 'inputs'."
         fields |= dict(cls.PARAMS)
-        params = Record(fields, key_noun="parameter", refuse=refuse).check_keys(bnode, ctx, label, fields)
         rate = check_rate(b.get("rate"), b.get("phase"), ctx, label)
+        design_period = ctx.sample_period
+        if design_period is not None:  # a gain per second is per sample of the block: k samples at 1/k
+            ctx.sample_period = design_period * rate.every
+        params = Record(fields, key_noun="parameter", refuse=refuse).check_keys(bnode, ctx, label, fields)
+        ctx.sample_period = design_period
         cls.check_spec(bnode, params, ctx, label)
         ports = cls.ports(bnode, params)
         if ports is None:
