@@ -325,7 +325,7 @@ def test_the_messages_in_the_format_reference_are_those_given():
     shown = [line.replace("design.yaml:", f"{FILE}:") for line in doc.splitlines() if line.startswith("design.yaml:")]
     given = []
     for _, changes, expected in CASES + GRAPH_CASES:
-        text, locs = _edit(*changes)
+        locs = _edit(*changes)[1]
         given.append(f"{locs[0]}: error: {expected}")
     given += [str(r).replace(f"{DESIGN}:", f"{FILE}:") for r in _graph().remarks]
     assert len(shown) == 5 and set(shown) <= set(given), set(shown) - set(given)
