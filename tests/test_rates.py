@@ -237,6 +237,18 @@ def test_an_implicit_crossing_is_a_located_warning():
     ]
 
 
+def test_check_lists_the_slower_blocks():
+    from click.testing import CliRunner
+
+    from ugvhdl.cli import cli
+
+    result = CliRunner().invoke(cli, ["check", DESIGN])
+    assert result.exit_code == 0, result.output
+    assert "\n  rates: every sample but bearing 1/2 (phase 1), ramp 1/3, speed_ctl 1/3\n" in result.output
+    plain = CliRunner().invoke(cli, ["check", "designs/rc_truck.yaml"])
+    assert plain.exit_code == 0 and "rates:" not in plain.output
+
+
 def test_a_constant_has_no_rate():
     """The ramp at 1/3 reads the constant 'cruise' (every sample) without a transition and without a warning."""
     remarks = [str(r) for r in _graph().remarks]

@@ -242,6 +242,13 @@ def check(design: str) -> None:
         f"{design}: ok: {len(d.blocks)} blocks, static latency {g.cycles_to_done} cycles from start to done "
         f"({g.cycles_to_done / d.clock_hz * 1e9:.0f} ns at {d.clock_hz / 1e6:g} MHz)"
     )
+    slower = [
+        f"{b.name} 1/{b.rate.every}" + (f" (phase {b.rate.phase})" if b.rate.phase else "")
+        for b in d.blocks
+        if b.rate.multirate
+    ]
+    if slower:
+        click.echo(f"  rates: every sample but {', '.join(slower)}")
     for line in lines:
         click.echo(line)
     for note in notes:
