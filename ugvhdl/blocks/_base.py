@@ -430,11 +430,17 @@ class Block(ABC):
         return self._rate_step(outs, {"_n": n, **new}, state, events, masks)
 
     def elaborate(
-        self, m: Module, ins: Mapping[str, FixedValue], valid: Value, ready: Value | None = None
+        self,
+        m: Module,
+        ins: Mapping[str, FixedValue],
+        valid: Value,
+        ready: Value | None = None,
+        enable: Value | None = None,
     ) -> tuple[dict[str, FixedValue], dict[str, Value]]:
         """Build the hardware; returns the outputs (``latency`` cycles after ``ins``) and the state registers.
-        ``ready`` is driven high in the cycle the outputs are there."""
-        return emit(m, self.datapath, self.schedule, ins, valid, ready)
+        ``ready`` is driven high in the cycle the outputs are there; ``enable`` (a block at a lower rate) is high
+        in the samples in which its state and output registers load."""
+        return emit(m, self.datapath, self.schedule, ins, valid, ready, enable)
 
 
 def _batch_size(ins: Signals, state: Signals) -> int:

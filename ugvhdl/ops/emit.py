@@ -44,8 +44,17 @@ def _sign_test(x: FixedValue, op: str) -> FixedValue:
 
 
 class _Emitter:
-    def __init__(self, m: Module, dp: Datapath, sched: Schedule, ins: Mapping[str, FixedValue], valid: Value):
+    def __init__(
+        self,
+        m: Module,
+        dp: Datapath,
+        sched: Schedule,
+        ins: Mapping[str, FixedValue],
+        valid: Value,
+        enable: Value | None = None,
+    ):
         self.m, self.dp, self.sched = m, dp, sched
+        self.enable = enable
         self.ins = ins
         self.now: dict[int, FixedValue] = {}  # op -> its value in its own cycle
         self.held: dict[int, FixedValue] = {}  # op -> its register, loaded in its cycle
@@ -79,6 +88,12 @@ class _Emitter:
                 self.m.d.sync += reg.eq(v)
                 self.valid[n] = v = reg
         return self.valid[c]
+
+    def load_at(self, c: int) -> Value:
+        """The load enable of the state and output registers written in cycle ``c``: the strobe, and the
+        block's ``enable`` if it has one (a block at a lower rate: they hold on the samples it skips)."""
+        v = self.valid_at(c)
+        return v if self.enable is None else v & self.enable
 
     def at(self, o: Op, c: int) -> FixedValue:
         """The value of ``o`` as seen in cycle ``c`` (from its held register after its own cycle)."""
@@ -147,7 +162,7 @@ class _Emitter:
                 continue
             c = sched.update[s.name]
             # The value first (outside the If: a register that ``at`` makes loads in its own cycle).
-            v, enable = self.at(s.next, c), self.valid_at(c)
+            v, enable = self.at(s.next, c), self.load_at(c)
             with m.If(enable):
                 m.d.sync += self.states[s.name].eq(v)
         outs: dict[str, FixedValue] = {}
@@ -156,7 +171,7 @@ class _Emitter:
                 outs[port] = self.now[o.index]
                 continue
             reg = Signal(Fixed(o.fmt), name=port, attrs=self.owner("output", port))
-            v, enable = self.at(o, sched.latency - 1), self.valid_at(sched.latency - 1)
+            v, enable = self.at(o, sched.latency - 1), self.load_at(sched.latency - 1)
             with m.If(enable):
                 m.d.sync += reg.eq(v)
             outs[port] = reg
@@ -232,11 +247,14 @@ def emit(
     ins: Mapping[str, FixedValue],
     valid: Value,
     ready: Signal | None = None,
+    enable: Value | None = None,
 ) -> tuple[dict[str, FixedValue], dict[str, Signal]]:
     """Build ``dp`` into ``m``: the registered outputs and the state registers. ``valid`` is high in the
     cycle in which the inputs belong to a new sample; state registers load only then (delayed to their cycle).
-    ``ready``, if given, is driven high in the cycle the outputs are there (``latency`` cycles after ``valid``)."""
-    em = _Emitter(m, dp, sched, ins, valid)
+    ``ready``, if given, is driven high in the cycle the outputs are there (``latency`` cycles after ``valid``).
+    ``enable``, if given, is high in the samples the block computes in: the state and output registers load
+    only then (the pipeline runs every sample, so that ``ready`` keeps time for the blocks behind it)."""
+    em = _Emitter(m, dp, sched, ins, valid, enable)
     outs, states = em.run()
     if ready is not None:
         m.d.comb += ready.eq(em.valid_at(sched.latency))

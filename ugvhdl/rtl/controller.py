@@ -11,7 +11,9 @@ Timing of one sample (cycle 0 is the cycle in which ``start`` is high)::
 so a sample takes ``L + 2`` cycles from ``start`` to ``done`` (:attr:`ControllerTop.cycles_to_done`). One sample
 is in flight at a time, and every register holds its value from the cycle it is loaded in until the next
 sample's (see :mod:`ugvhdl.ops.emit`): a block that starts later than one of its inputs is ready reads that
-input's held register, so no path needs balancing registers. Each block is its own submodule named after the
+input's held register, so no path needs balancing registers. A block at a lower rate (``rate: 1/k``) gets an
+``enable`` from the sample counters (:func:`sample_counters`): its state and output registers load only in its
+own samples, and hold in the others. Each block is its own submodule named after the
 design block, so its signals keep the block's name in the Verilog, in VCD files and in timing paths.
 
 The core's ports are one :class:`~amaranth.lib.wiring.Signature` (:func:`controller_signature`): the Verilog
@@ -54,6 +56,8 @@ class BlockHardware(Elaboratable):
         self.valid = Signal(name="valid")
         #: High in the cycle the block's outputs are there (its ``latency`` cycles after ``valid``).
         self.ready = Signal(name="ready")
+        #: A block at a lower rate: high in the samples it computes in (its state and output registers load).
+        self.enable = Signal(name="enable") if block.rate.multirate else None
         self.ins = {p: _port_signal(f, f"in_{p}") for p, f in in_formats.items()}
         self.outs = {p: _port_signal(f, p) for p, f in block.out_formats.items()}
         #: The state registers as ports of the block (so that the top can read them before elaboration).
@@ -65,7 +69,7 @@ class BlockHardware(Elaboratable):
 
     def elaborate(self, platform: object) -> Module:
         m = Module()
-        outs, state = self.block.elaborate(m, dict(self.ins), self.valid, self.ready)
+        outs, state = self.block.elaborate(m, dict(self.ins), self.valid, self.ready, self.enable)
         # A block at a lower rate holds its outputs in their registers between its samples: state to report.
         state = {**state, **{f"{HELD}{p}": outs[p] for p in self.block.held_ports}}
         for k, v in state.items():
@@ -203,7 +207,7 @@ class ControllerTop(wiring.Component):
         valid: dict[int, Value] = {0: Signal(name="valid0")}
         m.d.sync += valid[0].eq(self.start)
         for name, hw in self._hw.items():
-            if hw.block.latency > 0 and not hw.block.rate.multirate:  # a slower block's ready skips samples
+            if hw.block.latency > 0:
                 valid.setdefault(g.start[name] + hw.block.latency, hw.ready)
         computes = sample_counters(m, g, self.start)
 
@@ -225,8 +229,9 @@ class ControllerTop(wiring.Component):
             for port, out in hw.outs.items():
                 signals[f"{name}.{port}"] = out
         for name, hw in self._hw.items():
-            strobe = valid_at(g.start[name])
-            m.d.comb += hw.valid.eq(strobe & computes[name] if name in computes else strobe)
+            m.d.comb += hw.valid.eq(valid_at(g.start[name]))
+            if hw.enable is not None:
+                m.d.comb += hw.enable.eq(computes[name])
             for e in g.inputs_of(name):
                 port = e.dst.port
                 src = signals[e.src]
