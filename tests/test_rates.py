@@ -361,3 +361,19 @@ def test_hil_on_the_simulated_board_equals_fixed():
     assert run.samples == 40 and [[r[c] for c in names] for r in run.rows] == [[r[c] for c in names] for r in ref.rows]
     assert run.summary()["bit_true_check"] == {"samples": 40, "agree": True, "first_divergence": None}
     assert run.summary()["overflow_events"] == ref.summary()["overflow_events"]
+
+
+@pytest.mark.slow(minutes=2)
+def test_a_monte_carlo_batch_on_fixed_equals_the_verilator_batch_and_single_runs():
+    """Eight uncertain trucks in one batch (the rates' sample count per truck), on the bit-true model, in the
+    Verilator batch harness and one closed loop per truck: every row equal."""
+    from ugvhdl.montecarlo import parse_vary, runs_csv, simulate_runs
+
+    g = _graph()
+    vary = parse_vary(["M=±20%", "x0=±2", "heading0=±10 deg"], g.design)
+    fixed = simulate_runs(g, "fixed", 5, range(8), vary, time_limit=8.0)
+    veri = simulate_runs(g, "verilator", 5, range(8), vary, time_limit=8.0)
+    single = simulate_runs(g, "fixed", 5, range(8), vary, time_limit=8.0, one_by_one=True)
+    a, b, c = (runs_csv(r.rows, list(vary)) for r in (fixed, veri, single))
+    assert len(a.splitlines()) == 9 and a == b == c
+    assert len({r.max_xtrack_m for r in fixed.rows}) == 8  # the runs differ from each other
