@@ -184,6 +184,7 @@ class Graph:
                     "type": b.TYPE,
                     "start": self.start[name],
                     "latency": b.latency,
+                    **({"rate": b.rate.to_json()} if b.rate.multirate else {}),
                     **({"architecture": b.architecture} if b.architecture is not None else {}),
                     "over_budget": _over_budget(b),
                     "outputs": {k: str(v) for k, v in b.out_formats.items()},
@@ -430,6 +431,11 @@ def build_graph(
             )
     if errors:
         raise DesignErrors(errors)
+    from .rates import check_rates
+
+    rate_errors, rate_warnings = check_rates(design, blocks, edges)
+    if rate_errors:
+        raise DesignErrors(rate_errors)
 
     start: dict[str, int] = {}
 
@@ -475,6 +481,7 @@ def build_graph(
             *_initial_outside(design),
             *_unused(design, edges),
             *method_warnings(graph),  # the thesis' design method (chapters 5 and 6.2)
+            *rate_warnings,
         ],
         key=lambda r: (r.loc or Location("", 0, 0), r.message),
     )

@@ -11,7 +11,9 @@ Timing of one sample (cycle 0 is the cycle in which ``start`` is high)::
 so a sample takes ``L + 2`` cycles from ``start`` to ``done`` (:attr:`ControllerTop.cycles_to_done`). One sample
 is in flight at a time, and every register holds its value from the cycle it is loaded in until the next
 sample's (see :mod:`ugvhdl.ops.emit`): a block that starts later than one of its inputs is ready reads that
-input's held register, so no path needs balancing registers. Each block is its own submodule named after the
+input's held register, so no path needs balancing registers. A block at a lower rate (``rate: 1/k``) gets an
+``enable`` from the sample counters (:func:`sample_counters`): its state and output registers load only in its
+own samples, and hold in the others. Each block is its own submodule named after the
 design block, so its signals keep the block's name in the Verilog, in VCD files and in timing paths.
 
 The core's ports are one :class:`~amaranth.lib.wiring.Signature` (:func:`controller_signature`): the Verilog
@@ -22,16 +24,23 @@ from __future__ import annotations
 
 from collections.abc import Iterator
 
-from amaranth.hdl import Elaboratable, Module, Shape, Signal, Value
+from amaranth.hdl import Elaboratable, Module, Mux, Shape, Signal, Value
 from amaranth.lib import wiring
 from amaranth.lib.wiring import In, Out
 
-from ..blocks import Block
+from ..blocks import HELD, Block
 from ..fixed import Fixed, FixedValue, Format
 from ..ir import Graph
 from ..spec.design import CORE_PORTS
 
-__all__ = ["BlockHardware", "ControllerTop", "block_hardware", "controller_signature", "signature_ports"]
+__all__ = [
+    "BlockHardware",
+    "ControllerTop",
+    "block_hardware",
+    "controller_signature",
+    "sample_counters",
+    "signature_ports",
+]
 
 
 def _port_signal(fmt: Format, name: str) -> FixedValue:
@@ -47,6 +56,8 @@ class BlockHardware(Elaboratable):
         self.valid = Signal(name="valid")
         #: High in the cycle the block's outputs are there (its ``latency`` cycles after ``valid``).
         self.ready = Signal(name="ready")
+        #: A block at a lower rate: high in the samples it computes in (its state and output registers load).
+        self.enable = Signal(name="enable") if block.rate.multirate else None
         self.ins = {p: _port_signal(f, f"in_{p}") for p, f in in_formats.items()}
         self.outs = {p: _port_signal(f, p) for p, f in block.out_formats.items()}
         #: The state registers as ports of the block (so that the top can read them before elaboration).
@@ -58,7 +69,9 @@ class BlockHardware(Elaboratable):
 
     def elaborate(self, platform: object) -> Module:
         m = Module()
-        outs, state = self.block.elaborate(m, dict(self.ins), self.valid, self.ready)
+        outs, state = self.block.elaborate(m, dict(self.ins), self.valid, self.ready, self.enable)
+        # A block at a lower rate holds its outputs in their registers between its samples: state to report.
+        state = {**state, **{f"{HELD}{p}": outs[p] for p in self.block.held_ports}}
         for k, v in state.items():
             reg = v.as_value() if isinstance(v, FixedValue) else v
             if not isinstance(reg, Signal):
@@ -77,6 +90,25 @@ def block_hardware(graph: Graph, name: str, expose_state: bool) -> BlockHardware
     return BlockHardware(
         graph.blocks[name], {p: graph.edge_format(e) for p, e in edges.items()}, expose_state=expose_state
     )
+
+
+def sample_counters(m: Module, graph: Graph, start: Value) -> dict[str, Value]:
+    """Per block at a lower rate, high in the samples it computes in: for one at rate 1/k, phase p, the
+    sample counter of k (``sample_mod<k>``, n mod k in sample n: it counts every ``start``,
+    from k-1 at reset, so that it is 0 in the first sample) equals p. One counter per k and one comparator per
+    block: a single counter would need the least common multiple of every k, and a modulo per block."""
+    counters: dict[int, Signal] = {}
+    computes: dict[str, Value] = {}
+    for name, b in graph.blocks.items():
+        k = b.rate.every
+        if k == 1:
+            continue
+        if k not in counters:
+            c = counters[k] = Signal(range(k), name=f"sample_mod{k}", init=k - 1)
+            with m.If(start):
+                m.d.sync += c.eq(Mux(c == k - 1, 0, c + 1))
+        computes[name] = counters[k] == b.rate.phase
+    return computes
 
 
 def controller_signature(graph: Graph) -> wiring.Signature:
@@ -177,6 +209,7 @@ class ControllerTop(wiring.Component):
         for name, hw in self._hw.items():
             if hw.block.latency > 0:
                 valid.setdefault(g.start[name] + hw.block.latency, hw.ready)
+        computes = sample_counters(m, g, self.start)
 
         def valid_at(t: int) -> Value:
             if t not in valid:
@@ -197,6 +230,8 @@ class ControllerTop(wiring.Component):
                 signals[f"{name}.{port}"] = out
         for name, hw in self._hw.items():
             m.d.comb += hw.valid.eq(valid_at(g.start[name]))
+            if hw.enable is not None:
+                m.d.comb += hw.enable.eq(computes[name])
             for e in g.inputs_of(name):
                 port = e.dst.port
                 src = signals[e.src]
