@@ -1,7 +1,9 @@
 # The RC-truck controller of the thesis (Murthy, USF), as rc_truck.yaml, with its arithmetic written as expr
 # blocks: the subtractions, the angle wrap, the P heading controller with its saturation and the PI velocity
-# controller. Only the mission planner and the CORDIC atan2 stay library blocks. Its bit-true traces are the
-# same as rc_truck.yaml's on both missions (tests/test_expr.py): the expressions mean what the blocks mean.
+# controller. Only the mission planner and the CORDIC atan2 stay library blocks. The bearing to the waypoint is
+# the subsystem of designs/lib/bearing.yaml, instantiated as 'bearing' (its blocks are bearing.to_waypoint and
+# bearing.angle). Its bit-true traces are the same as rc_truck.yaml's on both missions (tests/test_expr.py): the
+# expressions mean what the blocks mean.
 ugvhdl: 1                      # design schema version
 name: rc_truck_expr
 description: >
@@ -63,20 +65,10 @@ blocks:
     format: position
     threshold: 1.0
 
-  - name: to_waypoint          # the vector to the waypoint, exact (s13.4)
-    type: expr
-    inputs: {xs: planner.x_sp, ys: planner.y_sp, px: x, py: y}
-    outputs: {dx: , dy: }
-    do: |
-      dx = xs - px
-      dy = ys - py
-
-  - name: bearing              # atan2 by a CORDIC in vectoring mode
-    type: atan2
-    inputs: {y: to_waypoint.dy, x: to_waypoint.dx}
-    format: angle
-    iterations: 16
-    width: 24
+  - name: bearing              # the bearing to the waypoint, by a CORDIC atan2 (a subsystem of lib/bearing.yaml)
+    use: lib/bearing.yaml
+    inputs: {xs: planner.x_sp, ys: planner.y_sp, x: x, y: y}
+    params: {fmt: angle, iterations: 16, width: 24}
 
   - name: heading_ctl          # heading error wrapped to (-pi, pi], then equation 4.10 saturated at +-30 deg
     type: expr

@@ -58,9 +58,11 @@ def owner_of(graph: Graph, name: str, attrs: Mapping[str, str] | None = None) ->
                 f"'{d.name}' has no such block; the netlist was not built from this design."
             )
         return block, d.block(block).loc.line
-    head = name.split(".")[0].split("[")[0]
-    if head in graph.blocks and "." in name:
-        return head, d.block(head).loc.line
+    parts = name.split("[")[0].split(".")
+    for n in range(len(parts) - 1, 0, -1):  # the longest prefix: a block of a subsystem has dots in its name
+        head = ".".join(parts[:n])
+        if head in graph.blocks:
+            return head, d.block(head).loc.line
     base = name.split("[")[0]
     if base.endswith("_reg") and base[:-4] in d.inputs:
         return f"input {base[:-4]}", d.inputs[base[:-4]].loc.line

@@ -56,8 +56,9 @@ class Ref(_ByText):
 
     @classmethod
     def parse(cls, text: str) -> Ref:
-        """``x`` is a design input, ``planner.x_sp`` the output ``x_sp`` of block ``planner``."""
-        block, dot, port = text.partition(".")
+        """``x`` is a design input, ``planner.x_sp`` the output ``x_sp`` of block ``planner`` (and
+        ``nav.kf.x_hat.out`` the output ``out`` of block ``nav.kf.x_hat``, a block of a subsystem)."""
+        block, dot, port = text.rpartition(".")
         return cls(block, port) if dot else cls(None, text)
 
     @property
@@ -81,7 +82,7 @@ class Sink(_ByText):
     def parse(cls, text: str) -> Sink:
         if text.startswith("output:"):
             return cls(None, text.removeprefix("output:"))
-        block, dot, port = text.partition(".")
+        block, dot, port = text.rpartition(".")  # a port has no dot; a block of a subsystem has several
         if not dot:
             raise ValueError(f"'{text}' is neither a block input ('block.port') nor an output ('output:name').")
         return cls(block, port)

@@ -27,7 +27,7 @@ def speed_setpoint(run: MissionRun) -> float | None:
         srcs = {c.source for c in spec.inputs.values()}
         if "velocity" in srcs:
             for s in sorted(srcs - {"velocity"}):
-                name, _, port = s.partition(".")
+                name, _, port = s.rpartition(".")  # a block of a subsystem has dots in its name
                 b = g.blocks.get(name)
                 if b is None:
                     continue

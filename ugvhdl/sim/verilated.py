@@ -53,7 +53,8 @@ def simulation_wrapper(
     for b, block in graph.blocks.items():
         for k, fmt in block.state_formats.items():
             port = f"state_{b}_{k}"
-            if port in taken or "__" in port:  # Verilator mangles "__" in the names of its C++ members
+            # Verilator mangles "__" in the names of its C++ members; a block of a subsystem has dots in its name
+            if port in taken or "__" in port or not _PLAIN.match(port):
                 port = f"ugv_state{len(state_ports)}"
             taken.add(port)
             state_ports[f"{b}.{k}"] = port

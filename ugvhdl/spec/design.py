@@ -50,6 +50,7 @@ from .schema import (
     did_you_mean,
     one_of,
 )
+from .subsystem import UNRESOLVED, QualifiedName, expand_subsystems
 
 __all__ = [
     "CORE_PORTS",
@@ -571,7 +572,8 @@ def _check_blocks(
         b = bnode.value
         name: Any = INVALID
         if "name" in b:
-            name = Text(name=True).check(b["name"], ctx, child(where, "name"))
+            qualified = isinstance(b["name"], QualifiedName)  # a block of a subsystem, named by its path
+            name = b["name"].value if qualified else Text(name=True).check(b["name"], ctx, child(where, "name"))
         else:
             ctx.error(f"{where} is missing the required key 'name'.", bnode.loc)
         label = f"block '{name}'" if name is not INVALID else where
@@ -680,7 +682,9 @@ def _resolve(
         src = c.source
         if src in signals:
             return dataclasses.replace(c, source=signals[src])
-        head, _, port = src.partition(".")
+        if src == UNRESOLVED:
+            return None  # a reference into a subsystem that is wrong: reported when it was expanded
+        head, _, port = src.rpartition(".") if src.rpartition(".")[0] in declared else src.partition(".")
         if head in declared and (declared[head] is None or not outputs_of.get(head, True)):
             return None  # a block of a wrong type or without valid outputs: its mistake is reported
         if head in declared:
@@ -787,6 +791,9 @@ def parse_design(root: Node, path: str, text: str = "") -> Design:
         )
     if not _check_version(root, ctx):
         raise DesignErrors(ctx.errors)
+    root, expansion_errors, used_texts = expand_subsystems(root, path)
+    ctx.errors += expansion_errors
+    text = "\n".join([text, *used_texts])  # the digest covers the subsystem files too
     fields: dict[str, Field] = {
         "ugvhdl": _Pass(default=None),  # checked above
         "name": Text(name=True),

@@ -431,7 +431,7 @@ class SignalRef(Field):
     Only the spelling is checked here; whether the signal exists is checked once all blocks are known.
     """
 
-    _SIG = re.compile(r"[A-Za-z_][A-Za-z0-9_]*(\.[A-Za-z_][A-Za-z0-9_]*)?")
+    _SIG = re.compile(r"[A-Za-z_][A-Za-z0-9_]*(\.[A-Za-z_][A-Za-z0-9_]*)*")  # several dots: inside subsystems
 
     def check(self, node: Node, ctx: Context, what: str) -> Any:
         if not isinstance(node.value, str) or not self._SIG.fullmatch(node.value):
