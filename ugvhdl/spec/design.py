@@ -660,6 +660,18 @@ def _check_blocks(
     return blocks, declared
 
 
+def _split_source(src: str, declared: dict[str, Any]) -> tuple[str, str]:
+    """A source's block and port: the block is the longest declared prefix (a block of a subsystem has dots in
+    its name), else the part before the first dot."""
+    if src in declared:
+        return src, ""
+    head, _, port = src.rpartition(".")
+    if head in declared:
+        return head, port
+    head, _, port = src.partition(".")
+    return head, port
+
+
 def _resolve(
     blocks: list[_Block],
     declared: dict[str, Any],
@@ -684,7 +696,7 @@ def _resolve(
             return dataclasses.replace(c, source=signals[src])
         if src == UNRESOLVED:
             return None  # a reference into a subsystem that is wrong: reported when it was expanded
-        head, _, port = src.rpartition(".") if src.rpartition(".")[0] in declared else src.partition(".")
+        head, port = _split_source(src, declared)
         if head in declared and (declared[head] is None or not outputs_of.get(head, True)):
             return None  # a block of a wrong type or without valid outputs: its mistake is reported
         if head in declared:
@@ -791,8 +803,7 @@ def parse_design(root: Node, path: str, text: str = "") -> Design:
         )
     if not _check_version(root, ctx):
         raise DesignErrors(ctx.errors)
-    root, expansion_errors, used_texts = expand_subsystems(root, path)
-    ctx.errors += expansion_errors
+    root, expansion_errors, used_texts, repeated = expand_subsystems(root, path)
     text = "\n".join([text, *used_texts])  # the digest covers the subsystem files too
     fields: dict[str, Field] = {
         "ugvhdl": _Pass(default=None),  # checked above
@@ -846,6 +857,7 @@ def parse_design(root: Node, path: str, text: str = "") -> Design:
         check_sensors(sensors_node, ctx, read, top.get("sample_period"), model) if sensors_node is not None else {}
     )
     uncertainty = check_uncertainty(uncertainty_node, ctx, plant, inputs) if uncertainty_node is not None else {}
+    ctx.errors = [e for e in ctx.errors if e.loc not in repeated] + expansion_errors
     if ctx.errors:
         raise DesignErrors(ctx.errors)
     assert plant is not None

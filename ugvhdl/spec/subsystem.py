@@ -95,7 +95,9 @@ class _Expander:
         self.count = 0
         self.too_many = False
         self.design_inputs: set[str] = set()
-        self.unsubstituted = False
+        #: The places of the ``$name`` left in place (a parameter unknown or not given): the design's check of
+        #: the block would only repeat the mistake there.
+        self.quiet: set[Location | None] = set()
 
     def error(self, message: str, loc: Location | None) -> None:
         self.errors.append(DesignError(message, loc))
@@ -294,6 +296,8 @@ class _Expander:
                 self.error("an instance of a subsystem is missing the required key 'name'.", bnode.loc)
             child = self.instantiate(scope, bnode, name, library, file, stack)
             if name is None:
+                if nnode is not None and isinstance(nnode.value, str) and nnode.value not in scope.blocks:
+                    scope.failed.add(nnode.value)  # a name that was refused: what refers to it is not reported
                 continue
             if child is None:
                 scope.failed.add(name)
@@ -397,10 +401,7 @@ class _Expander:
                     self.error(f"input '{k}' of {label} is not connected.", inode.where)
         child.inputs = {k: bindings.get(k) for k in inputs}
         # the blocks, each a copy with its parameters substituted
-        self.unsubstituted = False
         body = Node([self.substitute(b, values, declared, d) for b in blocks.value], blocks.loc)
-        if self.unsubstituted:
-            return None  # its blocks would only repeat the mistake; references to it are passed over
         self.build(child, body, d.library, d.file, [*stack, d])
         if self.count > MAX_EXPANDED_BLOCKS and not self.too_many:
             self.too_many = True
@@ -438,10 +439,10 @@ class _Expander:
                             else "; declare it under 'params' of the subsystem."
                         )
                     self.error(f"'${name}' is not a parameter of subsystem '{d.name}'{hint}", node.loc)
-                    self.unsubstituted = True
+                    self.quiet |= {node.loc, node.key_loc}
                     return node
                 if name not in values:
-                    self.unsubstituted = True  # a parameter without a value: reported at the instance
+                    self.quiet |= {node.loc, node.key_loc}  # a parameter without a value: reported at the instance
                     return node
                 value = copy.deepcopy(values[name])
                 value.key_loc = node.key_loc
@@ -595,15 +596,16 @@ class _Expander:
         return out
 
 
-def expand_subsystems(root: Node, file: str) -> tuple[Node, list[DesignError], list[str]]:
-    """The design ``root`` with its subsystems expanded into blocks, the mistakes found in doing so, and the text
-    of each subsystem file read (for the design's digest).
+def expand_subsystems(root: Node, file: str) -> tuple[Node, list[DesignError], list[str], set[Location | None]]:
+    """The design ``root`` with its subsystems expanded into blocks, the mistakes found in doing so, the text
+    of each subsystem file read (for the design's digest), and the places where the design's own checks would
+    only repeat a mistake reported here (a ``$name`` that is no parameter).
 
     A design without ``subsystems:`` and without ``use:`` comes back as it is. A connection whose reference is
     wrong gets the source :data:`UNRESOLVED`, which the design's check passes over (its mistake is reported).
     """
     if not isinstance(root.value, dict):
-        return root, [], []
+        return root, [], [], set()
     blocks = root.value.get("blocks")
     defs = root.value.get("subsystems")
     uses = (
@@ -612,7 +614,7 @@ def expand_subsystems(root: Node, file: str) -> tuple[Node, list[DesignError], l
         else False
     )
     if defs is None and not uses:
-        return root, [], []
+        return root, [], [], set()
     ex = _Expander(file)
     inputs = root.value.get("inputs")
     ex.design_inputs = set(inputs.value) if inputs is not None and isinstance(inputs.value, dict) else set()
@@ -646,4 +648,4 @@ def expand_subsystems(root: Node, file: str) -> tuple[Node, list[DesignError], l
     unique: dict[tuple[Any, str], DesignError] = {}
     for e in ex.errors:
         unique.setdefault((e.loc, e.message), e)
-    return out, list(unique.values()), ex.texts
+    return out, list(unique.values()), ex.texts, ex.quiet - {None}

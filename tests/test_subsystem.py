@@ -1,0 +1,428 @@
+"""Subsystems: expansion into blocks named by their instance path, located mistakes, and bit-true equality with
+the flat design they stand for."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+from click.testing import CliRunner
+
+from ugvhdl.cli import cli
+from ugvhdl.errors import DesignErrors
+from ugvhdl.ir import build_graph
+from ugvhdl.spec import load_design
+
+ROOT = Path(__file__).resolve().parents[1]
+RC_TRUCK = (ROOT / "designs" / "rc_truck.yaml").read_text(encoding="utf-8")
+HEAD = RC_TRUCK[: RC_TRUCK.index("\noutputs:") + 1]  # the timing, the plant, the missions, formats and inputs
+
+#: rc_truck's speed loop as a subsystem of its own file.
+PI_LIB = """\
+ugvhdl: 1
+subsystem: pi_speed
+params:
+  setpoint:
+  kp: 0.15
+  ki: 0.002
+inputs: [v]
+outputs:
+  out: ctl
+blocks:
+  - name: setpoint
+    type: constant
+    format: control
+    value: $setpoint
+  - name: error
+    type: sub
+    inputs: {a: setpoint, b: v}
+    format: control
+    overflow: saturate
+  - name: ctl
+    type: pi_controller
+    inputs: {in: error}
+    format: control
+    kp: $kp
+    ki: $ki
+    integration: trapezoidal
+"""
+
+#: rc_truck with its heading loop as a subsystem of the design that holds another one (wrap and P controller),
+#: and its speed loop as an instance of lib/pi.yaml.
+DESIGN = (
+    HEAD
+    + """\
+outputs:
+  steering: {from: nav, format: angle}
+  motor_voltage: {from: speed.out, format: control}
+
+subsystems:
+  heading_loop:
+    params:
+      kp: 1.0
+    inputs: [xs, ys, px, py, h]
+    outputs: {steering: ctl.out}
+    blocks:
+      - name: dx
+        type: sub
+        inputs: {a: xs, b: px}
+      - name: dy
+        type: sub
+        inputs: {a: ys, b: py}
+      - name: bearing
+        type: atan2
+        inputs: {y: dy, x: dx}
+        format: angle
+        iterations: 16
+        width: 24
+      - name: heading_error
+        type: sub
+        inputs: {a: bearing, b: h}
+      - name: ctl
+        use: wrap_p
+        inputs: {e: heading_error}
+        params: {kp: $kp, limit: 30 deg}
+  wrap_p:
+    params: {kp: , limit: }
+    inputs: [e]
+    outputs: {out: p}
+    blocks:
+      - name: wrap
+        type: wrap_angle
+        inputs: {in: e}
+        format: angle
+      - name: p
+        type: p_controller
+        inputs: {in: wrap}
+        format: angle
+        kp: $kp
+        limit: $limit
+
+blocks:
+  - name: planner
+    type: mission_planner
+    inputs: {x: x, y: y}
+    format: position
+    threshold: 1.0
+  - name: nav
+    use: heading_loop
+    inputs: {xs: planner.x_sp, ys: planner.y_sp, px: x, py: y, h: heading}
+  - name: speed
+    use: lib/pi.yaml
+    inputs: {v: velocity}
+    params: {setpoint: 5.0}
+"""
+)
+
+
+def write(tmp_path: Path, design: str = DESIGN, lib: str = PI_LIB, **files: str) -> Path:
+    (tmp_path / "lib").mkdir(exist_ok=True)
+    (tmp_path / "lib" / "pi.yaml").write_text(lib, encoding="utf-8")
+    for name, text in files.items():
+        (tmp_path / "lib" / f"{name}.yaml").write_text(text, encoding="utf-8")
+    path = tmp_path / "design.yaml"
+    path.write_text(design, encoding="utf-8")
+    return path
+
+
+def at(path: Path, text: str, needle: str, col: str | None = None) -> str:
+    """``path:line:col`` of ``col`` (default ``needle``) on the first line of ``text`` that holds ``needle``."""
+    lines = text.splitlines()
+    i = next(k for k, line in enumerate(lines) if needle in line)
+    return f"{path}:{i + 1}:{lines[i].index(col or needle) + 1}"
+
+
+def errors_of(path: Path) -> list[str]:
+    with pytest.raises(DesignErrors) as info:
+        load_design(path)
+    return [str(e) for e in info.value.errors]
+
+
+def test_blocks_are_named_by_their_instance_path(tmp_path):
+    d = load_design(write(tmp_path))
+    assert [b.name for b in d.blocks] == [
+        "planner",
+        "nav.dx",
+        "nav.dy",
+        "nav.bearing",
+        "nav.heading_error",
+        "nav.ctl.wrap",
+        "nav.ctl.p",
+        "speed.setpoint",
+        "speed.error",
+        "speed.ctl",
+    ]
+    conns = {f"{b.name}.{p}": c.source for b in d.blocks for p, c in b.inputs.items()}
+    assert conns["nav.dx.a"] == "planner.x_sp" and conns["nav.dx.b"] == "x"
+    assert conns["nav.ctl.wrap.in"] == "nav.heading_error.out"  # a subsystem input bound two levels up
+    assert conns["nav.ctl.p.in"] == "nav.ctl.wrap.out"
+    assert d.outputs["steering"].source.source == "nav.ctl.p.out"  # an output through two subsystems
+    assert d.outputs["motor_voltage"].source.source == "speed.ctl.out"
+    # parameters: the default of heading_loop's kp passed down as wrap_p's, a required one given, a default
+    p, setpoint = d.block("nav.ctl.p"), d.block("speed.setpoint")
+    assert (p.params["kp"], p.params["limit"], setpoint.params["value"]) == (
+        1.0,
+        pytest.approx(0.5235987755982988),
+        5.0,
+    )
+    assert d.block("speed.ctl").params["ki"] == 0.002
+    # each block is located where it is written, in its own file
+    lib = str(tmp_path / "lib" / "pi.yaml")
+    assert (d.block("speed.ctl").loc.file, d.block("speed.ctl").loc.line) == (
+        lib,
+        PI_LIB.splitlines().index("  - name: ctl") + 1,
+    )
+    assert d.block("nav.ctl.p").loc.file == str(tmp_path / "design.yaml")
+    # a parameter's value is located where the instance gives it
+    assert d.block("speed.setpoint").param_locs["value"].line == DESIGN.count("\n")
+
+
+def test_a_design_without_subsystems_is_unchanged():
+    plain = load_design(ROOT / "designs" / "rc_truck.yaml")
+    assert [b.name for b in plain.blocks][:3] == ["planner", "dx", "dy"]
+
+
+# --- mistakes: (design edit, lib edit, expected messages as functions of the paths) -------------------------
+
+
+def _case(design=(), lib=(), files=None):
+    d, p = DESIGN, PI_LIB
+    for a, b in design:
+        assert a in d, a
+        d = d.replace(a, b, 1)
+    for a, b in lib:
+        assert a in p, a
+        p = p.replace(a, b, 1)
+    return d, p, files or {}
+
+
+CASES = {
+    "missing file": (
+        _case(design=[("use: lib/pi.yaml", "use: lib/nope.yaml")]),
+        lambda D, d, L, lt: [
+            f"{at(D, d, 'lib/nope.yaml')}: error: 'use' names a file that cannot be read: the subsystem file "
+            f"'{D.parent / 'lib' / 'nope.yaml'}' does not exist."
+        ],
+    ),
+    "use cycle through files": (
+        _case(
+            lib=[("  - name: ctl\n", "  - name: again\n    use: loop.yaml\n    inputs: {v: v}\n  - name: ctl\n")],
+            files={
+                "loop": "subsystem: loop\ninputs: [v]\noutputs: {out: back}\nblocks:\n  - name: back\n"
+                "    use: pi.yaml\n    inputs: {v: v}\n"
+            },
+        ),
+        lambda D, d, L, lt: [
+            f"{L.parent / 'loop.yaml'}:6:10: error: subsystem 'pi_speed' contains itself (pi_speed -> loop -> "
+            "pi_speed); a subsystem cannot be used inside itself."
+        ],
+    ),
+    "use cycle in the design": (
+        _case(design=[("        use: wrap_p\n", "        use: heading_loop\n")]),
+        lambda D, d, L, lt: [
+            f"{at(D, d, 'use: heading_loop', 'heading_loop')}: error: subsystem 'heading_loop' contains itself "
+            "(heading_loop -> heading_loop); a subsystem cannot be used inside itself."
+        ],
+    ),
+    "unknown parameter at the instance": (
+        _case(design=[("params: {setpoint: 5.0}", "params: {setpoint: 5.0, kq: 0.1}")]),
+        lambda D, d, L, lt: [
+            f"{at(D, d, 'kq: 0.1', 'kq')}: error: subsystem 'pi_speed' has no parameter 'kq'; its parameters are "
+            "'setpoint', 'kp' and 'ki'."
+        ],
+    ),
+    "undeclared parameter in the subsystem's file": (
+        _case(lib=[("ki: $ki", "ki: $k_i")]),
+        lambda D, d, L, lt: [
+            f"{at(L, lt, '$k_i')}: error: '$k_i' is not a parameter of subsystem 'pi_speed'; did you mean 'ki'?"
+        ],
+    ),
+    "required parameter not given": (
+        _case(design=[("    params: {setpoint: 5.0}\n", "")]),
+        lambda D, d, L, lt: [
+            f"{at(D, d, '- name: speed', 'name')}: error: instance 'speed' of subsystem 'pi_speed' does not give the "
+            "parameter 'setpoint', which has no default; set it under 'params'."
+        ],
+    ),
+    "unconnected subsystem input": (
+        _case(
+            design=[
+                (
+                    "inputs: {xs: planner.x_sp, ys: planner.y_sp, px: x, py: y, h: heading}",
+                    "inputs: {xs: planner.x_sp, ys: planner.y_sp, px: x, py: y}",
+                )
+            ]
+        ),
+        lambda D, d, L, lt: [
+            f"{at(D, d, 'xs: planner.x_sp', 'inputs')}: error: input 'h' of instance 'nav' of subsystem "
+            "'heading_loop' is not connected."
+        ],
+    ),
+    "unknown subsystem input": (
+        _case(design=[("inputs: {v: velocity}", "inputs: {v: velocity, w: x}")]),
+        lambda D, d, L, lt: [
+            f"{at(D, d, 'w: x', 'w')}: error: subsystem 'pi_speed' has no input 'w'; its input is 'v'."
+        ],
+    ),
+    "instance name clashes with another": (
+        _case(
+            design=[
+                (
+                    "  - name: speed\n",
+                    "  - name: speed\n    use: lib/pi.yaml\n    inputs: {v: x}\n    "
+                    "params: {setpoint: 1.0}\n  - name: speed\n",
+                )
+            ]
+        ),
+        lambda D, d, L, lt: [
+            f"{D}:{d.splitlines().index('  - name: speed') + 5}:11: error: duplicate block name 'speed'; the first "
+            f"block of that name is at line {d.splitlines().index('  - name: speed') + 1}."
+        ],
+    ),
+    "instance name clashes with a block": (
+        _case(
+            design=[
+                ("  - name: nav\n", "  - name: dx\n    type: sub\n    inputs: {a: x, b: y}\n  - name: nav\n"),
+                ("  - name: speed\n", "  - name: dx\n"),
+                ("from: speed.out", "from: dx.out"),
+            ]
+        ),
+        lambda D, d, L, lt: [
+            f"{D}:{d.splitlines().index('    use: lib/pi.yaml')}:11: error: duplicate block name 'dx'; the first "
+            f"block of that name is at line {d.splitlines().index('    type: sub', 80)}."
+        ],
+    ),
+    "instance name clashes with an input of the design": (
+        _case(design=[("  - name: speed\n", "  - name: velocity\n"), ("from: speed.out", "from: velocity.out")]),
+        lambda D, d, L, lt: [
+            f"{at(D, d, '  - name: velocity', 'velocity')}: error: instance name 'velocity' is taken by the "
+            "design's input 'velocity'; choose another.",
+        ],
+    ),
+    "block name clashes with a subsystem input": (
+        _case(lib=[("  - name: error\n", "  - name: v\n"), ("inputs: {in: error}", "inputs: {in: v}")]),
+        lambda D, d, L, lt: [
+            f"{at(L, lt, '  - name: v', 'v')}: error: the name 'v' is taken by the input 'v' of subsystem "
+            "'pi_speed'; choose another."
+        ],
+    ),
+    "design input read inside a subsystem": (
+        _case(lib=[("b: v}", "b: velocity}")]),
+        lambda D, d, L, lt: [
+            f"{at(L, lt, 'b: velocity', 'velocity')}: error: input 'b' of block 'speed.error' is connected to "
+            "'velocity', which is not a signal of subsystem 'pi_speed'; a subsystem sees only its own inputs: add "
+            "'velocity' to the 'inputs' of subsystem 'pi_speed' and connect it where the subsystem is used."
+        ],
+    ),
+    "unknown output of an instance": (
+        _case(design=[("from: speed.out,", "from: speed.outt,")]),
+        lambda D, d, L, lt: [
+            f"{at(D, d, 'speed.outt')}: error: output 'motor_voltage' is connected to 'speed.outt', but subsystem "
+            "'pi_speed' has no output 'outt'; did you mean 'speed.out'?"
+        ],
+    ),
+    "unknown subsystem": (
+        _case(design=[("use: wrap_p", "use: wrap_pp")]),
+        lambda D, d, L, lt: [
+            f"{at(D, d, 'use: wrap_pp', 'wrap_pp')}: error: 'use' names the unknown subsystem 'wrap_pp'; did you "
+            "mean 'wrap_p'?"
+        ],
+    ),
+    "a block's mistake inside the subsystem's file": (
+        _case(lib=[("type: pi_controller", "type: pi_controler")]),
+        lambda D, d, L, lt: [
+            f"{at(L, lt, 'pi_controler')}: error: block 'speed.ctl' has the unknown type 'pi_controler'; did you "
+            "mean 'pi_controller'?"
+        ],
+    ),
+    "a wrong parameter value is located at the instance": (
+        _case(design=[("params: {setpoint: 5.0}", "params: {setpoint: 5.0, kp: fast}")]),
+        lambda D, d, L, lt: [
+            f"{at(D, d, 'kp: fast', 'fast')}: error: 'kp' of block 'speed.ctl' must be a number, not the text 'fast'."
+        ],
+    ),
+    "invalid YAML in the subsystem's file": (
+        _case(lib=[("inputs: [v]", "inputs: [v")]),
+        lambda D, d, L, lt: [
+            f"{L}:8:8: error: invalid YAML: expected ',' or ']', but got ':' (while parsing a flow sequence at "
+            "line 7, column 9)."
+        ],
+    ),
+}
+
+
+@pytest.mark.parametrize("case", list(CASES))
+def test_mistakes_are_located_in_the_file_they_are_in(tmp_path, case):
+    (design, lib, files), expected = CASES[case]
+    path = write(tmp_path, design, lib, **files)
+    assert errors_of(path) == expected(path, design, tmp_path / "lib" / "pi.yaml", lib)
+
+
+def test_check_reports_every_mistake_at_once_and_exits_1(tmp_path):
+    design = DESIGN.replace("params: {setpoint: 5.0}", "params: {setpoint: 5.0, kq: 0.1}").replace(
+        "use: wrap_p", "use: wrap_pp"
+    )
+    lib = PI_LIB.replace("ki: $ki", "ki: $k_i").replace("type: pi_controller", "type: pi_controler")
+    path = write(tmp_path, design, lib)
+    libpath = tmp_path / "lib" / "pi.yaml"
+    result = CliRunner().invoke(cli, ["check", str(path)])
+    assert result.exit_code == 1
+    assert "Traceback" not in result.output
+    assert result.stderr.splitlines() == [
+        f"{at(path, design, 'use: wrap_pp', 'wrap_pp')}: error: 'use' names the unknown subsystem 'wrap_pp'; did you "
+        "mean 'wrap_p'?",
+        f"{at(path, design, 'kq: 0.1', 'kq')}: error: subsystem 'pi_speed' has no parameter 'kq'; its parameters "
+        "are 'setpoint', 'kp' and 'ki'.",
+        f"{at(libpath, lib, 'pi_controler')}: error: block 'speed.ctl' has the unknown type 'pi_controler'; did you "
+        "mean 'pi_controller'?",
+        f"{at(libpath, lib, '$k_i')}: error: '$k_i' is not a parameter of subsystem 'pi_speed'; did you mean 'ki'?",
+        "4 errors found.",
+    ]
+
+
+# --- names in the hardware and its outputs ----------------------------------------------------------------
+
+
+def test_verilog_vcd_and_timing_names_show_the_instance_path(tmp_path):
+    from test_vcd import _scopes_and_vars
+
+    from ugvhdl.back.build import owner_of
+    from ugvhdl.back.verilog import controller_netlist
+    from ugvhdl.sim import run_mission
+
+    d = load_design(write(tmp_path))
+    g = build_graph(d, "star")
+    text, where = controller_netlist(g)
+    assert "\\rc_truck.nav.ctl.p " in text  # the submodule of block nav.ctl.p, an escaped Verilog name
+    assert "\\nav.ctl.p  (" in text  # its instance in the core
+    assert where["speed.ctl.acc"][:2] == ("rc_truck", "speed.ctl")
+    # a register in a flattened netlist or a timing path, named by yosys as instance.register
+    assert owner_of(g, "nav.ctl.p.out_reg[3]") == ("nav.ctl.p", d.block("nav.ctl.p").loc.line)
+    assert owner_of(g, "speed.ctl.acc[0]") == ("speed.ctl", PI_LIB.splitlines().index("  - name: ctl") + 1)
+    vcd = tmp_path / "star.vcd"
+    run_mission(g, "amaranth", time_limit=0.2, vcd=vcd)
+    names = _scopes_and_vars(vcd.read_text())
+    for want in ("controller.nav.ctl.p.out", "controller.speed.ctl.acc", "controller.nav.bearing.out"):
+        assert any(n.endswith(want) for n in names), want
+
+
+# --- the same controller, bit for bit ----------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("mission", ["star", "double_loop"])
+def test_subsystem_design_flies_exactly_as_the_flat_one(tmp_path, mission):
+    from ugvhdl.sim import run_mission
+
+    flat = build_graph(load_design(ROOT / "designs" / "rc_truck.yaml"), mission)
+    ours = build_graph(load_design(write(tmp_path)), mission)
+    ref, run = (run_mission(g, "fixed", time_limit=40.0) for g in (flat, ours))
+    assert len(run.rows) == len(ref.rows) == 400
+    for k, (a, b) in enumerate(zip(ref.rows, run.rows, strict=True)):
+        # the same values in every column; the state of the speed loop is named by its path
+        assert {c.replace("state_speed_ctl.", "state_speed.ctl."): v for c, v in a.items()} == b, f"sample {k}"
+    rename = {"heading_ctl": "nav.ctl.p", "speed_ctl": "speed.ctl", "speed_error": "speed.error"}
+    events = {}
+    for name, count in ref.summary()["overflow_events"].items():
+        block, _, rest = name.partition(".")
+        events[f"{rename.get(block, block)}.{rest}" if rest else rename.get(block, block)] = count
+    assert events and run.summary()["overflow_events"] == events
