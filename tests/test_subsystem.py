@@ -426,3 +426,35 @@ def test_subsystem_design_flies_exactly_as_the_flat_one(tmp_path, mission):
         block, _, rest = name.partition(".")
         events[f"{rename.get(block, block)}.{rest}" if rest else rename.get(block, block)] = count
     assert events and run.summary()["overflow_events"] == events
+
+
+def _doc_examples() -> tuple[str, str]:
+    """The two examples of docs/design-format.md's section on subsystems: a design's part and a subsystem file."""
+    doc = (ROOT / "docs" / "design-format.md").read_text(encoding="utf-8")
+    section = doc[doc.index("## Subsystems") : doc.index("## Block types")]
+    blocks = section.split("```yaml\n")[1:3]
+    return blocks[0].split("```")[0], blocks[1].split("```")[0]
+
+
+def test_the_documented_example_is_rc_truck_bit_for_bit(tmp_path, monkeypatch):
+    from ugvhdl.sim import run_mission
+
+    part, lib = _doc_examples()
+    # the blocks that give the example its bearing: rc_truck's planner and bearing
+    feed = RC_TRUCK[RC_TRUCK.index("  - name: planner") : RC_TRUCK.index("  - name: heading_error")]
+    (tmp_path / "lib").mkdir()
+    (tmp_path / "lib" / "pi_speed.yaml").write_text(lib, encoding="utf-8")
+    (tmp_path / "design.yaml").write_text(HEAD + part.replace("\nblocks:\n", "\nblocks:\n" + feed), encoding="utf-8")
+    monkeypatch.chdir(tmp_path)
+    ours = build_graph(load_design("design.yaml"), "star")
+    flat = build_graph(load_design(ROOT / "designs" / "rc_truck.yaml"), "star")
+    ref, run = (run_mission(g, "fixed", time_limit=20.0) for g in (flat, ours))
+    assert len(run.rows) == 200
+    for a, b in zip(ref.rows, run.rows, strict=True):
+        assert {c.replace("state_speed_ctl.", "state_speed.ctl."): v for c, v in a.items()} == b
+    # the message the section quotes
+    (tmp_path / "lib" / "pi_speed.yaml").write_text(lib.replace("pi_controller", "pi_controler"), encoding="utf-8")
+    assert errors_of(Path("design.yaml")) == [
+        "lib/pi_speed.yaml:17:11: error: block 'speed.ctl' has the unknown type 'pi_controler'; did you mean "
+        "'pi_controller'?"
+    ]
