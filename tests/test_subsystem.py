@@ -358,6 +358,39 @@ def test_mistakes_are_located_in_the_file_they_are_in(tmp_path, case):
     assert errors_of(path) == expected(path, design, tmp_path / "lib" / "pi.yaml", lib)
 
 
+def test_an_exponential_nest_of_instances_is_stopped(tmp_path):
+    """Fifteen subsystems that each use the one below twice would make 65536 blocks; expansion stops at the
+    limit with one located error, quickly."""
+    import time
+
+    from ugvhdl.spec.subsystem import MAX_EXPANDED_BLOCKS
+
+    defs = [
+        "  s0:\n    inputs: [u]\n    outputs: {out: g}\n    blocks:\n"
+        "      - {name: g, type: gain, inputs: {in: u}, gain: 1.0}\n"
+    ]
+    for k in range(1, 16):
+        defs.append(
+            f"  s{k}:\n    inputs: [u]\n    outputs: {{out: b}}\n    blocks:\n"
+            f"      - {{name: a, use: s{k - 1}, inputs: {{u: u}}}}\n"
+            f"      - {{name: b, use: s{k - 1}, inputs: {{u: a}}}}\n"
+        )
+    design = DESIGN.replace("subsystems:\n", "subsystems:\n" + "".join(defs)).replace(
+        "    use: lib/pi.yaml\n    inputs: {v: velocity}\n    params: {setpoint: 5.0}\n",
+        "    use: lib/pi.yaml\n    inputs: {v: velocity}\n    params: {setpoint: 5.0}\n  - name: big\n    use: s15\n"
+        "    inputs: {u: velocity}\n",
+    )
+    path = write(tmp_path, design)
+    start = time.monotonic()
+    errors = errors_of(path)
+    assert time.monotonic() - start < 20
+    assert len(errors) == 1
+    assert errors[0].endswith(
+        f"error: the design has more than {MAX_EXPANDED_BLOCKS} blocks once its subsystems are expanded; this instance "
+        "is one too many."
+    )
+
+
 def test_check_reports_every_mistake_at_once_and_exits_1(tmp_path):
     design = DESIGN.replace("params: {setpoint: 5.0}", "params: {setpoint: 5.0, kq: 0.1}").replace(
         "use: wrap_p", "use: wrap_pp"
@@ -458,3 +491,29 @@ def test_the_documented_example_is_rc_truck_bit_for_bit(tmp_path, monkeypatch):
         "lib/pi_speed.yaml:17:11: error: block 'speed.ctl' has the unknown type 'pi_controler'; did you mean "
         "'pi_controller'?"
     ]
+
+
+@pytest.mark.slow(minutes=1)
+def test_timing_paths_name_the_blocks_of_subsystems_and_their_files(tmp_path):
+    """A synthesised netlist's timing paths run between registers named by the instance path, and the report
+    places a block of a subsystem file in that file."""
+    from ugvhdl.back.build import timing_json, timing_lines
+    from ugvhdl.back.synth import synthesize
+    from ugvhdl.back.timing import analyze
+    from ugvhdl.back.verilog import controller_verilog
+
+    d = load_design(write(tmp_path))
+    g = build_graph(d, "star")
+    net = synthesize(controller_verilog(g), d.name, "xc2vp")
+    timing = timing_json(g, analyze(net, "xc2vp", "-7", 10.0, n_paths=200), net)
+    by_block = {}
+    for p in timing["paths"]:
+        by_block.setdefault(p["block"], p)
+    assert {"nav.bearing", "speed.ctl"} <= set(by_block)
+    assert by_block["nav.bearing"]["end"].startswith("nav.bearing.")  # yosys: instance path, then the register
+    assert "file" not in by_block["nav.bearing"]  # written in the design itself
+    lib, line = str(tmp_path / "lib" / "pi.yaml"), PI_LIB.splitlines().index("  - name: ctl") + 1
+    speed = by_block["speed.ctl"]
+    assert (speed["file"], speed["line"]) == (lib, line) and speed["end"].startswith("speed.ctl.")
+    text = "\n".join(timing_lines({**timing, "paths": [speed]}, d.clock_hz))
+    assert f"[speed.ctl ({lib}:{line}); " in text

@@ -86,7 +86,11 @@ def timing_json(graph: Graph, rep: TimingReport, netlist: Netlist, owner: Owner 
     for p in j["paths"]:
         block, line = owner(graph, p["end"], netlist.owner_attributes(p["end"]))
         start_block, start_line = owner(graph, p["start"], netlist.owner_attributes(p["start"]))
-        paths.append({**p, "block": block, "line": line, "start_block": start_block, "start_line": start_line})
+        path = {**p, "block": block, "line": line, "start_block": start_block, "start_line": start_line}
+        file = graph.design.block(block).loc.file if block in graph.blocks else graph.design.path
+        if file != graph.design.path:  # a block of a subsystem written in a file of its own
+            path["file"] = file
+        paths.append(path)
     j["paths"] = paths
     j["meets_clock"] = rep.worst_slack_ns is not None and rep.worst_slack_ns >= 0
     return j
@@ -129,7 +133,8 @@ def timing_lines(timing: dict[str, Any], clock_hz: float) -> list[str]:
         "  worst paths:",
     ]
     for p in timing["paths"]:
-        where = f"{p['block']}" + (f" (line {p['line']})" if p["line"] else "")
+        at = f"{p['file']}:{p['line']}" if p.get("file") else f"line {p['line']}"
+        where = f"{p['block']}" + (f" ({at})" if p["line"] else "")
         lines.append(f"    {p['delay_ns']:7.3f} ns  {p['start']} -> {p['end']}  [{where}; {p['levels']} levels]")
     return lines
 

@@ -95,6 +95,7 @@ class _Expander:
         self.count = 0
         self.too_many = False
         self.design_inputs: set[str] = set()
+        self.realpaths: dict[str, str] = {}
         #: The places of the ``$name`` left in place (a parameter unknown or not given): the design's check of
         #: the block would only repeat the mistake there.
         self.quiet: set[Location | None] = set()
@@ -119,10 +120,15 @@ class _Expander:
             out[name] = dnode
         return out
 
+    def realpath(self, file: str) -> str:
+        if file not in self.realpaths:
+            self.realpaths[file] = os.path.realpath(file)
+        return self.realpaths[file]
+
     def load_file(self, use: Node, base: str) -> _Definition | None:
         """The subsystem of the file ``use`` names, relative to the folder of the file ``base`` (read once)."""
         label = os.path.normpath(os.path.join(os.path.dirname(base), use.value))
-        real = os.path.realpath(label)
+        real = self.realpath(label)
         if real not in self.loaded:
             self.loaded[real] = self.read_file(use, label, real)
         return self.loaded[real]
@@ -292,6 +298,18 @@ class _Expander:
                 scope.items.append(("block", bnode))
                 self.count += 1
                 continue
+            self.count += 1  # an instance counts as a block: instances of instances of nothing could be millions too
+            if self.count > MAX_EXPANDED_BLOCKS:  # stop expanding: a few nested instances could make millions
+                if not self.too_many:
+                    self.error(
+                        f"the design has more than {MAX_EXPANDED_BLOCKS} blocks once its subsystems are expanded; "
+                        "this instance is one too many.",
+                        bnode.value["use"].loc,
+                    )
+                self.too_many = True
+                if name is not None:
+                    scope.failed.add(name)
+                continue
             if nnode is None:
                 self.error("an instance of a subsystem is missing the required key 'name'.", bnode.loc)
             child = self.instantiate(scope, bnode, name, library, file, stack)
@@ -321,8 +339,7 @@ class _Expander:
         if use.value.endswith((".yaml", ".yml")):
             d = self.load_file(use, file)
         elif use.value in library:
-            real = os.path.realpath(file)
-            d = _Definition(use.value, library[use.value], file, library, (real, use.value))
+            d = _Definition(use.value, library[use.value], file, library, (self.realpath(file), use.value))
         else:
             names = sorted(library)
             hint = did_you_mean(use.value, names)
@@ -403,11 +420,6 @@ class _Expander:
         # the blocks, each a copy with its parameters substituted
         body = Node([self.substitute(b, values, declared, d) for b in blocks.value], blocks.loc)
         self.build(child, body, d.library, d.file, [*stack, d])
-        if self.count > MAX_EXPANDED_BLOCKS and not self.too_many:
-            self.too_many = True
-            self.error(
-                f"the design has more than {MAX_EXPANDED_BLOCKS} blocks once its subsystems are expanded.", use.loc
-            )
         return child
 
     def substitute(
