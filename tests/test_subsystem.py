@@ -517,3 +517,17 @@ def test_timing_paths_name_the_blocks_of_subsystems_and_their_files(tmp_path):
     assert (speed["file"], speed["line"]) == (lib, line) and speed["end"].startswith("speed.ctl.")
     text = "\n".join(timing_lines({**timing, "paths": [speed]}, d.clock_hz))
     assert f"[speed.ctl ({lib}:{line}); " in text
+
+
+def test_wordlength_search_space_leaves_the_blocks_of_subsystems_as_written(tmp_path):
+    """The formats and parameters of a subsystem's blocks are written in the subsystem (shared by its
+    instances), so the word-length search tunes the design's own blocks and gateways only."""
+    from ugvhdl.wordlength.knobs import SearchSpace
+
+    path = write(tmp_path)
+    sp = SearchSpace(DESIGN, str(path))
+    labels = {u.label for u in sp.uses}
+    assert "planner.format" in labels and not any(label.startswith(("nav.", "speed.")) for label in labels)
+    assert sp.param_knobs() == []  # the atan2's iterations and width are nav.bearing's
+    knobs = sp.format_knobs()
+    assert sp.text_for(knobs, {k.name: k.original_level for k in knobs}) == DESIGN

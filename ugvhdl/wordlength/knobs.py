@@ -151,7 +151,9 @@ class SearchSpace:
                 path = (section, name, "format")
                 uses.append(Use(path, f"{section[:-1]} {name}", p.format, self._ref(path)))
         for b in d.blocks:
-            i = self.editor.block_index(b.name)
+            i = self._index(b.name)
+            if i is None:
+                continue
             cls = BLOCK_TYPES[b.type]
             for param, fld in cls.PARAMS.items():
                 if not isinstance(fld, FormatRef) or param in cls.GAIN_FORMATS:
@@ -172,6 +174,8 @@ class SearchSpace:
     def param_knobs(self) -> list[Knob]:
         knobs = []
         for b in self.design.blocks:
+            if self._index(b.name) is None:
+                continue
             cls = BLOCK_TYPES[b.type]
             for param in cls.WORDLENGTH_PARAMS:
                 fld = cls.PARAMS[param]
@@ -262,8 +266,15 @@ class SearchSpace:
                 self._probe_cache[key] = (design_errors(exc), design, None)
         return self._probe_cache[key]
 
+    def _index(self, name: str) -> int | None:
+        """The position of block ``name`` in the design's ``blocks`` list; None for a block of a subsystem, whose
+        formats and parameters are written in the subsystem (shared by its instances) and are left as they are."""
+        return None if "." in name else self.editor.block_index(name)
+
     def _uses_of_block(self, name: str) -> list[Use]:
-        i = self.editor.block_index(name)
+        i = self._index(name)
+        if i is None:
+            return []
         return [u for u in self.uses if u.path[:2] == ("blocks", i) and u.path[2] != "inputs" and not u.implicit]
 
     def _uses_of_source(self, src: str) -> list[Use]:
@@ -274,7 +285,9 @@ class SearchSpace:
     def _related(self, err: DesignError, design: Design) -> list[Use]:
         """The uses that an error of a probe is about: both ends of the connection it points at."""
         for b in design.blocks:
-            i = self.editor.block_index(b.name)
+            i = self._index(b.name)
+            if i is None:
+                continue
             for port, c in b.inputs.items():
                 if c.loc == err.loc:
                     resize = [u for u in self.uses if u.path == ("blocks", i, "inputs", port, "format")]
