@@ -264,6 +264,24 @@ CASES = {
             f"{at(D, d, 'w: x', 'w')}: error: subsystem 'pi_speed' has no input 'w'; its input is 'v'."
         ],
     ),
+    "a resized binding without 'from'": (
+        _case(design=[("inputs: {v: velocity}", "inputs: {v: {format: control}}")]),
+        lambda D, d, L, lt: [
+            f"{at(D, d, 'v: {format', '{format')}: error: the connection of input 'v' of subsystem 'pi_speed' is "
+            "missing the required key 'from'."
+        ],
+    ),
+    "a signal resized twice": (
+        _case(
+            design=[("inputs: {v: velocity}", "inputs: {v: {from: velocity, format: s16.8}}")],
+            lib=[("b: v}", "b: {from: v, format: control}}")],
+        ),
+        lambda D, d, L, lt: [
+            f"{at(L, lt, 'b: {from: v', '{from')}: error: input 'b' of block 'speed.error' resizes a signal that is "
+            f"resized already where it is bound (line {d.splitlines().index('    use: lib/pi.yaml') + 2} of '{D}'); "
+            "resize it in one place."
+        ],
+    ),
     "instance name clashes with another": (
         _case(
             design=[
@@ -531,3 +549,36 @@ def test_wordlength_search_space_leaves_the_blocks_of_subsystems_as_written(tmp_
     assert sp.param_knobs() == []  # the atan2's iterations and width are nav.bearing's
     knobs = sp.format_knobs()
     assert sp.text_for(knobs, {k.name: k.original_level for k in knobs}) == DESIGN
+
+
+@pytest.mark.slow(minutes=1)
+def test_verilator_reads_the_state_of_subsystem_blocks_and_names_them_in_its_vcd(tmp_path):
+    """The Verilated core is the Verilog as built: the state registers of `speed.ctl` (an escaped name) are read
+    by their hierarchical names, sample for sample as the bit-true model has them."""
+    from test_vcd import _scopes_and_vars
+
+    from ugvhdl.sim import run_mission
+
+    g = build_graph(load_design(write(tmp_path)), "star")
+    vcd = tmp_path / "star.vcd"
+    hw = run_mission(g, "verilator", time_limit=2.0, vcd=vcd)
+    model = run_mission(g, "fixed", time_limit=2.0)
+    assert len(hw.rows) == 20 and hw.rows == model.rows
+    assert any(v != 0 for v in (r["state_speed.ctl.acc"] for r in hw.rows))
+    names = _scopes_and_vars(vcd.read_text())
+    assert any(n.endswith("core.speed.ctl.acc") for n in names)
+
+
+def test_a_resize_at_the_binding_lands_on_the_block_input_inside(tmp_path):
+    from ugvhdl.fixed import Format, Overflow, Rounding
+
+    design = DESIGN.replace("inputs: {v: velocity}", "inputs: {v: {from: velocity, format: s16.8, overflow: saturate}}")
+    d = load_design(write(tmp_path, design))
+    c = d.block("speed.error").inputs["b"]
+    assert c.source == "velocity"
+    assert (c.resize.format, c.resize.rounding, c.resize.overflow) == (
+        Format(True, 16, 8),
+        Rounding.TRUNCATE,
+        Overflow.SATURATE,
+    )
+    assert str(c.loc) == at(tmp_path / "lib" / "pi.yaml", PI_LIB, "b: v}", "v}")  # where the block connects it

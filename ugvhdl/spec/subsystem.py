@@ -483,7 +483,12 @@ class _Expander:
             if head not in scope.bound:
                 binding = scope.inputs[head]
                 scope.bound[head] = None
-                if binding is not None:
+                if binding is not None and isinstance(binding.value, dict) and "from" not in binding.value:
+                    self.error(
+                        f"the connection of input '{head}' of {scope.label} is missing the required key 'from'.",
+                        binding.loc,
+                    )
+                elif binding is not None:
                     scope.bound[head] = self.connection(scope.parent, binding, f"input '{head}' of {scope.label}", seen)
             return scope.bound[head]
         if head in scope.blocks:
