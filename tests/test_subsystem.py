@@ -339,6 +339,14 @@ CASES = {
             "'pi_speed' has no output 'outt'; did you mean 'speed.out'?"
         ],
     ),
+    "a block inside an instance reached from outside": (
+        _case(design=[("from: speed.out,", "from: speed.ctl.out,")]),
+        lambda D, d, L, lt: [
+            f"{at(D, d, 'speed.ctl.out')}: error: output 'motor_voltage' is connected to 'speed.ctl.out', which is "
+            "inside the instance 'speed'; a signal of the design is one of its inputs, a block's name (a block with "
+            "one output), 'block.output' or 'instance.output'."
+        ],
+    ),
     "unknown subsystem": (
         _case(design=[("use: wrap_p", "use: wrap_pp")]),
         lambda D, d, L, lt: [

@@ -37,6 +37,7 @@ MAX_NESTING = 16
 UNRESOLVED = "__ugvhdl_unresolved__"
 _PARAM_REF = re.compile(r"\$([A-Za-z_][A-Za-z0-9_]*)")
 _LOCAL_REF = re.compile(r"[A-Za-z_][A-Za-z0-9_]*(\.[A-Za-z_][A-Za-z0-9_]*)?")
+_DOTTED_REF = re.compile(r"[A-Za-z_][A-Za-z0-9_]*(\.[A-Za-z_][A-Za-z0-9_]*)*")
 _INSTANCE_KEYS = ("name", "use", "inputs", "params", "description")
 _DEFINITION_KEYS = ("description", "params", "inputs", "outputs", "blocks")
 _FILE_KEYS = ("ugvhdl", "subsystem", "subsystems", *_DEFINITION_KEYS)
@@ -231,7 +232,9 @@ class _Expander:
         onode = node.value.get("outputs")
         if onode is None:
             self.error(f"{what} has no 'outputs'; map each output's name to the signal inside it.", node.loc)
-        elif not isinstance(onode.value, dict) or not onode.value:
+        elif isinstance(onode.value, dict) and not onode.value:
+            self.error(f"'outputs' of {what} is empty; map each output's name to a signal inside it.", onode.loc)
+        elif not isinstance(onode.value, dict):
             self.error(
                 f"'outputs' of {what} must map its output names to signals inside it (`out: ctl`), not "
                 f"{describe(onode)}.",
@@ -252,8 +255,10 @@ class _Expander:
         bnode = node.value.get("blocks")
         if bnode is None:
             self.error(f"{what} has no 'blocks'; give it at least one block.", node.loc)
-        elif not isinstance(bnode.value, list) or not bnode.value:
-            self.error(f"'blocks' of {what} must be a list of at least one block, not {describe(bnode)}.", bnode.loc)
+        elif isinstance(bnode.value, list) and not bnode.value:
+            self.error(f"'blocks' of {what} is empty; give it at least one block.", bnode.loc)
+        elif not isinstance(bnode.value, list):
+            self.error(f"'blocks' of {what} must be a list of blocks, not {describe(bnode)}.", bnode.loc)
         else:
             blocks = bnode
         return params, inputs, outputs, blocks
@@ -469,9 +474,17 @@ class _Expander:
         """The design-wide source of the signal ``ref`` names in ``scope`` and the connection that resizes it,
         if any (None: a mistake, reported)."""
         text = ref.value
-        if not isinstance(text, str) or not _LOCAL_REF.fullmatch(text):
+        if not isinstance(text, str) or not _DOTTED_REF.fullmatch(text):
             return (text, None)  # a misspelt signal: the design's check reports it
         head, dot, port = text.partition(".")
+        if not _LOCAL_REF.fullmatch(text) and (scope.parent is not None or head in scope.instances):
+            inside = f", which is inside the instance '{head}'" if head in scope.instances else ""
+            self.error(
+                f"{what} is connected to '{text}'{inside}; a signal of {scope.label} is one of its "
+                "inputs, a block's name (a block with one output), 'block.output' or 'instance.output'.",
+                ref.loc,
+            )
+            return None
         if scope.parent is not None and head in scope.inputs:
             if dot:
                 self.error(
@@ -596,10 +609,11 @@ class _Expander:
             nnode = b.get("name")
             name = nnode.value if nnode is not None and isinstance(nnode.value, str) else "?"
             if scope.parent is not None and nnode is not None and isinstance(nnode.value, str):
-                b["name"] = QualifiedName(
-                    scope.prefix + nnode.value, nnode.loc, key_loc=nnode.key_loc, text=scope.prefix + nnode.value
-                )
-                name = scope.prefix + name
+                if NAME_PATTERN.fullmatch(nnode.value):  # else the design's check reports it at its place
+                    b["name"] = QualifiedName(
+                        scope.prefix + nnode.value, nnode.loc, key_loc=nnode.key_loc, text=scope.prefix + nnode.value
+                    )
+                    name = scope.prefix + name
             inode = b.get("inputs")
             if inode is not None and isinstance(inode.value, dict):
                 new = copy.copy(inode)
