@@ -590,3 +590,15 @@ def test_a_resize_at_the_binding_lands_on_the_block_input_inside(tmp_path):
         Overflow.SATURATE,
     )
     assert str(c.loc) == at(tmp_path / "lib" / "pi.yaml", PI_LIB, "b: v}", "v}")  # where the block connects it
+
+
+def test_the_graph_locates_its_mistakes_inside_the_subsystem_file(tmp_path):
+    lib = PI_LIB.replace("    format: control\n    overflow: saturate", "    format: s16.8\n    overflow: saturate")
+    path = write(tmp_path, DESIGN, lib)
+    with pytest.raises(DesignErrors) as info:
+        build_graph(load_design(path), "star")
+    assert [str(e) for e in info.value.errors] == [
+        f"{at(tmp_path / 'lib' / 'pi.yaml', lib, 'inputs: {in: error}', 'error')}: error: input 'in' of block "
+        "'speed.ctl' needs the format 'control' (s32.16), but 'speed.error.out' is s16.8; resize it in the "
+        "connection, e.g. {from: speed.error.out, format: control, rounding: truncate, overflow: saturate}."
+    ]
