@@ -347,6 +347,26 @@ CASES = {
             "one output), 'block.output' or 'instance.output'."
         ],
     ),
+    "a loop of wires through instances": (
+        _case(
+            design=[
+                (
+                    "subsystems:\n",
+                    "subsystems:\n  wire:\n    inputs: [u]\n    outputs: {out: u}\n    blocks:\n"
+                    "      - {name: g, type: gain, inputs: {in: u}, gain: 1.0}\n",
+                ),
+                (
+                    "  - name: speed\n",
+                    "  - {name: w1, use: wire, inputs: {u: w2}}\n  - {name: w2, use: wire, inputs: {u: w1}}\n"
+                    "  - name: speed\n",
+                ),
+            ]
+        ),
+        lambda D, d, L, lt: [
+            f"{at(D, d, 'outputs: {out: u}', 'u}')}: error: input 'u' of subsystem 'wire' is connected to itself, "
+            "through outputs that pass inputs on with no block between."
+        ],
+    ),
     "unknown subsystem": (
         _case(design=[("use: wrap_p", "use: wrap_pp")]),
         lambda D, d, L, lt: [

@@ -85,6 +85,8 @@ class _Scope:
     items: list[tuple[str, Any]] = field(default_factory=list)
     #: Resolved inputs, so that each binding is resolved (and its mistakes reported) once.
     bound: dict[str, tuple[str, Node | None] | None] = field(default_factory=dict)
+    #: Inputs whose binding is being resolved (for a loop of connections that never reaches a block).
+    pending: set[str] = field(default_factory=set)
 
 
 class _Expander:
@@ -493,9 +495,17 @@ class _Expander:
                     ref.loc,
                 )
                 return None
+            if head in scope.pending:  # back where it started, through outputs of instances that pass inputs on
+                self.error(
+                    f"input '{head}' of {scope.label} is connected to itself, through outputs that pass inputs "
+                    "on with no block between.",
+                    ref.loc,
+                )
+                return None
             if head not in scope.bound:
                 binding = scope.inputs[head]
                 scope.bound[head] = None
+                scope.pending.add(head)
                 if binding is not None and isinstance(binding.value, dict) and "from" not in binding.value:
                     self.error(
                         f"the connection of input '{head}' of {scope.label} is missing the required key 'from'.",
@@ -503,6 +513,7 @@ class _Expander:
                     )
                 elif binding is not None:
                     scope.bound[head] = self.connection(scope.parent, binding, f"input '{head}' of {scope.label}", seen)
+                scope.pending.discard(head)
             return scope.bound[head]
         if head in scope.blocks:
             return (scope.prefix + text, None)
