@@ -622,3 +622,21 @@ def test_the_graph_locates_its_mistakes_inside_the_subsystem_file(tmp_path):
         "'speed.ctl' needs the format 'control' (s32.16), but 'speed.error.out' is s16.8; resize it in the "
         "connection, e.g. {from: speed.error.out, format: control, rounding: truncate, overflow: saturate}."
     ]
+
+
+def test_a_command_does_not_replace_the_folder_of_a_subsystem_file_it_reads(tmp_path):
+    path = write(tmp_path)
+    assert load_design(path).files == (str(tmp_path / "lib" / "pi.yaml"),)
+    result = CliRunner().invoke(cli, ["build", str(path), "--no-synth", "-o", str(tmp_path / "lib"), "--force"])
+    assert result.exit_code == 1
+    assert result.stderr == (
+        f"Error: {tmp_path / 'lib'} cannot be the output folder: it contains {tmp_path / 'lib' / 'pi.yaml'}, which "
+        "this command reads, and replacing the folder would delete it; name another folder (--force does not "
+        "override this).\n"
+    )
+    assert (tmp_path / "lib" / "pi.yaml").read_text(encoding="utf-8") == PI_LIB
+
+
+def test_the_digest_covers_the_subsystem_files(tmp_path):
+    first = load_design(write(tmp_path)).digest
+    assert load_design(write(tmp_path, lib=PI_LIB.replace("kp: 0.15", "kp: 0.16"))).digest != first

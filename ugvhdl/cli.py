@@ -310,7 +310,7 @@ def simulate(
             except OutputError as exc:
                 raise click.BadParameter(str(exc), param_hint="--vcd") from None
     progress = _Progress(f"{g.mission.name} [{backend}]")
-    with _output(folder, "simulate", force, reads=(design,)) as tmp:
+    with _output(folder, "simulate", force, reads=(design, *d.files)) as tmp:
         tmp_vcd = None if vcd is None else tmp / ".ugvhdl-wave.vcd"  # moved into place after the run's files
         try:
             run = run_mission(g, backend, time_limit=time_limit, vcd=tmp_vcd, progress=progress)
@@ -518,7 +518,7 @@ def build(
         )  # one Verilog for all the targets: scheduled for every one of them
     folder = Path(out) if out else Path("build") / d.name
     say = _say()
-    with _output(folder, "build", force, reads=(design, pins)) as tmp, _tool_errors():
+    with _output(folder, "build", force, reads=(design, *d.files, pins)) as tmp, _tool_errors():
         summary = run_build(g, tmp, targets, synth=not no_synth, n_paths=paths, progress=say)
         if board is not None:
             from .back.board_build import board_build
@@ -649,7 +649,7 @@ def hil(
                 server = stack.enter_context(serve_simulated(g, "pty", progress=say, **board_kw))
                 port = server.port
             backend = stack.enter_context(HilBackend(g, port=port, baud=baud, timeout=timeout, retries=retries))
-            with _output(folder, "hil", force, reads=(design,)) as tmp:
+            with _output(folder, "hil", force, reads=(design, *d.files)) as tmp:
                 try:
                     run = run_mission(g, backend, time_limit=time_limit, progress=progress)
                 finally:
@@ -839,7 +839,7 @@ def wordlength(
     )
     progress = SweepProgress()
     try:
-        with _tool_errors(), _output(Path(out), "wordlength", force, reads=(design,)) as tmp:
+        with _tool_errors(), _output(Path(out), "wordlength", force, reads=(design, *d.files)) as tmp:
             try:
                 prop = propose(
                     design,
@@ -975,7 +975,7 @@ def montecarlo(
         left = f", ~{eta:.0f} s left" if eta == eta else ""
         status.show(f"{label} {bar(done, total, 24)} {done}/{total} runs, {failed} failed{left}   ")
 
-    with _output(folder, "montecarlo", force, reads=(design,)) as tmp:
+    with _output(folder, "montecarlo", force, reads=(design, *d.files)) as tmp:
         try:
             res = run_campaign(
                 g,

@@ -177,6 +177,8 @@ class Design:
     #: ``architecture:``, the hardware form of blocks that have several (``ARCHITECTURES``): ``parallel``,
     #: ``serial`` or ``auto`` (the smallest whose cycles fit the budget; see ``ugvhdl.ir.graph``).
     architecture: str = "auto"
+    #: The subsystem files the design uses (``use: lib/pid.yaml``), as messages name them: read like the design.
+    files: tuple[str, ...] = ()
 
     @property
     def cycles_per_sample(self) -> int:
@@ -803,8 +805,9 @@ def parse_design(root: Node, path: str, text: str = "") -> Design:
         )
     if not _check_version(root, ctx):
         raise DesignErrors(ctx.errors)
-    root, expansion_errors, used_texts, repeated = expand_subsystems(root, path)
-    text = "\n".join([text, *used_texts])  # the digest covers the subsystem files too
+    expansion = expand_subsystems(root, path)
+    root = expansion.root
+    text = "\n".join([text, *expansion.texts])  # the digest covers the subsystem files too
     fields: dict[str, Field] = {
         "ugvhdl": _Pass(default=None),  # checked above
         "name": Text(name=True),
@@ -857,7 +860,7 @@ def parse_design(root: Node, path: str, text: str = "") -> Design:
         check_sensors(sensors_node, ctx, read, top.get("sample_period"), model) if sensors_node is not None else {}
     )
     uncertainty = check_uncertainty(uncertainty_node, ctx, plant, inputs) if uncertainty_node is not None else {}
-    ctx.errors = [e for e in ctx.errors if e.loc not in repeated] + expansion_errors
+    ctx.errors = [e for e in ctx.errors if e.loc not in expansion.repeated] + expansion.errors
     if ctx.errors:
         raise DesignErrors(ctx.errors)
     assert plant is not None
@@ -894,6 +897,7 @@ def parse_design(root: Node, path: str, text: str = "") -> Design:
         sensors=sensors,
         uncertainty=uncertainty,
         architecture=top["architecture"],
+        files=tuple(expansion.files),
     )
 
 

@@ -25,7 +25,7 @@ from ..errors import DesignError, DesignErrors, Location
 from ._yaml import Node, parse_yaml
 from .schema import NAME_PATTERN, NAME_RULE, closest, describe, did_you_mean, one_of
 
-__all__ = ["MAX_EXPANDED_BLOCKS", "MAX_NESTING", "UNRESOLVED", "QualifiedName", "expand_subsystems"]
+__all__ = ["MAX_EXPANDED_BLOCKS", "MAX_NESTING", "UNRESOLVED", "Expansion", "QualifiedName", "expand_subsystems"]
 
 #: The most blocks a design may have once its subsystems are expanded (a few lines of nested instances could
 #: otherwise make millions).
@@ -94,6 +94,7 @@ class _Expander:
         self.file = file
         self.errors: list[DesignError] = []
         self.texts: list[str] = []
+        self.files: list[str] = []
         self.loaded: dict[str, _Definition | None] = {}  # real path of a subsystem file -> its subsystem
         self.count = 0
         self.too_many = False
@@ -146,6 +147,7 @@ class _Expander:
             self.error(f"'use' names the file '{label}', which is not UTF-8 text.", use.loc)
             return None
         self.texts.append(text)
+        self.files.append(label)
         try:
             root = parse_yaml(text, label)
         except DesignErrors as exc:
@@ -638,16 +640,28 @@ class _Expander:
         return out
 
 
-def expand_subsystems(root: Node, file: str) -> tuple[Node, list[DesignError], list[str], set[Location | None]]:
-    """The design ``root`` with its subsystems expanded into blocks, the mistakes found in doing so, the text
-    of each subsystem file read (for the design's digest), and the places where the design's own checks would
-    only repeat a mistake reported here (a ``$name`` that is no parameter).
+@dataclass
+class Expansion:
+    """A design with its subsystems expanded, and what the expansion found."""
+
+    root: Node
+    errors: list[DesignError] = field(default_factory=list)
+    #: The subsystem files read, as messages name them, and their texts (for the design's digest).
+    files: list[str] = field(default_factory=list)
+    texts: list[str] = field(default_factory=list)
+    #: Places where the design's own checks would only repeat a mistake reported here (a ``$name`` that is no
+    #: parameter, or one without a value).
+    repeated: set[Location] = field(default_factory=set)
+
+
+def expand_subsystems(root: Node, file: str) -> Expansion:
+    """The design ``root`` (read from ``file``) with its subsystems expanded into blocks.
 
     A design without ``subsystems:`` and without ``use:`` comes back as it is. A connection whose reference is
     wrong gets the source :data:`UNRESOLVED`, which the design's check passes over (its mistake is reported).
     """
     if not isinstance(root.value, dict):
-        return root, [], [], set()
+        return Expansion(root)
     blocks = root.value.get("blocks")
     defs = root.value.get("subsystems")
     uses = (
@@ -656,7 +670,7 @@ def expand_subsystems(root: Node, file: str) -> tuple[Node, list[DesignError], l
         else False
     )
     if defs is None and not uses:
-        return root, [], [], set()
+        return Expansion(root)
     ex = _Expander(file)
     inputs = root.value.get("inputs")
     ex.design_inputs = set(inputs.value) if inputs is not None and isinstance(inputs.value, dict) else set()
@@ -690,4 +704,4 @@ def expand_subsystems(root: Node, file: str) -> tuple[Node, list[DesignError], l
     unique: dict[tuple[Any, str], DesignError] = {}
     for e in ex.errors:
         unique.setdefault((e.loc, e.message), e)
-    return out, list(unique.values()), ex.texts, ex.quiet - {None}
+    return Expansion(out, list(unique.values()), ex.files, ex.texts, {loc for loc in ex.quiet if loc is not None})
