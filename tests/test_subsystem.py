@@ -640,3 +640,34 @@ def test_a_command_does_not_replace_the_folder_of_a_subsystem_file_it_reads(tmp_
 def test_the_digest_covers_the_subsystem_files(tmp_path):
     first = load_design(write(tmp_path)).digest
     assert load_design(write(tmp_path, lib=PI_LIB.replace("kp: 0.15", "kp: 0.16"))).digest != first
+
+
+def test_a_subsystem_file_has_subsystems_of_its_own_and_names_files_relative_to_itself(tmp_path):
+    outer = """\
+subsystem: speed_loop
+params: {setpoint: }
+inputs: [v]
+outputs: {out: pi.out}
+subsystems:
+  through:
+    inputs: [u]
+    outputs: {out: g}
+    blocks:
+      - {name: g, type: gain, inputs: {in: u}, gain: 1.0, format: control}
+blocks:
+  - name: meas
+    use: through
+    inputs: {u: v}
+  - name: pi
+    use: pi.yaml
+    inputs: {v: meas}
+    params: {setpoint: $setpoint}
+"""
+    design = DESIGN.replace("use: lib/pi.yaml", "use: lib/outer.yaml")
+    d = load_design(write(tmp_path, design, outer=outer))
+    names = [b.name for b in d.blocks]
+    assert names[-4:] == ["speed.meas.g", "speed.pi.setpoint", "speed.pi.error", "speed.pi.ctl"]
+    assert d.block("speed.pi.error").inputs["b"].source == "speed.meas.g.out"
+    assert d.block("speed.pi.setpoint").params["value"] == 5.0
+    assert d.files == (str(tmp_path / "lib" / "outer.yaml"), str(tmp_path / "lib" / "pi.yaml"))
+    assert d.block("speed.meas.g").loc.file == str(tmp_path / "lib" / "outer.yaml")
