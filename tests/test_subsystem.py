@@ -271,6 +271,13 @@ CASES = {
             "missing the required key 'from'."
         ],
     ),
+    "a resize without 'from' inside the subsystem's file": (
+        _case(lib=[("b: v}", "b: {format: control}}")]),
+        lambda D, d, L, lt: [
+            f"{at(L, lt, 'b: {format')}: error: the connection of input 'b' of block 'speed.error' is missing the "
+            "required key 'from'."
+        ],
+    ),
     "a signal resized twice": (
         _case(
             design=[("inputs: {v: velocity}", "inputs: {v: {from: velocity, format: s16.8}}")],

@@ -574,7 +574,7 @@ class _Expander:
         if isinstance(node.value, dict):
             src = node.value.get("from")
             if src is None:
-                return (UNRESOLVED, node) if scope.parent is not None else ("", node)
+                return ("", node)  # the design's check reports the missing 'from' at the block's connection
             r = self.resolve(scope, src, what, seen)
             if r is None:
                 return None
