@@ -51,6 +51,7 @@ from .schema import (
     did_you_mean,
     one_of,
 )
+from .subsystem import UNRESOLVED, QualifiedName, expand_subsystems
 
 __all__ = [
     "CORE_PORTS",
@@ -181,6 +182,8 @@ class Design:
     #: ``architecture:``, the hardware form of blocks that have several (``ARCHITECTURES``): ``parallel``,
     #: ``serial`` or ``auto`` (the smallest whose cycles fit the budget; see ``ugvhdl.ir.graph``).
     architecture: str = "auto"
+    #: The subsystem files the design uses (``use: lib/pid.yaml``), as messages name them: read like the design.
+    files: tuple[str, ...] = ()
 
     @property
     def cycles_per_sample(self) -> int:
@@ -587,7 +590,8 @@ def _check_blocks(
         b = bnode.value
         name: Any = INVALID
         if "name" in b:
-            name = Text(name=True).check(b["name"], ctx, child(where, "name"))
+            qualified = isinstance(b["name"], QualifiedName)  # a block of a subsystem, named by its path
+            name = b["name"].value if qualified else Text(name=True).check(b["name"], ctx, child(where, "name"))
         else:
             ctx.error(f"{where} is missing the required key 'name'.", bnode.loc)
         label = f"block '{name}'" if name is not INVALID else where
@@ -680,6 +684,18 @@ def _check_blocks(
     return blocks, declared
 
 
+def _split_source(src: str, declared: dict[str, Any]) -> tuple[str, str]:
+    """A source's block and port: the block is the longest declared prefix (a block of a subsystem has dots in
+    its name), else the part before the first dot."""
+    if src in declared:
+        return src, ""
+    head, _, port = src.rpartition(".")
+    if head in declared:
+        return head, port
+    head, _, port = src.partition(".")
+    return head, port
+
+
 def _resolve(
     blocks: list[_Block],
     declared: dict[str, Any],
@@ -702,7 +718,9 @@ def _resolve(
         src = c.source
         if src in signals:
             return dataclasses.replace(c, source=signals[src])
-        head, _, port = src.partition(".")
+        if src == UNRESOLVED:
+            return None  # a reference into a subsystem that is wrong: reported when it was expanded
+        head, port = _split_source(src, declared)
         if head in declared and (declared[head] is None or not outputs_of.get(head, True)):
             return None  # a block of a wrong type or without valid outputs: its mistake is reported
         if head in declared:
@@ -809,6 +827,9 @@ def parse_design(root: Node, path: str, text: str = "") -> Design:
         )
     if not _check_version(root, ctx):
         raise DesignErrors(ctx.errors)
+    expansion = expand_subsystems(root, path)
+    root = expansion.root
+    text = "\n".join([text, *expansion.texts])  # the digest covers the subsystem files too
     fields: dict[str, Field] = {
         "ugvhdl": _Pass(default=None),  # checked above
         "name": Text(name=True),
@@ -861,6 +882,7 @@ def parse_design(root: Node, path: str, text: str = "") -> Design:
         check_sensors(sensors_node, ctx, read, top.get("sample_period"), model) if sensors_node is not None else {}
     )
     uncertainty = check_uncertainty(uncertainty_node, ctx, plant, inputs) if uncertainty_node is not None else {}
+    ctx.errors = [e for e in ctx.errors if e.loc not in expansion.repeated] + expansion.errors
     if ctx.errors:
         raise DesignErrors(ctx.errors)
     assert plant is not None
@@ -898,6 +920,7 @@ def parse_design(root: Node, path: str, text: str = "") -> Design:
         sensors=sensors,
         uncertainty=uncertainty,
         architecture=top["architecture"],
+        files=tuple(expansion.files),
     )
 
 
