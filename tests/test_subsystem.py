@@ -678,3 +678,26 @@ blocks:
     assert d.block("speed.pi.setpoint").params["value"] == 5.0
     assert d.files == (str(tmp_path / "lib" / "outer.yaml"), str(tmp_path / "lib" / "pi.yaml"))
     assert d.block("speed.meas.g").loc.file == str(tmp_path / "lib" / "outer.yaml")
+
+
+def test_an_instance_runs_its_blocks_at_its_rate_nested_within_theirs(tmp_path):
+    from ugvhdl.spec.rates import Rate
+
+    design = DESIGN.replace("    use: lib/pi.yaml\n", "    use: lib/pi.yaml\n    rate: 1/2\n")
+    trapezoidal = "    integration: trapezoidal\n"
+    lib = PI_LIB.replace(trapezoidal, trapezoidal + "    rate: 1/3\n    phase: 1\n")
+    d = load_design(write(tmp_path, design, lib))
+    assert d.block("speed.error").rate == Rate(2, 0)
+    # the ctl block's own 1/3 (phase 1) within its instance's 1/2: the j-th sample of the instance is 2j, and
+    # the block computes on j = 1, 4, 7, ...: samples 2, 8, 14, ... = 1/6, phase 2
+    assert d.block("speed.ctl").rate == Rate(6, 2)
+    assert d.block("nav.ctl.p").rate == Rate()
+
+
+def test_a_wrong_instance_rate_is_located_at_the_instance(tmp_path):
+    design = DESIGN.replace("    use: lib/pi.yaml\n", "    use: lib/pi.yaml\n    rate: 3\n")
+    path = write(tmp_path, design)
+    assert errors_of(path) == [
+        f"{at(path, design, 'rate: 3', '3')}: error: 'rate' of instance 'speed' of subsystem 'pi_speed' is 3, but "
+        "a block computes at most once per sample; for every third sample write 1/3."
+    ]

@@ -23,7 +23,8 @@ from typing import Any
 from .._read import InputFileError, read_input_file
 from ..errors import DesignError, DesignErrors, Location
 from ._yaml import Node, parse_yaml
-from .schema import NAME_PATTERN, NAME_RULE, closest, describe, did_you_mean, one_of
+from .rates import EVERY_SAMPLE, Rate, check_rate
+from .schema import NAME_PATTERN, NAME_RULE, Context, closest, describe, did_you_mean, one_of
 
 __all__ = ["MAX_EXPANDED_BLOCKS", "MAX_NESTING", "UNRESOLVED", "Expansion", "QualifiedName", "expand_subsystems"]
 
@@ -38,7 +39,7 @@ UNRESOLVED = "__ugvhdl_unresolved__"
 _PARAM_REF = re.compile(r"\$([A-Za-z_][A-Za-z0-9_]*)")
 _LOCAL_REF = re.compile(r"[A-Za-z_][A-Za-z0-9_]*(\.[A-Za-z_][A-Za-z0-9_]*)?")
 _DOTTED_REF = re.compile(r"[A-Za-z_][A-Za-z0-9_]*(\.[A-Za-z_][A-Za-z0-9_]*)*")
-_INSTANCE_KEYS = ("name", "use", "inputs", "params", "description")
+_INSTANCE_KEYS = ("name", "use", "inputs", "params", "rate", "phase", "description")
 _DEFINITION_KEYS = ("description", "params", "inputs", "outputs", "blocks")
 _FILE_KEYS = ("ugvhdl", "subsystem", "subsystems", *_DEFINITION_KEYS)
 
@@ -87,6 +88,8 @@ class _Scope:
     bound: dict[str, tuple[str, Node | None] | None] = field(default_factory=dict)
     #: Inputs whose binding is being resolved (for a loop of connections that never reaches a block).
     pending: set[str] = field(default_factory=set)
+    #: The instance's own ``rate``/``phase`` (every sample by default), and where it is written.
+    rate: Rate = EVERY_SAMPLE
 
 
 class _Expander:
@@ -378,6 +381,9 @@ class _Expander:
         path = scope.prefix + name
         child = _Scope(f"{path}.", f"subsystem '{d.name}'", scope, outputs=outputs)
         label = f"instance '{path}' of subsystem '{d.name}'"
+        ctx = Context()
+        child.rate = check_rate(node.value.get("rate"), node.value.get("phase"), ctx, label)
+        self.errors += ctx.errors
         # the parameters
         values: dict[str, Node] = {}
         pnode = node.value.get("params")
@@ -627,6 +633,7 @@ class _Expander:
                         scope.prefix + nnode.value, nnode.loc, key_loc=nnode.key_loc, text=scope.prefix + nnode.value
                     )
                     name = scope.prefix + name
+            self.nest_rate(scope, b, name)
             inode = b.get("inputs")
             if inode is not None and isinstance(inode.value, dict):
                 new = copy.copy(inode)
@@ -638,6 +645,27 @@ class _Expander:
             copied.value = b
             out.append(copied)
         return out
+
+    def nest_rate(self, scope: _Scope, b: dict[str, Node], name: str) -> None:
+        """Write the rate a block of an instance computes at into the block: its own (if any) within its
+        instances' (``Rate.within``), located at the innermost instance's ``rate``. A block's own rate that is
+        wrong is left for the design's check to report."""
+        outer, s = EVERY_SAMPLE, scope
+        while s is not None:
+            if s.rate.multirate:
+                outer = s.rate.within(outer) if outer.multirate else s.rate
+            s = s.parent
+        if not outer.multirate:
+            return
+        ctx = Context()
+        own = check_rate(b.get("rate"), b.get("phase"), ctx, f"block '{name}'")
+        if ctx.errors:
+            return
+        rate = own.within(outer) if own.multirate else outer
+        loc = own.loc if own.multirate and own.loc is not None else outer.loc
+        assert loc is not None
+        b["rate"] = Node(f"1/{rate.every}", loc)
+        b["phase"] = Node(rate.phase, loc)
 
 
 @dataclass
