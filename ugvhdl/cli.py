@@ -461,6 +461,12 @@ def compare(run_a: str, run_b: str, design_path: str | None, out: str | None, fo
     "(unrolled, pipelined) or auto (the smallest that finishes within 1 % of a sample period) [the design's "
     "'architecture:', auto by default].",
 )
+@click.option(
+    "--no-explore",
+    is_flag=True,
+    help="Synthesise only the chosen architecture; by default every report also tables the others "
+    "(parallel, serial), each synthesised and timed, which doubles the synthesis work of a design with a choice.",
+)
 @_force
 def build(
     design: str,
@@ -475,6 +481,7 @@ def build(
     strobe: str,
     clock_hz: float | None,
     architecture: str | None,
+    no_explore: bool,
     force: bool,
 ) -> None:
     """Compile DESIGN: the controller core as Verilog, and per target a resource and timing report.
@@ -483,7 +490,8 @@ def build(
     OUT/DESIGN.v            the core (ports: clk, rst, start, inputs, outputs, done, waypoint, arrived)
     OUT/design.json         the resolved design: every format, the schedule, the quantised constants
     OUT/TARGET/report.json  resources (cells per primitive, LUTs, FFs, multipliers, slices, utilisation) and
-                            timing (Fmax, worst slack, worst paths mapped to design blocks and lines)
+                            timing (Fmax, worst slack, worst paths mapped to design blocks and lines),
+                            and the design space: the architectures tried, their figures, the one chosen, why
     OUT/TARGET/report.txt   the same for people, with guidance for the worst path and a delay histogram
     OUT/BOARD/              with --board: the ISE project of the board top (top.v, top.ucf, top.prj, top.xst,
                             build_top.sh), board.json, and report.json/.txt of the whole top on that device;
@@ -519,7 +527,16 @@ def build(
     folder = Path(out) if out else Path("build") / d.name
     say = _say()
     with _output(folder, "build", force, reads=(design, pins)) as tmp, _tool_errors():
-        summary = run_build(g, tmp, targets, synth=not no_synth, n_paths=paths, progress=say)
+        summary = run_build(
+            g,
+            tmp,
+            targets,
+            synth=not no_synth,
+            n_paths=paths,
+            progress=say,
+            architecture=architecture,
+            explore=not no_explore,
+        )
         if board is not None:
             from .back.board_build import board_build
 
@@ -545,9 +562,15 @@ def build(
             if t["fmax_mhz"] is not None
             else "no timed path"
         )
+        others = "".join(
+            f"; {a['architecture']}: {a['luts']} LUTs, {a['cycles_to_done']} cycles"
+            + (f", {a['fmax_mhz']:.1f} MHz" if a["fmax_mhz"] is not None else "")
+            for a in t["alternatives"]
+            if a["luts"] is not None
+        )
         click.echo(
             f"  {name}: {timing}, {t['luts']} LUTs, {t['ffs']} FFs, {t['mults']} {t['mult_unit']}, "
-            f"~{t['slices_est']} {t['packed_unit']}"
+            f"~{t['slices_est']} {t['packed_unit']}" + (f" [{t['architecture']}{others}]" if others else "")
         )
     if board is not None and bsum.get("routed") and "bitstream" in bsum and not bsum["meets_clock"]:
         click.echo(

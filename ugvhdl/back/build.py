@@ -10,11 +10,15 @@ comes with guidance. Everything written is deterministic (no dates, no paths of 
 from __future__ import annotations
 
 import json
+import os
+import textwrap
 from collections.abc import Callable, Iterator, Mapping
+from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 from typing import Any
 
 from ..ir import Graph
+from . import design_space as ds
 from .devices import device
 from .family import family
 from .synth import Netlist, resources, synthesize
@@ -132,7 +136,15 @@ def timing_lines(timing: dict[str, Any], clock_hz: float) -> list[str]:
     return lines
 
 
-def _report_text(graph: Graph, target: Target, res: dict[str, Any], timing: dict[str, Any], advice, hist: str) -> str:
+def _report_text(
+    graph: Graph,
+    target: Target,
+    res: dict[str, Any],
+    timing: dict[str, Any],
+    advice,
+    hist: str,
+    space: list[str] | None = None,
+) -> str:
     d = graph.design
     lines = [
         f"ugvhdl build report: design '{d.name}' (mission ROM '{graph.mission.name}') on {target.name}",
@@ -146,6 +158,8 @@ def _report_text(graph: Graph, target: Target, res: dict[str, Any], timing: dict
         "Timing estimate (pre-place-and-route; see docs/timing-model.md)",
         *timing_lines(timing, graph.clock_hz),
     ]
+    if space:
+        lines += ["", *space]
     over = _over_budget(graph, target)
     if over:
         lines += [
@@ -201,6 +215,22 @@ def estimate(
         yield t, net, resources(net, device(t.device)), analyze(net, t.family, t.speed, clock_period_ns, n_paths)
 
 
+def _netlists(
+    texts: list[str], top: str, families: list[str], say: Callable[[str], None]
+) -> dict[tuple[str, str], Netlist]:
+    """Each distinct Verilog text synthesised once per family. The yosys runs are independent processes, so
+    they run side by side (as many as there are cores): exploring the design space costs little wall time
+    where the machine has the cores for it."""
+    jobs = [(v, f) for v in dict.fromkeys(texts) for f in families]
+    n = len(dict.fromkeys(texts))
+    for f in families:
+        say(f"synthesising for {f} (yosys {family(f).synth_pass})" + (f", {n} architectures" if n > 1 else ""))
+    workers = max(1, min(len(jobs), os.cpu_count() or 1))
+    with ThreadPoolExecutor(max_workers=workers) as pool:
+        nets = list(pool.map(lambda job: synthesize(job[0], top, job[1]), jobs))
+    return dict(zip(jobs, nets, strict=True))
+
+
 def build(
     graph: Graph,
     out: Path,
@@ -209,8 +239,16 @@ def build(
     synth: bool = True,
     n_paths: int = 10,
     progress: Callable[[str], None] | None = None,
+    architecture: str | None = None,
+    explore: bool = True,
 ) -> dict[str, Any]:
-    """Write the build into the (empty, temporary) folder ``out``; returns a summary per target."""
+    """Write the build into the (empty, temporary) folder ``out``; returns a summary per target.
+
+    ``architecture`` is the override ``graph`` was built with (``build --architecture``), for the report's
+    sentence on why it has its forms. With ``explore``, the other architectures of the design
+    (:mod:`.design_space`) are synthesised and timed too and tabled in every target's report; only ``graph``'s
+    Verilog is written.
+    """
     say = progress or (lambda _m: None)
     d = graph.design
     name = d.name
@@ -223,13 +261,53 @@ def build(
     if not synth:
         return summary
     period = 1e9 / graph.clock_hz
-    for t, net, res, rep in estimate(verilog, name, targets, period, n_paths, say):
+    if explore:
+        say("elaborating the other architectures")
+    cands = ds.candidates(graph, explore)
+    texts = {id(c): verilog if c.chosen else controller_verilog(c.graph, name) for c in cands if c.graph is not None}
+    families = list(dict.fromkeys(TARGETS[t].family for t in targets))
+    nets = _netlists(list(texts.values()), name, families, say)
+    reason = ds.choice_reason(graph, architecture, cands)
+    chosen_rep: dict[str, tuple[Netlist, dict[str, Any], TimingReport]] = {}
+    timed: dict[tuple[str, str], tuple[dict[str, Any], TimingReport]] = {}
+    for tname in targets:
+        t = TARGETS[tname]
+        say(f"timing estimate for {t.name}")
+        for c in cands:
+            if c.graph is None:
+                continue
+            net = nets[(texts[id(c)], t.family)]
+            key = (texts[id(c)], t.name)
+            if key not in timed:
+                timed[key] = resources(net, device(t.device)), analyze(net, t.family, t.speed, period, n_paths)
+            res, rep = timed[key]
+            j = rep.to_json()  # the figures as the report gives them (rounded)
+            c.results[t.name] = {
+                **resource_summary(res),
+                "fmax_mhz": j["fmax_mhz"],
+                "worst_slack_ns": j["worst_slack_ns"],
+                "meets_clock": rep.worst_slack_ns is not None and rep.worst_slack_ns >= 0,
+            }
+            if c.chosen:
+                chosen_rep[t.name] = net, res, rep
+    for tname in targets:
+        t = TARGETS[tname]
+        net, res, rep = chosen_rep[t.name]
         timing = timing_json(graph, rep, net)
         advice = advise(rep.paths[0], block_of(graph, net), clock_period_ns=period) if rep.paths else None
         folder = out / t.name
         folder.mkdir()
         hist = histogram_text(rep)
         histogram_png(rep, folder / "timing_histogram.png")
+        fam = family(t.family)
+        note = ds.target_note(cands, t.name)
+        space = [
+            "Design space: the architectures tried (* the one built)"
+            + ("" if explore or not ds.forms_of(graph) else "; with --no-explore, no other"),
+            *ds.table_lines(cands, t.name, fam.mult_unit, fam.packed_unit),
+            *ds.reason_lines(next(c.label for c in cands if c.chosen), reason),
+            *(textwrap.wrap(note, 112, initial_indent="  ", subsequent_indent="    ") if note else []),
+        ]
         report = {
             "target": t.to_json(),
             "design": name,
@@ -240,14 +318,19 @@ def build(
             "timing": timing,
             "guidance": advice.to_json() if advice else None,
             "blocks": sorted(graph.blocks),
+            "design_space": [ds.row_json(c, t.name) for c in cands],
+            "design_space_reason": reason,
+            "design_space_explored": explore,
         }
         (folder / "report.json").write_text(json.dumps(report, indent=2, sort_keys=True) + "\n")
-        (folder / "report.txt").write_text(_report_text(graph, t, res, timing, advice, hist))
+        (folder / "report.txt").write_text(_report_text(graph, t, res, timing, advice, hist, space))
         (folder / "synth.log").write_text(net.log)
         summary["targets"][t.name] = {
             "fmax_mhz": timing["fmax_mhz"],
             "worst_slack_ns": timing["worst_slack_ns"],
             "meets_clock": timing["meets_clock"],
             **resource_summary(res),
+            "architecture": next(c.label for c in cands if c.chosen),
+            "alternatives": [ds.row_json(c, t.name) for c in cands if not c.chosen],
         }
     return summary

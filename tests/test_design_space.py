@@ -1,0 +1,211 @@
+"""The design-space report of ``ugvhdl build``: every architecture tried, its figures, the one chosen and why.
+
+Built into tmp_path from a small design (``tests/data/bearing_only.yaml``: one short CORDIC, one target) and
+checked on the files, as LiteX tests its builds; the choices of mixed designs are checked without synthesis.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+from click.testing import CliRunner
+
+from ugvhdl.back import design_space as ds
+from ugvhdl.cli import cli
+from ugvhdl.ir import build_graph
+from ugvhdl.spec import load_design
+
+DATA = Path(__file__).parent / "data"
+SMALL = DATA / "bearing_only.yaml"
+TARGET = "xc2vp30-7"
+
+
+def auto_reason(cycles: int, blocks: str = "'bearing'") -> str:
+    """What the report says when auto took the serial CORDIC, the word for word sentence (its cycles and their
+    share of the 10^7 cycles of a 0.1 s sample at 100 MHz are the schedule's, so they come from the report)."""
+    return (
+        f"With 'architecture: auto', {blocks} gets its smallest form (serial): the controller then takes {cycles} "
+        f"cycles from start to done, {ds._pct(cycles / 10**7)} of the sample period, within the 1 % (100000 "
+        "cycles) that auto allows."
+    )
+
+
+OVERRIDE_REASON = (
+    "--architecture parallel asks for the parallel form of every block that has a choice ('bearing'), over what "
+    "the design asks for."
+)
+
+
+def _build(out: Path, design: Path = SMALL, *extra: str) -> dict:
+    res = CliRunner().invoke(cli, ["build", str(design), "-t", TARGET, "--out", str(out), *extra])
+    assert res.exit_code == 0, res.output
+    return json.loads((out / TARGET / "report.json").read_text())
+
+
+@pytest.fixture(scope="module")
+def builds(tmp_path_factory):
+    base = tmp_path_factory.mktemp("space")
+    return {
+        "auto": _build(base / "auto"),
+        "parallel": _build(base / "parallel", SMALL, "--architecture", "parallel"),
+        "base": base,
+    }
+
+
+def _reason(text: str, label: str) -> str:
+    """The reason paragraph of a report.txt (its wrapped lines joined)."""
+    lines = text.split(f"  Why {label}: ")[1].splitlines()
+    para = [lines[0]]
+    for line in lines[1:]:
+        if not line.startswith("    "):
+            break
+        para.append(line)
+    return " ".join(" ".join(para).split())
+
+
+def _rows(report: dict) -> dict[str, dict]:
+    return {r["architecture"]: r for r in report["design_space"]}
+
+
+def _main(report: dict) -> dict:
+    """The report's main figures in the design_space fields."""
+    res, t = report["resources"], report["timing"]
+    return {
+        "luts": res["luts"],
+        "ffs": res["ffs"],
+        "mults": res["mults"],
+        "slices_est": res["slices_est"],
+        "fmax_mhz": t["fmax_mhz"],
+        "worst_slack_ns": t["worst_slack_ns"],
+        "meets_clock": t["meets_clock"],
+        "cycles_to_done": report["latency_cycles"],
+    }
+
+
+def _pick(row: dict) -> dict:
+    return {k: row[k] for k in _main({"resources": row, "timing": row, "latency_cycles": row["cycles_to_done"]})}
+
+
+def test_table_lists_both_candidates_consistent_with_their_own_builds(builds):
+    auto, par = _rows(builds["auto"]), _rows(builds["parallel"])
+    assert list(auto) == ["parallel", "serial"] == list(par)
+    # each row is what that architecture's own build reports as its main figures
+    assert _pick(auto["serial"]) == _main(builds["auto"])
+    assert _pick(auto["parallel"]) == _main(builds["parallel"])
+    assert _pick(par["serial"]) == _main(builds["auto"])
+    # and the two are really different controllers
+    assert auto["parallel"]["cycles_to_done"] < auto["serial"]["cycles_to_done"]
+    assert auto["parallel"]["luts"] != auto["serial"]["luts"]
+    for r in auto.values():
+        assert r["blocks"] == {"bearing": r["architecture"]}
+        assert r["sample_share"] == r["cycles_to_done"] / r["cycles_per_sample"]
+        assert r["mult_unit"] == "MULT18X18" and r["packed_unit"] == "slices" and r["error"] is None
+
+
+def test_chosen_row_and_reason(builds):
+    auto, par = _rows(builds["auto"]), _rows(builds["parallel"])
+    assert [a for a, r in auto.items() if r["chosen"]] == ["serial"]
+    assert [a for a, r in par.items() if r["chosen"]] == ["parallel"]
+    auto_text = auto_reason(builds["auto"]["latency_cycles"])
+    assert builds["auto"]["design_space_reason"] == auto_text
+    assert builds["parallel"]["design_space_reason"] == OVERRIDE_REASON
+    text = (builds["base"] / "auto" / TARGET / "report.txt").read_text()
+    r = auto["serial"]
+    row = next(line for line in text.splitlines() if line.startswith("  * serial"))
+    assert row.split()[2:10] == [
+        str(r["luts"]),
+        str(r["ffs"]),
+        str(r["mults"]),
+        str(r["slices_est"]),
+        f"{r['fmax_mhz']:.1f}",
+        f"{r['worst_slack_ns']:+.3f}",
+        str(r["cycles_to_done"]),
+        ds._pct(r["sample_share"]).split()[0],
+    ]
+    assert "    parallel " in text
+    assert _reason(text, "serial") == auto_text
+    ptext = (builds["base"] / "parallel" / TARGET / "report.txt").read_text()
+    assert _reason(ptext, "parallel") == OVERRIDE_REASON
+    # the parallel build says what the table shows: serial is the smaller one
+    serial = _rows(builds["parallel"])["serial"]
+    assert f"  On this target, serial takes fewer LUTs ({serial['luts']} against {par['parallel']['luts']})." in ptext
+    # only the chosen design's Verilog is written
+    files = sorted(p.name for p in (builds["base"] / "auto").iterdir())
+    assert files == [".ugvhdl-output.json", "bearing_only.v", "design.json", TARGET]
+
+
+def test_build_is_deterministic(builds, tmp_path):
+    _build(tmp_path / "again")
+    for name in ("report.json", "report.txt", "timing_histogram.png"):
+        assert (tmp_path / "again" / TARGET / name).read_bytes() == (
+            builds["base"] / "auto" / TARGET / name
+        ).read_bytes()
+    assert (tmp_path / "again" / "bearing_only.v").read_bytes() == (
+        builds["base"] / "auto" / "bearing_only.v"
+    ).read_bytes()
+
+
+def test_design_without_choices_has_one_row(tmp_path):
+    report = _build(tmp_path / "yaw", DATA / "yaw_damper.yaml")
+    (row,) = report["design_space"]
+    assert row["architecture"] == "single" and row["chosen"] and row["blocks"] == {}
+    assert _pick(row) == _main(report)
+    assert report["design_space_reason"] == (
+        "No block of the design has a choice of hardware form, so there is one candidate."
+    )
+
+
+def _design(tmp_path: Path, text: str) -> Path:
+    path = tmp_path / "d.yaml"
+    path.write_text(text)
+    return path
+
+
+SECOND = """  - name: again
+    type: atan2
+    inputs: {y: x, x: y}
+    format: angle
+    iterations: 6
+    width: 14
+    architecture: parallel
+"""
+
+
+def test_mixed_choice_is_a_third_candidate(tmp_path):
+    text = SMALL.read_text() + SECOND
+    g = build_graph(load_design(_design(tmp_path, text)), targets=(TARGET,))
+    cands = ds.candidates(g)
+    assert [c.label for c in cands] == ["parallel", "serial", "mixed"]
+    assert [c.chosen for c in cands] == [False, False, True]
+    assert cands[2].forms == {"bearing": "serial", "again": "parallel"}
+    assert all(c.graph is not None for c in cands)
+    line = next(i for i, t in enumerate(text.splitlines(), 1) if "architecture: parallel" in t)
+    auto = auto_reason(g.cycles_to_done)
+    assert ds.choice_reason(g, None, cands) == (
+        f"Block 'again' asks for parallel itself ('architecture: parallel', line {line}); {auto[0].lower()}{auto[1:]}"
+    )
+    assert [c.label for c in ds.candidates(g, explore=False)] == ["mixed"]
+    # the override makes every block parallel: the parallel candidate is the chosen one, and no third
+    gp = build_graph(load_design(_design(tmp_path, text)), targets=(TARGET,), architecture="parallel")
+    assert [(c.label, c.chosen) for c in ds.candidates(gp)] == [("parallel", True), ("serial", False)]
+
+
+def test_design_key_and_fastest_form_reasons(tmp_path):
+    text = SMALL.read_text().replace("sample_period: 0.1", "sample_period: 0.1\narchitecture: parallel")
+    g = build_graph(load_design(_design(tmp_path, text)))
+    assert ds.choice_reason(g, None, ds.candidates(g)) == (
+        "The design asks for parallel ('architecture: parallel', line 7) for 'bearing'."
+    )
+    # a clock so slow that the serial CORDIC takes more than 1 % of the sample: auto takes the parallel one
+    slow = SMALL.read_text().replace("clock_hz: 100_000_000", "clock_hz: 2_000")
+    g = build_graph(load_design(_design(tmp_path, slow)))
+    cands = ds.candidates(g)
+    assert [(c.label, c.chosen) for c in cands] == [("parallel", True), ("serial", False)]
+    assert ds.choice_reason(g, None, cands) == (
+        "With 'architecture: auto', 'bearing' gets its fastest form (parallel): its smallest would make the "
+        "controller take more than the 1 % (2 cycles) of the sample period that auto allows "
+        f"({cands[1].graph.cycles_to_done} cycles with every block serial); it now takes {g.cycles_to_done} cycles."
+    )
+    assert cands[1].graph.cycles_to_done > 2
