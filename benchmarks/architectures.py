@@ -66,7 +66,7 @@ def measure(architecture: str, targets: tuple[str, ...], whole: bool = True) -> 
         if whole:
             out = Path(tmp) / "build"
             out.mkdir()
-            for tname, s in build(g, out, targets)["targets"].items():
+            for tname, s in build(g, out, targets, explore=False)["targets"].items():
                 row["design"][tname] = (s["luts"], s["ffs"], s["fmax_mhz"])
     return row
 

@@ -340,7 +340,9 @@ def test_cli_build_board_mistakes(args, code, text, tmp_path, monkeypatch):
 def test_cli_build_board_with_reports(name, tmp_path):
     out = tmp_path / "b"
     target = TARGET_OF[name]
-    res = CliRunner().invoke(cli, ["build", DESIGN, "--board", name, "--target", target, "--out", str(out)])
+    res = CliRunner().invoke(
+        cli, ["build", DESIGN, "--board", name, "--target", target, "--out", str(out), "--no-explore"]
+    )
     assert res.exit_code == 0, res.output
     assert (out / target / "report.json").is_file()  # the core's report for the board's device
     rep = json.loads((out / name / "report.json").read_text())

@@ -23,7 +23,7 @@ TARGETS = ("xc2vp30-7", "xc3s1400an-4")
 
 
 def _build(out: Path, *extra: str) -> None:
-    args = ["build", "designs/rc_truck.yaml", "--out", str(out)]
+    args = ["build", "designs/rc_truck.yaml", "--out", str(out), "--no-explore"]  # tests/test_design_space.py
     for t in TARGETS:
         args += ["--target", t]
     result = CliRunner().invoke(cli, args + list(extra))

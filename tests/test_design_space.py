@@ -38,9 +38,14 @@ OVERRIDE_REASON = (
 )
 
 
+#: What each build printed, by its output folder.
+STDOUT: dict[Path, str] = {}
+
+
 def _build(out: Path, design: Path = SMALL, *extra: str) -> dict:
     res = CliRunner().invoke(cli, ["build", str(design), "-t", TARGET, "--out", str(out), *extra])
     assert res.exit_code == 0, res.output
+    STDOUT[out] = res.output
     return json.loads((out / TARGET / "report.json").read_text())
 
 
@@ -131,6 +136,12 @@ def test_chosen_row_and_reason(builds):
     # the parallel build says what the table shows: serial is the smaller one
     serial = _rows(builds["parallel"])["serial"]
     assert f"  On this target, serial takes fewer LUTs ({serial['luts']} against {par['parallel']['luts']})." in ptext
+    # the summary line names the alternative briefly
+    p = auto["parallel"]
+    line = next(x for x in STDOUT[builds["base"] / "auto"].splitlines() if x.startswith(f"  {TARGET}:"))
+    assert line.endswith(
+        f" [serial; parallel: {p['luts']} LUTs, {p['cycles_to_done']} cycles, {p['fmax_mhz']:.1f} MHz]"
+    )
     # only the chosen design's Verilog is written
     files = sorted(p.name for p in (builds["base"] / "auto").iterdir())
     assert files == [".ugvhdl-output.json", "bearing_only.v", "design.json", TARGET]
@@ -209,3 +220,15 @@ def test_design_key_and_fastest_form_reasons(tmp_path):
         f"({cands[1].graph.cycles_to_done} cycles with every block serial); it now takes {g.cycles_to_done} cycles."
     )
     assert cands[1].graph.cycles_to_done > 2
+
+
+def test_no_explore_builds_the_chosen_one_only(builds, tmp_path):
+    report = _build(tmp_path / "one", SMALL, "--no-explore")
+    (row,) = report["design_space"]
+    assert row["architecture"] == "serial" and row["chosen"] and not report["design_space_explored"]
+    assert row == _rows(builds["auto"])["serial"]
+    assert {k: v for k, v in report.items() if not k.startswith("design_space")} == {
+        k: v for k, v in builds["auto"].items() if not k.startswith("design_space")
+    }
+    text = (tmp_path / "one" / TARGET / "report.txt").read_text()
+    assert "Design space: only the one built (--no-explore)" in text and "    parallel " not in text

@@ -296,7 +296,8 @@ def test_open_board_project_without_synthesis(tmp_path):
 
 
 def _board(design: str, board: str, out: Path, *extra: str):
-    return CliRunner().invoke(cli, ["build", design, "--board", board, "-t", "xc2vp30-7", "--out", str(out), *extra])
+    args = ["build", design, "--board", board, "-t", "xc2vp30-7", "--out", str(out), "--no-explore", *extra]
+    return CliRunner().invoke(cli, args)
 
 
 @pytest.mark.slow(minutes=7)

@@ -193,7 +193,7 @@ def test_sign_tests_are_the_sign_bit_in_hardware():
 @pytest.mark.slow(minutes=2)
 def test_the_thesis_design_meets_100_mhz_on_every_default_target(tmp_path):
     out = tmp_path / "rc_truck"
-    result = CliRunner().invoke(cli, ["build", "designs/rc_truck.yaml", "--out", str(out)])
+    result = CliRunner().invoke(cli, ["build", "designs/rc_truck.yaml", "--out", str(out), "--no-explore"])
     assert result.exit_code == 0, result.output
     design = json.loads((out / "design.json").read_text())
     assert design["graph"]["scheduled_for"] == list(DEFAULT_TARGETS)

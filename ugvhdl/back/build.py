@@ -225,9 +225,12 @@ def _netlists(
     n = len(dict.fromkeys(texts))
     for f in families:
         say(f"synthesising for {f} (yosys {family(f).synth_pass})" + (f", {n} architectures" if n > 1 else ""))
-    workers = max(1, min(len(jobs), os.cpu_count() or 1))
-    with ThreadPoolExecutor(max_workers=workers) as pool:
-        nets = list(pool.map(lambda job: synthesize(job[0], top, job[1]), jobs))
+    pool = ThreadPoolExecutor(max_workers=max(1, min(len(jobs), os.cpu_count() or 1)))
+    try:
+        futures = [pool.submit(synthesize, v, top, f) for v, f in jobs]
+        nets = [f.result() for f in futures]
+    finally:  # a failure or an interrupt starts no further yosys run
+        pool.shutdown(wait=True, cancel_futures=True)
     return dict(zip(jobs, nets, strict=True))
 
 
@@ -303,7 +306,8 @@ def build(
         note = ds.target_note(cands, t.name)
         space = [
             "Design space: the architectures tried (* the one built)"
-            + ("" if explore or not ds.forms_of(graph) else "; with --no-explore, no other"),
+            if explore or not ds.forms_of(graph)
+            else "Design space: only the one built (--no-explore)",
             *ds.table_lines(cands, t.name, fam.mult_unit, fam.packed_unit),
             *ds.reason_lines(next(c.label for c in cands if c.chosen), reason),
             *(textwrap.wrap(note, 112, initial_indent="  ", subsequent_indent="    ") if note else []),
