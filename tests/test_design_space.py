@@ -232,3 +232,26 @@ def test_no_explore_builds_the_chosen_one_only(builds, tmp_path):
     }
     text = (tmp_path / "one" / TARGET / "report.txt").read_text()
     assert "Design space: only the one built (--no-explore)" in text and "    parallel " not in text
+
+
+def test_a_candidate_that_does_not_fit_the_sample_is_listed_with_its_error(tmp_path):
+    # 10 cycles per sample: the serial CORDIC does not fit, auto takes the parallel one (3 cycles at 1 kHz)
+    text = SMALL.read_text().replace("clock_hz: 100_000_000", "clock_hz: 1_000")
+    g = build_graph(load_design(_design(tmp_path, text.replace("sample_period: 0.1", "sample_period: 0.01"))))
+    par, ser = ds.candidates(g)
+    assert par.chosen and par.graph is g and ser.graph is None
+    need = ser_cycles(text, tmp_path)
+    assert need > 10
+    assert ser.error == (
+        f"the controller needs {need} clock cycles from start to done, but a sample period of 0.01 s at 1000 Hz "
+        "has only 10."
+    )
+    row = ds.row_json(ser, TARGET)
+    assert row["architecture"] == "serial" and row["luts"] is None and row["cycles_to_done"] is None
+    assert f"    serial       not built: {ser.error}" in ds.table_lines([par, ser], TARGET, "MULT18X18", "slices")
+    assert "more than the 1 % (0.1 cycles) of the sample period" in ds.choice_reason(g, None, [par, ser])
+
+
+def ser_cycles(text: str, tmp_path: Path) -> int:
+    """The serial CORDIC's cycles at the design's clock (its 0.1 s sample is long enough for them)."""
+    return build_graph(load_design(_design(tmp_path, text)), architecture="serial").cycles_to_done

@@ -143,7 +143,8 @@ def choice_reason(graph: Graph, architecture: str | None, cands: list[Candidate]
         first = graph.blocks[autos[0]]
         smallest = all(graph.blocks[n].architecture == graph.blocks[n].ARCHITECTURES[0] for n in autos)
         got = "/".join(sorted({graph.blocks[n].architecture or "" for n in autos}))
-        budget = round(AUTO_CYCLE_SHARE * graph.cycles_per_sample)
+        share = AUTO_CYCLE_SHARE * graph.cycles_per_sample
+        budget = str(int(share)) if share == int(share) else f"{share:g}"
         if smallest:
             parts.append(
                 f"with 'architecture: auto', {names} gets its smallest form ({got}): the controller then takes "
