@@ -159,13 +159,22 @@ def test_build_is_deterministic(builds, tmp_path):
 
 
 def test_design_without_choices_has_one_row(tmp_path):
-    report = _build(tmp_path / "yaw", DATA / "yaw_damper.yaml")
+    # the bearing design with a P controller on x instead of its CORDIC: no block has a choice
+    text = SMALL.read_text().replace(
+        "    type: atan2\n    inputs: {y: y, x: x}\n    format: angle\n    iterations: 6\n    width: 14\n",
+        "    type: p_controller\n"
+        "    inputs: {in: {from: x, format: angle, rounding: truncate, overflow: saturate}}\n"
+        "    format: angle\n    kp: 0.25\n    limit: 30 deg\n",
+    )
+    assert "atan2" not in text
+    report = _build(tmp_path / "one", _design(tmp_path, text))
     (row,) = report["design_space"]
     assert row["architecture"] == "single" and row["chosen"] and row["blocks"] == {}
     assert _pick(row) == _main(report)
     assert report["design_space_reason"] == (
         "No block of the design has a choice of hardware form, so there is one candidate."
     )
+    assert report["design_space_explored"]
 
 
 def _design(tmp_path: Path, text: str) -> Path:
