@@ -70,9 +70,14 @@ def candidates(graph: Graph, explore: bool = True) -> list[Candidate]:
     if not explore or not chosen_forms:
         return [chosen]
     out: list[Candidate] = []
+
+    def add(c: Candidate) -> None:
+        if c.error is not None or not any(o.forms == c.forms for o in out):
+            out.append(c)
+
     for arch in EXPLORED:
         if all(f == arch for f in chosen_forms.values()):
-            out.append(chosen)
+            add(chosen)
             continue
         try:
             g = build_graph(
@@ -89,7 +94,8 @@ def candidates(graph: Graph, explore: bool = True) -> list[Candidate]:
         except DesignError as exc:
             out.append(Candidate(arch, dict.fromkeys(chosen_forms, arch), False, error=exc.message))
             continue
-        out.append(Candidate(_label(forms_of(g)), forms_of(g), False, g))
+        forms = forms_of(g)  # a block without the asked form gets its fastest: two asks may give one controller
+        add(chosen if forms == chosen_forms else Candidate(_label(forms), forms, False, g))
     if not any(c is chosen for c in out):
         out.append(chosen)
     return out
