@@ -465,7 +465,7 @@ def compare(run_a: str, run_b: str, design_path: str | None, out: str | None, fo
     "--no-explore",
     is_flag=True,
     help="Synthesise only the chosen architecture; by default every report also tables the others "
-    "(parallel, serial), each synthesised and timed: for the thesis design 2.4 times the synthesis work.",
+    "(parallel, serial), each synthesised and timed: for the thesis design more than twice the synthesis work.",
 )
 @_force
 def build(
