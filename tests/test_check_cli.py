@@ -67,8 +67,8 @@ def test_graph_errors_are_printed_too(tmp_path):
     assert result.exit_code == 1
     assert result.stderr.splitlines() == [
         f"{path}:{line}:{col}: error: combinational loop through the blocks heading_error -> bearing -> "
-        "heading_error; connections must not form a loop, not even through a block with state (feedback lives "
-        "inside blocks, such as the integral of a PI controller).",
+        "heading_error; connections may form a loop only through an output that holds state from the previous "
+        "sample (a delay, an integrator with integration: forward), and this one passes through none.",
         "1 error found.",
     ]
 

@@ -90,6 +90,21 @@ CONFIGS = [
         | {"state_format": "s40.28", "coef_format": "s32.28"},  # (s24.20: 0.18 off, coefficient quantisation)
         {"in": S24},
     ),
+    ("tf-z-df1", "discrete_tf", {"format": "s24.12", "num": [0.2, 0.1], "den": [1, -0.7], "form": "df1"}, {"in": S24}),
+    (
+        "tf-s-tustin-df1",
+        "discrete_tf",
+        {"format": "s24.12", "num": [1, 2], "den": [1, 1, 4], "domain": "s", "method": "tustin", "form": "df1"}
+        | {"state_format": "s32.20", "rounding": "round"},
+        {"in": S24},
+    ),
+    (
+        "tf-s-zoh-4th-order-df1",
+        "discrete_tf",
+        {"format": "s24.12", "num": [2, 1], "den": [1, 4, 6, 4, 1], "domain": "s", "method": "zoh", "form": "df1"}
+        | {"state_format": "s40.28", "coef_format": "s32.28"},
+        {"in": S24},
+    ),
 ]
 
 
@@ -233,7 +248,8 @@ def test_the_transfer_function_stays_within_its_bound(type_, params, fmts):
     x = np.round(rng.uniform(-50.0, 50.0, 1500) * 2**12).astype(np.int64)
     err = _errors(block, {"in": x})
     bound = block.error_bound(50.0)
-    # measured: 0.0090 <= 0.031, 0.0016 <= 0.0029, 0.0078 <= 0.076, 4th order 0.0010 <= 0.0050
+    # measured: 0.0090 <= 0.031, 0.0016 <= 0.0029, 0.0078 <= 0.076, 4th order 0.0010 <= 0.0050; direct form I:
+    # 0.0011 <= 0.0021, 0.0088 <= 0.031, 4th order 0.00094 <= 0.0049
     assert 0 < err.max() <= bound < 0.1
 
 

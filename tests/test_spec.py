@@ -717,8 +717,8 @@ CASES = [
         [("inputs: {y: dy, x: dx}", "inputs: {y: §heading_error, x: dx}")],
         [
             "{0}: error: combinational loop through the blocks heading_error -> bearing -> heading_error; "
-            "connections must not form a loop, not even through a block with state (feedback lives inside blocks, "
-            "such as the integral of a PI controller)."
+            "connections may form a loop only through an output that holds state from the previous sample (a delay, "
+            "an integrator with integration: forward), and this one passes through none."
         ],
         True,
     ),
@@ -730,8 +730,8 @@ CASES = [
         ],
         [
             "{0}: error: combinational loop through the blocks heading_error -> dx -> bearing -> heading_error; "
-            "connections must not form a loop, not even through a block with state (feedback lives inside blocks, "
-            "such as the integral of a PI controller)."
+            "connections may form a loop only through an output that holds state from the previous sample (a delay, "
+            "an integrator with integration: forward), and this one passes through none."
         ],
         True,
     ),
@@ -743,8 +743,8 @@ CASES = [
         ],
         [
             "{0}: error: combinational loop through the blocks speed_error -> speed_ctl -> speed_error; "
-            "connections must not form a loop, not even through a block with state (feedback lives inside blocks, "
-            "such as the integral of a PI controller)."
+            "connections may form a loop only through an output that holds state from the previous sample (a delay, "
+            "an integrator with integration: forward), and this one passes through none."
         ],
         True,
     ),

@@ -322,6 +322,15 @@ class Block(ABC):
         return {s.name: s.fmt for s in self.datapath.states.values()}
 
     @property
+    def registered_outputs(self) -> dict[str, str]:
+        """Outputs read straight from a state register (port -> state): they depend on no input of the same
+        sample, so they are known at its start (a delay line's end, a forward integrator's sum). A connection
+        from one is a source for the block order and the schedule, so a feedback loop may pass through it; the
+        controller latches them from the state at ``start`` (:func:`~ugvhdl.ops.emit`'s ``begin``)."""
+        dp = self.datapath
+        return {p: o.attrs["state"] for p, o in dp.outputs.items() if o.kind == "state"}
+
+    @property
     def latency(self) -> int:
         """Cycles from the block's (registered) inputs to its registered outputs."""
         return self.schedule.latency
@@ -361,11 +370,17 @@ class Block(ABC):
         return outs, {"_n": n, **new}
 
     def elaborate(
-        self, m: Module, ins: Mapping[str, FixedValue], valid: Value, ready: Value | None = None
+        self,
+        m: Module,
+        ins: Mapping[str, FixedValue],
+        valid: Value,
+        ready: Value | None = None,
+        begin: Value | None = None,
     ) -> tuple[dict[str, FixedValue], dict[str, Value]]:
         """Build the hardware; returns the outputs (``latency`` cycles after ``ins``) and the state registers.
-        ``ready`` is driven high in the cycle the outputs are there."""
-        return emit(m, self.datapath, self.schedule, ins, valid, ready)
+        ``ready`` is driven high in the cycle the outputs are there. With ``begin`` (high in the cycle before a
+        sample's first), the :attr:`registered_outputs` are loaded from their state then and hold for the sample."""
+        return emit(m, self.datapath, self.schedule, ins, valid, ready, begin)
 
 
 def _batch_size(ins: Signals, state: Signals) -> int:

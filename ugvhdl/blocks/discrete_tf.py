@@ -1,4 +1,4 @@
-"""Discrete transfer function in direct form II transposed (Simulink's Discrete Transfer Fcn).
+"""Discrete transfer function in direct form II transposed (Simulink's Discrete Transfer Fcn) or direct form I.
 
 The design gives ``num``/``den`` as coefficients of descending powers: of ``z`` (``domain: z``, the default;
 ``den[0]`` is normalised to 1) or of ``s`` (``domain: s``), a continuous transfer function that is
@@ -22,12 +22,22 @@ The ``y`` fed back is rounded into ``state_format``, not into ``format``: a low-
 amplifies an error in its fed-back output by up to its DC gain of ``1/A(1)``, so the feedback keeps the states'
 precision (with the default ``state_format``, the output's format, the two are one).
 
+``form: df1`` (direct form I) keeps the last ``N`` inputs (in ``format``, exact) and the last ``N`` outputs
+(rounded into ``state_format``, saturating) and sums every product at full precision::
+
+    y_full = b0·x + b1·x[n−1] + … − a1·y[n−1] − …     (y: y_full rounded into ``format``, saturating)
+
+so there is one rounding per sample, where ``y`` is fed back, instead of one per state; it costs ``N`` more
+registers (the input's delay line). It is the filter a design builds from ``gain``, ``add`` and ``delay`` blocks
+(with the add's output in ``format``): the two give the same bits.
+
 Error bound vs the float model with the unquantised coefficients (:meth:`DiscreteTF.error_bound`), for
 inputs ``|x| <= X`` and a stable filter: ``|y_fixed − y_float| <= ‖h − h_q‖₁·X + q_y + q_s·(‖g_y‖₁ + Σ‖g_i‖₁)``,
 where ``h``/``h_q`` are the impulse responses with the exact and the quantised coefficients, ``g_y``/``g_i``
 those from a rounding error injected into the fed-back ``y``/into state ``i`` to the output (the norms summed over 4096
 samples, far beyond the decay of a filter whose poles lie inside |z| < 0.998), and ``q`` is one LSB of the
-format (``truncate``) or half of one (``round``, ``convergent``). Overflow (saturation) is outside the bound.
+format (``truncate``) or half of one (``round``, ``convergent``). In direct form I, with no rounding inside the
+states, the bound is ``‖h − h_q‖₁·X + q_y + q_s·‖g_y‖₁``. Overflow (saturation) is outside the bound.
 """
 
 from __future__ import annotations
@@ -124,6 +134,7 @@ class DiscreteTF(Block):
         "state_format": FormatRef(required=False, default=None),
         "coef_format": FormatRef(required=False, default=None),
         "rounding": Choice(*(r.value for r in Rounding), default="truncate"),
+        "form": Choice("df2t", "df1", default="df2t"),
     }
     INPUT_FORMAT_PARAM = "format"
     IMPLICIT_FORMATS = {"state_format": "format"}
@@ -219,10 +230,50 @@ class DiscreteTF(Block):
         n = len(self.den) - 1
         coef = np.sum(np.abs(self._response(False, "x") - self._response(True, "x"))) * x_max
         rnd = self._q(self.p["format"]) + self._q(self.state_fmt) * np.sum(np.abs(self._response(True, "y")))
-        rnd += self._q(self.state_fmt) * sum(np.sum(np.abs(self._response(True, str(i)))) for i in range(1, n + 1))
+        if self.p["form"] == "df2t":  # direct form I rounds nowhere else
+            rnd += self._q(self.state_fmt) * sum(np.sum(np.abs(self._response(True, str(i)))) for i in range(1, n + 1))
         return float(coef + rnd)
 
     def build(self, dp, ins):
+        if self.p["form"] == "df1":
+            self._build_df1(dp, ins)
+        else:
+            self._build_df2t(dp, ins)
+
+    def _build_df1(self, dp, ins):
+        """Direct form I: delay lines of the input (``x1``…, exact) and of the fed-back output (``y1``…), one
+        sum at full precision; a delay line is as long as the last nonzero coefficient that reads it."""
+        fmt, sf, rnd, x = self.p["format"], self.state_fmt, Rounding(self.p["rounding"]), ins["in"]
+        n = len(self.den) - 1
+        nb = max((i for i in range(1, n + 1) if f"b{i}" in self.constants), default=0)
+        na = max((i for i in range(1, n + 1) if f"a{i}" in self.constants), default=0)
+        xs = [dp.state(f"x{i}", fmt) for i in range(1, nb + 1)]
+        ys = [dp.state(f"y{i}", sf) for i in range(1, na + 1)]
+        acc = None
+        for i, v in enumerate([x, *xs]):
+            if f"b{i}" in self.constants:
+                t = (v * self.const(dp, f"b{i}")).named(f"b{i}_term")
+                acc = t if acc is None else acc + t
+        for i, v in enumerate(ys, start=1):
+            if f"a{i}" in self.constants:
+                t = (v * self.const(dp, f"a{i}")).named(f"a{i}_term")
+                acc = -t if acc is None else acc - t
+        y_full = (acc if acc is not None else dp.const(0, sf)).named("y_full")
+        dp.count(f"{self.name}.out", y_full.overflows(fmt, rnd))
+        y = y_full.resize(fmt, rnd, Overflow.SATURATE).named("y")
+        dp.output("out", y)
+        if ys:
+            if y_full.format != sf:
+                dp.count(f"{self.name}.y", y_full.overflows(sf, rnd))
+            dp.update("y1", y_full.resize(sf, rnd, Overflow.SATURATE).named("y_fed"))
+        for i in range(1, na):
+            dp.update(f"y{i + 1}", ys[i - 1])
+        if xs:
+            dp.update("x1", x)
+        for i in range(1, nb):
+            dp.update(f"x{i + 1}", xs[i - 1])
+
+    def _build_df2t(self, dp, ins):
         fmt, sf, rnd, x = self.p["format"], self.state_fmt, Rounding(self.p["rounding"]), ins["in"]
         n = len(self.den) - 1
         states = [dp.state(f"s{i}", sf) for i in range(1, n + 1)]

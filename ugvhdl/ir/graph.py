@@ -3,8 +3,12 @@
 Passes, in order (each reports every error it finds before the next runs):
 
 1. ``instantiate`` — one :class:`~ugvhdl.blocks.Block` per block of the design;
-2. ``order`` — a topological order of the blocks; a cycle is a combinational loop and an error (state lives
-   inside blocks, so the graph itself must be acyclic);
+2. ``order`` — a topological order of the blocks, in which a connection from a *registered output* (one read
+   straight from a state register, :attr:`Block.registered_outputs`: a delay line's end, a forward
+   integrator) counts as a source, since it holds the previous sample's state at the start of a sample. So
+   a feedback loop through such an output is ordered with the output read first and its block's update after;
+   a loop through none (every block needs the other's output of the same sample) is a combinational loop and
+   an error. The formats around a feedback loop are found by iterating the next pass until they settle;
 3. ``formats`` — the format of every signal, from the gateways through each block's ``infer``; an edge that
    arrives in another format than its block requires is an error unless the connection says how to resize;
 4. ``schedule`` — each block starts when its last input arrives, and the outputs are taken when the last one
@@ -16,6 +20,7 @@ Passes, in order (each reports every error it finds before the next runs):
 from __future__ import annotations
 
 import functools
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -121,6 +126,9 @@ class Graph:
     clock_hz: float = 0.0
     #: The build targets whose clock the blocks' schedules meet (``ugvhdl.back.targets``).
     targets: tuple[str, ...] = ()
+    #: The registered outputs (``block.port``, :attr:`Block.registered_outputs`): valid from cycle 0 of a
+    #: sample, since the controller latches them from their state before it.
+    registered: frozenset[str] = frozenset()
 
     def __post_init__(self) -> None:
         if not self.clock_hz:
@@ -159,7 +167,7 @@ class Graph:
     def ready(self, src: Ref | str) -> int:
         """The cycle at which a signal is valid."""
         ref = src if isinstance(src, Ref) else Ref.parse(src)
-        if ref.block is None:
+        if ref.block is None or str(ref) in self.registered:
             return 0
         return self.start[ref.block] + self.blocks[ref.block].latency
 
@@ -207,10 +215,12 @@ def _edges(design: Design) -> list[Edge]:
     return edges
 
 
-def _order(design: Design, edges: list[Edge]) -> list[str]:
+def _order(design: Design, edges: list[Edge], registered: frozenset[str] = frozenset()) -> list[str]:
+    """The blocks in an order in which each comes after the blocks it reads, but for the ``registered``
+    outputs it reads (they come from state); a loop that remains is a combinational loop, an error."""
     deps: dict[str, set[str]] = {b.name: set() for b in design.blocks}
     for e in edges:
-        if e.src.block is not None and e.dst.block is not None:
+        if e.src.block is not None and e.dst.block is not None and str(e.src) not in registered:
             deps[e.dst.block].add(e.src.block)
     order: list[str] = []
     done: set[str] = set()
@@ -222,14 +232,16 @@ def _order(design: Design, edges: list[Edge]) -> list[str]:
             first = design.block(cycle[0])
             # cycle[k] reads cycle[k + 1] (and the last reads the first): report where cycle[0] reads cycle[1].
             feeder = cycle[1 % len(cycle)]
-            link = next(c for c in first.inputs.values() if Ref.parse(c.source).block == feeder)
+            link = next(
+                c for c in first.inputs.values() if Ref.parse(c.source).block == feeder and c.source not in registered
+            )
             path = " -> ".join([*reversed(cycle), cycle[-1]])
             raise DesignErrors(
                 [
                     DesignError(
-                        f"combinational loop through the blocks {path}; connections must not form a loop, "
-                        "not even through a block with state (feedback lives inside blocks, such as the "
-                        "integral of a PI controller).",
+                        f"combinational loop through the blocks {path}; connections may form a loop only "
+                        "through an output that holds state from the previous sample (a delay, an integrator "
+                        "with integration: forward), and this one passes through none.",
                         link.loc,
                     )
                 ]
@@ -315,6 +327,80 @@ def _over_budget(block: Block) -> dict[str, dict[str, Any]]:
     return dict(sorted(out.items()))
 
 
+#: The format a feedback signal is first assumed in, when nothing on its loop says otherwise: only the start of
+#: the iteration (:func:`_settle`), which ends when a pass around the loop gives back the format it assumed.
+FEEDBACK_GUESS = Format(True, 32, 16)
+#: Passes around the feedback loops before their formats are given up as not settling (growing every pass).
+FEEDBACK_PASSES = 4
+
+
+def _probe_registered(blocks: dict[str, Block]) -> frozenset[str]:
+    """The registered outputs (``block.port``) of the blocks, found before the formats are: each block is
+    inferred on probe formats (a resized connection's format, the block's required format, else
+    :data:`FEEDBACK_GUESS`) and its datapath asked which outputs are read straight from a state register. The
+    structure does not depend on the formats; a block that rejects the probe counts as having none."""
+    out: set[str] = set()
+    for name, b in blocks.items():
+        try:
+            required = b.required_input_formats()
+            fmts = {
+                p: c.resize.format if c.resize is not None else required.get(p, FEEDBACK_GUESS)
+                for p, c in b.spec.inputs.items()
+            }
+            b.infer(fmts)
+            out |= {f"{name}.{p}" for p in b.registered_outputs}
+        except Exception:  # a probe only: the real formats report what is wrong
+            continue
+    return frozenset(out)
+
+
+def _fed_back(edges: list[Edge], order: list[str], registered: frozenset[str]) -> dict[str, list[Edge]]:
+    """The registered outputs read by a block that comes before (or is) their own in ``order``: their formats
+    are needed before their block is inferred. Signal -> the connections that read it so."""
+    pos = {n: i for i, n in enumerate(order)}
+    out: dict[str, list[Edge]] = {}
+    for e in edges:
+        if str(e.src) in registered and e.dst.block is not None and pos[e.dst.block] <= pos[e.src.block]:
+            out.setdefault(str(e.src), []).append(e)
+    return out
+
+
+def _settle(
+    design: Design,
+    fed_back: dict[str, list[Edge]],
+    guess: dict[str, Format],
+    infer_formats: Callable[[dict[str, Format]], tuple[dict[str, Block], dict[str, Format], list[DesignError]]],
+) -> tuple[dict[str, Block], dict[str, Format], list[DesignError]]:
+    """Infer the formats until every fed-back signal is read in the format its block gives it: each pass
+    assumes the formats the last one gave. A loop with a format of its own (a resized connection, a block's
+    output format) settles in one or two passes; one whose formats grow with every pass (an add widening by a
+    bit around the loop) never does, and is an error at the block that closes it."""
+    assumed = dict(guess)
+    history = [assumed]
+    for _ in range(FEEDBACK_PASSES):
+        blocks, formats, errors = infer_formats(assumed)
+        got = {ref: formats.get(ref) for ref in assumed}
+        if got == assumed or any(f is None for f in got.values()):
+            return blocks, formats, errors  # settled, or a block on the loop failed: its errors say why
+        assumed = {ref: f for ref, f in got.items() if f is not None}
+        history.append(assumed)
+    ref = next(r for r in assumed if history[-2][r] != assumed[r])
+    seq = f"assumed {history[0][ref]}, it comes back as {history[1][ref]}, then {history[2][ref]}"
+    block = Ref.parse(ref).block
+    assert block is not None
+    readers = ", ".join(f"'{e.dst}'" for e in fed_back[ref])
+    raise DesignErrors(
+        [
+            DesignError(
+                f"the format of '{ref}', which feeds back into {readers}, does not settle: every pass around its "
+                f"loop changes it ({seq}, ...); give the loop a format: resize a connection on it, or give a block "
+                "on it an output format.",
+                design.block(block).loc,
+            )
+        ]
+    )
+
+
 #: The share of a sample period that ``architecture: auto`` lets the controller take from start to done: the
 #: rest keeps free-running operation and hardware in the loop far from the next sample.
 AUTO_CYCLE_SHARE = 0.01
@@ -349,7 +435,6 @@ def build_graph(
         raise DesignErrors([DesignError(f"the design has no mission '{mission}'; it has {known}.", None)])
     ms = design.missions[mission]
     edges = _edges(design)
-    order = _order(design, edges)
     specs = {b.name: b for b in design.blocks}
     gain_width = None
     if family is not None:
@@ -362,60 +447,90 @@ def build_graph(
 
         corners(targets)  # unknown names are the caller's mistake: say so here, not in a block
         targets = tuple(targets)
-    blocks = {
-        name: BLOCK_TYPES[specs[name].type](
-            specs[name], design, ms, gain_width, family, targets=targets, clock_hz=clock
-        )
-        for name in order
-    }
-    for b in blocks.values():
-        b.chosen_architecture = b.choose_architecture(architecture, _smallest)
 
-    formats: dict[str, Format] = {name: p.format for name, p in design.inputs.items()}
-    errors: list[DesignError] = []
-    for name, block in blocks.items():
-        spec = specs[name]
-        if any(p not in spec.inputs for p in block.INPUTS if p not in block.OPTIONAL_INPUTS):
-            continue  # an unresolved input was reported by the loader
-        got: dict[str, Format] = {}
-        for port, c in spec.inputs.items():
-            if c.source not in formats:  # its source block failed; that error is reported already
-                break
-            got[port] = c.resize.format if c.resize is not None else formats[c.source]
-        else:
-            required = block.required_input_formats()
-            written = spec.param_text.get(block.INPUT_FORMAT_PARAM) if block.INPUT_FORMAT_PARAM else None
-            bad = False
-            for port, want in required.items():
-                c = spec.inputs[port]
-                if got[port] == want:
+    def instantiate(names: list[str]) -> dict[str, Block]:
+        made = {
+            name: BLOCK_TYPES[specs[name].type](
+                specs[name], design, ms, gain_width, family, targets=targets, clock_hz=clock
+            )
+            for name in names
+        }
+        for b in made.values():
+            b.chosen_architecture = b.choose_architecture(architecture, _smallest)
+        return made
+
+    def infer_formats(assumed: dict[str, Format]) -> tuple[dict[str, Block], dict[str, Format], list[DesignError]]:
+        """Instantiate the blocks in ``order`` and infer their formats, the signals in ``assumed`` taken as
+        given until their block is reached."""
+        blocks = instantiate(order)
+        formats: dict[str, Format] = {name: p.format for name, p in design.inputs.items()}
+        formats |= assumed  # the feedback signals read before their block: the current guess
+        errors: list[DesignError] = []
+        for name, block in blocks.items():
+            spec = specs[name]
+            if any(p not in spec.inputs for p in block.INPUTS if p not in block.OPTIONAL_INPUTS):
+                continue  # an unresolved input was reported by the loader
+            got: dict[str, Format] = {}
+            for port, c in spec.inputs.items():
+                if c.source not in formats:  # its source block failed; that error is reported already
+                    break
+                got[port] = c.resize.format if c.resize is not None else formats[c.source]
+            else:
+                required = block.required_input_formats()
+                written = spec.param_text.get(block.INPUT_FORMAT_PARAM) if block.INPUT_FORMAT_PARAM else None
+                bad = False
+                for port, want in required.items():
+                    c = spec.inputs[port]
+                    if got[port] == want:
+                        continue
+                    want_name = _format_label(design, want, written)
+                    if c.resize is None:
+                        message = (
+                            f"input '{port}' of block '{name}' needs the format {want_name}, but '{c.source}' is "
+                            f"{got[port]}; resize it in the connection, e.g. {{from: {c.source}, "
+                            f"format: {design.format_name(want, written)}, rounding: truncate, overflow: saturate}}."
+                        )
+                    else:
+                        message = (
+                            f"input '{port}' of block '{name}' needs the format {want_name}, but its connection "
+                            f"resizes to {got[port]}; resize to {design.format_name(want, written)} instead."
+                        )
+                    errors.append(DesignError(message, c.loc))
+                    bad = True
+                if bad:
                     continue
-                want_name = _format_label(design, want, written)
-                if c.resize is None:
-                    message = (
-                        f"input '{port}' of block '{name}' needs the format {want_name}, but '{c.source}' is "
-                        f"{got[port]}; resize it in the connection, e.g. {{from: {c.source}, "
-                        f"format: {design.format_name(want, written)}, rounding: truncate, overflow: saturate}}."
-                    )
-                else:
-                    message = (
-                        f"input '{port}' of block '{name}' needs the format {want_name}, but its connection "
-                        f"resizes to {got[port]}; resize to {design.format_name(want, written)} instead."
-                    )
-                errors.append(DesignError(message, c.loc))
-                bad = True
-            if bad:
-                continue
-            try:
-                outs = block.infer(got)
-            except DesignError as exc:
-                errors.append(exc)
-                continue
-            except DesignErrors as exc:
-                errors.extend(exc.errors)
-                continue
-            for port, f in outs.items():
-                formats[f"{name}.{port}"] = f
+                try:
+                    outs = block.infer(got)
+                except DesignError as exc:
+                    errors.append(exc)
+                    continue
+                except DesignErrors as exc:
+                    errors.extend(exc.errors)
+                    continue
+                for port, f in outs.items():
+                    formats[f"{name}.{port}"] = f
+        return blocks, formats, errors
+
+    try:
+        order = _order(design, edges)
+        looped: frozenset[str] = frozenset()
+    except DesignErrors:
+        # A loop: the outputs that come from state break it (or it is a combinational loop, an error).
+        probes = instantiate([b.name for b in design.blocks])
+        looped = _probe_registered(probes)
+        order = _order(design, edges, looped)
+    fed_back = _fed_back(edges, order, looped)
+    if fed_back:
+        guess = {
+            ref: next(
+                (w for e in readers if (w := probes[e.dst.block].required_input_formats().get(e.dst.port))),
+                FEEDBACK_GUESS,
+            )
+            for ref, readers in fed_back.items()
+        }
+        blocks, formats, errors = _settle(design, fed_back, guess, infer_formats)
+    else:
+        blocks, formats, errors = infer_formats({})
     for name, p in design.outputs.items():
         assert p.source is not None
         src = p.source.source
@@ -430,10 +545,15 @@ def build_graph(
     if errors:
         raise DesignErrors(errors)
 
+    registered = frozenset(f"{n}.{p}" for n, b in blocks.items() for p in b.registered_outputs)
+    if not looped <= registered:
+        raise AssertionError(f"The outputs {sorted(looped - registered)} came from state with other formats only.")
     start: dict[str, int] = {}
 
     def ready(src: Ref) -> int:
-        return 0 if src.block is None else start[src.block] + blocks[src.block].latency
+        if src.block is None or str(src) in registered:
+            return 0
+        return start[src.block] + blocks[src.block].latency
 
     for name in order:
         start[name] = max((ready(e.src) for e in edges if e.dst.block == name), default=0)
@@ -444,7 +564,10 @@ def build_graph(
         from ..back.targets import DEFAULT_TARGETS
 
         targets = DEFAULT_TARGETS
-    graph = Graph(design, ms, blocks, edges, formats, start, latency, family=family, clock_hz=clock, targets=targets)
+    graph = Graph(
+        design, ms, blocks, edges, formats, start, latency, family=family, clock_hz=clock, targets=targets,
+        registered=registered,
+    )  # fmt: skip
     need = graph.cycles_to_done
     auto = [b for b in blocks.values() if b.ARCHITECTURES and b.asked_architecture(architecture) == "auto"]
     if (

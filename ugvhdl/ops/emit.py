@@ -7,7 +7,9 @@ op's cycle and held for the rest of the sample: the controller has one sample in
 block's inputs (the upstream blocks' held output registers, the latched gateways) hold for the whole sample
 too. The enable is the flip-flop's own clock-enable pin. A state register is read directly as long as it
 holds the old value (up to its update cycle); the register of a state's next value is the state register.
-Outputs end in registers named after their ports.
+Outputs end in registers named after their ports. An output that is a state register (a delay line's end) is,
+given the controller's ``begin`` strobe, loaded from that state before the sample starts and held through it:
+a block in a feedback loop reads it before the state's own update, one after it still reads the old value.
 
 Every register made here carries its owner as netlist attributes (``(* ugvhdl_block = "bearing" *)``, with
 ``ugvhdl_role`` and ``ugvhdl_op``), so the build maps a timing path back to its design block from the
@@ -44,8 +46,17 @@ def _sign_test(x: FixedValue, op: str) -> FixedValue:
 
 
 class _Emitter:
-    def __init__(self, m: Module, dp: Datapath, sched: Schedule, ins: Mapping[str, FixedValue], valid: Value):
+    def __init__(
+        self,
+        m: Module,
+        dp: Datapath,
+        sched: Schedule,
+        ins: Mapping[str, FixedValue],
+        valid: Value,
+        begin: Value | None = None,
+    ):
         self.m, self.dp, self.sched = m, dp, sched
+        self.begin = begin
         self.ins = ins
         self.now: dict[int, FixedValue] = {}  # op -> its value in its own cycle
         self.held: dict[int, FixedValue] = {}  # op -> its register, loaded in its cycle
@@ -155,12 +166,26 @@ class _Emitter:
             if o.kind == "const":
                 outs[port] = self.now[o.index]
                 continue
+            if o.kind == "state" and self.begin is not None:
+                outs[port] = self.latched(port, o)
+                continue
             reg = Signal(Fixed(o.fmt), name=port, attrs=self.owner("output", port))
             v, enable = self.at(o, sched.latency - 1), self.valid_at(sched.latency - 1)
             with m.If(enable):
                 m.d.sync += reg.eq(v)
             outs[port] = reg
         return outs, {k: v.as_value() for k, v in self.states.items()}
+
+    def latched(self, port: str, o: Op) -> FixedValue:
+        """An output that is a state register, loaded from it at ``begin`` (before the sample's first cycle,
+        when every update of the previous sample is done): it holds the sample's value from its first cycle to
+        its last, so a reader that starts before the block (in a feedback loop) sees it, and one that reads it
+        after the state's update still sees the old value. Its reset value is the state's."""
+        st = self.dp.states[o.attrs["state"]]
+        reg = Signal(Fixed(o.fmt), name=port, init=st.init, attrs=self.owner("output", port))
+        with self.m.If(self.begin):
+            self.m.d.sync += reg.eq(self.states[st.name])
+        return reg
 
     def value(self, o: Op) -> FixedValue:
         c = self.sched.cycle[o.index]
@@ -232,11 +257,15 @@ def emit(
     ins: Mapping[str, FixedValue],
     valid: Value,
     ready: Signal | None = None,
+    begin: Value | None = None,
 ) -> tuple[dict[str, FixedValue], dict[str, Signal]]:
     """Build ``dp`` into ``m``: the registered outputs and the state registers. ``valid`` is high in the
     cycle in which the inputs belong to a new sample; state registers load only then (delayed to their cycle).
-    ``ready``, if given, is driven high in the cycle the outputs are there (``latency`` cycles after ``valid``)."""
-    em = _Emitter(m, dp, sched, ins, valid)
+    ``ready``, if given, is driven high in the cycle the outputs are there (``latency`` cycles after ``valid``).
+    ``begin``, if given, is high in the cycle before a sample's first: an output that is a state register is
+    then loaded from it at ``begin`` and holds for the whole sample (valid from its first cycle on, whatever
+    ``valid`` does), instead of ``latency`` cycles after ``valid``."""
+    em = _Emitter(m, dp, sched, ins, valid, begin)
     outs, states = em.run()
     if ready is not None:
         m.d.comb += ready.eq(em.valid_at(sched.latency))

@@ -11,7 +11,10 @@ Timing of one sample (cycle 0 is the cycle in which ``start`` is high)::
 so a sample takes ``L + 2`` cycles from ``start`` to ``done`` (:attr:`ControllerTop.cycles_to_done`). One sample
 is in flight at a time, and every register holds its value from the cycle it is loaded in until the next
 sample's (see :mod:`ugvhdl.ops.emit`): a block that starts later than one of its inputs is ready reads that
-input's held register, so no path needs balancing registers. Each block is its own submodule named after the
+input's held register, so no path needs balancing registers. A block's registered outputs (read straight from
+a state register: a delay's, a forward integrator's) are latched from that state in cycle 0, with the inputs,
+and are valid from ``valid[0]`` on: a feedback loop through one reads the previous sample's state, and the
+state's update later in the sample does not disturb it. Each block is its own submodule named after the
 design block, so its signals keep the block's name in the Verilog, in VCD files and in timing paths.
 
 The core's ports are one :class:`~amaranth.lib.wiring.Signature` (:func:`controller_signature`): the Verilog
@@ -41,10 +44,15 @@ def _port_signal(fmt: Format, name: str) -> FixedValue:
 class BlockHardware(Elaboratable):
     """One design block as a module: its inputs, its outputs and its state registers."""
 
-    def __init__(self, block: Block, in_formats: dict[str, Format], expose_state: bool = True) -> None:
+    def __init__(
+        self, block: Block, in_formats: dict[str, Format], expose_state: bool = True, begin: bool = False
+    ) -> None:
         self.block = block
         #: High in the cycle in which the block's inputs belong to a new sample: its registers load from it on.
         self.valid = Signal(name="valid")
+        #: With ``begin``: high in the cycle before a sample's first (the controller's ``start``); the block's
+        #: registered outputs (:attr:`Block.registered_outputs`) load from their state then.
+        self.begin = Signal(name="begin") if begin else None
         #: High in the cycle the block's outputs are there (its ``latency`` cycles after ``valid``).
         self.ready = Signal(name="ready")
         self.ins = {p: _port_signal(f, f"in_{p}") for p, f in in_formats.items()}
@@ -58,7 +66,7 @@ class BlockHardware(Elaboratable):
 
     def elaborate(self, platform: object) -> Module:
         m = Module()
-        outs, state = self.block.elaborate(m, dict(self.ins), self.valid, self.ready)
+        outs, state = self.block.elaborate(m, dict(self.ins), self.valid, self.ready, self.begin)
         for k, v in state.items():
             reg = v.as_value() if isinstance(v, FixedValue) else v
             if not isinstance(reg, Signal):
@@ -71,11 +79,12 @@ class BlockHardware(Elaboratable):
         return m
 
 
-def block_hardware(graph: Graph, name: str, expose_state: bool) -> BlockHardware:
-    """The hardware of block ``name``, as the controller instantiates it."""
+def block_hardware(graph: Graph, name: str, expose_state: bool, begin: bool = False) -> BlockHardware:
+    """The hardware of block ``name``, as the controller instantiates it (``begin``: with the strobe that
+    latches its registered outputs, which the controller drives)."""
     edges = {e.dst.port: e for e in graph.inputs_of(name)}
     return BlockHardware(
-        graph.blocks[name], {p: graph.edge_format(e) for p, e in edges.items()}, expose_state=expose_state
+        graph.blocks[name], {p: graph.edge_format(e) for p, e in edges.items()}, expose_state=expose_state, begin=begin
     )
 
 
@@ -125,7 +134,8 @@ class ControllerTop(wiring.Component):
         self._graph = graph
         super().__init__(controller_signature(graph))
         self._hw: dict[str, BlockHardware] = {
-            name: block_hardware(graph, name, expose_state or name == graph.planner) for name in graph.blocks
+            name: block_hardware(graph, name, expose_state or name == graph.planner, begin=True)
+            for name in graph.blocks
         }
 
     def _members(self, flow: wiring.Flow, exclude: tuple[str, ...]) -> dict[str, Value]:
@@ -197,6 +207,8 @@ class ControllerTop(wiring.Component):
                 signals[f"{name}.{port}"] = out
         for name, hw in self._hw.items():
             m.d.comb += hw.valid.eq(valid_at(g.start[name]))
+            if hw.begin is not None:  # registered outputs: from the state, before valid[0] (see Graph.ready)
+                m.d.comb += hw.begin.eq(self.start)
             for e in g.inputs_of(name):
                 port = e.dst.port
                 src = signals[e.src]

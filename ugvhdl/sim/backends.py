@@ -123,8 +123,15 @@ class Backend(ABC):
 
 
 def evaluate(graph: Graph, inputs: Arrays, states: dict[str, Arrays], step: Callable, resize_edge: Callable):
-    """Evaluate the graph once (one sample) in topological order; returns all signals and the new states."""
+    """Evaluate the graph once (one sample) in the graph's order; returns all signals and the new states.
+
+    The registered outputs (read straight from a state register) are known before any block steps, from the
+    state before the sample: a block in a feedback loop reads one before its own block steps (and updates).
+    """
     signals: Arrays = dict(inputs)
+    for ref in graph.registered:
+        block, port = ref.split(".", 1)
+        signals[ref] = states[block][graph.blocks[block].registered_outputs[port]]
     new_states: dict[str, Arrays] = {}
     for name, block in graph.blocks.items():
         ins = {}
