@@ -150,3 +150,19 @@ def test_a_loop_whose_format_grows_with_every_pass_is_an_error():
         "its loop changes it (assumed s32.16, it comes back as s51.33, then s70.50, ...); give the loop a format: "
         "resize a connection on it, or give a block on it an output format."
     ]
+
+
+def test_a_delay_that_feeds_itself_has_no_format_of_its_own():
+    text, locs = edit((ANCHOR, "  - §name: ring\n    type: delay\n    inputs: {in: ring}\n" + ANCHOR), base=BASE)
+    assert errors(text, graph=True) == [
+        f"{locs[0]}: error: the format of 'ring.out' is not set by its loop: it comes back in whatever format it is "
+        "assumed in; give the loop a format: resize a connection on it, or give a block on it an output format."
+    ]
+
+
+def test_a_delay_that_feeds_itself_through_a_resize_holds_its_init():
+    ring = "  - name: ring\n    type: delay\n    inputs: {in: {from: ring, format: s8.4}}\n    init: 1.5\n"
+    g = build_graph(parse_design_text(edit((ANCHOR, ring + ANCHOR), base=BASE)[0], FILE), "star")
+    assert str(g.formats["ring.out"]) == "s8.4" and g.ready("ring.out") == 0
+    run = run_mission(g, "fixed", time_limit=1.0)
+    assert {r["state_ring.d1"] for r in run.rows} == {24}  # 1.5 in s8.4, forever

@@ -253,6 +253,19 @@ def test_the_transfer_function_stays_within_its_bound(type_, params, fmts):
     assert 0 < err.max() <= bound < 0.1
 
 
+def test_the_two_forms_differ_by_at_most_their_two_bounds():
+    """Direct form I and II transposed of one filter on the same inputs: not the same bits (df2t rounds at every
+    state), but each within its bound of the float model, so within the sum of both of each other."""
+    params = {"format": "s24.12", "num": [0.3], "den": [1, -0.7]}
+    df1, df2t = (make_block("discrete_tf", params | {"form": f}, {"in": S24}) for f in ("df1", "df2t"))
+    x = np.round(np.random.default_rng(11).uniform(-50.0, 50.0, 1500) * 2**12).astype(np.int64)
+    y1, y2 = (np.array(fixed_sequence(b, {"in": x})["out"]) * 2**-12 for b in (df1, df2t))
+    diff = np.abs(y1 - y2)
+    assert 0 < diff.max() <= df1.error_bound(50.0) + df2t.error_bound(50.0)
+    assert df1.error_bound(50.0) < df2t.error_bound(50.0)  # one rounding per sample instead of two
+    assert sorted(df1.state_formats) == ["y1"] and sorted(df2t.state_formats) == ["s1"]  # no input line: b1 = 0
+
+
 # --- discretisation ---------------------------------------------------------------------------------------
 
 

@@ -370,18 +370,39 @@ def _settle(
     fed_back: dict[str, list[Edge]],
     guess: dict[str, Format],
     infer_formats: Callable[[dict[str, Format]], tuple[dict[str, Block], dict[str, Format], list[DesignError]]],
+    free: frozenset[str] = frozenset(),
 ) -> tuple[dict[str, Block], dict[str, Format], list[DesignError]]:
     """Infer the formats until every fed-back signal is read in the format its block gives it: each pass
     assumes the formats the last one gave. A loop with a format of its own (a resized connection, a block's
     output format) settles in one or two passes; one whose formats grow with every pass (an add widening by a
-    bit around the loop) never does, and is an error at the block that closes it."""
+    bit around the loop) never does, and is an error at the block that closes it. A signal of ``free`` (its
+    first guess was no reader's requirement) must not come back in whatever format it is assumed in (a delay
+    that feeds itself): that would make its format the guess's, so one more pass with it a bit wider checks."""
     assumed = dict(guess)
     history = [assumed]
     for _ in range(FEEDBACK_PASSES):
         blocks, formats, errors = infer_formats(assumed)
         got = {ref: formats.get(ref) for ref in assumed}
-        if got == assumed or any(f is None for f in got.values()):
-            return blocks, formats, errors  # settled, or a block on the loop failed: its errors say why
+        if any(f is None for f in got.values()) or (got == assumed and errors):
+            return blocks, formats, errors  # a block on the loop failed: its errors say why
+        if got == assumed:
+            wider = {r: Format(f.signed, f.width + 1, f.frac) if r in free else f for r, f in assumed.items()}
+            _, again, _ = infer_formats(wider)
+            loose = [r for r in sorted(free) if again.get(r) == wider[r]]
+            if loose:
+                block = Ref.parse(loose[0]).block
+                assert block is not None
+                raise DesignErrors(
+                    [
+                        DesignError(
+                            f"the format of '{loose[0]}' is not set by its loop: it comes back in whatever format "
+                            "it is assumed in; give the loop a format: resize a connection on it, or give a block "
+                            "on it an output format.",
+                            design.block(block).loc,
+                        )
+                    ]
+                )
+            return blocks, formats, errors
         assumed = {ref: f for ref, f in got.items() if f is not None}
         history.append(assumed)
     ref = next(r for r in assumed if history[-2][r] != assumed[r])
@@ -528,7 +549,12 @@ def build_graph(
             )
             for ref, readers in fed_back.items()
         }
-        blocks, formats, errors = _settle(design, fed_back, guess, infer_formats)
+        free = frozenset(
+            ref
+            for ref, readers in fed_back.items()
+            if not any(e.dst.port in probes[e.dst.block].required_input_formats() for e in readers)
+        )
+        blocks, formats, errors = _settle(design, fed_back, guess, infer_formats, free)
     else:
         blocks, formats, errors = infer_formats({})
     for name, p in design.outputs.items():
