@@ -327,8 +327,14 @@ class Block(ABC):
         sample, so they are known at its start (a delay line's end, a forward integrator's sum). A connection
         from one is a source for the block order and the schedule, so a feedback loop may pass through it; the
         controller latches them from the state at ``start`` (:func:`~ugvhdl.ops.emit`'s ``begin``)."""
-        dp = self.datapath
-        return {p: o.attrs["state"] for p, o in dp.outputs.items() if o.kind == "state"}
+        return _registered(self.datapath)
+
+    def probe_registered_outputs(self) -> dict[str, str]:
+        """:attr:`registered_outputs` from the block's datapath as built, without the schedule and the models
+        (after :meth:`infer`): what the graph asks before the formats are known."""
+        dp = Datapath(self.name)
+        self.build(dp, {p: dp.input(p, f) for p, f in self.in_formats.items()})
+        return _registered(dp)
 
     @property
     def latency(self) -> int:
@@ -381,6 +387,11 @@ class Block(ABC):
         ``ready`` is driven high in the cycle the outputs are there. With ``begin`` (high in the cycle before a
         sample's first), the :attr:`registered_outputs` are loaded from their state then and hold for the sample."""
         return emit(m, self.datapath, self.schedule, ins, valid, ready, begin)
+
+
+def _registered(dp: Datapath) -> dict[str, str]:
+    """The outputs of ``dp`` that are a state register read (port -> state)."""
+    return {p: o.attrs["state"] for p, o in dp.outputs.items() if o.kind == "state"}
 
 
 def _batch_size(ins: Signals, state: Signals) -> int:

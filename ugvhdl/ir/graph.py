@@ -348,7 +348,7 @@ def _probe_registered(blocks: dict[str, Block]) -> frozenset[str]:
                 for p, c in b.spec.inputs.items()
             }
             b.infer(fmts)
-            out |= {f"{name}.{p}" for p in b.registered_outputs}
+            out |= {f"{name}.{p}" for p in b.probe_registered_outputs()}
         except Exception:  # a probe only: the real formats report what is wrong
             continue
     return frozenset(out)

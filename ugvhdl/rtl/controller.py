@@ -52,7 +52,7 @@ class BlockHardware(Elaboratable):
         self.valid = Signal(name="valid")
         #: With ``begin``: high in the cycle before a sample's first (the controller's ``start``); the block's
         #: registered outputs (:attr:`Block.registered_outputs`) load from their state then.
-        self.begin = Signal(name="begin") if begin else None
+        self.begin = Signal(name="begin") if begin and block.registered_outputs else None
         #: High in the cycle the block's outputs are there (its ``latency`` cycles after ``valid``).
         self.ready = Signal(name="ready")
         self.ins = {p: _port_signal(f, f"in_{p}") for p, f in in_formats.items()}

@@ -19,7 +19,7 @@ import numpy as np
 from .._backends import BACKEND_NAMES, BACKENDS
 from ..blocks import Events
 from ..fixed import overflows, quantize, quantize_float, resize, to_real
-from ..ir import Graph
+from ..ir import Graph, Ref
 
 __all__ = [
     "BACKENDS",
@@ -129,9 +129,9 @@ def evaluate(graph: Graph, inputs: Arrays, states: dict[str, Arrays], step: Call
     state before the sample: a block in a feedback loop reads one before its own block steps (and updates).
     """
     signals: Arrays = dict(inputs)
-    for ref in graph.registered:
-        block, port = ref.split(".", 1)
-        signals[ref] = states[block][graph.blocks[block].registered_outputs[port]]
+    for text in graph.registered:
+        ref = Ref.parse(text)
+        signals[text] = states[ref.block][graph.blocks[ref.block].registered_outputs[ref.port]]
     new_states: dict[str, Arrays] = {}
     for name, block in graph.blocks.items():
         ins = {}
