@@ -118,13 +118,15 @@ def test_a_feedback_loop_on_amaranth_equals_fixed(blocks):
     assert hw.summary()["bit_true_check"] == {"samples": 25, "agree": True, "first_divergence": None}
 
 
-@pytest.mark.slow(minutes=3)  # measured: 3 min with the Verilator build
-def test_a_feedback_loop_on_verilator_equals_fixed_and_flies_the_mission():
-    g = _graph(IIR_BLOCKS)
+@pytest.mark.slow(minutes=3)  # measured: 1.5 to 3 min each with the Verilator build
+@pytest.mark.parametrize("blocks", [IIR_BLOCKS, IIR_INTEGRATOR], ids=["delay", "integrator"])
+def test_a_feedback_loop_on_verilator_equals_fixed_and_flies_the_mission(blocks):
+    g = _graph(blocks)
     hw, ref = run_mission(g, "verilator"), run_mission(g, "fixed")
     assert hw.summary()["completed"] and ref.summary()["completed"]
     assert hw.samples == ref.samples
     assert _raw_rows(hw) == _raw_rows(ref)
+    assert hw.summary()["bit_true_check"]["agree"]
 
 
 def test_an_algebraic_loop_through_a_backward_integrator_is_a_combinational_loop():
