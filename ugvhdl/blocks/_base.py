@@ -393,6 +393,21 @@ class Block(ABC):
         return outs, new
 
     @property
+    def registered_outputs(self) -> dict[str, str]:
+        """Outputs read straight from a state register (port -> state): they depend on no input of the same
+        sample, so they are known at its start (a delay line's end, a forward integrator's sum). A connection
+        from one is a source for the block order and the schedule, so a feedback loop may pass through it; the
+        controller latches them from the state at ``start`` (:func:`~ugvhdl.ops.emit`'s ``begin``)."""
+        return _registered(self.datapath)
+
+    def probe_registered_outputs(self) -> dict[str, str]:
+        """:attr:`registered_outputs` from the block's datapath as built, without the schedule and the models
+        (after :meth:`infer`): what the graph asks before the formats are known."""
+        dp = Datapath(self.name)
+        self.build(dp, {p: dp.input(p, f) for p, f in self.in_formats.items()})
+        return _registered(dp)
+
+    @property
     def latency(self) -> int:
         """Cycles from the block's (registered) inputs to its registered outputs."""
         return self.schedule.latency
@@ -436,11 +451,18 @@ class Block(ABC):
         valid: Value,
         ready: Value | None = None,
         enable: Value | None = None,
+        begin: Value | None = None,
     ) -> tuple[dict[str, FixedValue], dict[str, Value]]:
         """Build the hardware; returns the outputs (``latency`` cycles after ``ins``) and the state registers.
         ``ready`` is driven high in the cycle the outputs are there; ``enable`` (a block at a lower rate) is high
-        in the samples in which its state and output registers load."""
-        return emit(m, self.datapath, self.schedule, ins, valid, ready, enable)
+        in the samples in which its state and output registers load. With ``begin`` (high in the cycle before a
+        sample's first), the :attr:`registered_outputs` are loaded from their state then and hold for the sample."""
+        return emit(m, self.datapath, self.schedule, ins, valid, ready, enable, begin)
+
+
+def _registered(dp: Datapath) -> dict[str, str]:
+    """The outputs of ``dp`` that are a state register read (port -> state)."""
+    return {p: o.attrs["state"] for p, o in dp.outputs.items() if o.kind == "state"}
 
 
 def _batch_size(ins: Signals, state: Signals) -> int:
