@@ -19,7 +19,7 @@ from ugvhdl.fixed import Fixed, Format, Overflow, Rounding
 from ugvhdl.fixed import model as fx
 from ugvhdl.ir import build_graph
 from ugvhdl.ops import Datapath, FixedModel, FloatModel, emit, lower, schedule
-from ugvhdl.ops.schedule import arrivals, fanout, is_addsub, is_bits
+from ugvhdl.ops.schedule import arrivals, fanout, is_addsub, is_bits, negated_arm
 from ugvhdl.spec import load_design
 
 PERIOD_NS = 10.0
@@ -43,8 +43,10 @@ def _alone(dp, corner):
         for a, x in zip(args, ds, strict=True):
             if a.kind == "const":
                 continue
-            # a unit: an adder-subtractor with its sum and difference, bits of a value with the value
-            unit = is_bits(o) or (is_addsub(o) and a is not o.args[0])
+            # a unit: an adder-subtractor with its sum and difference, a conditional negation with its negation,
+            # bits of a value with the value
+            arm = negated_arm(o)
+            unit = is_bits(o) or (is_addsub(o) and a is not o.args[0]) or (arm is not None and a is o.args[arm])
             start = out[a.index] if unit else 0.0
             t.append(start + (0.0 if is_bits(o) else corner.net(fo[a.index])) + x)
         out[o.index] = max(t, default=max(ds, default=0.0))

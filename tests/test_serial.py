@@ -7,6 +7,7 @@ under a counter; the parallel one is the same loop unrolled. Both models and the
 from __future__ import annotations
 
 import math
+import re
 from pathlib import Path
 
 import numpy as np
@@ -199,7 +200,7 @@ def test_serial_cordic_hardware_equals_the_model():
     assert got["out"] == want["out"]
 
 
-@pytest.mark.parametrize("budget", [5.0, 10.0])
+@pytest.mark.parametrize("budget", [4.0, 5.0])
 def test_serial_cordic_takes_more_cycles_per_iteration_when_the_clock_asks(budget):
     """A micro-rotation that does not fit the clock period (here a period of ``budget`` ns on Spartan-3A -4,
     the sign test's net to every bit of the adder-subtractors included) gets registers inside the body: k > 1."""
@@ -273,3 +274,51 @@ def test_a_loop_body_uses_only_its_carried_values_and_constants():
             dp.loop(2, (a,), lambda i, c: (c[0] + c[0],), names=("a",), serial=serial)
         with pytest.raises(ValueError, match="needs as many names"):
             dp.loop(2, (a,), lambda i, c: c, names=(), serial=serial)
+
+
+_LOOP_REGISTER = re.compile(
+    r'attribute \\ugvhdl_role "loop"\n(?:\s*attribute .*\n)*\s*wire width \d+ (?:signed )?\\(\S+)'
+)
+
+
+@pytest.mark.parametrize("budget", [10.0, 5.0])
+def test_a_serial_loop_body_reads_the_registers_that_hold_for_an_iteration_without_copies(budget):
+    """The carried values, the index, the shift registers and the index table's register hold for a whole
+    iteration: the body's schedule reads them at arrival 0 in any cycle and the hardware reads them directly, so
+    the loop's only other registers are those of values the body computes and reads a cycle later. At 10 ns
+    the micro-rotation fits one cycle (k = 1) and the start values load the carried registers in the block's
+    first cycle (no registers for them)."""
+    from amaranth.back import rtlil
+    from amaranth.hdl import Module, Signal
+
+    from ugvhdl.back.family import family
+    from ugvhdl.fixed import Fixed
+    from ugvhdl.ops import emit
+
+    block = make_block(
+        "atan2", {"format": "angle", "iterations": 16, "width": 24, "architecture": "serial"}, {"y": S13_4, "x": S13_4}
+    )
+    dp = block.datapath
+    sched = schedule(dp, [family("xc3sa").op_delays("-4").corner(budget)])
+    ((lp, t),) = sched.loops.items()
+    held = {o.index for ops in lp.shifted.values() for o in ops} | {o.index for o in lp.indexed}
+    assert held
+    for o in lp.body.live():
+        if o.index in held:
+            assert t.body.cycle[o.index] == 0 and all(a[o.index] == 0.0 for a in t.body.arrivals)
+    m = Module()
+    ins = {p: Signal(Fixed(o.fmt), name=f"in_{p}") for p, o in dp.inputs.items()}
+    valid = Signal()
+    outs, _ = emit(m, dp, sched, ins, valid)
+    ports = [valid, *(s.as_value() for s in ins.values()), *(s.as_value() for s in outs.values())]
+    regs = set(_LOOP_REGISTER.findall(rtlil.convert(m, ports=ports, emit_src=False)))
+    own = {*lp.names, *(f"{lp.names[c]}_shifted" for c in lp.shifted), *(f"{o.name}_reg" for o in lp.indexed)}
+    own |= {"i", "j", "busy", "copy", *(("phase",) if t.k > 1 else ())}
+    assert own <= regs
+    computed = {o.name for o in lp.body.live() if o.kind not in ("input", "const") and o.index not in held}
+    assert regs - own <= computed, regs - own - computed
+    if budget == 10.0:
+        assert t.k == 1 and regs == own
+        assert t.start == 0
+    else:
+        assert t.k > 1

@@ -415,6 +415,7 @@ def test_cost_features_count_each_cordic_stage_as_adder_subtractors():
     """Every multiplexer of the CORDIC block that chooses between an adder and a subtractor is one add/sub."""
     from amaranth.back import rtlil
 
+    from ugvhdl.ops.schedule import is_addsub, negated_arm
     from ugvhdl.rtl.controller import block_hardware
     from ugvhdl.wordlength.cost import _CELL, _CONNECT, _PARAM, _wires
 
@@ -431,8 +432,18 @@ def test_cost_features_count_each_cordic_stage_as_adder_subtractors():
         for k, p, c in cells
         if k == "$mux" and {kind_of.get(w) for w in _wires(c["A"]) | _wires(c["B"])} == {"$add", "$sub"}
     ]
-    assert len(pairs) >= 3 * 10  # x, y and z of each of the (at least ten) stages
-    assert _text_features(text)["addsub"] == sum(pairs)
+    # The emitter builds a sum-or-difference (and a value-or-its-negation) in one cycle as one carry chain
+    # (an $add of an operand XOR the mode bit): counted as the same add/sub.
+    b = g.blocks["bearing"]
+    cyc = b.schedule.cycle
+    fused = [
+        o.fmt.width
+        for o in b.datapath.live()
+        if (is_addsub(o) and all(cyc[a.index] == cyc[o.index] for a in o.args[1:]))
+        or (negated_arm(o) is not None and cyc[o.args[negated_arm(o)].index] == cyc[o.index])
+    ]
+    assert len(pairs) + len(fused) >= 3 * 10  # x, y and z of each of the (at least ten) stages
+    assert _text_features(text)["addsub"] == sum(pairs) + sum(fused)
 
 
 # --- the search -----------------------------------------------------------------------------------------------

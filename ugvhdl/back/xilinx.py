@@ -184,11 +184,11 @@ class XilinxFamily(Family):
         gate one LUT, a product the MULT18X18 (plus the carry chain that joins the partial products when an
         operand is wider than 18 bits and the product was not split before scheduling), a saturation a LUT
         that detects the overflow, the net to every bit and a LUT per bit, an adder-subtractor (the CORDIC's
-        micro-rotation) a LUT for the mode and a routed net in front of its carry chain. Shifts, truncations
-        that cannot overflow, sign tests and constants are wires. The net an op's result drives is the
-        estimate's net model of its fanout (``net``); the overhead is clock to out and setup."""
+        micro-rotation) and a select of a value and its negation one carry chain with the mode in its LUTs.
+        Shifts, truncations that cannot overflow, sign tests and constants are wires. The net an op's result
+        drives is the estimate's net model of its fanout (``net``); the overhead is clock to out and setup."""
         from ..ops.lower import is_shift_product
-        from ..ops.schedule import is_addsub
+        from ..ops.schedule import is_addsub, negated_arm
 
         t = self.delay_table(self.norm_speed(speed))
         lut = t.ns("Tilo")
@@ -229,13 +229,16 @@ class XilinxFamily(Family):
                     d += (net(1) if rounds else 0.0) + lut_tree(checked) + net(dst.width) + lut
                 return d
             if k == "select" and is_addsub(o):
-                # The mode of an add-or-subtract of a constant goes into the LUTs of its carry chain. With two
-                # variables, yosys muxes the operand (the negated one from a carry chain of its own: mux LUT,
-                # a net, then the LUT of the main chain), which the add and sub ops before it do not count.
-                if any(a.kind == "const" for a in o.args[1].args):
-                    return (carry(o.fmt.width), lut, lut)
-                tail = lut + net(2) + t.ns("Topcyf") + t.ns("Txor_ci")
-                return (lut + net(2) + carry(o.fmt.width), tail, tail)
+                # One adder-subtractor (the emitter's ``add_or_sub``): the mode enters the LUT of every bit of
+                # the one carry chain, the sum and the difference are that chain (their own carry delay): nothing
+                # more from them. Assumption: their net to the select, which the schedule adds, is not in the
+                # netlist (the estimate is pessimistic by one net there).
+                return (carry(o.fmt.width), 0.0, 0.0)
+            if k == "select" and negated_arm(o) is not None:
+                # One conditional negation (the emitter's ``negate_if``): the condition and the plain value
+                # enter the LUTs of the negation's carry chain; the negation is that chain (as above).
+                arm = negated_arm(o)
+                return (carry(o.fmt.width), *(0.0 if a == arm else carry(o.fmt.width) for a in (1, 2)))
             if k in ("select", "and", "or", "not"):
                 return lut
             if k == "mul":

@@ -15,7 +15,7 @@ from amaranth.hdl import Cat, Const, Mux, Shape, ShapeCastable, Value, ValueCast
 from .format import Format, FormatError, Overflow, Rounding
 from .model import quantize_constant
 
-__all__ = ["Fixed", "FixedValue", "select"]
+__all__ = ["Fixed", "FixedValue", "add_or_sub", "negate_if", "select"]
 
 
 def _shape(fmt: Format) -> Shape:
@@ -359,3 +359,35 @@ def select(cond: Any, a: FixedValue, b: FixedValue) -> FixedValue:
             f"select() needs two FixedValues of the same format, not {a.format} and {b.format}; resize one."
         )
     return FixedValue(a.format, _fit(Mux(cond, a.raw, b.raw), a.format.width, a.format.signed))
+
+
+def add_or_sub(a: FixedValue, b: FixedValue, subtract: Value) -> FixedValue:
+    """``a - b`` where the bit ``subtract`` is high, else ``a + b``, in the format of the difference (the same
+    integers as ``select(subtract, a - b, a + b)`` where both have that format): one carry chain.
+
+    Written ``{a, 1} + {b XOR subtract, subtract}``, the low bit pair carrying ``subtract`` into the chain (the
+    carry-in yosys does not infer from ``a + (b ^ m) + subtract``, which it maps as two adders): yosys maps it to
+    one LUT per bit (``a``, ``b``, ``subtract``) in front of one carry chain, where a multiplexer of a sum and a
+    difference maps to two chains and a LUT that chooses between them."""
+    r = a._format.sub_result(b._format)
+    w = r.width
+    x, y = a._aligned(b, r.frac, True)
+    x, y = _fit(x, w, True).as_unsigned(), _fit(y, w, True).as_unsigned()
+    sub = Value.cast(subtract)
+    if len(sub) != 1:
+        raise ValueError(f"add_or_sub() needs a one-bit subtract signal, not one of {len(sub)} bits.")
+    total = Cat(Const(1, 1), x) + Cat(sub, (y ^ sub.replicate(w))[:w])
+    return FixedValue(r, total[1 : w + 1].as_signed())
+
+
+def negate_if(a: FixedValue, cond: Value) -> FixedValue:
+    """``-a`` wrapped into ``a``'s own format where the bit ``cond`` is high, else ``a``: ``(a XOR cond) + cond``,
+    one LUT per bit in front of one carry chain (a multiplexer of ``a`` and its negation maps to an inverter per
+    bit, the chain of the negation and a LUT that chooses)."""
+    fmt = a._format
+    c = Value.cast(cond)
+    if len(c) != 1:
+        raise ValueError(f"negate_if() needs a one-bit condition, not one of {len(c)} bits.")
+    x = a._raw.as_unsigned()
+    total = (x ^ c.replicate(fmt.width))[: fmt.width] + c
+    return FixedValue(fmt, _fit(total[: fmt.width], fmt.width, fmt.signed))

@@ -21,8 +21,9 @@ from collections.abc import Mapping
 from amaranth.hdl import Array, Const, Module, Signal, Value, signed, unsigned
 
 from ..fixed import Fixed, FixedValue, Format, select
+from ..fixed.hdl import add_or_sub, negate_if
 from .graph import BIT, Datapath, Op
-from .schedule import Schedule
+from .schedule import Schedule, is_addsub, negated_arm
 
 __all__ = ["emit"]
 
@@ -212,7 +213,8 @@ class _Emitter:
         if k == "not":
             return FixedValue(BIT, ~args[0].raw)
         if k == "select":
-            return select(args[0].raw, args[1], args[2])
+            fused = self._one_chain(o, args)
+            return select(args[0].raw, args[1], args[2]) if fused is None else fused
         if k == "rom":
             index = args[0]
             table = list(o.attrs["table"])
@@ -223,6 +225,32 @@ class _Emitter:
             self.m.d.comb += word.as_value().eq(Array(Const(v, shape) for v in table)[index.raw])
             return word
         raise ValueError(f"The hardware has no rule for the op kind '{k}'.")
+
+    def _one_chain(self, o: Op, args: list[FixedValue]) -> FixedValue | None:
+        """A select of a sum and a difference of the same operands as one adder-subtractor, a select of a
+        value and its negation as one conditional negation (one carry chain with a LUT per bit, not two
+        chains and a multiplexer), where the arms are computed in the select's own cycle (an arm from a
+        register is only multiplexed); None for any other select."""
+        c = self.sched.cycle[o.index]
+
+        def mode(arm: int) -> Signal:
+            # One wire for the mode bit: replicated over the word as an expression, Amaranth would copy the
+            # expression for every bit.
+            w = Signal(name=f"{o.name}_mode")
+            self.m.d.comb += w.eq(args[0].raw if arm == 1 else ~args[0].raw)
+            return w
+
+        if is_addsub(o) and all(self.sched.cycle[x.index] == c for x in o.args[1:]):
+            arm = 1 if o.args[1].kind == "sub" else 2
+            minuend, subtrahend = o.args[arm].args
+            a, b = self.at(minuend, c), self.at(subtrahend, c)
+            if a.format.sub_result(b.format) != o.fmt:
+                return None
+            return add_or_sub(a, b, mode(arm))
+        arm = negated_arm(o)
+        if arm is not None and all(self.sched.cycle[x.index] == c for x in (o.args[arm], o.args[arm].args[0])):
+            return negate_if(args[3 - arm], mode(arm))
+        return None
 
 
 def emit(

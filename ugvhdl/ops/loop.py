@@ -17,9 +17,10 @@ second counter ``j`` counts up to ``i``, and only then does the body run (``i + 
 flip-flop per bit where a barrel shifter mapped by yosys/ABC9 costs several LUTs per bit, and the cycles are
 free: a sample has millions of them.
 
-The body is built from its own schedule: a value it reads in a later cycle of the iteration passes through
-free-running registers, which hold the right value because the carried registers and ``i`` do not change within
-an iteration.
+The body is built from its own schedule. The carried registers, ``i``, the shift registers (which stop shifting
+once ``j`` reaches ``i``) and the registers of the copy cycle do not change within an iteration, so the body reads
+them directly in any of its cycles (its schedule takes them as inputs: arrival 0); only a value the body computes
+and reads in a later cycle passes through a free-running register.
 """
 
 from __future__ import annotations
@@ -133,8 +134,13 @@ def _body(
     now: dict[int, FixedValue] = {}
     chains: dict[int, list[FixedValue]] = {}
 
+    indexed = {id(o) for o in lp.indexed} if copy is not None else set()
+    # Registers that hold for the whole iteration (the carried values, the index, the shift registers, the
+    # index table's register): read directly in every cycle of the body, as its schedule assumes.
+    held = {o.index for o in body.live() if o.kind == "input" or id(o) in shifted or id(o) in indexed}
+
     def at(a: Op, c: int) -> FixedValue:
-        if a.kind == "const":
+        if a.kind == "const" or a.index in held:
             return now[a.index]
         d = c - cyc[a.index]
         if d > 0 and a.is_wiring:  # bits of another value: from that value's registers
@@ -152,8 +158,8 @@ def _body(
             chain.append(reg)
         return chain[d]
 
+    ex.at = at  # type: ignore[method-assign]  # the operands of a fused select (emit's ``_one_chain``)
     live = body.live()
-    indexed = {id(o) for o in lp.indexed} if copy is not None else set()
     same: dict[int, int] = {}
     for o in live:
         for a in o.args:

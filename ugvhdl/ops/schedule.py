@@ -15,7 +15,9 @@ A ``loop`` op (a serial :class:`~ugvhdl.ops.graph.Loop`) has its body scheduled 
 corners, into ``k`` cycles per iteration; the loop loads its carried registers at the end of its start cycle
 (the cycle its carried values are ready in, behind a load multiplexer: the op's delay), runs ``n·k`` cycles
 (plus the cycles of its shift registers, :attr:`LoopTiming.cycles`), and its results are registers from the
-cycle after that on. A shift of a carried value by the index is a shift register's output there: no delay.
+cycle after that on. A shift of a carried value by the index is a shift register's output there, and the values
+of the index alone are registers of the shift registers' copy cycle: like the carried values and the index,
+registers that hold for the whole iteration, read in any cycle of the body at arrival 0 (``held``).
 
 The result is a :class:`Schedule`. It maps every op to a cycle and to a functional unit; the default binds
 every op to its own unit (fully parallel hardware). Resource sharing (several ops on one unit in different
@@ -29,7 +31,17 @@ from dataclasses import dataclass, field
 
 from .graph import SOURCES, Datapath, Loop, Op
 
-__all__ = ["Corner", "LoopTiming", "Schedule", "arrivals", "fanout", "is_addsub", "is_bits", "schedule"]
+__all__ = [
+    "Corner",
+    "LoopTiming",
+    "Schedule",
+    "arrivals",
+    "fanout",
+    "is_addsub",
+    "is_bits",
+    "negated_arm",
+    "schedule",
+]
 
 #: The delay of an op in ns: one figure from every argument to the result, or one per (timed) argument. It is
 #: the op's logic only; the net its result drives is the corner's ``net`` of the op's fanout.
@@ -127,6 +139,17 @@ def _index_cone(lp: Loop) -> list[Op]:
     return list(cone.values())
 
 
+def _loads_in_time(lp: Loop, body: Schedule, o: Op, corners: tuple[Corner, ...], k: int) -> bool:
+    """Whether the body's results of its last cycle (``k - 1``) reach the carried registers through their load
+    multiplexer (the loop op's delay, behind a net of one load) within the budget at every corner."""
+    for arr, corner in zip(body.arrivals, corners, strict=True):
+        mux = max(_arg_delays(o, corner.delay), default=0.0) + (corner.net(1) if corner.net else 0.0)
+        for r in lp.body.outputs.values():
+            if r.kind != "const" and body.cycle[r.index] == k - 1 and arr[r.index] + mux > corner.budget_ns + 1e-9:
+                return False
+    return True
+
+
 def _timed_args(o: Op) -> tuple[Op, ...]:
     """The arguments whose values the op's hardware uses (an ``ideal`` op only passes on its first)."""
     return o.args[:1] if o.kind == "ideal" else o.args
@@ -145,7 +168,22 @@ def is_addsub(o: Op) -> bool:
     if o.kind != "select":
         return False
     x, y = o.args[1], o.args[2]
-    return {x.kind, y.kind} <= {"add", "sub"} and {id(a) for a in x.args} == {id(a) for a in y.args}
+    return sorted((x.kind, y.kind)) == ["add", "sub"] and {id(a) for a in x.args} == {id(a) for a in y.args}
+
+
+def negated_arm(o: Op) -> int | None:
+    """Which arm (1 or 2) of ``select(c, -a, a)`` or ``select(c, a, -a)`` is the negation (``-a`` wrapped back
+    into ``a``'s format), None for any other op: synthesis builds it as one conditional negation, ``(a XOR c) +
+    c``, so the negation belongs in the cycle of the select (the CORDIC's quadrant handling)."""
+    if o.kind != "select":
+        return None
+    for arm, other in ((1, 2), (2, 1)):
+        n, a = o.args[arm], o.args[other]
+        if n.kind == "resize" and is_bits(n) and n.fmt == a.fmt:
+            n = n.args[0]
+        if n.kind == "neg" and n.args[0] is a and n.fmt.frac == a.fmt.frac:
+            return arm
+    return None
 
 
 def is_bits(o: Op) -> bool:
@@ -221,9 +259,17 @@ def _launch(live: list[Op], fo: dict[int, int], corner: Corner) -> dict[int, flo
     return out
 
 
-def schedule(dp: Datapath, delay: Delay | list[Corner] | tuple[Corner, ...], budget_ns: float = 0.0) -> Schedule:
+def schedule(
+    dp: Datapath,
+    delay: Delay | list[Corner] | tuple[Corner, ...],
+    budget_ns: float = 0.0,
+    *,
+    held: frozenset[int] = frozenset(),
+) -> Schedule:
     """As-soon-as-possible chaining of ``dp``'s live ops into cycles: an op joins the cycle of its inputs where
-    its arrival fits the budget at every corner (``delay`` and ``budget_ns`` are one corner without nets)."""
+    its arrival fits the budget at every corner (``delay`` and ``budget_ns`` are one corner without nets). The
+    ops ``held`` (by index) are registers that hold for the whole schedule, like the inputs: read in any cycle,
+    at arrival 0 (a serial loop body's shift registers and index table)."""
     corners = tuple(delay) if isinstance(delay, (list, tuple)) else (Corner(delay, budget_ns),)
     if not corners:
         raise ValueError("A schedule needs at least one timing corner.")
@@ -258,7 +304,7 @@ def schedule(dp: Datapath, delay: Delay | list[Corner] | tuple[Corner, ...], bud
         return over(t) <= 1e-9
 
     for o in live:
-        if o.kind in SOURCES:
+        if o.kind in SOURCES or o.index in held:
             cycle[o.index] = 0
             for k in range(len(corners)):
                 arrival[k][o.index] = 0.0
@@ -272,16 +318,23 @@ def schedule(dp: Datapath, delay: Delay | list[Corner] | tuple[Corner, ...], bud
                     arr[a.index] > 0 for arr in arrival for a in timed if cycle[a.index] == c
                 ):
                     c += 1  # the carried values and the load multiplexer do not fit one cycle: register them
-                # A shift register's output, and what the copy cycle computes from the index, are registers.
+                # A shift register's output, and what the copy cycle computes from the index, are registers that
+                # hold for the whole iteration, like the carried registers and the index: the body reads them in
+                # any of its cycles, from the register (``ops.loop``).
                 shifts = {id(v) for ops in lp.shifted.values() for v in ops}
+                held = {v.index for ops in lp.shifted.values() for v in ops}
                 if shifts:
                     shifts |= {id(v) for v in _index_cone(lp)}
+                    held |= {v.index for v in lp.indexed}
                 body_corners = [
                     Corner(lambda v, s=shifts, d=k.delay: 0.0 if id(v) in s else d(v), k.budget_ns, k.net, k.name)
                     for k in corners
                 ]
-                body = schedule(lp.body, body_corners)
-                loops[lp] = LoopTiming(c, max(1, body.latency), body, lp.n, bool(shifts))
+                body = schedule(lp.body, body_corners, held=frozenset(held))
+                k = max(1, body.latency)
+                if not _loads_in_time(lp, body, o, corners, k):
+                    k += 1  # the results and the carried registers' load multiplexer: a register in between
+                loops[lp] = LoopTiming(c, k, body, lp.n, bool(shifts))
             put(o, loops[lp].done, [0.0] * len(corners))
             continue
         t = reach(o, c)

@@ -70,7 +70,8 @@ def rtl_features(graph: Graph) -> dict[str, float]:
 
     A multiplexer choosing between a sum and a difference (``Mux(up, x + y, x - y)``, each CORDIC stage) is
     one add/sub per bit after synthesis; it is counted as ``addsub`` once, not as an adder, a subtractor and a
-    multiplexer. A comparison with zero that only tests the sign costs nothing.
+    multiplexer (so is the emitter's own one-chain form of it, an ``$add`` of an operand XOR the mode bit, and
+    of a conditional negation). A comparison with zero that only tests the sign costs nothing.
 
     Each block is converted on its own and remembered by what determines its hardware (type, parameters,
     formats, the contents of its ROMs such as the waypoints), so that a search, which changes a few blocks per
@@ -172,6 +173,7 @@ def _text_features(text: str) -> dict[str, float]:
             if kinds & {"$sub", "$neg"} and pa != pb and (same or "$neg" in kinds):
                 addsub[i] = p.get("WIDTH", 0)
                 merged.update((pa, pb))
+    _one_chain_addsub(cells, aliases, addsub, merged)
     f = dict.fromkeys((*FEATURES, "ffs", "mults"), 0.0)
     for i, (kind, p, conn) in enumerate(cells):
         y = p.get("Y_WIDTH", 0)
@@ -208,6 +210,48 @@ def _text_features(text: str) -> dict[str, float]:
             f["mults"] += n
             f["mult_join"] += (n - 1) * y
     return f
+
+
+_BIT = re.compile(r"(\S+) \[(\d+)\]")
+
+
+def _one_chain_addsub(
+    cells: list[tuple[str, dict[str, int], dict[str, str]]],
+    aliases: dict[str, str],
+    addsub: dict[int, int],
+    merged: set[int],
+) -> None:
+    """The emitter's one-chain adder-subtractor and conditional negation (``fixed.hdl.add_or_sub``,
+    ``negate_if``): an ``$add`` of an operand XOR one repeated mode bit is one add/sub of the XOR's width, as
+    the multiplexer of a sum and a difference was; the XOR and the sign extensions into it (``$or`` with zero)
+    are part of it."""
+
+    def repeated(spec: str) -> bool:
+        bits = _BIT.findall(spec)
+        return len(bits) > 1 and len(set(bits)) == 1
+
+    made: dict[str, int] = {}
+    for i, (kind, _, conn) in enumerate(cells):
+        if kind in ("$xor", "$or") and "Y" in conn:
+            for w in _wires(conn["Y"]):
+                made[w] = i
+
+    def feeding(i: int) -> set[int]:
+        conn = cells[i][2]
+        return {made[r] for x in ("A", "B") for w in _wires(conn.get(x, "")) if (r := _resolve(w, aliases)) in made}
+
+    for i, (kind, _, _conn) in enumerate(cells):
+        if kind != "$add" or i in merged:
+            continue
+        xors = [j for j in feeding(i) if cells[j][0] == "$xor" and any(repeated(cells[j][2].get(x, "")) for x in "AB")]
+        if not xors:
+            continue
+        j = xors[0]
+        addsub[i] = cells[j][1].get("Y_WIDTH", 0)
+        merged.add(j)
+        for k in feeding(i) | feeding(j):
+            if cells[k][0] == "$or" and 0 in (_const(cells[k][2].get("A", "")), _const(cells[k][2].get("B", ""))):
+                merged.add(k)
 
 
 @dataclass
