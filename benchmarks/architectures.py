@@ -6,7 +6,7 @@ synthesis on the bearing block alone (its module with its ports, out of context)
 measured rather than estimated by difference. Run from the repository: ``python benchmarks/architectures.py``
 (``--targets`` to choose, ``--block-only`` to skip the whole design); it takes minutes (yosys runs per family).
 
-The serial CORDIC takes about 170 cycles instead of 18 (far inside a sample); registers hold for the sample, so
+The serial CORDIC takes about 150 cycles instead of 18 (far inside a sample); registers hold for the sample, so
 the other paths need no delay chains to wait for it.
 """
 
