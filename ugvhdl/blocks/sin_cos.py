@@ -130,7 +130,12 @@ class SinCos(Block):
 
         def result(v, name):
             v = select(flip, -v, v.resize(Format(True, w.width + 1, w.frac)))
-            return v.resize(out, Rounding.ROUND, Overflow.SATURATE).named(name)
+            # Rounded first into a format with room for the rounding's carry (exact), then saturated: the same
+            # integers as one resize, as two ops that the schedule may put a register between.
+            src = v.format
+            wide = Format(True, src.width - src.frac + out.frac + 1, out.frac)
+            v = v.resize(wide, Rounding.ROUND, Overflow.WRAP).named(f"{name}_rounded")
+            return v.resize(out, Rounding.TRUNCATE, Overflow.SATURATE).named(name)
 
         dp.output("sin", dp.ideal(np.sin, result(y, "sin_q"), a).named("sin"))
         dp.output("cos", dp.ideal(np.cos, result(x, "cos_q"), a).named("cos"))
