@@ -16,7 +16,6 @@ from ugvhdl.blocks._base import Block
 from ugvhdl.cli import cli
 from ugvhdl.fixed import Overflow, Rounding
 from ugvhdl.ir import build_graph
-from ugvhdl.ir.graph import Edge, Ref
 from ugvhdl.ir.method import method_warnings
 from ugvhdl.spec import load_design, parse_design_text
 from ugvhdl.spec.schema import FormatRef
@@ -256,15 +255,14 @@ def test_a_serial_loop_on_a_state_path_is_costly(serial_tracker):
 
 
 def test_a_costly_block_on_a_loop_closed_through_a_delay():
-    """A loop closed outside the blocks, through a ``delay`` (the graph refuses such connections today, so
-    the edge is made here): the state path runs across the connections into the square root and back."""
+    """A loop closed outside the blocks, through a ``delay``: the state path runs across the connections into
+    the square root and back."""
     text = with_blocks(ROOT_BLOCK + "  - name: hold\n    type: delay\n    inputs: {in: root}\n", "hold")
-    graph = build_graph(parse_design_text(text))
-    assert method_warnings(graph) == []  # the root reads the sensed velocity: no loop
-    k = next(k for k, e in enumerate(graph.edges) if str(e.dst) == "root.in")
-    graph.edges[k] = Edge(Ref("hold", "out"), graph.edges[k].dst, graph.edges[k].conn)
-    assert [str(w) for w in method_warnings(graph)] == [
-        f"{at(text, 'name: root')}: warning: block 'root' (sqrt): a square root of 16 iterations inside a "
+    assert method_warnings(build_graph(parse_design_text(text))) == []  # the root reads the sensed velocity
+    looped = text.replace("type: sqrt\n    inputs: {in: velocity}", "type: sqrt\n    inputs: {in: hold}")
+    assert looped != text
+    assert [str(w) for w in method_warnings(build_graph(parse_design_text(looped)))] == [
+        f"{at(looped, 'name: root')}: warning: block 'root' (sqrt): a square root of 16 iterations inside a "
         "feedback loop within one sample: state 'd1' of block 'hold' leads back to its next value through it, so "
         "every sample waits its 33 cycles before the state is updated, and no pipelining can hide them; compute "
         "it from values outside the loop, or with fewer iterations (thesis, chapters 5.1 and 6.2)."
