@@ -931,6 +931,13 @@ def wordlength(
 @click.option(
     "--scheduler", type=opt.SCHEDULER, help="Address of a Dask scheduler (tcp://HOST:8786) instead of local workers."
 )
+@click.option(
+    "--architecture",
+    type=click.Choice(ARCHITECTURES),
+    help="Hardware form of the CORDIC blocks to fly: serial, parallel or auto [the design's 'architecture:']. "
+    "Both forms compute the same integers (the fixed rows do not change); the parallel one takes far fewer "
+    "clock cycles per sample, so a verilator campaign runs several times faster.",
+)
 @click.option("--no-plots", is_flag=True, help="Skip the PNG plots.")
 @_force
 def montecarlo(
@@ -944,6 +951,7 @@ def montecarlo(
     time_limit: float | None,
     workers: int,
     scheduler: str | None,
+    architecture: str | None,
     no_plots: bool,
     force: bool,
 ) -> None:
@@ -962,7 +970,7 @@ def montecarlo(
     from .sim.verilator import VerilatorError
 
     d = _load(design)
-    g = _graph(d, mission)
+    g = _graph(d, mission, architecture=architecture)
     try:
         dists = merge_vary(d, parse_vary(vary, d))
     except ValueError as exc:
@@ -987,6 +995,7 @@ def montecarlo(
                 workers=workers,
                 scheduler=scheduler,
                 progress=progress,
+                architecture=architecture,
             )
         except KeyboardInterrupt:  # before the flying started (while compiling, say)
             res = None

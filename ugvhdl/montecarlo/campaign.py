@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import json
 import math
+import threading
 import time
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
@@ -199,6 +200,7 @@ def simulate_runs(
     reference: np.ndarray | None = None,
     tolerance: float = math.inf,
     stop_when: Callable[[Metrics], bool] | None = None,
+    cancel: threading.Event | None = None,
 ) -> ChunkResult:
     """Simulate the runs ``runs`` as one batch: numpy arrays on ``float``/``fixed``, a batch of Verilated
     models inside the C++ harness on ``verilator`` (``one_by_one``: one closed loop per truck instead).
@@ -206,7 +208,8 @@ def simulate_runs(
     ``keep_xy`` keeps every run's path sample by sample; ``reference`` (such paths, one per run) gives each row
     its largest distance from its reference (and ``Metrics.strayed`` beyond ``tolerance``). ``stop_when(metrics)``
     is asked after every sample: true ends the batch there (its unfinished runs are rows not completed, and
-    ``stopped_at`` says where). A Ctrl-C returns the runs finished so far, marked ``interrupted``.
+    ``stopped_at`` says where). A Ctrl-C returns the runs finished so far, marked ``interrupted``; so does
+    ``cancel`` once it is set (a Ctrl-C that reached another thread).
     """
     p = graph.design.plant
     if backend == "verilator" and one_by_one:
@@ -226,6 +229,8 @@ def simulate_runs(
 
     def monitor(*args: Any) -> None:
         metrics(*args)
+        if cancel is not None and cancel.is_set():
+            raise KeyboardInterrupt
         if stop_when is not None and not metrics.done.all() and stop_when(metrics):
             raise _StopBatch
         now = time.perf_counter()
@@ -285,19 +290,33 @@ def _one_by_one(graph, seed, runs, vary, time_limit, on_run) -> ChunkResult:
 _WORKER_CACHE: dict[tuple, tuple[Graph, str | None]] = {}
 
 
-def _chunk_job(root, path: str, mission: str | None, backend: str, seed: int, runs, vary_texts, time_limit):
+def _chunk_job(
+    root,
+    path: str,
+    mission: str | None,
+    backend: str,
+    seed: int,
+    runs,
+    vary_texts,
+    time_limit,
+    architecture=None,
+    verilog=None,
+):
     """One worker's share (a top-level function, so that worker processes can run it); the design comes as
-    its parsed YAML (``root``), so that a worker needs no file."""
+    its parsed YAML (``root``), so that a worker needs no file, ``architecture`` as the caller's override and
+    ``verilog`` as the caller's Verilog (so that no worker has to generate it again)."""
     from ..back.verilog import controller_verilog
     from ..ir import build_graph
     from ..plant.uncertainty import parse_distribution
     from ..spec import parse_design
 
-    key = (path, mission, backend, json.dumps(root.plain(), sort_keys=True, default=str))
+    key = (path, mission, backend, architecture, json.dumps(root.plain(), sort_keys=True, default=str))
     if key not in _WORKER_CACHE:  # a worker keeps the graph and the Verilog for its next share
         _WORKER_CACHE.clear()
-        graph = build_graph(parse_design(root, path), mission)
-        text = controller_verilog(graph, graph.design.name) if backend == "verilator" else None
+        graph = build_graph(parse_design(root, path), mission, architecture=architecture)
+        text = None
+        if backend == "verilator":
+            text = verilog if verilog is not None else controller_verilog(graph, graph.design.name)
         _WORKER_CACHE[key] = (graph, text)
     graph, text = _WORKER_CACHE[key]
     vary = {k: parse_distribution(k, t) for k, t in vary_texts.items()}
@@ -305,6 +324,79 @@ def _chunk_job(root, path: str, mission: str | None, backend: str, seed: int, ru
     for row in res.rows:  # the workers' paths come back thinned: the plot needs no more
         row.path = row.path[::4]
     return res
+
+
+def _threads(
+    graph: Graph,
+    seed: int,
+    numbers: list[int],
+    vary: Mapping[str, Distribution],
+    time_limit: float | None,
+    workers: int,
+    verilog: str | None,
+    on_run: Callable[[RunRow], None],
+    on_progress: Callable[[int, float], None],
+) -> tuple[str, int, bool]:
+    """The verilator batches of a campaign on ``workers`` threads of this process (see :func:`run_campaign`):
+    the runs dealt out round-robin, at most :data:`BATCH` trucks per batch. ``on_progress(done, fraction)``
+    hears the runs finished in the batches under way and the share of the campaign flown. Returns the pool's
+    description, the truck-samples simulated and whether a Ctrl-C interrupted it (the finished runs are kept:
+    the threads are told to stop and hand back theirs)."""
+    from concurrent.futures import FIRST_COMPLETED, ThreadPoolExecutor, wait
+
+    parts = max(workers, math.ceil(len(numbers) / BATCH))
+    chunks = [numbers[i::parts] for i in range(parts) if numbers[i::parts]]
+    design = graph.design
+    limit = design.time_limit if time_limit is None else time_limit
+    max_samples = math.ceil(limit / design.sample_period - 1e-9)
+    cancel = threading.Event()
+    lock = threading.Lock()
+    under_way: dict[int, tuple[int, float]] = {}  # chunk -> (runs done, share of its samples flown)
+    finished = [0.0]
+    last = [time.perf_counter()]
+
+    def job(c: int) -> ChunkResult:
+        def on_sample(m: Metrics) -> None:
+            with lock:
+                under_way[c] = (int(m.done.sum()), m.k / max_samples)
+                now = time.perf_counter()
+                if now - last[0] > 0.25:
+                    last[0] = now
+                    done = sum(d for d, _ in under_way.values())
+                    on_progress(done, (finished[0] + sum(f for _, f in under_way.values())) / len(chunks))
+
+        return simulate_runs(
+            graph, "verilator", seed, chunks[c], vary, time_limit=time_limit, verilog=verilog, on_sample=on_sample,
+            cancel=cancel,
+        )  # fmt: skip
+
+    samples = 0
+    interrupted = False
+    with ThreadPoolExecutor(max_workers=workers, thread_name_prefix="ugv-montecarlo") as ex:
+        pending = {ex.submit(job, c): c for c in range(len(chunks))}
+        while pending:
+            try:
+                done, _ = wait(pending, timeout=0.25, return_when=FIRST_COMPLETED)
+            except KeyboardInterrupt:  # reaches this (the main) thread: tell the others, then take their runs
+                interrupted = True
+                cancel.set()
+                continue
+            for fut in done:
+                c = pending.pop(fut)
+                if fut.cancelled():
+                    continue
+                res = fut.result()
+                interrupted |= res.interrupted
+                with lock:
+                    under_way.pop(c, None)
+                    finished[0] += 1
+                    samples += res.truck_samples
+                    for row in res.rows:
+                        on_run(row)
+            if cancel.is_set():
+                for fut in pending:
+                    fut.cancel()  # those not started yet
+    return f"{workers} thread{'s' if workers != 1 else ''} of this process", samples, interrupted
 
 
 @dataclass
@@ -328,8 +420,20 @@ def run_campaign(
     workers: int = 1,
     scheduler: str | None = None,
     progress: Callable[[int, int, int, float], None] | None = None,
+    architecture: str | None = None,
+    verilog: str | None = None,
 ) -> CampaignResult:
-    """Run ``runs`` missions; ``progress(done, total, failed, eta_s)`` is called now and then."""
+    """Run ``runs`` missions; ``progress(done, total, failed, eta_s)`` is called now and then.
+
+    ``architecture`` is the override ``graph`` was built with (``build_graph(..., architecture=)``), if any:
+    worker processes rebuild the graph from the design and need it to build the same hardware. ``verilog`` is
+    the controller's Verilog for ``verilator`` if the caller has it already (else it is generated once here).
+
+    On ``verilator``, ``workers`` > 1 are threads of this process, not processes: the Verilated batches step in
+    C++ without Python's lock, so one thread's models clock while another's trucks move, and no process has
+    to start, import and build the design first (seconds, on a campaign of seconds). Elsewhere they are
+    processes (``scheduler``: a Dask cluster's).
+    """
     from ..wordlength.pool import make_pool
 
     t0 = time.perf_counter()
@@ -352,14 +456,14 @@ def run_campaign(
         if progress is not None:
             progress(len(rows), runs, failed[0], eta(len(rows) / runs))
 
+    text = verilog
+    if backend == "verilator" and text is None:  # one Verilog text for every batch and every worker
+        from ..back.verilog import controller_verilog
+
+        text = controller_verilog(graph, design.name)
     if workers <= 1 and scheduler is None:
         pool_name = "this process"
         chunks = [numbers[i : i + BATCH] for i in range(0, runs, BATCH)]
-        text = None
-        if backend == "verilator" and len(chunks) > 1:  # one Verilog text for every batch
-            from ..back.verilog import controller_verilog
-
-            text = controller_verilog(graph, design.name)
         for c, chunk in enumerate(chunks):
             before = len(rows)
 
@@ -385,6 +489,15 @@ def run_campaign(
                 rows.extend(res.rows)
                 interrupted = True
                 break
+    elif backend == "verilator" and scheduler is None:
+
+        def on_progress(under_way: int, fraction: float) -> None:
+            if progress is not None:
+                progress(len(rows) + under_way, runs, failed[0], eta(fraction))
+
+        pool_name, samples, interrupted = _threads(
+            graph, seed, numbers, vary, time_limit, workers, text, on_run, on_progress
+        )
     else:
         pool = make_pool(workers, scheduler)
         pool_name = pool.describe()
@@ -393,8 +506,10 @@ def run_campaign(
         texts = {k: d.text for k, d in vary.items()}
         try:
             with pool:
+                mission = graph.mission.name
                 calls = [
-                    (design.root, design.path, graph.mission.name, backend, seed, c, texts, time_limit) for c in chunks
+                    (design.root, design.path, mission, backend, seed, c, texts, time_limit, architecture, text)
+                    for c in chunks
                 ]
                 try:
                     for _, res in pool.map_unordered(_chunk_job, calls):

@@ -24,6 +24,10 @@ from .verilator import Port, VerilatorError, compile_model, harness_template
 
 __all__ = ["VerilatorBatchBackend"]
 
+#: The batch model runs for minutes: -O2 costs a few seconds more to compile than -O1 and clocks the
+#: rc_truck controller about 30 % faster (per CPU second, serial and parallel CORDIC alike).
+_OPTIMIZE = "-O2"
+
 
 class VerilatorBatchBackend(Backend):
     """The generated Verilog of the controller, one Verilated instance per truck, stepped from C++."""
@@ -45,7 +49,9 @@ class VerilatorBatchBackend(Backend):
         ports = [Port(nm, w, d, s) for nm, w, d, s in controller_ports(graph)]
         if any(p.width > 64 for p in ports):
             raise ValueError("the batch Verilator backend needs ports of at most 64 bits.")
-        model = compile_model(text, top, ports, progress=progress, extra_cpp=harness_template("batch.cpp"))
+        model = compile_model(
+            text, top, ports, progress=progress, extra_cpp=harness_template("batch.cpp"), optimize=_OPTIMIZE
+        )
         self._model = model  # keeps the library loaded
         lib = model._lib
         vp, i32, i64, u64 = ctypes.c_void_p, ctypes.c_int, ctypes.c_int64, ctypes.c_uint64

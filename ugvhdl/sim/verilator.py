@@ -353,6 +353,19 @@ def _group_sources(obj: Path, prefix: str) -> list[list[str]]:
     return [u for u in units if u]
 
 
+def internal_entry_points(obj: Path, prefix: str) -> str:
+    """``#define`` lines saying which of Verilator's internal scheduling functions the generated model defines
+    with the signatures an ``extra_cpp`` harness may call (``UGV_PHASES``: ``bool <root>___eval_phase__act`` and
+    ``__nba``, taking the root). A Verilator that names or types them otherwise leaves the macro 0, and the
+    harness falls back to ``eval()``: slower, never wrong."""
+    root = f"{prefix}___024root"
+    text = "".join(f.read_text(errors="replace") for f in sorted(obj.glob(f"{root}__*.cpp")))
+    phases = all(
+        re.search(rf"^bool {root}___eval_phase__{phase}\({root}\* vlSelf\) \{{", text, re.M) for phase in ("act", "nba")
+    )
+    return f"#define UGV_PHASES {int(phases)}\n"
+
+
 def _build_model(
     tmp: Path,
     verilog: str,
@@ -364,6 +377,7 @@ def _build_model(
     cache_dir: Path,
     progress: Callable[[str], None],
     extra_cpp: str = "",
+    optimize: str = _OPT_MODEL,
 ) -> None:
     prefix = f"V{top}"
     roles = {name: role for name, role in ((clock, "clock"), (reset, "reset")) if name is not None}
@@ -397,12 +411,13 @@ def _build_model(
     progress(f"verilating {top}")
     _run(cmd, tmp, f"Verilating module {top!r}", env=_verilator_env())
     _check_ports(top, ports, _header_ports((obj / f"{prefix}.h").read_text()), roles)
-    (obj / "ugv_harness.cpp").write_text(_harness(prefix, ports, clock) + extra_cpp.replace("@PREFIX@", prefix))
+    extra = (internal_entry_points(obj, prefix) + extra_cpp.replace("@PREFIX@", prefix)) if extra_cpp else ""
+    (obj / "ugv_harness.cpp").write_text(_harness(prefix, ports, clock) + extra)
 
     units = _group_sources(obj, prefix)
     for i, unit in enumerate(units):
         (obj / f"ugv_unit{i}.cpp").write_text("".join(f'#include "{c}"\n' for c in unit))
-    flags = [_OPT_MODEL, *_cxx_flags(trace)]
+    flags = [optimize, *_cxx_flags(trace)]
     progress(f"compiling {top} ({sum(map(len, units)) - 1} generated files + harness in {len(units)} unit(s))")
     what = f"Compiling the C++ of {top!r}"
     jobs = [([_cxx(), *flags, "-c", f"ugv_unit{i}.cpp", "-o", f"ugv_unit{i}.o"], what) for i in range(len(units))]
@@ -442,6 +457,7 @@ def compile_model(
     cache_dir: Path | None = None,
     progress: Callable[[str], None] | None = None,
     extra_cpp: str = "",
+    optimize: str = _OPT_MODEL,
 ) -> VerilatorModel:
     """Verilate and compile `verilog` (module `top`), or take it from the cache, and load a fresh instance.
 
@@ -450,7 +466,8 @@ def compile_model(
     ``tick``; `reset=None` a model without ``reset``. The cache key covers the Verilog text, top, ports,
     clock, trace flag, the Verilator and compiler versions and the harness version. `extra_cpp` is C++
     appended to the harness (it may use its ``Model``, ``cycle`` and ``@PREFIX@``) for callers that need
-    entry points of their own; it is part of the key.
+    entry points of their own; it is part of the key. `optimize` is the compiler's optimisation flag for the
+    model's C++ (the runtime's stays ``-O1``): ``-O2`` for a model that runs long enough to repay the compile.
     """
     if not isinstance(verilog, str):
         raise TypeError("compile_model() takes the Verilog source text as a str.")
@@ -483,7 +500,7 @@ def compile_model(
         [[p.name, p.width, p.direction, p.signed] for p in ports],
         clock,
         trace,
-        _OPT_MODEL,
+        optimize,
         _OPT_RUNTIME,
         _cxx_flags(trace),
         *([extra_cpp] if extra_cpp else []),  # absent: the keys of existing cache entries stay valid
@@ -495,7 +512,7 @@ def compile_model(
         cache_dir,
         f"{prefix}-{key}",
         "meta.json",
-        lambda tmp: _build_model(tmp, verilog, top, ports, clock, reset, trace, cache_dir, say, extra_cpp),
+        lambda tmp: _build_model(tmp, verilog, top, ports, clock, reset, trace, cache_dir, say, extra_cpp, optimize),
     )
     if built:
         say(f"built {top} in {time.perf_counter() - t0:.1f} s")
