@@ -425,3 +425,89 @@ def test_dask_scheduler_gives_the_same_rows():
         pooled = run_campaign(g, "fixed", 4, 5, vary, time_limit=5.0, scheduler=cluster.scheduler_address)
     assert pooled.pool.startswith("Dask scheduler ")
     assert runs_csv(pooled.rows, list(vary)) == runs_csv(serial.rows, list(vary))
+
+
+# --- validity flags -----------------------------------------------------------------------------------------
+
+VALID = """sensors:
+  x: {noise: 0.3, rate: 2.0, dropout: 0.1}
+  velocity: {noise: 0.05, dropout: 0.2}
+uncertainty:
+  M: ±20%
+
+plant:"""
+
+
+def _valid_design():
+    """rc_truck reading velocity_valid and x_valid: the speed loop takes the set point as the speed (no error)
+    in a sample whose velocity reading was lost, through a switch."""
+    text = BASE.replace("\nplant:", "\n" + VALID, 1)
+    text = text.replace(
+        "  velocity: {format: control}\n",
+        "  velocity: {format: control}\n  velocity_valid: {format: u1.0}\n  x_valid: {format: u1.0}\n",
+    )
+    text = text.replace(
+        "    inputs: {a: speed_setpoint, b: velocity}\n",
+        "    inputs: {a: speed_setpoint, b: seen_velocity}\n",
+    )
+    text = text.replace(
+        "  - name: speed_error\n",
+        "  - name: seen_velocity\n    type: switch\n"
+        "    inputs: {cond: velocity_valid, a: velocity, b: speed_setpoint}\n  - name: speed_error\n",
+    )
+    return parse_design_text(text, "valid.yaml")
+
+
+def test_validity_flags_have_their_statistics():
+    """The flag of x (2 Hz at 10 Hz sampling, 10 % dropouts) is 1 in 90 % of the update samples and 0 between
+    them; that of velocity (every sample, 20 % dropouts) 1 in 80 % (200 000 flags: standard error 0.0009)."""
+    d = _valid_design()
+    assert list(d.inputs) == ["x", "y", "heading", "velocity", "x_valid", "velocity_valid"]
+    n, samples = 20, 10_000
+    bank = SensorBank(d.sensors, seed=3, runs=range(n))
+    true = {"x": np.full(n, 3.0), "y": np.zeros(n), "heading": np.zeros(n), "velocity": np.full(n, 1.0)}
+    fx, fv, xs = [], [], []
+    for k in range(samples):
+        xs.append(bank.apply(k, true)["x"])
+        fx.append(bank.fresh["x"].copy())
+        fv.append(bank.fresh["velocity"].copy())
+    fx, fv, xs = np.array(fx), np.array(fv), np.array(xs)
+    assert fx[0].all() and fv[0].all()  # the first reading is never lost
+    assert not fx[np.arange(samples) % 5 != 0].any()  # between updates: not fresh
+    assert abs(fx[5::5].mean() - 0.9) < 0.006
+    assert abs(fv[1:].mean() - 0.8) < 0.004
+    # a fresh reading is a new value, a stale one the last again
+    assert np.array_equal(~fx[1:], xs[1:] == xs[:-1])
+
+
+def test_validity_flags_reach_the_controller_identically():
+    """A small campaign of the design that reads velocity_valid through a switch: fixed and the Verilator batch
+    give the same rows, and the controller sees both values of the flags."""
+    d = _valid_design()
+    g = build_graph(d, "star")
+    vary = g.design.uncertainty
+    fixed = simulate_runs(g, "fixed", 5, range(4), vary, time_limit=8.0)
+    veri = simulate_runs(g, "verilator", 5, range(4), vary, time_limit=8.0)
+    a, b = (runs_csv(r.rows, list(vary)) for r in (fixed, veri))
+    assert a == b
+    run = run_mission(g, "fixed", time_limit=3.0)
+    flags = [r["in_velocity_valid"] for r in run.rows]
+    assert set(flags) == {0, 1}
+    xflags = [r["in_x_valid"] for r in run.rows]
+    assert xflags[:6] == [1, 0, 0, 0, 0, xflags[5]]
+
+
+def test_validity_flag_spelling_is_checked():
+    """A sensor of the flag itself is refused (the flag follows its signal's sensor); a flag of a signal the plant
+    does not sense is an unknown input."""
+    (msg,) = _errors("sensors:\n  x_valid: {dropout: 0.1}\nplant:")
+    assert "the validity flag of 'x'" in msg
+    text = BASE.replace(
+        "  velocity: {format: control}\n", "  velocity: {format: control}\n  speed_valid: {format: u1.0}\n"
+    )
+    with pytest.raises(DesignErrors) as e:
+        parse_design_text(text, "bad.yaml")
+    assert any(
+        "'inputs' names 'speed_valid'" in str(x) and "validity flags (such as 'x_valid')" in str(x)
+        for x in e.value.errors
+    )

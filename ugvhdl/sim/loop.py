@@ -24,6 +24,7 @@ import numpy as np
 from ..ir import Graph
 from ..plant.model import plant_model, wrap_pi
 from ..plant.uncertainty import TruckSample
+from ..spec.sensing import validity_of
 from .backends import Arrays, Backend, SampleResult, get_backend
 from .path import path_errors
 from .sensors import SensorBank
@@ -128,7 +129,10 @@ def run_mission(
     model = plant_model(design.plant.model)
     plant = model.create(design.plant.params if trucks is None else trucks.params, dt)
     state = plant.initial(n, design.plant.initial if trucks is None else trucks.initial)
-    sensed_names = tuple(design.inputs)  # the design reads these signals of the plant, and the loop senses no other
+    # The design reads these signals of the plant, and the loop senses no other; an input '<signal>_valid' is
+    # the loop's flag of a fresh reading of <signal> (always 1 without a sensor that drops or holds readings).
+    flags = {n: s for n in design.inputs if (s := validity_of(n, model.sensed_names())) is not None}
+    sensed_names = tuple(n for n in design.inputs if n not in flags)
     driven = model.DRIVEN
     plant.use(sensed_names)
     angles = [s.name for s in model.SENSED if s.angle]
@@ -152,6 +156,9 @@ def run_mission(
         sensed = plant.sense(state, sensed_names)
         if sensors is not None:
             sensed = sensors.apply(k, sensed)
+        for flag, signal in flags.items():
+            fresh = sensors.fresh.get(signal) if sensors is not None else None
+            sensed[flag] = fresh.astype(float) if fresh is not None else np.ones(n)
         return sensed
 
     def diverge(bad: np.ndarray, at: float) -> None:

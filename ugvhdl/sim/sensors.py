@@ -8,7 +8,9 @@ sensor uses them: truck *r* sees the same readings alone (one Verilator model) o
 Per sample ``k`` and sensor, a reading is taken when ``k`` is a multiple of the sensor's update interval; it is
 lost with probability ``dropout`` (never the first), and the controller then sees the last reading again. A
 reading is ``true + bias + noise·z``, rounded to the sensor's ``resolution`` (an angle is then wrapped to
-(-π, π]).
+(-π, π]). :attr:`SensorBank.fresh` says per signal whether sample ``k``'s value is a new reading (1) or an old
+one seen again (0: a dropout, or no update due at this rate): what an input ``<signal>_valid`` gives the
+controller (:mod:`ugvhdl.spec.sensing`). It takes no random draw, so asking for it changes no reading.
 """
 
 from __future__ import annotations
@@ -42,6 +44,8 @@ class SensorBank:
         self.n = len(runs)
         self._gens = [run_generator(seed, int(r), STREAM_SENSORS) for r in runs]
         self._held: dict[str, np.ndarray] = {}
+        #: Per sensor of the last :meth:`apply`: True where that sample's value is a fresh reading.
+        self.fresh: dict[str, np.ndarray] = {}
         self._z = self._u = np.empty((0, 0, 0))
         self._block = -1
 
@@ -65,6 +69,7 @@ class SensorBank:
             held = self._held.get(spec.name)
             if k % spec.every != 0 and held is not None:
                 out[spec.name] = held
+                self.fresh[spec.name] = np.zeros(self.n, dtype=bool)
                 continue
             v = np.asarray(true[spec.name], dtype=float) + spec.bias + spec.noise * self._z[row, i]
             if spec.resolution > 0:
@@ -72,7 +77,11 @@ class SensorBank:
             if spec.name in self.angles:
                 v = _wrap(v)
             if held is not None and spec.dropout > 0:
-                v = np.where(self._u[row, i] < spec.dropout, held, v)
+                lost = self._u[row, i] < spec.dropout
+                v = np.where(lost, held, v)
+                self.fresh[spec.name] = ~lost
+            else:
+                self.fresh[spec.name] = np.ones(self.n, dtype=bool)
             self._held[spec.name] = v
             out[spec.name] = v
         return out

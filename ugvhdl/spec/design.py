@@ -50,6 +50,7 @@ from .schema import (
     did_you_mean,
     one_of,
 )
+from .sensing import VALID_SUFFIX, input_names
 
 __all__ = [
     "CORE_PORTS",
@@ -461,9 +462,10 @@ def _check_ports(node: Node, ctx: Context, what: str, plant: type[Plant], record
     section = what.strip("'")
     noun = section[:-1]  # 'input' or 'output'
     sensed = section == "inputs"
-    names = plant.sensed_names() if sensed else plant.driven_names()
+    names = input_names(plant.sensed_names()) if sensed else plant.driven_names()
+    shown = plant.sensed_names() if sensed else names
     plant_says = (
-        f"the plant '{plant.MODEL}' senses {one_of(names, word='and')}"
+        f"the plant '{plant.MODEL}' senses {one_of(shown, word='and')}"
         if sensed
         else f"the plant '{plant.MODEL}' is driven by {one_of(names, word='and')}"
     )
@@ -490,9 +492,10 @@ def _check_ports(node: Node, ctx: Context, what: str, plant: type[Plant], record
             if key not in fields and key not in refuse:
                 guess = closest(str(key), list(names))
                 hint = f" (did you mean '{guess}'?)" if guess is not None else ""
+                flags = ", and their validity flags (such as 'x_valid')" if str(key).endswith(VALID_SUFFIX) else ""
                 refuse[key] = (
                     f"'inputs' names '{key}', which the plant '{plant.MODEL}' does not sense{hint}; it senses "
-                    f"{one_of(names, word='and')}."
+                    f"{one_of(shown, word='and')}{flags}."
                 )
     entries, _ = Record(fields, key_noun=noun, refuse=refuse).check_entries(node, ctx, what, fields)
     out = {}
@@ -513,8 +516,11 @@ def _check_ports(node: Node, ctx: Context, what: str, plant: type[Plant], record
 
 def _declared_inputs(node: Node | None, plant: type[Plant]) -> tuple[str, ...]:
     """The sensed signals the design declares in 'inputs' (checked or not: a wrong format is reported once, and
-    the input still counts as declared), in the plant's order; every sensed signal if 'inputs' is no mapping."""
+    the input still counts as declared), in the plant's order, the validity flags after the signals; every
+    sensed signal if 'inputs' is no mapping."""
     names = plant.sensed_names()
+    if node is not None and isinstance(node.value, dict):
+        names = input_names(names)
     if node is None or not isinstance(node.value, dict):
         return names
     return tuple(n for n in names if n in node.value)

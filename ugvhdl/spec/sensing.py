@@ -27,7 +27,31 @@ from ..errors import Location
 from ._yaml import Node
 from .schema import INVALID, Context, Number, Record, describe, did_you_mean, one_of
 
-__all__ = ["SensorSpec", "check_sensors", "check_uncertainty", "sensed_ranges"]
+__all__ = [
+    "VALID_SUFFIX",
+    "SensorSpec",
+    "check_sensors",
+    "check_uncertainty",
+    "input_names",
+    "sensed_ranges",
+    "validity_of",
+]
+
+#: An input named ``<signal>_valid`` is the validity flag of the sensed ``<signal>``: 1 in a sample with a fresh
+#: reading, 0 when the reading was lost (a dropout) or the sensor has not updated since (a slower rate).
+VALID_SUFFIX = "_valid"
+
+
+def validity_of(name: str, sensed: tuple[str, ...]) -> str | None:
+    """The sensed signal whose validity flag the input ``name`` is, or None if it is no such flag."""
+    if name.endswith(VALID_SUFFIX) and name[: -len(VALID_SUFFIX)] in sensed:
+        return name[: -len(VALID_SUFFIX)]
+    return None
+
+
+def input_names(sensed: tuple[str, ...]) -> tuple[str, ...]:
+    """Every name an input may have: the sensed signals, then their validity flags."""
+    return sensed + tuple(n + VALID_SUFFIX for n in sensed)
 
 
 @dataclass(frozen=True)
@@ -81,6 +105,14 @@ def check_sensors(
         return {}
     out: dict[str, SensorSpec] = {}
     for name, snode in node.value.items():
+        flag_of = validity_of(name, tuple(sensed)) if isinstance(name, str) else None
+        if flag_of is not None:
+            ctx.error(
+                f"'sensors' names '{name}', the validity flag of '{flag_of}'; the flag follows the sensor of "
+                f"'{flag_of}' (its rate and dropouts), so give that one instead.",
+                node.key_locs[name],
+            )
+            continue
         if name in sensed and name not in inputs:
             ctx.error(
                 f"'sensors' names '{name}', which the plant senses but the design does not read; declare it under "
