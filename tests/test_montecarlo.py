@@ -511,3 +511,15 @@ def test_validity_flag_spelling_is_checked():
         "'inputs' names 'speed_valid'" in str(x) and "validity flags (such as 'x_valid')" in str(x)
         for x in e.value.errors
     )
+
+
+def test_verilator_threads_and_architectures_give_the_rows_of_fixed():
+    """--workers 2 on verilator (two threads, two batches) and the parallel CORDIC give fixed's rows."""
+    d = _design(SENSED)
+    vary = d.uncertainty
+    want = runs_csv(run_campaign(build_graph(d, "star"), "fixed", 4, 3, vary, time_limit=5.0).rows, list(vary))
+    for arch in (None, "parallel"):
+        g = build_graph(d, "star", architecture=arch)
+        res = run_campaign(g, "verilator", 4, 3, vary, time_limit=5.0, workers=2, architecture=arch)
+        assert res.pool == "2 threads of this process"
+        assert runs_csv(res.rows, list(vary)) == want

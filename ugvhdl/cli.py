@@ -927,7 +927,14 @@ def wordlength(
 @click.option(
     "--time-limit", type=opt.TIME_LIMIT, help="Give up a run after this much simulated time (s) [from the design]."
 )
-@click.option("--workers", type=opt.WORKERS, default=1, show_default=True, help="Local worker processes.")
+@click.option(
+    "--workers",
+    type=opt.WORKERS,
+    default=1,
+    show_default=True,
+    help="Local workers: processes for float and fixed; threads of this process for verilator (its models step "
+    "in C++ outside Python's lock, and no process has to start and build the design first).",
+)
 @click.option(
     "--scheduler", type=opt.SCHEDULER, help="Address of a Dask scheduler (tcp://HOST:8786) instead of local workers."
 )
