@@ -957,9 +957,23 @@ def wordlength(
 @click.option(
     "--time-limit", type=opt.TIME_LIMIT, help="Give up a run after this much simulated time (s) [from the design]."
 )
-@click.option("--workers", type=opt.WORKERS, default=1, show_default=True, help="Local worker processes.")
+@click.option(
+    "--workers",
+    type=opt.WORKERS,
+    default=1,
+    show_default=True,
+    help="Local workers: processes for float and fixed; threads of this process for verilator (its models step "
+    "in C++ outside Python's lock, and no process has to start and build the design first).",
+)
 @click.option(
     "--scheduler", type=opt.SCHEDULER, help="Address of a Dask scheduler (tcp://HOST:8786) instead of local workers."
+)
+@click.option(
+    "--architecture",
+    type=click.Choice(ARCHITECTURES),
+    help="Hardware form of the CORDIC blocks to fly: serial, parallel or auto [the design's 'architecture:']. "
+    "Both forms compute the same integers (the fixed rows do not change); the parallel one takes far fewer "
+    "clock cycles per sample, so a verilator campaign runs several times faster.",
 )
 @click.option("--no-plots", is_flag=True, help="Skip the PNG plots.")
 @_force
@@ -974,6 +988,7 @@ def montecarlo(
     time_limit: float | None,
     workers: int,
     scheduler: str | None,
+    architecture: str | None,
     no_plots: bool,
     force: bool,
 ) -> None:
@@ -992,7 +1007,7 @@ def montecarlo(
     from .sim.verilator import VerilatorError
 
     d = _load(design)
-    g = _graph(d, mission)
+    g = _graph(d, mission, architecture=architecture)
     try:
         dists = merge_vary(d, parse_vary(vary, d))
     except ValueError as exc:
@@ -1017,6 +1032,7 @@ def montecarlo(
                 workers=workers,
                 scheduler=scheduler,
                 progress=progress,
+                architecture=architecture,
             )
         except KeyboardInterrupt:  # before the flying started (while compiling, say)
             res = None
