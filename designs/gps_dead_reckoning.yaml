@@ -1,5 +1,6 @@
 # GPS and dead reckoning for the thesis' RC truck (issue 13): the truck does not know where it is exactly. A GPS
-# gives its position once a second (every 10th sample), with 0.5 m of noise; between fixes the controller
+# gives its position once a second (every 10th sample), with 0.5 m of noise, and loses 5 % of its fixes (the
+# controller sees each reading's validity flag, x_valid and y_valid); between fixes the controller
 # integrates the sensed wheel speed along the sensed heading (dead reckoning, 10 Hz). A fixed-gain Kalman filter
 # fuses the two: its gain is the steady-state solution of the Riccati equation for the noise levels stated
 # below, computed when the design is checked and quantised (`ugvhdl check` prints both). The estimate drives the
@@ -44,8 +45,8 @@ missions:                      # figure 7: Xtraj / Ytraj
     y: [0, 50, 60, 50, 0, -50, -60, -50, 0, 50, 60, 50, 0, -50, -60, -50, 0]
 
 sensors:
-  x: {noise: 0.5, resolution: 0.01, rate: 1.0}      # GPS: 0.5 m, 1 cm steps, one fix a second
-  y: {noise: 0.5, resolution: 0.01, rate: 1.0}
+  x: {noise: 0.5, resolution: 0.01, rate: 1.0, dropout: 0.05}   # GPS: 0.5 m, 1 cm steps, one fix a second, 5 % lost
+  y: {noise: 0.5, resolution: 0.01, rate: 1.0, dropout: 0.05}
   heading: {noise: 1 deg}                          # compass
   wheel_speed: {noise: 2.0}                        # odometry, rad/s of the wheel (0.1 m/s at the tyre)
 
@@ -60,6 +61,8 @@ formats:
 inputs:
   x: {format: position}        # GPS
   y: {format: position}
+  x_valid: {format: u1.0}       # 1 in a sample with a fresh GPS reading of x (no dropout, not held)
+  y_valid: {format: u1.0}
   heading: {format: angle}
   velocity: {format: control}  # the speed loop's sensor, as in the thesis
   wheel_speed: {format: control}
@@ -76,7 +79,7 @@ blocks:
 
   - name: estimator            # dead reckoning between fixes, a Kalman update at each fix (per axis)
     type: expr
-    inputs: {gx: x, gy: y, v: wheel_speed, c: heading_dir.cos, s: heading_dir.sin}
+    inputs: {gx: x, gy: y, fx: x_valid, fy: y_valid, v: wheel_speed, c: heading_dir.cos, s: heading_dir.sin}
     params:
       reach: {value: 0.005, format: s18.17}     # metres per sample per rad/s of the wheel: tyre radius 0.05 m x 0.1 s
       # dead-reckoning error per sample: 2 rad/s of wheel-speed noise (0.1 m/s, over 0.1 s: 0.01 m) and 1 deg of heading
@@ -87,22 +90,19 @@ blocks:
       yh: est = 0
       mx: est = 0                # the motion of the previous sample, predicted into this one
       my: est = 0
-      n: u4.0 = 0                # samples since the last fix; GPS fixes come at samples 0, 10, 20, ...
     outputs:
       x: {format: position, rounding: round, overflow: saturate}
       y: {format: position, rounding: round, overflow: saturate}
     do: |
       xp = resize(xh + mx, est, round, saturate)
       yp = resize(yh + my, est, round, saturate)
-      fix = n == 0
-      xn = select(fix, resize(xp + k * (gx - xp), est, round, saturate), xp)
-      yn = select(fix, resize(yp + k * (gy - yp), est, round, saturate), yp)
+      xn = select(fx, resize(xp + k * (gx - xp), est, round, saturate), xp)
+      yn = select(fy, resize(yp + k * (gy - yp), est, round, saturate), yp)
       d = resize(v * reach, stride, round, saturate)
       xh = xn
       yh = yn
       mx = resize(d * c, est, round, saturate)
       my = resize(d * s, est, round, saturate)
-      n = select(n == 9, 0, resize(n + 1, u4.0))
       x = xn
       y = yn
 
