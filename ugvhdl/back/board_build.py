@@ -367,7 +367,7 @@ def board_build(
     net = synthesize(plan.files[f"{_TOP}.v"], _TOP, platform.yosys_family)
     res = resources(net, device(platform.device))
     period = 1e9 / facts["core_clock_hz"]
-    rep = analyze(net, platform.yosys_family, f"-{platform.speed}", period, n_paths)
+    rep = analyze(net, platform.yosys_family, f"-{platform.speed}", period, n_paths, sample_interval=graph.min_interval)
     timing = timing_json(graph, rep, net, _owner)
     guidance = advise(rep.paths[0], block_of(graph, net, _owner), clock_period_ns=period) if rep.paths else None
     report = {
@@ -421,7 +421,7 @@ def _open_board(graph, out: Path, platform, plan, facts, summary, n_paths: int, 
         say(f"synthesising the board top for {fam.name} (yosys {fam.synth_pass})")
         net = synthesize(plan.files[f"{_TOP}.debug.v"], _TOP, fam.name, workdir=work)
         res = resources(net, dev)
-        rep = analyze(net, fam.name, target.speed, period, n_paths)
+        rep = analyze(net, fam.name, target.speed, period, n_paths, sample_interval=graph.min_interval)
         estimate = {**timing_json(graph, rep, net, _owner), "source": "estimate"}
         (work / constraints).write_text(plan.files[constraints])
         say(f"placing and routing the board top ({fam.pnr_tool})")

@@ -128,7 +128,8 @@ def timing_lines(timing: dict[str, Any], clock_hz: float) -> list[str]:
     ]
     for p in timing["paths"]:
         where = f"{p['block']}" + (f" (line {p['line']})" if p["line"] else "")
-        lines.append(f"    {p['delay_ns']:7.3f} ns  {p['start']} -> {p['end']}  [{where}; {p['levels']} levels]")
+        over = f" over {p['cycles']} cycles" if p.get("cycles", 1) > 1 else ""
+        lines.append(f"    {p['delay_ns']:7.3f} ns{over}  {p['start']} -> {p['end']}  [{where}; {p['levels']} levels]")
     return lines
 
 
@@ -186,9 +187,11 @@ def estimate(
     clock_period_ns: float,
     n_paths: int = 10,
     progress: Callable[[str], None] | None = None,
+    sample_interval: int | None = None,
 ) -> Iterator[tuple[Target, Netlist, dict[str, Any], TimingReport]]:
     """Resources and timing per target: yosys once per family (the netlist does not depend on the speed
-    grade), the timing estimate per speed grade."""
+    grade), the timing estimate per speed grade; ``sample_interval`` (the fewest cycles between two starts)
+    times the held registers' multicycle paths where the family takes them (see ``timing.analyze``)."""
     say = progress or (lambda _m: None)
     netlists: dict[str, Netlist] = {}
     for tname in targets:
@@ -198,7 +201,8 @@ def estimate(
             netlists[t.family] = synthesize(verilog, top, t.family)
         net = netlists[t.family]
         say(f"timing estimate for {t.name}")
-        yield t, net, resources(net, device(t.device)), analyze(net, t.family, t.speed, clock_period_ns, n_paths)
+        rep = analyze(net, t.family, t.speed, clock_period_ns, n_paths, sample_interval=sample_interval)
+        yield t, net, resources(net, device(t.device)), rep
 
 
 def build(
@@ -223,7 +227,7 @@ def build(
     if not synth:
         return summary
     period = 1e9 / graph.clock_hz
-    for t, net, res, rep in estimate(verilog, name, targets, period, n_paths, say):
+    for t, net, res, rep in estimate(verilog, name, targets, period, n_paths, say, graph.min_interval):
         timing = timing_json(graph, rep, net)
         advice = advise(rep.paths[0], block_of(graph, net), clock_period_ns=period) if rep.paths else None
         folder = out / t.name

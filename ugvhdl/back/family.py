@@ -134,6 +134,11 @@ class Family(ABC):
     pnr_tool: ClassVar[str | None] = None
     #: The delay-table symbol of a cell the place-and-route tool does not time through (or None).
     pnr_untimed_through: ClassVar[str | None] = None
+    #: True where the timing sign-off takes multicycle constraints (the vendor tool reads the build's
+    #: TIMESPECs; the estimate times held registers' paths over their cycles): the scheduler then lets values
+    #: cross cycle boundaries without pipeline registers. False where the sign-off checks one clock period
+    #: on every path (nextpnr), so the schedule registers every crossing.
+    multicycle: ClassVar[bool] = False
 
     # -- synthesis ---------------------------------------------------------------------------------------
 

@@ -36,6 +36,7 @@ from .family import Family
 from .family import family as _family
 
 __all__ = [
+    "CYCLE_ATTR",
     "OWNER_ATTRS",
     "Cell",
     "Net",
@@ -49,7 +50,10 @@ __all__ = [
 
 _REG_ATTR = "ugvhdl_reg"
 #: The wire attributes (set by :mod:`ugvhdl.ops.emit`) that name a register's design block, role and op.
-OWNER_ATTRS = ("ugvhdl_block", "ugvhdl_role", "ugvhdl_op")
+OWNER_ATTRS = ("ugvhdl_block", "ugvhdl_role", "ugvhdl_op", "ugvhdl_cycle")
+#: The wire attribute of a held register (loaded once per sample, then holding): the sample cycle at whose end
+#: it loads, counted from the controller's ``start`` cycle (cycle 0); the timing estimate's multicycle paths.
+CYCLE_ATTR = "ugvhdl_cycle"
 _TIMEOUT_S = 1800
 
 

@@ -23,7 +23,7 @@ from pathlib import Path
 from .devices import DelayTable, delay_table
 from .family import CellTiming, Family
 from .family import family as fam_of
-from .synth import Netlist, display_name
+from .synth import CYCLE_ATTR, Netlist, display_name
 
 __all__ = [
     "Advice",
@@ -100,6 +100,17 @@ class TimingPath:
     levels: int
     cells: list[str]
     steps: list[Step]
+    #: Clock periods the path may take (a multicycle path between held registers, see :func:`analyze`): its
+    #: slack is ``cycles`` times the clock period minus its delay.
+    cycles: int = 1
+    #: The sample cycles at whose end the start and end registers load (None: not a held register).
+    start_cycle: int | None = None
+    end_cycle: int | None = None
+
+    @property
+    def per_cycle_ns(self) -> float:
+        """The delay per clock period of the path's budget: what limits the clock."""
+        return self.delay_ns / self.cycles
 
     def to_json(self) -> dict:
         return {
@@ -111,6 +122,9 @@ class TimingPath:
             "kind": self.kind,
             "delay_ns": round(self.delay_ns, _ROUND),
             "slack_ns": round(self.slack_ns, _ROUND),
+            "cycles": self.cycles,
+            "start_cycle": self.start_cycle,
+            "end_cycle": self.end_cycle,
             "levels": self.levels,
             "cells": list(self.cells),
             "steps": [s.to_json() for s in self.steps],
@@ -132,6 +146,14 @@ class TimingReport:
     failing_endpoints: int
     delay_model: dict
     warnings: list[str] = field(default_factory=list)
+    #: Clock periods of each endpoint's critical path (same order as ``endpoint_delays_ns``, which holds the
+    #: delay per period: the path's delay divided by this).
+    endpoint_cycles: list[int] = field(default_factory=list)
+    #: Clock periods of the worst path (``worst_delay_ns`` is its whole delay).
+    worst_cycles: int = 1
+    #: Minimum clock cycles between two samples' ``start`` that the multicycle paths assume; None: every path
+    #: was timed in one clock period.
+    sample_interval: int | None = None
 
     @property
     def endpoints(self) -> int:
@@ -148,10 +170,14 @@ class TimingReport:
             "fmax_mhz": None if self.fmax_mhz is None else round(self.fmax_mhz, 2),
             "worst_delay_ns": r(self.worst_delay_ns),
             "worst_slack_ns": r(self.worst_slack_ns),
+            "worst_cycles": self.worst_cycles,
+            "multicycle": self.sample_interval is not None,
+            "sample_interval_cycles": self.sample_interval,
             "endpoints": self.endpoints,
             "failing_endpoints": self.failing_endpoints,
             "paths": [p.to_json() for p in self.paths],
             "endpoint_delays_ns": [round(d, _ROUND) for d in self.endpoint_delays_ns],
+            "endpoint_cycles": list(self.endpoint_cycles),
             "estimate": "pre-place-and-route (no placement, routing or clock skew); see docs/timing-model.md",
             "delay_model": self.delay_model,
             "warnings": list(self.warnings),
@@ -166,8 +192,9 @@ _Load = tuple[str, str, int]  # (cell name or "<port>", pin or port name, bit in
 
 
 class _Graph:
-    def __init__(self, netlist: Netlist, table: DelayTable, fam: Family) -> None:
+    def __init__(self, netlist: Netlist, table: DelayTable, fam: Family, sample_interval: int | None = None) -> None:
         self.netlist = netlist
+        self.sample_interval = sample_interval
         self.table = table
         self.family = fam
         self.models: dict[str, CellTiming] = {}
@@ -203,7 +230,8 @@ class _Graph:
             self.warnings.append(f"{unknown[typ]} cell(s) of unknown type {typ} timed as one LUT delay per arc.")
         self._packed = self._packed_ffs()
         self._fanout = {bit: sum(1 for ld in lds if not self._is_dedicated(bit, ld)) for bit, lds in self.loads.items()}
-        self.arrival: dict[int, tuple[float, tuple | None]] = {}
+        #: Bit -> start class (a held register's load cycle, or None) -> (longest arrival, predecessor).
+        self.arrival: dict[int, dict[int | None, tuple[float, tuple | None]]] = {}
 
     def _packed_ffs(self) -> set[tuple[int, str]]:
         """(bit, FF name): the one flip-flop per LUT/XORCY/MUXF output that sits in the same logic element."""
@@ -244,6 +272,22 @@ class _Graph:
 
     # -- arrival times -----------------------------------------------------------------------------------
 
+    def cycle_of(self, q_bit: int) -> int | None:
+        """The sample cycle at whose end the held register driving ``q_bit`` loads (its ``ugvhdl_cycle``
+        attribute), or None: not a held register, or the analysis is single-cycle."""
+        if self.sample_interval is None:
+            return None
+        text = self.netlist.register_owners.get(q_bit, {}).get(CYCLE_ATTR)
+        return int(text) if text is not None else None
+
+    def periods(self, src: int | None, end: int | None) -> int:
+        """Clock periods a path from a register loaded at the end of cycle ``src`` to one loaded at the end of
+        cycle ``end`` may take: ``end - src``, or ``end - src + S`` where the end loads first in the sample (it
+        takes the start's value of the previous sample; S is the minimum sample interval); 1 without both."""
+        if src is None or end is None or self.sample_interval is None:
+            return 1
+        return end - src if end > src else end - src + self.sample_interval
+
     def _start_arrival(self, bit: int) -> tuple[float, tuple | None] | None:
         drv = self.drivers.get(bit)
         if drv is None:
@@ -272,7 +316,9 @@ class _Graph:
         return result
 
     def compute(self) -> None:
-        """Longest arrival of every driven bit (iterative depth-first search; loops are broken and reported)."""
+        """Longest arrival of every driven bit per class of path start (iterative depth-first search; loops are
+        broken and reported). The class is the load cycle of the launching held register (None for any other
+        start): paths from different cycles have different budgets, so each keeps its own longest arrival."""
         state: dict[int, int] = {}
         loops = 0
         for root in sorted(self.drivers):
@@ -286,7 +332,11 @@ class _Graph:
                 start = self._start_arrival(bit)
                 drv = self.drivers.get(bit)
                 if start is not None or drv is None or drv[0] == "<port>" or drv[0] not in self.models:
-                    self.arrival[bit] = start if start is not None else (-math.inf, None)
+                    if start is None:
+                        self.arrival[bit] = {}
+                    else:
+                        cls = self.cycle_of(bit) if start[1] is not None and start[1][0] == "launch" else None
+                        self.arrival[bit] = {cls: start}
                     state[bit] = 2
                     continue
                 name, pin, idx = drv
@@ -302,15 +352,16 @@ class _Graph:
                             continue
                         stack.append((in_bit, False))
                     continue
-                best: tuple[float, tuple | None] = (-math.inf, None)
+                best: dict[int | None, tuple[float, tuple | None]] = {}
                 for in_pin, in_idx, in_bit, ns, param, kind in inputs:
-                    arr = self.arrival.get(in_bit)
-                    if arr is None or arr[0] == -math.inf:
+                    arrs = self.arrival.get(in_bit)
+                    if not arrs:
                         continue
                     net_ns = self.net_delay(in_bit, (name, in_pin, in_idx))[0]
-                    total = arr[0] + net_ns + ns
-                    if total > best[0]:
-                        best = (total, ("arc", name, in_pin, in_idx, in_bit, ns, param, kind, pin))
+                    for cls, arr in arrs.items():
+                        total = arr[0] + net_ns + ns
+                        if cls not in best or total > best[cls][0]:
+                            best[cls] = (total, ("arc", name, in_pin, in_idx, in_bit, ns, param, kind, pin))
                 self.arrival[bit] = best
                 state[bit] = 2
         if loops:
@@ -318,21 +369,34 @@ class _Graph:
 
     # -- endpoints ----------------------------------------------------------------------------------------
 
-    def endpoints(self) -> list[tuple[float, str, str, int, int, float, str]]:
-        """(delay, endpoint name, pin, idx, data bit, setup, param) of every timed endpoint pin."""
-        result = []
+    def _end_cycle(self, name: str, pin: str) -> int | None:
+        """The load cycle of the held register whose data pin ``pin`` is (None for any other endpoint pin:
+        an enable, a reset, a memory or multiplier input; those are timed in one period)."""
+        cell = self.netlist.cells[name]
+        if pin not in self.family.ff_data_pins or not self.family.is_register(cell.type):
+            return None
+        q = cell.connections.get("Q", [])
+        return self.cycle_of(q[0]) if q and isinstance(q[0], int) else None
+
+    def endpoints(self) -> list[_End]:
+        """Every timed path class into every endpoint pin: (delay, periods, endpoint name, pin, idx, data bit,
+        setup, param, start class, end cycle)."""
+        result: list[_End] = []
         for name in sorted(self.models):
             model = self.models[name]
             cell = self.netlist.cells[name]
             for pin, (setup, param) in sorted(model.captures.items()):
+                end = self._end_cycle(name, pin)
                 for idx, bit in enumerate(cell.connections.get(pin, [])):
                     if not isinstance(bit, int):
                         continue
-                    arr = self.arrival.get(bit)
-                    if arr is None or arr[0] == -math.inf:
+                    arrs = self.arrival.get(bit)
+                    if not arrs:
                         continue
                     net_ns, _, _ = self.net_delay(bit, (name, pin, idx))
-                    result.append((arr[0] + net_ns + setup, name, pin, idx, bit, setup, param))
+                    for cls, arr in arrs.items():
+                        k = self.periods(cls, end)
+                        result.append(_End(arr[0] + net_ns + setup, k, name, pin, idx, bit, setup, param, cls, end))
         for pname in sorted(self.netlist.ports):
             port = self.netlist.ports[pname]
             if port["direction"] == "input":
@@ -340,17 +404,19 @@ class _Graph:
             for idx, bit in enumerate(port["bits"]):
                 if not isinstance(bit, int):
                     continue
-                arr = self.arrival.get(bit)
-                if arr is None or arr[0] == -math.inf:
+                arrs = self.arrival.get(bit)
+                if not arrs:
                     continue
                 net_ns, _, _ = self.net_delay(bit, ("<port>", pname, idx))
-                result.append((arr[0] + net_ns, "<port>", pname, idx, bit, 0.0, "output port"))
+                for cls, arr in arrs.items():
+                    result.append(_End(arr[0] + net_ns, 1, "<port>", pname, idx, bit, 0.0, "output port", cls, None))
         return result
 
     # -- paths -------------------------------------------------------------------------------------------
 
-    def trace(self, bit: int, load: _Load) -> tuple[list[Step], tuple | None]:
-        """The steps from the path's start to the net into ``load`` (in order), and the start record."""
+    def trace(self, bit: int, load: _Load, cls: int | None = None) -> tuple[list[Step], tuple | None]:
+        """The steps from the path's start (of class ``cls``) to the net into ``load`` (in order), and the
+        start record."""
         steps: list[Step] = []
         cur_bit, cur_load = bit, load
         while True:
@@ -364,7 +430,7 @@ class _Graph:
                     fanout=fanout,
                 )
             )
-            _, pred = self.arrival[cur_bit]
+            _, pred = self.arrival[cur_bit][cls]
             if pred is None:
                 return list(reversed(steps)), None
             if pred[0] == "arc":
@@ -382,6 +448,26 @@ class _Graph:
             # input port
             steps.append(Step(kind=StepKind.INPUT, delay_ns=0.0, param="input port", net=pred[1]))
             return list(reversed(steps)), pred
+
+
+@dataclass(frozen=True)
+class _End:
+    """One class of paths into one endpoint pin bit: its delay and the clock periods it may take."""
+
+    delay: float
+    periods: int
+    name: str
+    pin: str
+    idx: int
+    bit: int
+    setup: float
+    param: str
+    cls: int | None
+    end: int | None
+
+    @property
+    def per_period(self) -> float:
+        return self.delay / self.periods
 
 
 _BIT_RE = re.compile(r"^(.*)\[(\d+)\]$")
@@ -419,6 +505,8 @@ def analyze(
     speed: str | int,
     clock_period_ns: float,
     n_paths: int = 10,
+    *,
+    sample_interval: int | None = None,
 ) -> TimingReport:
     """Estimate the timing of ``netlist`` on ``family`` at ``speed`` against ``clock_period_ns``.
 
@@ -427,6 +515,13 @@ def analyze(
     them and ``worst_slack_ns`` the clock period minus it. Input ports arrive at 0 ns and output ports need
     no setup (out of context: the neighbouring logic is not known). ``paths`` holds the ``n_paths`` worst
     paths with distinct (start, end) register names, each with its cells and step-by-step delays.
+
+    Multicycle paths: with ``sample_interval`` (S, the fewest clock cycles between two ``start`` strobes) given
+    and a family whose sign-off understands them (``Family.multicycle``), a path from a held register loaded at
+    the end of sample cycle a (its ``ugvhdl_cycle`` attribute) into the data pin of one loaded at the end of
+    cycle b may take k = b - a clock periods (b > a), or b - a + S (b <= a: the end takes the start's value
+    of the previous sample); every other path (from or into a register without a cycle, an enable or reset
+    pin, a port) takes one. Slack is k·T minus the delay; Fmax is the least k / delay over all paths.
     """
     if clock_period_ns <= 0:
         raise ValueError(f"The clock period must be positive, not {clock_period_ns} ns.")
@@ -434,40 +529,48 @@ def analyze(
         raise ValueError(f"n_paths must not be negative, not {n_paths}.")
     if netlist.family != family:
         raise ValueError(f"The netlist was synthesised for {netlist.family}, not for {family}.")
+    if sample_interval is not None and sample_interval < 1:
+        raise ValueError(f"The sample interval must be at least one cycle, not {sample_interval}.")
     table = delay_table(family, speed)
-    g = _Graph(netlist, table, fam_of(netlist.family))
+    fam = fam_of(netlist.family)
+    interval = sample_interval if fam.multicycle else None
+    g = _Graph(netlist, table, fam, interval)
     g.compute()
     ends = g.endpoints()
 
-    # One delay per endpoint (register bit, memory/multiplier cell bit, output port bit) for the histogram.
-    per_endpoint: dict[tuple[str, str], float] = {}
-    for delay, name, pin, idx, _bit, _setup, _param in ends:
-        key = (name, _endpoint_label(g, name, pin, idx))
-        per_endpoint[key] = max(per_endpoint.get(key, -math.inf), delay)
-    endpoint_delays = sorted(per_endpoint.values(), reverse=True)
+    # One delay per endpoint (register bit, memory/multiplier cell bit, output port bit) for the histogram:
+    # that of its critical class (the largest delay per period of budget).
+    per_endpoint: dict[tuple[str, str], _End] = {}
+    for e in ends:
+        key = (e.name, _endpoint_label(g, e.name, e.pin, e.idx))
+        old = per_endpoint.get(key)
+        if old is None or e.per_period > old.per_period:
+            per_endpoint[key] = e
+    critical = sorted(per_endpoint.values(), key=lambda e: -e.per_period)
+    endpoint_delays = [e.per_period for e in critical]
 
-    worst = endpoint_delays[0] if endpoint_delays else None
-    order = sorted(ends, key=lambda e: (-e[0], e[1], e[2], e[3]))
+    worst = critical[0] if critical else None
+    order = sorted(ends, key=lambda e: (-e.per_period, e.name, e.pin, e.idx))
     paths: list[TimingPath] = []
     seen: set[tuple[str, str]] = set()
-    for delay, name, pin, idx, bit, setup, param in order:
+    for e in order:
         if len(paths) >= n_paths:
             break
-        steps, start = g.trace(bit, (name, pin, idx))
+        steps, start = g.trace(e.bit, (e.name, e.pin, e.idx), e.cls)
         start_label, start_kind = _start_label(g, start)
-        end_label = _endpoint_label(g, name, pin, idx)
+        end_label = _endpoint_label(g, e.name, e.pin, e.idx)
         s_name, s_bit = _split(start_label)
         e_name, e_bit = _split(end_label)
         if (s_name, e_name) in seen:
             continue
         seen.add((s_name, e_name))
-        if name == "<port>":
+        if e.name == "<port>":
             steps.append(Step(kind=StepKind.OUTPUT, delay_ns=0.0, param="output port", net=end_label))
             end_kind = "out"
         else:
-            cell = netlist.cells[name]
+            cell = netlist.cells[e.name]
             steps.append(
-                Step(kind=StepKind.SETUP, delay_ns=setup, param=param, cell=name, cell_type=cell.type, arc=f"{pin}")
+                Step(kind=StepKind.SETUP, delay_ns=e.setup, param=e.param, cell=e.name, cell_type=cell.type, arc=e.pin)
             )
             end_kind = "reg"
         cells = [s.cell_type for s in steps if s.cell_type is not None]
@@ -478,27 +581,34 @@ def analyze(
                 start_bit=s_bit,
                 end=e_name,
                 end_bit=e_bit,
-                end_pin=pin if name != "<port>" else "",
+                end_pin=e.pin if e.name != "<port>" else "",
                 kind=f"{start_kind}->{end_kind}",
-                delay_ns=delay,
-                slack_ns=clock_period_ns - delay,
+                delay_ns=e.delay,
+                slack_ns=e.periods * clock_period_ns - e.delay,
                 levels=levels,
                 cells=cells,
                 steps=steps,
+                cycles=e.periods,
+                start_cycle=e.cls,
+                end_cycle=e.end,
             )
         )
+    slack = min((e.periods * clock_period_ns - e.delay for e in ends), default=None)
     return TimingReport(
         family=table.family,
         speed=table.speed,
         clock_period_ns=float(clock_period_ns),
-        fmax_mhz=(1000.0 / worst) if worst and worst > 0 else None,
-        worst_delay_ns=worst,
-        worst_slack_ns=(clock_period_ns - worst) if worst is not None else None,
+        fmax_mhz=(1000.0 / worst.per_period) if worst and worst.delay > 0 else None,
+        worst_delay_ns=worst.delay if worst else None,
+        worst_slack_ns=slack,
         paths=paths,
         endpoint_delays_ns=endpoint_delays,
-        failing_endpoints=sum(1 for d in endpoint_delays if d > clock_period_ns),
+        failing_endpoints=sum(1 for e in critical if e.delay > e.periods * clock_period_ns),
         delay_model=table.to_json(),
         warnings=list(g.warnings),
+        endpoint_cycles=[e.periods for e in critical],
+        worst_cycles=worst.periods if worst else 1,
+        sample_interval=interval,
     )
 
 
@@ -535,6 +645,12 @@ def histogram_text(report: TimingReport, width: int = 50) -> str:
         f"Endpoint path delays: {report.family} {report.speed}, clock period {report.clock_period_ns:.3f} ns, "
         f"{len(delays)} endpoints (pre-place-and-route estimate)"
     )
+    multi = sum(1 for k in report.endpoint_cycles if k > 1)
+    if multi:
+        head += (
+            f"\n{multi} endpoint(s) end multicycle paths: their delay is counted per clock period of budget "
+            "(delay / k for a path of k periods)"
+        )
     if not delays:
         return head + "\n(no timed endpoints)\n"
     bw, counts = _bins(delays, max(delays))
@@ -546,8 +662,9 @@ def histogram_text(report: TimingReport, width: int = 50) -> str:
         flag = "  > clock period" if c and hi > report.clock_period_ns else ""
         lines.append(f"{lo:7.2f} - {hi:7.2f} | {c:5d} | {bar}{flag}")
     fmax = f"{report.fmax_mhz:.1f} MHz" if report.fmax_mhz else "n/a"
+    over = f" over {report.worst_cycles} cycles" if report.worst_cycles > 1 else ""
     lines.append(
-        f"worst {report.worst_delay_ns:.3f} ns (Fmax {fmax}), slack {report.worst_slack_ns:.3f} ns, "
+        f"worst {report.worst_delay_ns:.3f} ns{over} (Fmax {fmax}), slack {report.worst_slack_ns:.3f} ns, "
         f"{report.failing_endpoints} endpoint(s) fail {report.clock_period_ns:.3f} ns"
     )
     return "\n".join(lines) + "\n"
@@ -570,7 +687,7 @@ def histogram_png(report: TimingReport, path: str | Path) -> Path:
     ax.axvline(report.clock_period_ns, color="black", linestyle="--", linewidth=1.0)
     ax.text(report.clock_period_ns, ax.get_ylim()[1] * 0.95, " clock period", va="top", fontsize=8)
     ax.set_xlim(0, upper)
-    ax.set_xlabel("path delay (ns)")
+    ax.set_xlabel("path delay per clock period of budget (ns)" if report.sample_interval else "path delay (ns)")
     ax.set_ylabel("endpoints")
     fmax = f"{report.fmax_mhz:.1f} MHz" if report.fmax_mhz else "n/a"
     ax.set_title(f"Timing estimate {report.family} {report.speed}: Fmax {fmax}, {len(delays)} endpoints", fontsize=10)
@@ -640,7 +757,8 @@ def advise(
     (MULT18X18*), ``logic`` (LUTs, wide muxes), ``memory``, ``routing`` (nets) and ``register`` (clock-to-out
     and setup); the largest share other than ``register`` is the dominant one.
     """
-    period = clock_period_ns if clock_period_ns is not None else path.delay_ns + path.slack_ns
+    period = clock_period_ns if clock_period_ns is not None else (path.delay_ns + path.slack_ns) / path.cycles
+    budget = period * path.cycles
     cats = {"carry": 0.0, "mult": 0.0, "logic": 0.0, "memory": 0.0, "routing": 0.0, "register": 0.0}
     carry_bits = 0
     per_bit = 0.0
@@ -677,15 +795,16 @@ def advise(
     end_block = _block_of(path.end, blocks)
     where = end_block or start_block or path.end
     total = path.delay_ns
-    excess = total - period
+    excess = total - budget
     share = 100.0 * cats[dominant] / total if total > 0 else 0.0
+    over = f" over {path.cycles} cycles" if path.cycles > 1 else ""
     status = (
-        f"fails {period:.3f} ns by {excess:.3f} ns"
+        f"fails {budget:.3f} ns by {excess:.3f} ns"
         if excess > 0
-        else f"meets {period:.3f} ns with {-excess:.3f} ns slack"
+        else f"meets {budget:.3f} ns with {-excess:.3f} ns slack"
     )
     summary = (
-        f"Path {path.start} -> {path.end} ({total:.3f} ns, {path.levels} levels) {status}; "
+        f"Path {path.start} -> {path.end} ({total:.3f} ns{over}, {path.levels} levels) {status}; "
         f"{dominant} dominates with {cats[dominant]:.3f} ns ({share:.0f}%)."
     )
     tips: list[str] = []

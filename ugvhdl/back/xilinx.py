@@ -73,6 +73,7 @@ class XilinxFamily(Family):
     clock_pins = _CLOCK_PINS
     packable_into_ff = _PACKABLE_INTO_FF
     resource_keys = ("luts", "ffs", "slices_est", "mults", "brams")
+    multicycle = True  # ISE's trce times FROM:TO TIMESPECs (the build's UCF)
 
     def __init__(self, name: str, title: str) -> None:
         self.name = name

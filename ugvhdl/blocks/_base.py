@@ -361,11 +361,17 @@ class Block(ABC):
         return outs, {"_n": n, **new}
 
     def elaborate(
-        self, m: Module, ins: Mapping[str, FixedValue], valid: Value, ready: Value | None = None
+        self,
+        m: Module,
+        ins: Mapping[str, FixedValue],
+        valid: Value,
+        ready: Value | None = None,
+        origin: int | None = None,
     ) -> tuple[dict[str, FixedValue], dict[str, Value]]:
         """Build the hardware; returns the outputs (``latency`` cycles after ``ins``) and the state registers.
-        ``ready`` is driven high in the cycle the outputs are there."""
-        return emit(m, self.datapath, self.schedule, ins, valid, ready)
+        ``ready`` is driven high in the cycle the outputs are there; ``origin`` is the controller's sample cycle
+        of the block's cycle 0 (for the held registers' ``ugvhdl_cycle``, see ``ops.emit``)."""
+        return emit(m, self.datapath, self.schedule, ins, valid, ready, origin)
 
 
 def _batch_size(ins: Signals, state: Signals) -> int:

@@ -24,7 +24,11 @@ from ..fixed import Fixed, FixedValue, Format, select
 from .graph import BIT, Datapath, Op
 from .schedule import Schedule
 
-__all__ = ["emit"]
+__all__ = ["CYCLE_ATTR", "emit"]
+
+#: The wire attribute of a held register: the controller's sample cycle at whose end it loads (cycle 0 is the
+#: ``start`` cycle, see ``rtl.controller``); ``back.synth`` carries it to the timing estimate.
+CYCLE_ATTR = "ugvhdl_cycle"
 
 #: Ops that are a name for an existing value (no logic of their own).
 _WIRES = frozenset({"input", "const", "state", "shift", "ideal", "rom"})
@@ -44,13 +48,27 @@ def _sign_test(x: FixedValue, op: str) -> FixedValue:
 
 
 class _Emitter:
-    def __init__(self, m: Module, dp: Datapath, sched: Schedule, ins: Mapping[str, FixedValue], valid: Value):
+    def __init__(
+        self,
+        m: Module,
+        dp: Datapath,
+        sched: Schedule,
+        ins: Mapping[str, FixedValue],
+        valid: Value,
+        origin: int | None = None,
+    ):
         self.m, self.dp, self.sched = m, dp, sched
+        self.origin = origin
         self.ins = ins
         self.now: dict[int, FixedValue] = {}  # op -> its value in its own cycle
         self.held: dict[int, FixedValue] = {}  # op -> its register, loaded in its cycle
         self.states = {
-            s.name: Signal(Fixed(s.fmt), name=s.name, init=s.init, attrs=self.owner("state", s.name))
+            s.name: Signal(
+                Fixed(s.fmt),
+                name=s.name,
+                init=s.init,
+                attrs=self.owner("state", s.name, sched.update.get(s.name)),
+            )
             for s in dp.states.values()
         }
         #: Cycle -> the strobe that is high in it: ``valid`` in cycle 0, a chain of registers from there on,
@@ -65,9 +83,14 @@ class _Emitter:
         self.rewired: dict[tuple[int, int], FixedValue] = {}
         self._state_of_next = {s.next.index: s.name for s in dp.states.values() if s.next is not None}
 
-    def owner(self, role: str, op: str) -> dict[str, str]:
-        """The attributes that name a register's owner in the netlist: block, role and op (or port)."""
-        return {"ugvhdl_block": self.dp.owner, "ugvhdl_role": role, "ugvhdl_op": op}
+    def owner(self, role: str, op: str, cycle: int | None = None) -> dict[str, str]:
+        """The attributes that name a register's owner in the netlist: block, role and op (or port); and for a
+        held register (loaded once per sample at the end of its block's cycle ``cycle``) the sample cycle of
+        that load, ``ugvhdl_cycle``, counted from the controller's ``start`` cycle (where ``origin`` is known)."""
+        attrs = {"ugvhdl_block": self.dp.owner, "ugvhdl_role": role, "ugvhdl_op": op}
+        if cycle is not None and self.origin is not None:
+            attrs[CYCLE_ATTR] = str(self.origin + cycle)
+        return attrs
 
     def valid_at(self, c: int) -> Value:
         """The strobe that is high in cycle ``c`` of the block's sample."""
@@ -101,7 +124,8 @@ class _Emitter:
         if o.index in self._state_of_next:
             return self.states[self._state_of_next[o.index]]  # the state register holds the next value
         if o.index not in self.held:
-            reg = Signal(Fixed(o.fmt), name=o.name, attrs=self.owner("pipeline", o.name))
+            load = self.sched.cycle[o.index]
+            reg = Signal(Fixed(o.fmt), name=o.name, attrs=self.owner("pipeline", o.name, load))
             with self.m.If(self.valid_at(self.sched.cycle[o.index])):
                 self.m.d.sync += reg.eq(self.now[o.index])
             self.held[o.index] = reg
@@ -155,7 +179,7 @@ class _Emitter:
             if o.kind == "const":
                 outs[port] = self.now[o.index]
                 continue
-            reg = Signal(Fixed(o.fmt), name=port, attrs=self.owner("output", port))
+            reg = Signal(Fixed(o.fmt), name=port, attrs=self.owner("output", port, sched.latency - 1))
             v, enable = self.at(o, sched.latency - 1), self.valid_at(sched.latency - 1)
             with m.If(enable):
                 m.d.sync += reg.eq(v)
@@ -232,11 +256,14 @@ def emit(
     ins: Mapping[str, FixedValue],
     valid: Value,
     ready: Signal | None = None,
+    origin: int | None = None,
 ) -> tuple[dict[str, FixedValue], dict[str, Signal]]:
     """Build ``dp`` into ``m``: the registered outputs and the state registers. ``valid`` is high in the
     cycle in which the inputs belong to a new sample; state registers load only then (delayed to their cycle).
-    ``ready``, if given, is driven high in the cycle the outputs are there (``latency`` cycles after ``valid``)."""
-    em = _Emitter(m, dp, sched, ins, valid)
+    ``ready``, if given, is driven high in the cycle the outputs are there (``latency`` cycles after ``valid``).
+    ``origin``, if given, is the controller's sample cycle of the block's cycle 0: the held registers then carry
+    their load cycle (``ugvhdl_cycle``) for the multicycle timing."""
+    em = _Emitter(m, dp, sched, ins, valid, origin)
     outs, states = em.run()
     if ready is not None:
         m.d.comb += ready.eq(em.valid_at(sched.latency))

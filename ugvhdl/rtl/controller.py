@@ -29,6 +29,7 @@ from amaranth.lib.wiring import In, Out
 from ..blocks import Block
 from ..fixed import Fixed, FixedValue, Format
 from ..ir import Graph
+from ..ops.emit import CYCLE_ATTR
 from ..spec.design import CORE_PORTS
 
 __all__ = ["BlockHardware", "ControllerTop", "block_hardware", "controller_signature", "signature_ports"]
@@ -41,8 +42,12 @@ def _port_signal(fmt: Format, name: str) -> FixedValue:
 class BlockHardware(Elaboratable):
     """One design block as a module: its inputs, its outputs and its state registers."""
 
-    def __init__(self, block: Block, in_formats: dict[str, Format], expose_state: bool = True) -> None:
+    def __init__(
+        self, block: Block, in_formats: dict[str, Format], expose_state: bool = True, origin: int | None = None
+    ) -> None:
         self.block = block
+        #: The controller's sample cycle of the block's cycle 0 (None: a block on its own, no sample cycles).
+        self.origin = origin
         #: High in the cycle in which the block's inputs belong to a new sample: its registers load from it on.
         self.valid = Signal(name="valid")
         #: High in the cycle the block's outputs are there (its ``latency`` cycles after ``valid``).
@@ -58,7 +63,7 @@ class BlockHardware(Elaboratable):
 
     def elaborate(self, platform: object) -> Module:
         m = Module()
-        outs, state = self.block.elaborate(m, dict(self.ins), self.valid, self.ready)
+        outs, state = self.block.elaborate(m, dict(self.ins), self.valid, self.ready, self.origin)
         for k, v in state.items():
             reg = v.as_value() if isinstance(v, FixedValue) else v
             if not isinstance(reg, Signal):
@@ -75,7 +80,10 @@ def block_hardware(graph: Graph, name: str, expose_state: bool) -> BlockHardware
     """The hardware of block ``name``, as the controller instantiates it."""
     edges = {e.dst.port: e for e in graph.inputs_of(name)}
     return BlockHardware(
-        graph.blocks[name], {p: graph.edge_format(e) for p, e in edges.items()}, expose_state=expose_state
+        graph.blocks[name],
+        {p: graph.edge_format(e) for p, e in edges.items()},
+        expose_state=expose_state,
+        origin=graph.start[name] + 1,
     )
 
 
@@ -166,7 +174,7 @@ class ControllerTop(wiring.Component):
         g = self._graph
         latched: dict[str, FixedValue] = {}
         for name, port in self.inputs.items():
-            reg = _port_signal(port.format, f"{name}_reg")
+            reg = Signal(Fixed(port.format), name=f"{name}_reg", attrs={CYCLE_ATTR: "0"})
             with m.If(self.start):
                 m.d.sync += reg.eq(port)
             latched[name] = reg
