@@ -92,7 +92,19 @@ def test_enable_pins_and_other_classes_stay_single_cycle():
     assert by_pair[("a", "b")].cycles == 3
     assert by_pair[("c", "b")].delay_ns < by_pair[("a", "b")].delay_ns
     assert by_pair[("c", "b")].delay_ns > t.ns("Tcko")
-    assert all(p.cycles == 1 for p in rep.paths if p.end_pin == "CE")
+    assert all(p.cycles == 1 for p in rep.paths if p.end_pin == "CE")  # from the port: a strobe
+
+
+def test_data_folded_into_an_enable_is_multicycle_the_strobe_is_not():
+    # b's enable is LUT2(a's chain, en): the data class gets a's three periods, the port's one.
+    net = _chain(1, 4)
+    cells = dict(net.cells)
+    cells["l_ce"] = _cell("l_ce", "LUT2", {"I0": [10 + LUTS], "I1": [3], "O": [400]}, ("O",))
+    cells["b"] = _ff("b", 2, 100, ce=400)
+    multi = Netlist("top", "xc2vp", net.ports, cells, {}, "", "", {10: "a", 100: "b"}, net.register_owners)
+    rep = analyze(multi, "xc2vp", "-7", 3.0, n_paths=50, sample_interval=10)
+    ends = {(p.start, p.end, p.end_pin): p.cycles for p in rep.paths}
+    assert ends[("a", "b", "CE")] == 3 and ends[("en", "b", "CE")] == 1
 
 
 def test_only_families_with_multicycle_signoff_use_it():

@@ -62,11 +62,11 @@ def test_every_op_arrives_within_the_budget_of_every_corner(graph):
     """At each corner, recomputed from the placement alone, every op fits its cycle, unless at some corner it
     exceeds the budget even with all of its inputs registered (no register can help it there, so it stays
     behind its inputs). The schedule's own arrivals are those of the recomputation."""
-    found = [family(f).op_delays(s).corner(PERIOD_NS) for f, s in corners(DEFAULT_TARGETS)]
+    found = [family(f).op_delays(s).corner(PERIOD_NS, family(f).multicycle) for f, s in corners(DEFAULT_TARGETS)]
     checked = 0
     for b in graph.blocks.values():
         dp, s = b.datapath, b.schedule
-        arr = [arrivals(dp, s.cycle, c) for c in found]
+        arr = [arrivals(dp, s.cycle, c, s) for c in found]
         alone = [_alone(dp, c) for c in found]
         for k, c in enumerate(found):
             for o in dp.live():

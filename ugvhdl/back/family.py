@@ -71,11 +71,12 @@ class OpDelays:
     def budget_ns(self, period_ns: float) -> float:
         return period_ns * self.fill - self.overhead_ns
 
-    def corner(self, period_ns: float) -> Corner:
-        """This speed grade as a timing corner of the scheduler at the clock period ``period_ns``."""
+    def corner(self, period_ns: float, multicycle: bool = False) -> Corner:
+        """This speed grade as a timing corner of the scheduler at the clock period ``period_ns``;
+        ``multicycle`` where the family's sign-off times multicycle paths (``Family.multicycle``)."""
         from ..ops.schedule import Corner
 
-        return Corner(self.delay, self.budget_ns(period_ns), self.net, self.name)
+        return Corner(self.delay, self.budget_ns(period_ns), self.net, self.name, period_ns * self.fill, multicycle)
 
 
 @dataclass

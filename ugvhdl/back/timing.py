@@ -370,10 +370,14 @@ class _Graph:
     # -- endpoints ----------------------------------------------------------------------------------------
 
     def _end_cycle(self, name: str, pin: str) -> int | None:
-        """The load cycle of the held register whose data pin ``pin`` is (None for any other endpoint pin:
-        an enable, a reset, a memory or multiplier input; those are timed in one period)."""
+        """The load cycle of the held register whose input ``pin`` is (None for a memory or multiplier input).
+
+        Every input pin of a held register counts, its clock enable too: synthesis folds data into the enable
+        (``index <= near ? index + 1 : index`` becomes CE = valid & near), and the register changes only at the
+        end of its cycle whatever the data does before; the strobe's own path into the enable starts at a
+        register without a cycle, so it keeps one period (ISE's FROM:TO groups treat every pin so too)."""
         cell = self.netlist.cells[name]
-        if pin not in self.family.ff_data_pins or not self.family.is_register(cell.type):
+        if not self.family.is_register(cell.type):
             return None
         q = cell.connections.get("Q", [])
         return self.cycle_of(q[0]) if q and isinstance(q[0], int) else None

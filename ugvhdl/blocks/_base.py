@@ -399,5 +399,15 @@ def _mult_width(block: Block) -> int:
 
 def _schedule(block: Block, dp: Datapath) -> Schedule:
     """The schedule that meets the design's clock at every corner of the block's targets."""
+    from ..back.family import family
+    from ..back.targets import DEFAULT_TARGETS, corners
+
     period = 1e9 / block.clock_hz
-    return schedule(dp, [d.corner(period) for d in _op_delays(block)])
+    # Multicycle mode where every target's sign-off takes multicycle paths (one Verilog serves them all).
+    return schedule(
+        dp,
+        [
+            family(fam).op_delays(speed).corner(period, family(fam).multicycle)
+            for fam, speed in corners(block.targets or DEFAULT_TARGETS)
+        ],
+    )

@@ -114,6 +114,8 @@ class _Emitter:
             return self.now[o.index]
         if o.kind == "state" and c <= self.sched.update.get(o.attrs["state"], c):
             return self.now[o.index]  # the register still holds the old value
+        if not self.sched.registered(o):
+            return self.now[o.index]  # multicycle mode: its sources hold, so it does (see ops.schedule)
         if o.is_wiring:
             # Bits of another value (a shift, a slice, a sign extension): take them from that value's
             # register instead of registering a copy.
@@ -121,8 +123,9 @@ class _Emitter:
             if key not in self.rewired:
                 self.rewired[key] = self.apply(o, [self.at(a, c) for a in o.args[: 2 if o.kind == "compare" else 1]])
             return self.rewired[key]
-        if o.index in self._state_of_next:
-            return self.states[self._state_of_next[o.index]]  # the state register holds the next value
+        name = self._state_of_next.get(o.index)
+        if name is not None and c > self.sched.update[name]:
+            return self.states[name]  # the state register holds the next value
         if o.index not in self.held:
             load = self.sched.cycle[o.index]
             reg = Signal(Fixed(o.fmt), name=o.name, attrs=self.owner("pipeline", o.name, load))

@@ -24,8 +24,9 @@ cycles) is a schedule with a coarser binding, for the same emitter.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 from .graph import SOURCES, Datapath, Loop, Op
 
@@ -45,6 +46,11 @@ class Corner:
     budget_ns: float
     net: Callable[[int], float] | None = None
     name: str = ""
+    #: The share of one clock period a path crossing cycle boundaries may use per cycle (``fill · period``).
+    cycle_ns: float = 0.0
+    #: The corner's timing sign-off takes multicycle paths between held registers (``Family.multicycle``): the
+    #: schedule may then let a value cross cycle boundaries without a register (see :func:`schedule`).
+    multicycle: bool = False
 
 
 @dataclass
@@ -92,6 +98,15 @@ class Schedule:
     budgets: tuple[float, ...] = ()
     #: The serial loops: where each starts and how long an iteration takes.
     loops: dict[Loop, LoopTiming] = field(default_factory=dict)
+    #: Multicycle mode: a value read in a later cycle is read combinationally (its sources hold), except the
+    #: ops in ``held``, which get a held register loaded in their cycle (see :func:`schedule`). Without it every
+    #: value read in a later cycle is registered.
+    multicycle: bool = False
+    held: frozenset[int] = frozenset()
+
+    def registered(self, o: Op) -> bool:
+        """True if a read of ``o`` in a later cycle than its own comes from a register."""
+        return not self.multicycle or o.index in self.held
 
     def over_budget(self, dp: Datapath) -> list[tuple[str, str, float, float]]:
         """(op name, corner, arrival, budget) of the ops that end later than the budget of their cycle: each
@@ -227,6 +242,10 @@ def schedule(dp: Datapath, delay: Delay | list[Corner] | tuple[Corner, ...], bud
     corners = tuple(delay) if isinstance(delay, (list, tuple)) else (Corner(delay, budget_ns),)
     if not corners:
         raise ValueError("A schedule needs at least one timing corner.")
+    if all(k.multicycle and k.cycle_ns > 0 for k in corners):
+        found = _multicycle(dp, corners)
+        if found is not None:
+            return found
     live = dp.live()
     fo = fanout(dp, live)
     uses: dict[int, int] = {}
@@ -321,12 +340,16 @@ def schedule(dp: Datapath, delay: Delay | list[Corner] | tuple[Corner, ...], bud
     )
 
 
-def arrivals(dp: Datapath, cycle: dict[int, int], corner: Corner) -> dict[int, float]:
+def arrivals(dp: Datapath, cycle: dict[int, int], corner: Corner, sched: Schedule | None = None) -> dict[int, float]:
     """The arrival of every live op in its cycle under ``corner``, for a given placement ``cycle`` (to check a
-    schedule against a corner it was not made for, or against each of its own)."""
+    schedule against a corner it was not made for, or against each of its own). For a multicycle ``sched``:
+    its held registers and loops too; the arrival of an op is then its absolute arrival less the start of its
+    cycle (``cycle · corner.cycle_ns``), or, behind a serial loop's registers, the arrival from them."""
     live = dp.live()
     fo = fanout(dp, live)
     launch = _launch(live, fo, corner)
+    if sched is not None and sched.multicycle:
+        return _multicycle_arrivals(live, cycle, sched, corner, launch)
     arr: dict[int, float] = {}
     for o in live:
         arr[o.index] = (
@@ -363,3 +386,265 @@ def _wiring_to_readers(
                 cycle[o.index] = first[o.index]
                 place(o)
                 moved = True
+
+
+# ---------------------------------------------------------------------------------------------------------
+# Multicycle mode
+# ---------------------------------------------------------------------------------------------------------
+
+_NEVER = 1 << 30  # a value whose sources never change within the sample
+_PASSES = 12
+
+
+def _multicycle(dp: Datapath, corners: tuple[Corner, ...]) -> Schedule | None:
+    """The schedule of multicycle mode: absolute time instead of per-cycle registers (None: it did not settle).
+
+    Every register a block has is loaded once per sample and then holds, so a value computed from held sources
+    (the block's inputs, held registers, a state register before its update) stays valid, and a path from a
+    held register loaded at the end of cycle a to one loaded at the end of cycle b may take b - a periods (the
+    timing estimate and the UCF time it so). An op's result is therefore given an absolute arrival from the
+    block's start, ``t = max(arguments' arrivals + net) + logic`` (an argument in a held register arrives when
+    its cycle ends, ``(a + 1) · P`` with ``P = fill · period``), and it belongs to the first cycle c in which it
+    has settled at every corner: ``t <= c · P + budget``. A later cycle reads it combinationally. Registers
+    remain only where that is not sound or not timed so:
+
+    - a value read after the update of a state it depends on (its held copy is loaded before: the state's
+      old value in cycle 0, or the value itself);
+    - a serial loop's carried registers change every cycle and have no load cycle: a path into a loop's load
+      and a path from its results to the next register must each fit one cycle (``fresh``), else the values
+      at the boundary are registered, as in the pipelined schedule;
+    - a state's next value is the state register; outputs are registers.
+
+    The update cycles of the states decide the first point; they are found by repeating the pass until the
+    cycles it assumed are the ones it found.
+    """
+    assumed: dict[str, int] = {}
+    for _ in range(_PASSES):
+        found = _multicycle_pass(dp, corners, assumed)
+        if found.update == assumed:
+            return found
+        assumed = found.update
+    return None
+
+
+def _multicycle_pass(dp: Datapath, corners: tuple[Corner, ...], update: dict[str, int]) -> Schedule:
+    live = dp.live()
+    fo = fanout(dp, live)
+    n = range(len(corners))
+    ds = [{o.index: _arg_delays(o, k.delay) for o in live} for k in corners]
+    launch = [_launch(live, fo, k) for k in corners]
+    period = [k.cycle_ns for k in corners]
+    budget = [k.budget_ns for k in corners]
+    cycle: dict[int, int] = {}
+    t_abs: list[dict[int, float]] = [{} for _ in n]  # from the block's start
+    fresh: list[dict[int, float]] = [{} for _ in n]  # from a serial loop's registers (-inf: none)
+    span: list[dict[int, float]] = [{} for _ in n]  # from the nearest registers
+    valid: dict[int, int] = {}  # the last cycle in whose end the value is still this sample's
+    held: set[int] = set()
+    loops: dict[Loop, LoopTiming] = {}
+    by_index = {o.index: o for o in live}
+    deps: dict[int, frozenset[str]] = {}  # the states whose old value the op's result depends on
+    last: dict[str, int] = {}  # the last cycle in whose end a value depending on a state's old value is used
+
+    def used(a: Op, c: int) -> None:
+        for name in deps[a.index]:
+            last[name] = max(last.get(name, 0), c)
+
+    def hold(a: Op) -> None:
+        if a.kind in ("input", "const"):
+            return  # inputs hold for the whole sample, constants are wires
+        held.add(a.index)
+        if a.is_wiring and a.kind not in SOURCES:  # bits of another value: from that value's register
+            for x in a.args[: 2 if a.kind == "compare" else 1]:
+                if x.kind != "const":
+                    hold(x)
+
+    def comb(a: Op, c: int) -> bool:
+        return a.index not in held or c <= cycle[a.index]
+
+    def evaluate(o: Op, c: int) -> tuple[list[float], list[float], list[float]]:
+        bits = is_bits(o)
+        args = [(a, i) for i, a in enumerate(_timed_args(o)) if a.kind != "const"]
+        ts, fs, ss = [], [], []
+        for k in n:
+            d = ds[k][o.index]
+            t = f = s = -math.inf
+            for a, i in args:
+                lk = 0.0 if bits else launch[k][a.index]
+                if comb(a, c):
+                    t = max(t, t_abs[k][a.index] + lk + d[i])
+                    f = max(f, fresh[k][a.index] + lk + d[i])
+                    s = max(s, span[k][a.index] + lk + d[i])
+                else:  # its held register, loaded at the end of its cycle
+                    t = max(t, (cycle[a.index] + 1) * period[k] + lk + d[i])
+                    s = max(s, lk + d[i])
+            if not args:
+                t = s = max(d, default=0.0)
+            ts.append(t)
+            fs.append(f)
+            ss.append(s)
+        return ts, fs, ss
+
+    def settle(t: list[float], c: int) -> int:
+        for k in n:
+            if t[k] > c * period[k] + budget[k] + 1e-9:
+                c = max(c, math.ceil((t[k] - budget[k] - 1e-9) / period[k]))
+        return c
+
+    def put(o: Op, c: int, ts: list[float], fs: list[float], ss: list[float]) -> None:
+        cycle[o.index] = c
+        for k in n:
+            t_abs[k][o.index], fresh[k][o.index], span[k][o.index] = ts[k], fs[k], ss[k]
+        args = [a for a in _timed_args(o) if a.kind != "const" and comb(a, c)]
+        valid[o.index] = min((valid[a.index] for a in args), default=_NEVER)
+        deps[o.index] = frozenset().union(*(deps[a.index] for a in args))
+        for a in args:
+            used(a, c)
+
+    for o in live:
+        if o.kind in SOURCES:
+            zero = [0.0 for _ in n]
+            put(o, 0, zero, [-math.inf for _ in n], zero)
+            if o.kind == "state":
+                valid[o.index] = update.get(o.attrs["state"], _NEVER)
+                deps[o.index] = frozenset({o.attrs["state"]})
+            continue
+        timed = [a for a in _timed_args(o) if a.kind != "const"]
+        lo = max((cycle[a.index] for a in timed), default=0)
+        if o.kind == "loop":
+            lp = o.attrs["loop"]
+            if lp not in loops:
+                c = lo
+                changed = True
+                while changed:  # into the load: one cycle from the nearest register, and still this sample's
+                    changed = False
+                    for a in timed:
+                        if not comb(a, c):
+                            continue
+                        i = _timed_args(o).index(a)
+                        long = any(
+                            span[k][a.index] + launch[k][a.index] + ds[k][o.index][i] > budget[k] + 1e-9 for k in n
+                        )
+                        if long or valid[a.index] < c:
+                            hold(a)
+                            c = max(c, cycle[a.index] + 1)
+                            changed = True
+                shifts = {id(v) for ops in lp.shifted.values() for v in ops}
+                if shifts:
+                    shifts |= {id(v) for v in _index_cone(lp)}
+                body_corners = [
+                    replace(k, delay=lambda v, s=shifts, d=k.delay: 0.0 if id(v) in s else d(v), multicycle=False)
+                    for k in corners
+                ]
+                body = schedule(lp.body, body_corners)
+                loops[lp] = LoopTiming(c, max(1, body.latency), body, lp.n, bool(shifts))
+                for a in timed:
+                    if comb(a, c):
+                        used(a, c)  # the load takes them at the end of the start cycle
+                for a in timed:
+                    if comb(a, c):
+                        used(a, c)  # the load takes them at the end of the start cycle
+            done = loops[lp].done
+            put(o, done, [done * p for p in period], [0.0 for _ in n], [0.0 for _ in n])
+            valid[o.index] = _NEVER  # the carried registers hold from the loop's end to the next sample's load
+            deps[o.index] = frozenset()
+            continue
+        while True:
+            c = lo
+            while True:
+                ts, fs, ss = evaluate(o, c)
+                c2 = settle(ts, c)
+                if c2 == c:
+                    break
+                c = c2
+            if any(fs[k] > budget[k] + 1e-9 for k in n):
+                # A path from a serial loop's registers that does not fit one cycle: register its fresh inputs.
+                late = [a for a in timed if comb(a, c) and any(fresh[k][a.index] > -math.inf for k in n)]
+                if late:
+                    for a in late:
+                        hold(a)
+                    lo = max(lo, *(cycle[a.index] + 1 for a in late))
+                    continue
+            stale = [a for a in timed if comb(a, c) and valid[a.index] < c]
+            if stale:
+                # An argument that depends on a state updated before this cycle: its held copy.
+                for a in stale:
+                    hold(a)
+                lo = max(lo, *(cycle[a.index] + 1 for a in stale))
+                continue
+            break
+        put(o, c, ts, fs, ss)
+    timed_outputs = [o for o in dp.outputs.values() if o.kind != "const"]
+    latency = max((cycle[o.index] + 1 for o in timed_outputs), default=0)
+    for o in timed_outputs:
+        if valid[o.index] < latency - 1:
+            hold(o)
+        if o.index not in held:
+            used(o, latency - 1)
+    nexts = {s.name: s.next for s in dp.states.values() if s.next is not None}
+    for name, nxt in nexts.items():
+        load = max(cycle[nxt.index], update.get(name, 0))
+        if comb(nxt, load):
+            used(nxt, load)
+    # A state register loads as late as its old value is used (no held copy of it), while its next value is
+    # still this sample's; the next pass checks the reads against these cycles.
+    new_update = {name: max(cycle[nxt.index], min(last.get(name, 0), valid[nxt.index])) for name, nxt in nexts.items()}
+    # Arrivals within the op's cycle (a path from a loop's registers: from them), as the pipelined schedule's.
+    arrivals = tuple(
+        {
+            i: (fresh[k][i] if fresh[k][i] > -math.inf else t_abs[k][i] - cycle[i] * period[k])
+            if by_index[i].kind not in SOURCES and by_index[i].kind != "loop"
+            else 0.0
+            for i in cycle
+        }
+        for k in n
+    )
+    tight = min(n, key=lambda k: budget[k])
+    return Schedule(
+        cycle,
+        arrivals[tight],
+        latency,
+        new_update,
+        {o.index: o.index for o in live},
+        budget[tight],
+        arrivals,
+        tuple(k.name for k in corners),
+        tuple(budget),
+        loops,
+        multicycle=True,
+        held=frozenset(held),
+    )
+
+
+def _multicycle_arrivals(
+    live: list[Op], cycle: dict[int, int], sched: Schedule, corner: Corner, launch: dict[int, float]
+) -> dict[int, float]:
+    """:func:`arrivals` of a multicycle schedule, recomputed from its placement, held set and loops."""
+    period = corner.cycle_ns
+    t: dict[int, float] = {}
+    f: dict[int, float] = {}
+    out: dict[int, float] = {}
+    for o in live:
+        i = o.index
+        if o.kind in SOURCES:
+            t[i], f[i], out[i] = 0.0, -math.inf, 0.0
+            continue
+        if o.kind == "loop":
+            t[i], f[i], out[i] = sched.loops[o.attrs["loop"]].done * period, 0.0, 0.0
+            continue
+        bits = is_bits(o)
+        d = _arg_delays(o, corner.delay)
+        ti = fi = -math.inf
+        timed = [(a, dk) for a, dk in zip(_timed_args(o), d, strict=True) if a.kind != "const"]
+        for a, dk in timed:
+            lk = 0.0 if bits else launch[a.index]
+            if a.index in sched.held and cycle[i] > cycle[a.index]:
+                ti = max(ti, (cycle[a.index] + 1) * period + lk + dk)
+            else:
+                ti = max(ti, t[a.index] + lk + dk)
+                fi = max(fi, f[a.index] + lk + dk)
+        if not timed:
+            ti = max(d, default=0.0)
+        t[i], f[i] = ti, fi
+        out[i] = fi if fi > -math.inf else ti - cycle[i] * period
+    return out
