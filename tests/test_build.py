@@ -63,7 +63,12 @@ def test_report_contract(built, target):
         assert 0 <= res["utilization"][key] < 1
     timing = r["timing"]
     assert 10 < timing["fmax_mhz"] < 1000
-    assert timing["worst_slack_ns"] == pytest.approx(10.0 - 1000 / timing["fmax_mhz"], abs=1e-3)
+    # Fmax is set by the largest delay per clock period of budget (a path of k periods: delay / k); the least
+    # slack is at most that path's k periods less its delay.
+    assert timing["fmax_mhz"] == pytest.approx(1000 * timing["worst_cycles"] / timing["worst_delay_ns"], abs=0.01)
+    assert timing["worst_slack_ns"] <= timing["worst_cycles"] * 10.0 - timing["worst_delay_ns"] + 1e-3
+    assert timing["multicycle"] and timing["sample_interval_cycles"] == r["latency_cycles"]
+    assert all(p["slack_ns"] == pytest.approx(p["cycles"] * 10.0 - p["delay_ns"], abs=1e-3) for p in timing["paths"])
     blocks = set(r["blocks"])
     assert len(timing["paths"]) == 10
     for p in timing["paths"]:

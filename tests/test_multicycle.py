@@ -3,10 +3,23 @@ sample cycle a to one loaded at the end of cycle b its b - a clock periods (b - 
 
 from __future__ import annotations
 
+import re
+
+import numpy as np
 import pytest
+from amaranth.back import rtlil
+from amaranth.hdl import Module, Signal
+from blockkit import datapath_sequence, random_raw
 
 from ugvhdl.back import Cell, Netlist, analyze, delay_table, histogram_text
+from ugvhdl.back.constraints import multicycle_ucf, period_spec
 from ugvhdl.back.family import family
+from ugvhdl.back.targets import DEFAULT_TARGETS, corners
+from ugvhdl.fixed import Fixed
+from ugvhdl.ir import build_graph
+from ugvhdl.ops import emit, schedule
+from ugvhdl.ops.schedule import arrivals
+from ugvhdl.spec import load_design
 
 LUTS = 12  # a chain of LUT1s: about 12 * (net + LUT) ns, several clock periods at a short clock
 
@@ -110,3 +123,122 @@ def test_data_folded_into_an_enable_is_multicycle_the_strobe_is_not():
 def test_only_families_with_multicycle_signoff_use_it():
     assert family("xc2vp").multicycle and family("xc3sa").multicycle
     assert not family("ice40").multicycle and not family("ecp5").multicycle
+
+
+def test_the_ucf_groups_held_registers_by_cycle_and_scales_the_clock_spec():
+    net = _chain(1, 4)
+    net.register_names.update({10: "core.pi.acc[3]", 100: "core.pi.out"})
+    rep = analyze(net, "xc2vp", "-7", 10.0, n_paths=5, sample_interval=10)
+    assert rep.multicycle_pairs == [(1, 4, 3)]
+    ucf = 'NET "clk_0__io" TNM_NET="PRDclk_0__io";\nTIMESPEC "TSclk_0__io"=PERIOD "PRDclk_0__io" 10.0 ns HIGH 50%;\n'
+    text = multicycle_ucf(net, rep, period_spec(ucf))
+    assert text.splitlines()[2:] == [
+        'INST "core/pi/acc_3" TNM = "UGV_C1";',
+        'INST "core/pi/out" TNM = "UGV_C4";',
+        'TIMESPEC "TS_UGV_1_4" = FROM "UGV_C1" TO "UGV_C4" TSclk_0__io * 3;',
+    ]
+    assert multicycle_ucf(net, analyze(net, "xc2vp", "-7", 10.0), "TSclk") == ""  # single-cycle: nothing
+
+
+# ---------------------------------------------------------------------------------------------------------
+# The schedule's multicycle mode
+# ---------------------------------------------------------------------------------------------------------
+
+
+@pytest.fixture(scope="module")
+def graph():
+    return build_graph(load_design("designs/rc_truck.yaml"), "star")
+
+
+def _corners(multicycle: bool) -> list:
+    period = 10.0
+    return [family(f).op_delays(s).corner(period, multicycle) for f, s in corners(DEFAULT_TARGETS)]
+
+
+def _comb_reads(dp, s):
+    """(reader cycle, argument) of every read that is not from a held register, with the outputs' and the
+    state updates' reads."""
+    reads = []
+    for o in dp.live():
+        if o.kind in ("input", "const", "state"):
+            continue
+        c = s.read_cycle(o)
+        for a in o.args[:1] if o.kind == "ideal" else o.args:
+            if a.kind != "const" and (not s.registered(a) or c <= s.cycle[a.index]):
+                reads.append((c, a))
+    for o in dp.outputs.values():
+        if o.kind != "const" and (not s.registered(o) or s.latency - 1 <= s.cycle[o.index]):
+            reads.append((s.latency - 1, o))
+    for st in dp.states.values():
+        if st.next is not None and (not s.registered(st.next) or s.update[st.name] <= s.cycle[st.next.index]):
+            reads.append((s.update[st.name], st.next))
+    return reads
+
+
+def test_the_default_schedule_is_multicycle_and_reads_no_value_after_its_state_changed(graph):
+    """Every combinational read of a value happens no later than the update of each state whose old value it
+    depends on (through reads that are not from held registers): the held values hold what they must."""
+    for b in graph.blocks.values():
+        dp, s = b.datapath, b.schedule
+        assert s.multicycle
+        deps: dict[int, set[str]] = {}
+        for o in dp.live():
+            if o.kind == "state":
+                deps[o.index] = {o.attrs["state"]}
+            elif o.kind in ("input", "const", "loop"):
+                deps[o.index] = set()
+            else:
+                c = s.cycle[o.index]
+                deps[o.index] = set().union(
+                    *(
+                        deps[a.index]
+                        for a in o.args
+                        if a.kind != "const" and (not s.registered(a) or c <= s.cycle[a.index])
+                    )
+                )
+        for c, a in _comb_reads(dp, s):
+            for name in deps[a.index]:
+                assert c <= s.update[name], (b.name, a.name, c, name)
+
+
+def test_every_multicycle_path_fits_its_cycles_by_the_model(graph):
+    """The absolute arrival of every op is within its cycle's end at every corner: t <= c * P + budget."""
+    found = _corners(True)
+    for b in graph.blocks.values():
+        dp, s = b.datapath, b.schedule
+        for corner in found:
+            arr = arrivals(dp, s.cycle, corner, s)
+            for o in dp.live():
+                assert arr[o.index] <= corner.budget_ns + 1e-9, (b.name, o.name, corner.name)
+
+
+def _ffs(dp, sched) -> int:
+    """Flip-flop bits of the emitted block (Amaranth's RTLIL: one ``$dff`` cell per register)."""
+    m = Module()
+    ins = {p: Signal(Fixed(o.fmt), name=f"in_{p}") for p, o in dp.inputs.items()}
+    valid = Signal(name="valid")
+    outs, states = emit(m, dp, sched, ins, valid)
+    ports = [valid, *(v.as_value() for v in ins.values()), *(v.as_value() for v in outs.values())]
+    text = rtlil.convert(m, name="blk", ports=[*ports, *states.values()], emit_src=False)
+    cells = re.findall(r"cell \$(\w+) \S+\n((?:\s+parameter .*\n)+)", text)
+    return sum(int(re.search(r"WIDTH (\d+)", params).group(1)) for kind, params in cells if "dff" in kind)
+
+
+def test_multicycle_mode_drops_pipeline_registers(graph):
+    dp = graph.blocks["speed_ctl"].datapath
+    piped, multi = schedule(dp, _corners(False)), schedule(dp, _corners(True))
+    assert not piped.multicycle and multi.multicycle and multi.held < set(piped.cycle)
+    # speed_ctl: the old value of ``prev`` and the partial products of the integrator's product lose their
+    # registers (the states load as late as their old values are used)
+    assert _ffs(dp, multi) <= _ffs(dp, piped) - 64
+
+
+@pytest.mark.parametrize("block", ["speed_ctl", "planner"])
+def test_multicycle_mode_keeps_the_results(graph, block):
+    dp = graph.blocks[block].datapath
+    piped, multi = schedule(dp, _corners(False)), schedule(dp, _corners(True))
+    rng = np.random.default_rng(7)
+    vectors = {p: random_raw(rng, o.fmt, 6) for p, o in dp.inputs.items()}
+    for port in dp.outputs:
+        if dp.outputs[port].kind != "const":
+            assert datapath_sequence(dp, multi, vectors, port) == datapath_sequence(dp, piped, vectors, port)

@@ -38,6 +38,7 @@ from ..rtl.board import DEFAULT_BAUD, FLAG_RESTART, STROBES, BoardTop, sample_cy
 from ..rtl.uart import baud_divisor
 from ..spec.design import Design
 from .build import TARGETS, block_of, owner_of, resource_lines, resource_summary, timing_json, timing_lines
+from .constraints import multicycle_ucf, period_spec
 from .devices import device
 from .family import family
 from .pll import Pll, pll_for
@@ -368,6 +369,12 @@ def board_build(
     res = resources(net, device(platform.device))
     period = 1e9 / facts["core_clock_hz"]
     rep = analyze(net, platform.yosys_family, f"-{platform.speed}", period, n_paths, sample_interval=graph.min_interval)
+    ucf = f"{_TOP}.ucf"
+    if ucf in plan.files:
+        # The estimate's multicycle paths as TIMESPECs, so that trce times them as the estimate does.
+        extra_ucf = multicycle_ucf(net, rep, period_spec(plan.files[ucf]))
+        if extra_ucf:
+            (out / ucf).write_text(plan.files[ucf].rstrip("\n") + "\n" + extra_ucf)
     timing = timing_json(graph, rep, net, _owner)
     guidance = advise(rep.paths[0], block_of(graph, net, _owner), clock_period_ns=period) if rep.paths else None
     report = {

@@ -154,6 +154,9 @@ class TimingReport:
     #: Minimum clock cycles between two samples' ``start`` that the multicycle paths assume; None: every path
     #: was timed in one clock period.
     sample_interval: int | None = None
+    #: (start cycle, end cycle, periods) of every class of multicycle paths found (periods > 1): what the
+    #: vendor tool's FROM:TO constraints must say (``constraints.multicycle_ucf``).
+    multicycle_pairs: list[tuple[int, int, int]] = field(default_factory=list)
 
     @property
     def endpoints(self) -> int:
@@ -178,6 +181,7 @@ class TimingReport:
             "paths": [p.to_json() for p in self.paths],
             "endpoint_delays_ns": [round(d, _ROUND) for d in self.endpoint_delays_ns],
             "endpoint_cycles": list(self.endpoint_cycles),
+            "multicycle_pairs": [list(p) for p in self.multicycle_pairs],
             "estimate": "pre-place-and-route (no placement, routing or clock skew); see docs/timing-model.md",
             "delay_model": self.delay_model,
             "warnings": list(self.warnings),
@@ -613,6 +617,7 @@ def analyze(
         endpoint_cycles=[e.periods for e in critical],
         worst_cycles=worst.periods if worst else 1,
         sample_interval=interval,
+        multicycle_pairs=sorted({(e.cls, e.end, e.periods) for e in ends if e.periods > 1}),
     )
 
 

@@ -138,12 +138,13 @@ class _Emitter:
         live = self.dp.live()
         cyc = self.sched.cycle
         # How often each value's expression is referenced in its own cycle: by each reader there, and once by
-        # its first register if anything reads it later.
+        # its first register if anything reads it later (in multicycle mode, a later reader without a register
+        # references the expression itself).
         same: dict[int, int] = {}
         later: set[int] = set()
 
         def read(a: Op, c: int) -> None:
-            if c > cyc[a.index]:
+            if c > cyc[a.index] and self.sched.registered(a):
                 later.add(a.index)
             else:
                 same[a.index] = same.get(a.index, 0) + 1

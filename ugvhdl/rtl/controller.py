@@ -8,6 +8,10 @@ Timing of one sample (cycle 0 is the cycle in which ``start`` is high)::
     cycle 1 + L    valid[L]: the output registers take the results at the edge
     cycle 2 + L    done = 1 for one cycle; outputs hold until the next sample's results
 
+Cycle N here is the "sample cycle" of the netlist's ``ugvhdl_cycle`` attributes (the load cycle of a held
+register, for the multicycle timing): the input registers load at the end of cycle 0, a block that starts at
+``t`` has its own cycle c in sample cycle ``1 + t + c``, the output registers load at the end of ``1 + L``;
+
 so a sample takes ``L + 2`` cycles from ``start`` to ``done`` (:attr:`ControllerTop.cycles_to_done`). One sample
 is in flight at a time, and every register holds its value from the cycle it is loaded in until the next
 sample's (see :mod:`ugvhdl.ops.emit`): a block that starts later than one of its inputs is ready reads that
@@ -216,6 +220,8 @@ class ControllerTop(wiring.Component):
             state = self._hw[g.planner].state
             m.d.comb += [self.waypoint.eq(state["index"].as_value()), self.arrived.eq(state["arrived"].as_value())]
         for name, e in g.output_edges().items():
+            # The output registers load at the end of sample cycle 1 + L (valid[L] is high then) and hold.
+            self.outputs[name].as_value().attrs[CYCLE_ATTR] = str(1 + g.latency)
             with m.If(valid_at(g.latency)):
                 m.d.sync += self.outputs[name].eq(signals[e.src])
         return m
