@@ -80,7 +80,7 @@ def test_a_broken_verilog_fails_the_equivalence_check():
     body = text[start:]
     # The sum of the proportional term (shifted left: the integral's trapezoid halves the other) and the
     # integral term, whatever names the schedule's registers and wires give them.
-    sums = re.findall(r"assign .* = \$signed\(\{ p_term\w*, 1'h0 \}\) \+ \$signed\(\\?[\w$]+ ?\);", body)
+    sums = re.findall(r"assign .* = \$signed\(\{ [^{}]+, 1'h0 \}\) \+ \$signed\([^;]+\);", body)
     assert sums, "the PI sum was not found in the generated Verilog"
     for line in set(sums):
         body = body.replace(line, line.replace(") + $signed(", ") - $signed("))

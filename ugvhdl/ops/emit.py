@@ -22,7 +22,7 @@ from amaranth.hdl import Array, Const, Module, Signal, Value, signed, unsigned
 
 from ..fixed import Fixed, FixedValue, Format, select
 from .graph import BIT, Datapath, Op
-from .schedule import Schedule
+from .schedule import Schedule, is_bits
 
 __all__ = ["CYCLE_ATTR", "emit"]
 
@@ -143,15 +143,21 @@ class _Emitter:
         same: dict[int, int] = {}
         later: set[int] = set()
 
+        crossing: set[int] = set()  # multicycle mode: read in a later cycle without a register
+
         def read(a: Op, c: int) -> None:
             if c > cyc[a.index] and self.sched.registered(a):
                 later.add(a.index)
             else:
                 same[a.index] = same.get(a.index, 0) + 1
+                if c > cyc[a.index]:
+                    crossing.add(a.index)
 
         for o in live:
             for a in o.args[:1] if o.kind == "ideal" else o.args:
                 read(a, cyc[o.index])
+                if o.kind == "resize" and not is_bits(o):
+                    read(a, cyc[o.index])  # a rounding or saturating resize refers to its argument more than once
         for o in self.dp.outputs.values():
             if o.kind != "const":
                 read(o, self.sched.latency - 1)
@@ -161,10 +167,15 @@ class _Emitter:
         uses = {i: same.get(i, 0) + (i in later) for i in cyc}
         for o in live:
             v = self.value(o)
-            if o.kind not in _WIRES and uses.get(o.index, 0) > 1:
+            if (o.kind not in _WIRES and uses.get(o.index, 0) > 1) or (
+                o.index in crossing and o.kind not in ("input", "const", "state", "rom")
+            ):
                 # A value referenced twice in its cycle gets a wire, so that it is built once (Amaranth
                 # expressions are trees: chained, they would grow exponentially); one used once stays inside
-                # its reader's expression (every wire costs Amaranth's simulator).
+                # its reader's expression (every wire costs Amaranth's simulator). A value that crosses a cycle
+                # boundary without a register gets one too: where the pipelined schedule has a register, so that
+                # a long multicycle chain is not one expression (a sign extension or a saturation would copy it
+                # into each of its references).
                 w = Signal(Fixed(o.fmt), name=o.name)
                 self.m.d.comb += w.eq(v)
                 v = w
