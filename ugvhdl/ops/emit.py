@@ -156,8 +156,10 @@ class _Emitter:
         for o in live:
             for a in o.args[:1] if o.kind == "ideal" else o.args:
                 read(a, cyc[o.index])
-                if o.kind == "resize" and not is_bits(o):
-                    read(a, cyc[o.index])  # a rounding or saturating resize refers to its argument more than once
+                if self.sched.multicycle and o.kind == "resize" and not is_bits(o):
+                    # A rounding or saturating resize refers to its argument more than once: a wire (in multicycle
+                    # mode, where the argument may be a long chain; the pipelined Verilog stays as it was).
+                    read(a, cyc[o.index])
         for o in self.dp.outputs.values():
             if o.kind != "const":
                 read(o, self.sched.latency - 1)
