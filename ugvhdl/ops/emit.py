@@ -9,6 +9,12 @@ too. The enable is the flip-flop's own clock-enable pin. A state register is rea
 holds the old value (up to its update cycle); the register of a state's next value is the state register.
 Outputs end in registers named after their ports.
 
+In multicycle mode (``Schedule.multicycle``, the Xilinx builds) a value read in a later cycle is read
+combinationally unless the schedule holds it (``Schedule.held``): its sources hold, so it does, and the timing
+sign-off gives the path the cycles between its registers' loads. Every held register (pipeline, output, state)
+then names the sample cycle at whose end it loads, ``ugvhdl_cycle`` (the block's cycle plus ``origin``, the
+controller's sample cycle of the block's cycle 0), for the multicycle timing estimate and the UCF.
+
 Every register made here carries its owner as netlist attributes (``(* ugvhdl_block = "bearing" *)``, with
 ``ugvhdl_role`` and ``ugvhdl_op``), so the build maps a timing path back to its design block from the
 synthesised netlist instead of guessing it from the register's name.

@@ -17,6 +17,9 @@ corners, into ``k`` cycles per iteration; the loop loads its carried registers a
 (plus the cycles of its shift registers, :attr:`LoopTiming.cycles`), and its results are registers from the
 cycle after that on. A shift of a carried value by the index is a shift register's output there: no delay.
 
+Multicycle mode (every corner ``multicycle``: the families whose timing sign-off takes multicycle paths) keeps
+absolute time from the block's start instead of a register per crossing; see :func:`_multicycle`.
+
 The result is a :class:`Schedule`. It maps every op to a cycle and to a functional unit; the default binds
 every op to its own unit (fully parallel hardware). Resource sharing (several ops on one unit in different
 cycles) is a schedule with a coarser binding, for the same emitter.
