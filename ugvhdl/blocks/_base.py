@@ -381,12 +381,18 @@ def _batch_size(ins: Signals, state: Signals) -> int:
     return len(np.asarray(next(iter(ins.values())))) if ins else 1
 
 
-def _op_delays(block: Block) -> list[Any]:
-    """The operation delay models of the block's targets: one per distinct family and speed grade."""
+def _corners(block: Block) -> list[Any]:
+    """The scheduler's timing corners of the block's targets at the block's clock: one per distinct family and
+    speed grade, each in multicycle mode where its family's sign-off takes multicycle paths (the schedule uses
+    that mode only where every corner does: one Verilog serves them all)."""
     from ..back.family import family
     from ..back.targets import DEFAULT_TARGETS, corners
 
-    return [family(fam).op_delays(speed) for fam, speed in corners(block.targets or DEFAULT_TARGETS)]
+    period = 1e9 / block.clock_hz
+    return [
+        family(fam).op_delays(speed).corner(period, family(fam).multicycle)
+        for fam, speed in corners(block.targets or DEFAULT_TARGETS)
+    ]
 
 
 def _mult_width(block: Block) -> int:
@@ -399,15 +405,4 @@ def _mult_width(block: Block) -> int:
 
 def _schedule(block: Block, dp: Datapath) -> Schedule:
     """The schedule that meets the design's clock at every corner of the block's targets."""
-    from ..back.family import family
-    from ..back.targets import DEFAULT_TARGETS, corners
-
-    period = 1e9 / block.clock_hz
-    # Multicycle mode where every target's sign-off takes multicycle paths (one Verilog serves them all).
-    return schedule(
-        dp,
-        [
-            family(fam).op_delays(speed).corner(period, family(fam).multicycle)
-            for fam, speed in corners(block.targets or DEFAULT_TARGETS)
-        ],
-    )
+    return schedule(dp, _corners(block))
