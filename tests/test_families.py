@@ -67,7 +67,14 @@ def test_xilinx_reports_are_those_of_the_code_before_the_family_refactor():
             assert json.loads(json.dumps(resources(net, dev))) == res, (fam, dev)
         for speed, t in entry["timing"].items():
             rep = analyze(net, fam, speed, 5.0, n_paths=5)
-            assert json.loads(json.dumps(rep.to_json())) == t["report"], (fam, speed)
+            got = json.loads(json.dumps(rep.to_json()))
+            # The multicycle fields came later (docs/timing-model.md); everything the reference has is unchanged.
+            added = {"worst_cycles", "multicycle", "sample_interval_cycles", "endpoint_cycles", "multicycle_pairs"}
+            assert set(got) - set(t["report"]) == added
+            assert got["worst_cycles"] == 1 and not got["multicycle"] and set(got["endpoint_cycles"]) == {1}
+            for path in got["paths"]:
+                assert (path.pop("cycles"), path.pop("start_cycle"), path.pop("end_cycle")) == (1, None, None)
+            assert {k: got[k] for k in t["report"]} == t["report"], (fam, speed)
             assert json.loads(json.dumps(advise(rep.paths[0], None).to_json())) == t["advice"]
             assert histogram_text(rep) == t["histogram"]
 
