@@ -353,3 +353,7 @@ def test_cli_build_board_with_reports(name, tmp_path):
         {"start", "end", "delay_ns", "block", "line"} <= set(p) for p in rep["timing"]["paths"]
     )
     assert f"board top on {target}" in res.output
+    # The estimate's multicycle paths, as ISE's FROM:TO specs on the held registers' groups.
+    ucf = (out / name / "top.ucf").read_text()
+    assert re.search(r'^INST "board/controller/[\w/$]+" TNM = "UGV_C\d+";$', ucf, re.M)
+    assert re.search(r'^TIMESPEC "TS_UGV_\d+_\d+" = FROM "UGV_C\d+" TO "UGV_C\d+" TS\w+ \* \d+;$', ucf, re.M)
