@@ -139,7 +139,8 @@ def timing_lines(timing: dict[str, Any], clock_hz: float) -> list[str]:
     for p in timing["paths"]:
         at = f"{p['file']}:{p['line']}" if p.get("file") else f"line {p['line']}"
         where = f"{p['block']}" + (f" ({at})" if p["line"] else "")
-        lines.append(f"    {p['delay_ns']:7.3f} ns  {p['start']} -> {p['end']}  [{where}; {p['levels']} levels]")
+        over = f" over {p['cycles']} cycles" if p.get("cycles", 1) > 1 else ""
+        lines.append(f"    {p['delay_ns']:7.3f} ns{over}  {p['start']} -> {p['end']}  [{where}; {p['levels']} levels]")
     return lines
 
 
@@ -207,9 +208,11 @@ def estimate(
     clock_period_ns: float,
     n_paths: int = 10,
     progress: Callable[[str], None] | None = None,
+    sample_interval: int | None = None,
 ) -> Iterator[tuple[Target, Netlist, dict[str, Any], TimingReport]]:
     """Resources and timing per target: yosys once per family (the netlist does not depend on the speed
-    grade), the timing estimate per speed grade."""
+    grade), the timing estimate per speed grade; ``sample_interval`` (the fewest cycles between two starts)
+    times the held registers' multicycle paths where the family takes them (see ``timing.analyze``)."""
     say = progress or (lambda _m: None)
     netlists: dict[str, Netlist] = {}
     for tname in targets:
@@ -219,7 +222,8 @@ def estimate(
             netlists[t.family] = synthesize(verilog, top, t.family)
         net = netlists[t.family]
         say(f"timing estimate for {t.name}")
-        yield t, net, resources(net, device(t.device)), analyze(net, t.family, t.speed, clock_period_ns, n_paths)
+        rep = analyze(net, t.family, t.speed, clock_period_ns, n_paths, sample_interval=sample_interval)
+        yield t, net, resources(net, device(t.device)), rep
 
 
 def _netlists(
@@ -289,7 +293,8 @@ def build(
             net = nets[(texts[id(c)], t.family)]
             key = (texts[id(c)], t.name)
             if key not in timed:
-                timed[key] = resources(net, device(t.device)), analyze(net, t.family, t.speed, period, n_paths)
+                rep = analyze(net, t.family, t.speed, period, n_paths, sample_interval=c.graph.min_interval)
+                timed[key] = resources(net, device(t.device)), rep
             res, rep = timed[key]
             j = rep.to_json()  # the figures as the report gives them (rounded)
             c.results[t.name] = {

@@ -71,11 +71,12 @@ class OpDelays:
     def budget_ns(self, period_ns: float) -> float:
         return period_ns * self.fill - self.overhead_ns
 
-    def corner(self, period_ns: float) -> Corner:
-        """This speed grade as a timing corner of the scheduler at the clock period ``period_ns``."""
+    def corner(self, period_ns: float, multicycle: bool = False) -> Corner:
+        """This speed grade as a timing corner of the scheduler at the clock period ``period_ns``;
+        ``multicycle`` where the family's sign-off times multicycle paths (``Family.multicycle``)."""
         from ..ops.schedule import Corner
 
-        return Corner(self.delay, self.budget_ns(period_ns), self.net, self.name)
+        return Corner(self.delay, self.budget_ns(period_ns), self.net, self.name, period_ns * self.fill, multicycle)
 
 
 @dataclass
@@ -134,6 +135,11 @@ class Family(ABC):
     pnr_tool: ClassVar[str | None] = None
     #: The delay-table symbol of a cell the place-and-route tool does not time through (or None).
     pnr_untimed_through: ClassVar[str | None] = None
+    #: True where the timing sign-off takes multicycle constraints (the vendor tool reads the build's
+    #: TIMESPECs; the estimate times held registers' paths over their cycles): the scheduler then lets values
+    #: cross cycle boundaries without pipeline registers. False where the sign-off checks one clock period
+    #: on every path (nextpnr), so the schedule registers every crossing.
+    multicycle: ClassVar[bool] = False
 
     # -- synthesis ---------------------------------------------------------------------------------------
 

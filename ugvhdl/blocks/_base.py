@@ -452,12 +452,15 @@ class Block(ABC):
         ready: Value | None = None,
         enable: Value | None = None,
         begin: Value | None = None,
+        origin: int | None = None,
     ) -> tuple[dict[str, FixedValue], dict[str, Value]]:
         """Build the hardware; returns the outputs (``latency`` cycles after ``ins``) and the state registers.
         ``ready`` is driven high in the cycle the outputs are there; ``enable`` (a block at a lower rate) is high
         in the samples in which its state and output registers load. With ``begin`` (high in the cycle before a
-        sample's first), the :attr:`registered_outputs` are loaded from their state then and hold for the sample."""
-        return emit(m, self.datapath, self.schedule, ins, valid, ready, enable, begin)
+        sample's first), the :attr:`registered_outputs` are loaded from their state then and hold for the sample.
+        ``origin`` is the controller's sample cycle of the block's cycle 0 (for the held registers'
+        ``ugvhdl_cycle``, see ``ops.emit``)."""
+        return emit(m, self.datapath, self.schedule, ins, valid, ready, enable, begin, origin)
 
 
 def _registered(dp: Datapath) -> dict[str, str]:
@@ -472,12 +475,18 @@ def _batch_size(ins: Signals, state: Signals) -> int:
     return len(np.asarray(next(iter(ins.values())))) if ins else 1
 
 
-def _op_delays(block: Block) -> list[Any]:
-    """The operation delay models of the block's targets: one per distinct family and speed grade."""
+def _corners(block: Block) -> list[Any]:
+    """The scheduler's timing corners of the block's targets at the block's clock: one per distinct family and
+    speed grade, each in multicycle mode where its family's sign-off takes multicycle paths (the schedule uses
+    that mode only where every corner does: one Verilog serves them all)."""
     from ..back.family import family
     from ..back.targets import DEFAULT_TARGETS, corners
 
-    return [family(fam).op_delays(speed) for fam, speed in corners(block.targets or DEFAULT_TARGETS)]
+    period = 1e9 / block.clock_hz
+    return [
+        family(fam).op_delays(speed).corner(period, family(fam).multicycle)
+        for fam, speed in corners(block.targets or DEFAULT_TARGETS)
+    ]
 
 
 def _mult_width(block: Block) -> int:
@@ -490,5 +499,4 @@ def _mult_width(block: Block) -> int:
 
 def _schedule(block: Block, dp: Datapath) -> Schedule:
     """The schedule that meets the design's clock at every corner of the block's targets."""
-    period = 1e9 / block.clock_hz
-    return schedule(dp, [d.corner(period) for d in _op_delays(block)])
+    return schedule(dp, _corners(block))

@@ -11,6 +11,12 @@ Outputs end in registers named after their ports. An output that is a state regi
 given the controller's ``begin`` strobe, loaded from that state before the sample starts and held through it:
 a block in a feedback loop reads it before the state's own update, one after it still reads the old value.
 
+In multicycle mode (``Schedule.multicycle``, the Xilinx builds) a value read in a later cycle is read
+combinationally unless the schedule holds it (``Schedule.held``): its sources hold, so it does, and the timing
+sign-off gives the path the cycles between its registers' loads. Every held register (pipeline, output, state)
+then names the sample cycle at whose end it loads, ``ugvhdl_cycle`` (the block's cycle plus ``origin``, the
+controller's sample cycle of the block's cycle 0), for the multicycle timing estimate and the UCF.
+
 Every register made here carries its owner as netlist attributes (``(* ugvhdl_block = "bearing" *)``, with
 ``ugvhdl_role`` and ``ugvhdl_op``), so the build maps a timing path back to its design block from the
 synthesised netlist instead of guessing it from the register's name.
@@ -25,9 +31,13 @@ from amaranth.hdl import Array, Const, Module, Signal, Value, signed, unsigned
 from ..fixed import Fixed, FixedValue, Format, select
 from ..fixed.hdl import add_or_sub, negate_if
 from .graph import BIT, Datapath, Op
-from .schedule import Schedule, is_addsub, negated_arm
+from .schedule import Schedule, is_addsub, is_bits, negated_arm
 
-__all__ = ["emit"]
+__all__ = ["CYCLE_ATTR", "emit"]
+
+#: The wire attribute of a held register: the controller's sample cycle at whose end it loads (cycle 0 is the
+#: ``start`` cycle, see ``rtl.controller``); ``back.synth`` carries it to the timing estimate.
+CYCLE_ATTR = "ugvhdl_cycle"
 
 #: Ops that are a name for an existing value (no logic of their own).
 _WIRES = frozenset({"input", "const", "state", "shift", "ideal", "rom"})
@@ -56,15 +66,22 @@ class _Emitter:
         valid: Value,
         enable: Value | None = None,
         begin: Value | None = None,
+        origin: int | None = None,
     ):
         self.m, self.dp, self.sched = m, dp, sched
         self.enable = enable
         self.begin = begin
+        self.origin = origin
         self.ins = ins
         self.now: dict[int, FixedValue] = {}  # op -> its value in its own cycle
         self.held: dict[int, FixedValue] = {}  # op -> its register, loaded in its cycle
         self.states = {
-            s.name: Signal(Fixed(s.fmt), name=s.name, init=s.init, attrs=self.owner("state", s.name))
+            s.name: Signal(
+                Fixed(s.fmt),
+                name=s.name,
+                init=s.init,
+                attrs=self.owner("state", s.name, sched.update.get(s.name)),
+            )
             for s in dp.states.values()
         }
         #: Cycle -> the strobe that is high in it: ``valid`` in cycle 0, a chain of registers from there on,
@@ -79,9 +96,14 @@ class _Emitter:
         self.rewired: dict[tuple[int, int], FixedValue] = {}
         self._state_of_next = {s.next.index: s.name for s in dp.states.values() if s.next is not None}
 
-    def owner(self, role: str, op: str) -> dict[str, str]:
-        """The attributes that name a register's owner in the netlist: block, role and op (or port)."""
-        return {"ugvhdl_block": self.dp.owner, "ugvhdl_role": role, "ugvhdl_op": op}
+    def owner(self, role: str, op: str, cycle: int | None = None) -> dict[str, str]:
+        """The attributes that name a register's owner in the netlist: block, role and op (or port); and for a
+        held register (loaded once per sample at the end of its block's cycle ``cycle``) the sample cycle of
+        that load, ``ugvhdl_cycle``, counted from the controller's ``start`` cycle (where ``origin`` is known)."""
+        attrs = {"ugvhdl_block": self.dp.owner, "ugvhdl_role": role, "ugvhdl_op": op}
+        if cycle is not None and self.origin is not None:
+            attrs[CYCLE_ATTR] = str(self.origin + cycle)
+        return attrs
 
     def valid_at(self, c: int) -> Value:
         """The strobe that is high in cycle ``c`` of the block's sample."""
@@ -111,6 +133,8 @@ class _Emitter:
             return self.now[o.index]
         if o.kind == "state" and c <= self.sched.update.get(o.attrs["state"], c):
             return self.now[o.index]  # the register still holds the old value
+        if not self.sched.registered(o):
+            return self.now[o.index]  # multicycle mode: its sources hold, so it does (see ops.schedule)
         if o.is_wiring:
             # Bits of another value (a shift, a slice, a sign extension): take them from that value's
             # register instead of registering a copy.
@@ -118,10 +142,12 @@ class _Emitter:
             if key not in self.rewired:
                 self.rewired[key] = self.apply(o, [self.at(a, c) for a in o.args[: 2 if o.kind == "compare" else 1]])
             return self.rewired[key]
-        if o.index in self._state_of_next:
-            return self.states[self._state_of_next[o.index]]  # the state register holds the next value
+        name = self._state_of_next.get(o.index)
+        if name is not None and c > self.sched.update[name]:
+            return self.states[name]  # the state register holds the next value
         if o.index not in self.held:
-            reg = Signal(Fixed(o.fmt), name=o.name, attrs=self.owner("pipeline", o.name))
+            load = self.sched.cycle[o.index]
+            reg = Signal(Fixed(o.fmt), name=o.name, attrs=self.owner("pipeline", o.name, load))
             with self.m.If(self.valid_at(self.sched.cycle[o.index])):
                 self.m.d.sync += reg.eq(self.now[o.index])
             self.held[o.index] = reg
@@ -131,19 +157,28 @@ class _Emitter:
         live = self.dp.live()
         cyc = self.sched.cycle
         # How often each value's expression is referenced in its own cycle: by each reader there, and once by
-        # its first register if anything reads it later.
+        # its first register if anything reads it later (in multicycle mode, a later reader without a register
+        # references the expression itself).
         same: dict[int, int] = {}
         later: set[int] = set()
 
+        crossing: set[int] = set()  # multicycle mode: read in a later cycle without a register
+
         def read(a: Op, c: int) -> None:
-            if c > cyc[a.index]:
+            if c > cyc[a.index] and self.sched.registered(a):
                 later.add(a.index)
             else:
                 same[a.index] = same.get(a.index, 0) + 1
+                if c > cyc[a.index]:
+                    crossing.add(a.index)
 
         for o in live:
             for a in o.args[:1] if o.kind == "ideal" else o.args:
                 read(a, cyc[o.index])
+                if self.sched.multicycle and o.kind == "resize" and not is_bits(o):
+                    # A rounding or saturating resize refers to its argument more than once: a wire (in multicycle
+                    # mode, where the argument may be a long chain; the pipelined Verilog stays as it was).
+                    read(a, cyc[o.index])
         for o in self.dp.outputs.values():
             if o.kind != "const":
                 read(o, self.sched.latency - 1)
@@ -153,10 +188,15 @@ class _Emitter:
         uses = {i: same.get(i, 0) + (i in later) for i in cyc}
         for o in live:
             v = self.value(o)
-            if o.kind not in _WIRES and uses.get(o.index, 0) > 1:
+            if (o.kind not in _WIRES and uses.get(o.index, 0) > 1) or (
+                o.index in crossing and o.kind not in ("input", "const", "state", "rom")
+            ):
                 # A value referenced twice in its cycle gets a wire, so that it is built once (Amaranth
                 # expressions are trees: chained, they would grow exponentially); one used once stays inside
-                # its reader's expression (every wire costs Amaranth's simulator).
+                # its reader's expression (every wire costs Amaranth's simulator). A value that crosses a cycle
+                # boundary without a register gets one too: where the pipelined schedule has a register, so that
+                # a long multicycle chain is not one expression (a sign extension or a saturation would copy it
+                # into each of its references).
                 w = Signal(Fixed(o.fmt), name=o.name)
                 self.m.d.comb += w.eq(v)
                 v = w
@@ -178,7 +218,7 @@ class _Emitter:
             if o.kind == "state" and self.begin is not None:
                 outs[port] = self.latched(port, o)
                 continue
-            reg = Signal(Fixed(o.fmt), name=port, attrs=self.owner("output", port))
+            reg = Signal(Fixed(o.fmt), name=port, attrs=self.owner("output", port, sched.latency - 1))
             v, enable = self.at(o, sched.latency - 1), self.load_at(sched.latency - 1)
             with m.If(enable):
                 m.d.sync += reg.eq(v)
@@ -191,7 +231,10 @@ class _Emitter:
         its last, so a reader that starts before the block (in a feedback loop) sees it, and one that reads it
         after the state's update still sees the old value. Its reset value is the state's."""
         st = self.dp.states[o.attrs["state"]]
-        reg = Signal(Fixed(o.fmt), name=port, init=st.init, attrs=self.owner("output", port))
+        attrs = self.owner("output", port)
+        if self.origin is not None:
+            attrs[CYCLE_ATTR] = "0"  # loaded in the controller's start cycle, held for the sample
+        reg = Signal(Fixed(o.fmt), name=port, init=st.init, attrs=attrs)
         with self.m.If(self.begin):
             self.m.d.sync += reg.eq(self.states[st.name])
         return reg
@@ -295,6 +338,7 @@ def emit(
     ready: Signal | None = None,
     enable: Value | None = None,
     begin: Value | None = None,
+    origin: int | None = None,
 ) -> tuple[dict[str, FixedValue], dict[str, Signal]]:
     """Build ``dp`` into ``m``: the registered outputs and the state registers. ``valid`` is high in the
     cycle in which the inputs belong to a new sample; state registers load only then (delayed to their cycle).
@@ -303,8 +347,10 @@ def emit(
     only then (the pipeline runs every sample, so that ``ready`` keeps time for the blocks behind it).
     ``begin``, if given, is high in the cycle before a sample's first: an output that is a state register is
     then loaded from it at ``begin`` and holds for the whole sample (valid from its first cycle on, whatever
-    ``valid`` does), instead of ``latency`` cycles after ``valid``."""
-    em = _Emitter(m, dp, sched, ins, valid, enable, begin)
+    ``valid`` does), instead of ``latency`` cycles after ``valid``.
+    ``origin``, if given, is the controller's sample cycle of the block's cycle 0: the held registers then carry
+    their load cycle (``ugvhdl_cycle``) for the multicycle timing."""
+    em = _Emitter(m, dp, sched, ins, valid, enable, begin, origin)
     outs, states = em.run()
     if ready is not None:
         m.d.comb += ready.eq(em.valid_at(sched.latency))

@@ -8,6 +8,10 @@ Timing of one sample (cycle 0 is the cycle in which ``start`` is high)::
     cycle 1 + L    valid[L]: the output registers take the results at the edge
     cycle 2 + L    done = 1 for one cycle; outputs hold until the next sample's results
 
+Cycle N here is the "sample cycle" of the netlist's ``ugvhdl_cycle`` attributes (the load cycle of a held
+register, for the multicycle timing): the input registers load at the end of cycle 0, a block that starts at
+``t`` has its own cycle c in sample cycle ``1 + t + c``, the output registers load at the end of ``1 + L``;
+
 so a sample takes ``L + 2`` cycles from ``start`` to ``done`` (:attr:`ControllerTop.cycles_to_done`). One sample
 is in flight at a time, and every register holds its value from the cycle it is loaded in until the next
 sample's (see :mod:`ugvhdl.ops.emit`): a block that starts later than one of its inputs is ready reads that
@@ -34,6 +38,7 @@ from amaranth.lib.wiring import In, Out
 from ..blocks import HELD, Block
 from ..fixed import Fixed, FixedValue, Format
 from ..ir import Graph
+from ..ops.emit import CYCLE_ATTR
 from ..spec.design import CORE_PORTS
 
 __all__ = [
@@ -54,9 +59,16 @@ class BlockHardware(Elaboratable):
     """One design block as a module: its inputs, its outputs and its state registers."""
 
     def __init__(
-        self, block: Block, in_formats: dict[str, Format], expose_state: bool = True, begin: bool = False
+        self,
+        block: Block,
+        in_formats: dict[str, Format],
+        expose_state: bool = True,
+        begin: bool = False,
+        origin: int | None = None,
     ) -> None:
         self.block = block
+        #: The controller's sample cycle of the block's cycle 0 (None: a block on its own, no sample cycles).
+        self.origin = origin
         #: High in the cycle in which the block's inputs belong to a new sample: its registers load from it on.
         self.valid = Signal(name="valid")
         #: With ``begin``: high in the cycle before a sample's first (the controller's ``start``); the block's
@@ -77,7 +89,9 @@ class BlockHardware(Elaboratable):
 
     def elaborate(self, platform: object) -> Module:
         m = Module()
-        outs, state = self.block.elaborate(m, dict(self.ins), self.valid, self.ready, self.enable, self.begin)
+        outs, state = self.block.elaborate(
+            m, dict(self.ins), self.valid, self.ready, self.enable, self.begin, self.origin
+        )
         # A block at a lower rate holds its outputs in their registers between its samples: state to report.
         state = {**state, **{f"{HELD}{p}": outs[p] for p in self.block.held_ports}}
         for k, v in state.items():
@@ -97,7 +111,11 @@ def block_hardware(graph: Graph, name: str, expose_state: bool, begin: bool = Fa
     latches its registered outputs, which the controller drives)."""
     edges = {e.dst.port: e for e in graph.inputs_of(name)}
     return BlockHardware(
-        graph.blocks[name], {p: graph.edge_format(e) for p, e in edges.items()}, expose_state=expose_state, begin=begin
+        graph.blocks[name],
+        {p: graph.edge_format(e) for p, e in edges.items()},
+        expose_state=expose_state,
+        begin=begin,
+        origin=graph.start[name] + 1,
     )
 
 
@@ -208,7 +226,7 @@ class ControllerTop(wiring.Component):
         g = self._graph
         latched: dict[str, FixedValue] = {}
         for name, port in self.inputs.items():
-            reg = _port_signal(port.format, f"{name}_reg")
+            reg = Signal(Fixed(port.format), name=f"{name}_reg", attrs={CYCLE_ATTR: "0"})
             with m.If(self.start):
                 m.d.sync += reg.eq(port)
             latched[name] = reg
@@ -255,6 +273,8 @@ class ControllerTop(wiring.Component):
             state = self._hw[g.planner].state
             m.d.comb += [self.waypoint.eq(state["index"].as_value()), self.arrived.eq(state["arrived"].as_value())]
         for name, e in g.output_edges().items():
+            # The output registers load at the end of sample cycle 1 + L (valid[L] is high then) and hold.
+            self.outputs[name].as_value().attrs[CYCLE_ATTR] = str(1 + g.latency)
             with m.If(valid_at(g.latency)):
                 m.d.sync += self.outputs[name].eq(signals[e.src])
         return m
