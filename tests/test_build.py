@@ -133,7 +133,9 @@ def test_emitted_registers_name_their_block_in_the_verilog(built):
     # Every block with registers (all but the constant setpoint) names itself; the controller's own
     # gateway registers carry no owner.
     assert owners == set(r["blocks"]) - {"speed_setpoint"}
-    assert roles == {"pipeline", "state", "output", "valid", "loop"}  # loop: the serial CORDIC's registers
+    # loop: the serial CORDIC's registers; no "pipeline" ones: the Xilinx schedule's values cross cycles on
+    # multicycle paths, and the loop starts from its values without a register (tests/test_multicycle.py)
+    assert roles == {"state", "output", "valid", "loop"}
     assert "ugvhdl_block" not in text.split("heading_reg")[0].rsplit(";", 1)[-1]
 
 

@@ -1,4 +1,6 @@
-"""The issue-13 designs on the cycle-accurate RTL: Amaranth's simulator equals the bit-true model.
+"""Every design in designs/ builds and meets its clock; the issue-13 designs on the cycle-accurate RTL.
+
+Amaranth's simulator equals the bit-true model on the two new designs.
 
 Their whole missions are checked against Verilator in tests/test_verilog.py (every design in designs/); on
 Amaranth, which is slower by two orders of magnitude, the run covers the first leg of the star and the switch
@@ -8,8 +10,13 @@ point reaching the segment's end on the way.
 
 from __future__ import annotations
 
-import pytest
+import json
+from pathlib import Path
 
+import pytest
+from click.testing import CliRunner
+
+from ugvhdl.cli import cli
 from ugvhdl.ir import build_graph
 from ugvhdl.sim import run_mission
 from ugvhdl.spec import load_design
@@ -28,3 +35,26 @@ def test_amaranth_equals_fixed_through_the_first_waypoint_switch(name):
         assert [a[k] for k in keys] == [b[k] for k in keys], f"sample {a['sample']}"
     assert ref.rows[-1]["waypoint"] == 1  # the first waypoint was reached on the way
     assert hw.summary()["bit_true_check"] == {"samples": 215, "agree": True, "first_divergence": None}
+
+
+#: Where a design misses 100 MHz by the estimate (README, "The designs"): the control of their serial loops (the
+#: shift registers' copy strobe into the carried registers' enables) is longer than the schedule assumes, about
+#: 1 ns over the period at the slowest speed grade. A design that starts to meet its clock there fails this test
+#: until the README says so.
+MISSES_THE_CLOCK = {("pure_pursuit", "xc3s1400an-4"), ("gps_dead_reckoning", "xc3s1400an-4")}
+
+
+@pytest.mark.slow(minutes=1)
+@pytest.mark.parametrize("path", sorted(Path("designs").glob("*.yaml")), ids=lambda p: p.stem)
+def test_every_design_builds_and_meets_its_clock_on_every_target(path, tmp_path):
+    out = tmp_path / "build"
+    result = CliRunner().invoke(cli, ["build", str(path), "--no-explore", "--out", str(out)])
+    assert result.exit_code == 0, result.output
+    reports = sorted(out.glob("*/report.json"))
+    assert [r.parent.name for r in reports] == ["xc2vp30-7", "xc3s1400an-4", "xc3s1400an-5"]
+    for r in reports:
+        rep = json.loads(r.read_text())
+        meets = rep["timing"]["meets_clock"] and rep["timing"]["worst_slack_ns"] >= 0
+        assert meets == ((path.stem, r.parent.name) not in MISSES_THE_CLOCK), (r.parent.name, rep["timing"])
+        res = rep["resources"]
+        assert 0 < res["luts"] <= res["capacity"]["luts"] and res["mults"] <= res["capacity"]["mults"]

@@ -105,7 +105,7 @@ def test_a_divide_by_a_constant_power_of_two_is_a_shift():
     assert remarks(text) == [
         f"{at(text, 'inputs: {a: speed_error', 'k}')}: warning: block 'scaled' (divide): its divisor 'b' is 4 "
         "(2^2, block 'k'), so the division is a shift: 'a >> 2' in an expr block is exact and takes no cycle, "
-        "where the division takes 24 iterations and 32 cycles (thesis, chapter 5.2)."
+        "where the division takes 24 iterations and 24 cycles (thesis, chapter 5.2)."
     ]
 
 
@@ -177,7 +177,7 @@ def test_a_square_root_that_only_feeds_a_compare_block():
         f"{at(text, 'name: root')}: warning: block 'root' (sqrt): its root only feeds comparisons, in block "
         "'fast' (compare); a square root is monotonic, so compare its input with the square of the other side "
         "instead (the planner compares dx² + dy² with threshold², equation 6.1), which saves its 16 iterations "
-        "and 33 cycles (thesis, chapter 6.2)."
+        "and 18 cycles (thesis, chapter 6.2)."
     ]
 
 
@@ -195,7 +195,7 @@ def test_a_square_root_compared_in_an_expr_block():
         f"{at(text, 'name: root')}: warning: block 'root' (sqrt): its root only feeds comparisons, in block "
         "'gate' (expr); a square root is monotonic, so compare its input with the square of the other side "
         "instead (the planner compares dx² + dy² with threshold², equation 6.1), which saves its 16 iterations "
-        "and 33 cycles (thesis, chapter 6.2)."
+        "and 18 cycles (thesis, chapter 6.2)."
     ]
 
 
@@ -264,7 +264,7 @@ def test_a_costly_block_on_a_loop_closed_through_a_delay():
     assert [str(w) for w in method_warnings(build_graph(parse_design_text(looped)))] == [
         f"{at(looped, 'name: root')}: warning: block 'root' (sqrt): a square root of 16 iterations inside a "
         "feedback loop within one sample: state 'd1' of block 'hold' leads back to its next value through it, so "
-        "every sample waits its 33 cycles before the state is updated, and no pipelining can hide them; compute "
+        "every sample waits its 18 cycles before the state is updated, and no pipelining can hide them; compute "
         "it from values outside the loop, or with fewer iterations (thesis, chapters 5.1 and 6.2)."
     ]
 

@@ -16,6 +16,7 @@ from ugvhdl.sim.verilated import VerilatorBackend
 from ugvhdl.spec import load_design
 
 DESIGNS = sorted(Path("designs").glob("*.yaml"))
+RC_TRUCK = Path("designs/rc_truck.yaml")
 CASES = [(p, m) for p in DESIGNS for m in load_design(p).missions]
 
 
@@ -62,7 +63,7 @@ def test_verilator_equals_fixed_bit_for_bit_over_the_whole_mission(path, mission
 
 def test_free_running_clock_gives_the_same_outputs_as_single_step():
     """Every one of the 10^7 cycles per sample, for a few samples: skipping idle cycles changes nothing."""
-    g = graph(DESIGNS[0], "star")
+    g = graph(RC_TRUCK, "star")
     samples = 4
     free = run_mission(g, VerilatorBackend(g, free_run=True), time_limit=samples * g.design.sample_period)
     step = run_mission(g, "verilator", time_limit=samples * g.design.sample_period)
@@ -74,7 +75,7 @@ def test_free_running_clock_gives_the_same_outputs_as_single_step():
 
 def test_a_broken_verilog_fails_the_equivalence_check():
     """Flip one operator in a copy of the Verilog (the PI controller's sum) and the outputs diverge."""
-    g = graph(DESIGNS[0], "star")
+    g = graph(RC_TRUCK, "star")
     text = controller_verilog(g)
     start = text.index("module \\rc_truck.speed_ctl")
     body = text[start:]

@@ -140,7 +140,15 @@ def test_coupled_uses_are_found_by_probing_the_design():
     assert ("speed_ctl.acc_format",) in comps  # not written in the design: it follows 'control' until split
     knobs = {k.name: k for k in sp.format_knobs()}
     assert knobs["control_speed_ctl_acc"].signals == ("speed_ctl.acc",)
-    assert set(knobs["position"].signals) == {"x", "y", "planner.x_sp", "planner.y_sp"}
+    # the planner's outputs in its format: the waypoint and the start of its segment
+    assert set(knobs["position"].signals) == {
+        "x",
+        "y",
+        "planner.x_sp",
+        "planner.y_sp",
+        "planner.x_from",
+        "planner.y_from",
+    }
     assert [k.name for k in sp.format_knobs(split=False)] == ["position", "angle", "control"]
     assert {k.name: k.levels for k in sp.param_knobs()} == {
         "bearing.iterations": tuple(range(1, 17)),
