@@ -105,6 +105,67 @@ def test_pll_ranges_and_families():
     assert pll_for("ice40", 12e6, 30e6).f_out_hz == 30e6
 
 
+def _ice40_best(f_in: int, f_out: int) -> Fraction:
+    """The iCE40 frequency (Hz, exact) nearest ``f_out`` among every setting the PLL allows, output range too."""
+    made = []
+    for divr in range(16):
+        for divf in range(128):
+            for divq in range(1, 7):
+                pfd, vco = Fraction(f_in, divr + 1), Fraction(f_in * (divf + 1), divr + 1)
+                f = vco / 2**divq
+                if 10e6 <= pfd <= 133e6 and 533e6 <= vco <= 1066e6 and 16e6 <= f <= 275e6:
+                    made.append(f)
+    return min(made, key=lambda f: abs(f - f_out))
+
+
+def _ecp5_best(f_in: int, f_out: int) -> Fraction:
+    made = [
+        Fraction(f_in * fb, ref)
+        for ref in range(1, 129)
+        for fb in range(1, 81)
+        if 3.125e6 <= Fraction(f_in, ref) <= 400e6
+        and 10e6 <= Fraction(f_in * fb, ref) <= 400e6
+        and any(400e6 <= Fraction(f_in * fb * out, ref) <= 800e6 for out in range(1, 129))
+    ]
+    return min(made, key=lambda f: abs(f - f_out))
+
+
+@pytest.mark.parametrize("f_in", [10, 12, 25, 48, 100, 133])
+def test_the_ice40_pll_makes_a_frequency_in_its_range_at_both_ends(f_in):
+    # icepll's best for 16 and 275 MHz from 12 MHz is 15.9375 and 276 MHz, outside the range it enforces on
+    # the request: the nearest setting inside the range wins instead.
+    for f_out, lo_hi in ((16e6, (16e6, 17e6)), (275e6, (265e6, 275e6))):
+        p = ice40_pll(f_in * 1e6, f_out)
+        assert lo_hi[0] <= p.f_out_hz <= lo_hi[1], (f_in, f_out, p.f_out_hz)
+        assert Fraction(f_in * 10**6) * p.ratio == _ice40_best(f_in * 10**6, int(f_out))
+    assert ice40_pll(12e6, 16e6).f_out_hz == 16.125e6 and ice40_pll(12e6, 275e6).f_out_hz == 270e6
+
+
+@pytest.mark.parametrize("f_in", [8, 12, 12.5, 25, 27, 100])
+def test_the_ecp5_pll_makes_a_frequency_in_its_range_at_both_ends(f_in):
+    # ecppll's best for 400 MHz from 12 MHz is 402 MHz and for 10 MHz from 12.5 MHz 9.375 MHz.
+    hz = round(f_in * 1e6)
+    for f_out in (10e6, 400e6):
+        p = ecp5_pll(hz, f_out)
+        assert 10e6 <= p.f_out_hz <= 400e6, (f_in, f_out, p.f_out_hz)
+        assert abs(Fraction(hz) * p.ratio - int(f_out)) == abs(_ecp5_best(hz, int(f_out)) - int(f_out))
+    assert ecp5_pll(12e6, 400e6).f_out_hz == 396e6 and ecp5_pll(12.5e6, 10e6).f_out_hz == 12.5e6
+
+
+def test_a_board_build_at_the_ends_of_the_pll_range_gets_a_clock_inside_it(tmp_path):
+    from click.testing import CliRunner
+
+    from ugvhdl.cli import cli
+
+    for clock, made in (("16e6", 16.125e6), ("275e6", 270e6)):
+        out = tmp_path / clock
+        args = ["build", PROPOSED, "--board", "icebreaker", "--clock-hz", clock, "--no-synth", "-o", str(out)]
+        res = CliRunner().invoke(cli, args)
+        assert res.exit_code == 0, res.output
+        facts = json.loads((out / "icebreaker" / "board.json").read_text())
+        assert facts["core_clock_hz"] == facts["pll"]["achieved_hz"] == made
+
+
 def test_board_clock_is_the_oscillator_or_the_pll():
     ib = board_platform("icebreaker")
     assert board_clock(ib) == (12e6, None) and board_clock(ib, 12e6) == (12e6, None)

@@ -7,11 +7,14 @@ in Python so that a build needs nothing but pip packages:
 * iCE40 (``SB_PLL40_PAD``, simple feedback): ``icepll`` of Project IceStorm (``icepll/icepll.cc``,
   ``analyze()`` and the filter-range table of ``main()``, github.com/YosysHQ/icestorm commit 3cdcf4b0):
   ``f_out = f_in * (DIVF + 1) / ((DIVR + 1) * 2**DIVQ)``, PFD 10-133 MHz, VCO 533-1066 MHz, output
-  16-275 MHz; the first setting with the smallest error wins, in the tool's loop order.
+  16-275 MHz; the first setting with the smallest error wins, in the tool's loop order. icepll checks only the
+  frequency asked for, and near an end its best may lie outside (15.9375 MHz for 16 from 12 MHz); here only
+  settings inside the output range compete.
 * ECP5 (``EHXPLLL``, feedback from CLKOP): ``ecppll`` of Project Trellis (``libtrellis/tools/ecppll.cpp``,
   ``calc_pll_params()``, github.com/YosysHQ/prjtrellis commit 73bd4117): ``f_out = f_in / CLKI_DIV *
   CLKFB_DIV``, VCO = ``f_out * CLKOP_DIV`` in 400-800 MHz, PFD 3.125-400 MHz, output 10-400 MHz; the
   smallest error wins, on a tie the VCO nearer 600 MHz; CLKOP is shifted by half a period as the tool does.
+  As for the iCE40, only settings inside the output range compete (ecppll made 402 MHz for 400 from 12 MHz).
   ecppll computes in 32-bit floats, and so does this copy (ties and roundings come out the same).
 
 The achieved frequency is exact (a ratio of integers times the oscillator), and it is what the core's
@@ -62,6 +65,9 @@ class Pll:
 
 
 _MHZ = 1e6
+#: The output ranges the tools enforce on the frequency asked for; here also on the frequency made (MHz).
+_ICE40_OUT = (16, 275)
+_ECP5_OUT = (10, 400)
 
 
 def ice40_pll(f_in_hz: float, f_out_hz: float) -> Pll:
@@ -69,8 +75,9 @@ def ice40_pll(f_in_hz: float, f_out_hz: float) -> Pll:
     f_in, f_out = f_in_hz / _MHZ, f_out_hz / _MHZ
     if not 10 <= f_in <= 133:
         raise ValueError(f"The iCE40 PLL takes 10 to 133 MHz at its input, not {f_in:g} MHz.")
-    if not 16 <= f_out <= 275:
-        raise ValueError(f"The iCE40 PLL makes 16 to 275 MHz, not the {f_out:g} MHz asked for.")
+    lo, hi = _ICE40_OUT
+    if not lo <= f_out <= hi:
+        raise ValueError(f"The iCE40 PLL makes {lo} to {hi} MHz, not the {f_out:g} MHz asked for.")
     best: tuple[float, int, int, int] | None = None
     for divr in range(16):
         f_pfd = f_in / (divr + 1)
@@ -82,6 +89,9 @@ def ice40_pll(f_in_hz: float, f_out_hz: float) -> Pll:
                 continue
             for divq in range(1, 7):
                 fout = f_vco * 2.0**-divq
+                # the frequency made, rounded once as Pll.f_out_hz rounds it, must be in the range too
+                if not lo * _MHZ <= f_in_hz * (divf + 1) / ((divr + 1) * 2**divq) <= hi * _MHZ:
+                    continue
                 if best is None or abs(fout - f_out) < abs(best[0] - f_out):
                     best = (fout, divr, divf, divq)
     if best is None:
@@ -116,8 +126,9 @@ def ecp5_pll(f_in_hz: float, f_out_hz: float) -> Pll:
     f_in, f_out = f32(f_in_hz / _MHZ), f32(f_out_hz / _MHZ)
     if not 8 <= f_in <= 400:
         raise ValueError(f"The ECP5 PLL takes 8 to 400 MHz at its input, not {float(f_in):g} MHz.")
-    if not 10 <= f_out <= 400:
-        raise ValueError(f"The ECP5 PLL makes 10 to 400 MHz, not the {float(f_out):g} MHz asked for.")
+    lo, hi = _ECP5_OUT
+    if not lo <= f_out <= hi:
+        raise ValueError(f"The ECP5 PLL makes {lo} to {hi} MHz, not the {float(f_out):g} MHz asked for.")
     # The whole search space at once, in the tool's arithmetic and loop order (input, feedback, output divider).
     ins = np.arange(1, 129, dtype=np.float32)
     fbs = np.arange(1, 81, dtype=np.float32)
@@ -125,7 +136,10 @@ def ecp5_pll(f_in_hz: float, f_out_hz: float) -> Pll:
     fpfd = f_in / ins
     fvco = fpfd[:, None, None] * fbs[None, :, None] * outs[None, None, :]
     pfd_ok = ((fpfd >= f32(3.125)) & (fpfd <= f32(400)))[:, None, None]
-    ok = pfd_ok & (fvco >= f32(400)) & (fvco <= f32(800))
+    # the frequency made, in double and rounded once as Pll.f_out_hz rounds it, must be in the range too
+    made = f_in_hz * fbs.astype(np.float64)[None, :, None] / ins.astype(np.float64)[:, None, None]
+    in_range = (made >= lo * _MHZ) & (made <= hi * _MHZ)
+    ok = pfd_ok & in_range & (fvco >= f32(400)) & (fvco <= f32(800))
     if not ok.any():
         raise ValueError(f"The ECP5 PLL cannot make {float(f_out):g} MHz from {float(f_in):g} MHz.")
     err = np.where(ok, np.abs(fvco / outs[None, None, :] - f_out), np.float32(np.inf))
