@@ -9,10 +9,12 @@ import os
 import subprocess
 import sys
 
+import click
 import numpy as np
 import pytest
 from click.testing import CliRunner
 
+import ugvhdl._options
 import ugvhdl.cli
 from ugvhdl.cli import cli
 from ugvhdl.hil import HilBackend, HilError
@@ -47,6 +49,9 @@ HIL = ["hil", DESIGN, "--port", "/dev/null"]
 BUILD = ["build", DESIGN, "--no-synth"]
 WORDLENGTH = ["wordlength", DESIGN]
 TIME, BAUD, TIMEOUT = "0<x<=86400", "300<=x<=12000000", "0<x<=60"
+BOARD_BUILD = [*BUILD, "--board", "icebreaker"]
+HIL_BOARD = [*HIL_SIM, "--board", "icebreaker"]
+CLOCK = "1000000<=x<=1000000000"
 
 
 def nonfinite(value: str, rng: str) -> str:
@@ -91,6 +96,15 @@ OPTION_CASES = [
     (WORDLENGTH, "--workers", "0", outside("0", "1<=x<=1024")),
     (WORDLENGTH, "--scheduler", "garbage", not_an_address("garbage")),  # Dask waited 60 s, then a traceback
     (WORDLENGTH, "--scheduler", "tcp://h:99999", not_an_address("tcp://h:99999")),
+    # --clock-hz nan passed click's FloatRange and was refused later as "not the nan MHz asked for"
+    (BOARD_BUILD, "--clock-hz", "nan", nonfinite("nan", CLOCK)),
+    (BOARD_BUILD, "--clock-hz", "inf", nonfinite("inf", CLOCK)),
+    (BOARD_BUILD, "--clock-hz", "-inf", nonfinite("-inf", CLOCK)),
+    (BOARD_BUILD, "--clock-hz", "1e5", outside("100000.0", CLOCK)),
+    (HIL_BOARD, "--clock-hz", "nan", nonfinite("nan", CLOCK)),
+    (HIL_BOARD, "--clock-hz", "inf", nonfinite("inf", CLOCK)),
+    ([*WORDLENGTH, "--runs", "5"], "--min-success", "inf", nonfinite("inf", "0<x<=1")),
+    ([*WORDLENGTH, "--runs", "5"], "--min-success", "-nan", nonfinite("-nan", "0<x<=1")),
 ]
 
 
@@ -103,6 +117,59 @@ def test_a_bad_number_is_a_usage_error_before_any_work(tmp_path, no_work, comman
     assert result.exit_code == 2, result.output
     assert _error_line(result) == f"Error: Invalid value for '{option}': {message}"
     assert not out.exists() and list(tmp_path.iterdir()) == []
+
+
+def test_every_float_option_refuses_nan():
+    """Every option that takes a number refuses NaN as a usage error (the type Real), a new one included."""
+    seen = []
+    for name, command in cli.commands.items():
+        for param in command.params:
+            if isinstance(param.type, click.types.FloatParamType | click.FloatRange):
+                seen.append(f"{name} {param.opts[0]}")
+                assert isinstance(param.type, ugvhdl._options.Real), f"{name} {param.opts[0]}"
+                with pytest.raises(click.BadParameter, match="is not a finite number"):
+                    param.type.convert("nan", param, None)
+    assert {"build --clock-hz", "hil --clock-hz", "wordlength --min-success", "hil --baud"} <= set(seen)
+
+
+PORT_CASES = {
+    # pyserial said "'debug|info|warning|error'" (its message's format string lost its braces)
+    "socket://:notaport": "'socket://:notaport' is not a network port such as socket://HOST:PORT (a host, and a "
+    "port from 1 to 65535).",
+    # pyserial said "'<=' not supported between instances of 'int' and 'NoneType'"
+    "rfc2217://": "'rfc2217://' is not a network port such as rfc2217://HOST:PORT (a host, and a port from 1 to "
+    "65535).",
+    "socket://host:65536": "'socket://host:65536' is not a network port such as socket://HOST:PORT (a host, and a "
+    "port from 1 to 65535).",
+    "socket://:5000": "'socket://:5000' is not a network port such as socket://HOST:PORT (a host, and a port from 1 "
+    "to 65535).",
+    "socket://[::1:5000": "'socket://[::1:5000' is not a network port such as socket://HOST:PORT (a host, and a "
+    "port from 1 to 65535).",
+    "socket://h:5000?logging=loud": "'socket://h:5000?logging=loud' asks for logging=loud; the level is one of "
+    "debug, info, warning, error.",
+    "socket://h:5000?speed=9": "'socket://h:5000?speed=9' has the option 'speed', which socket:// does not take "
+    "(it takes logging=LEVEL).",
+    "rfc2217://h:5000?timeout=nan": "'rfc2217://h:5000?timeout=nan' asks for timeout=nan; the network timeout is a "
+    "finite number of seconds above 0.",
+    "ftp://h:21": "'ftp://h:21' is not a serial port: pyserial has no URL scheme 'ftp://' (it has alt://, "
+    "cp2110://, hwgrep://, loop://, rfc2217://, socket://, spy://).",
+    "": "the port name is empty; name a serial device (/dev/ttyUSB0) or a URL such as socket://HOST:PORT.",
+}
+
+
+@pytest.mark.parametrize("port", list(PORT_CASES))
+def test_a_malformed_port_is_a_usage_error(tmp_path, no_work, port):
+    out = tmp_path / "out"
+    result = CliRunner().invoke(cli, ["hil", DESIGN, "--port", port, "--out", str(out)])
+    assert result.exit_code == 2, result.output
+    assert _error_line(result) == f"Error: Invalid value for '--port' / '-p': {PORT_CASES[port]}"
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_well_formed_ports_pass_the_check():
+    for port in ("/dev/ttyUSB0", "COM3", "socket://127.0.0.1:5000", "SOCKET://[::1]:5000?logging=debug", "loop://",
+                 "rfc2217://board.local:2217?poll_modem&timeout=2.5&ign_set_control"):  # fmt: skip
+        assert ugvhdl._options.serial_port_problem(port) is None, port
 
 
 def test_help_states_the_ranges():
@@ -161,6 +228,9 @@ def test_the_library_refuses_what_the_options_refuse():
     with pytest.raises(ValueError) as info:
         HilBackend(graph, port="/dev/null", timeout=math.nan)
     assert str(info.value) == "The response timeout must be above 0 and at most 60 s, not nan."
+    with pytest.raises(ValueError) as info:
+        HilBackend(graph, port="socket://:notaport")
+    assert str(info.value) == PORT_CASES["socket://:notaport"]  # begins with a quote: nothing to capitalise
     with pytest.raises(ValueError) as info:
         baud_divisor(math.inf, 115200)  # was an OverflowError from round(inf)
     assert str(info.value) == "Clock (inf Hz) and baud rate (115200) must both be positive and finite."

@@ -671,11 +671,11 @@ def test_cli_campaign_that_cannot_pass_at_high_precision(mc_tiny, tmp_path):
     ("args", "message"),
     [
         (["--runs", "5", "--min-success", "nan"],
-         "Invalid value for --min-success: must be a share of the runs, above 0 and at most 1."),
+         "Invalid value for '--min-success': nan is not a finite number in the range 0<x<=1."),
         (["--runs", "5", "--min-success", "0"],
-         "Invalid value for --min-success: must be a share of the runs, above 0 and at most 1."),
+         "Invalid value for '--min-success': 0.0 is not in the range 0<x<=1."),
         (["--runs", "5", "--min-success", "1.01"],
-         "Invalid value for --min-success: must be a share of the runs, above 0 and at most 1."),
+         "Invalid value for '--min-success': 1.01 is not in the range 0<x<=1."),
         (["--runs", "0"], "Invalid value for '--runs': 0 is not in the range x>=1."),
         (["--min-success", "0.9"], "--min-success and --seed need --runs (the Monte Carlo criterion's runs per "
          "mission)."),

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import math
 import re
+import urllib.parse
 from typing import Any
 
 import click
@@ -18,18 +19,22 @@ from . import limits
 
 __all__ = [
     "BAUD",
+    "CLOCK_HZ",
     "MARGIN",
     "MAX_FRAC",
     "MULT_WEIGHT",
     "OUT_DIR",
     "PATHS",
+    "PORT",
     "RETRIES",
     "SCHEDULER",
+    "SHARE",
     "TIMEOUT",
     "TIME_LIMIT",
     "TOLERANCE",
     "WORKERS",
     "Real",
+    "serial_port_problem",
 ]
 
 
@@ -53,6 +58,10 @@ class Real(click.FloatRange):
 
 #: Baud rate of the serial link (one source: :mod:`ugvhdl.limits`, also checked by the UART divisor).
 BAUD = Real(limits.MIN_BAUD, limits.MAX_BAUD)
+#: Core clock of a board build (Hz); whether the board's PLL can make it is the PLL's business.
+CLOCK_HZ = Real(limits.MIN_CORE_CLOCK_HZ, limits.MAX_CLOCK_HZ)
+#: A share of runs (the word-length search's least success rate).
+SHARE = Real(0, 1, min_open=True)
 #: Simulated time of a mission (s), as the design's own ``time_limit``.
 TIME_LIMIT = Real(0, limits.MAX_TIME_LIMIT_S, min_open=True)
 #: Wait for one HIL response (s).
@@ -87,6 +96,86 @@ class Address(click.ParamType):
 
 #: Address of a Dask scheduler.
 SCHEDULER = Address()
+_LOG_LEVELS = ("debug", "info", "warning", "error")
+#: The options of pyserial's network URLs (``serial/urlhandler/protocol_socket.py``, ``serial/rfc2217.py``),
+#: as a message lists them.
+_NETWORK_URLS = {
+    "socket": {"logging": "logging=LEVEL"},
+    "rfc2217": {
+        "logging": "logging=LEVEL",
+        "ign_set_control": "ign_set_control",
+        "poll_modem": "poll_modem",
+        "timeout": "timeout=SECONDS",
+    },
+}
+
+
+def _url_schemes() -> tuple[str, ...]:
+    """The URL schemes of the installed pyserial (its ``serial.urlhandler.protocol_*`` modules)."""
+    import pkgutil
+
+    import serial.urlhandler
+
+    names = (m.name for m in pkgutil.iter_modules(serial.urlhandler.__path__))
+    return tuple(sorted(n.removeprefix("protocol_") for n in names if n.startswith("protocol_")))
+
+
+def serial_port_problem(port: str) -> str | None:
+    """Why pyserial cannot be asked to open ``port`` (a sentence), or None.
+
+    A device is left to the open. pyserial's network URLs are checked here: on a malformed one it reports a
+    Python error's text instead (``'debug|info|warning|error'``, ``'<=' not supported between ...``).
+    """
+    if port == "":
+        return "the port name is empty; name a serial device (/dev/ttyUSB0) or a URL such as socket://HOST:PORT."
+    if "://" not in port:
+        return None
+    scheme = port.split("://", 1)[0].lower()  # as serial_for_url takes it
+    schemes = _url_schemes()
+    if scheme not in schemes:
+        known = ", ".join(f"{s}://" for s in schemes)
+        return f"'{port}' is not a serial port: pyserial has no URL scheme '{scheme}://' (it has {known})."
+    if scheme not in _NETWORK_URLS:
+        return None
+    try:
+        parts = urllib.parse.urlsplit(port)
+        host, number = parts.hostname, parts.port
+    except ValueError:  # a port that is no number or beyond 65535, an unclosed "[" of an IPv6 address
+        host = number = None
+    if not host or number is None or not 1 <= number <= 65535:
+        return f"'{port}' is not a network port such as {scheme}://HOST:PORT (a host, and a port from 1 to 65535)."
+    options = _NETWORK_URLS[scheme]
+    for option, values in urllib.parse.parse_qs(parts.query, keep_blank_values=True).items():
+        value = values[0]  # as pyserial reads it
+        if option not in options:
+            takes = ", ".join(options.values())
+            return f"'{port}' has the option '{option}', which {scheme}:// does not take (it takes {takes})."
+        if option == "logging" and value not in _LOG_LEVELS:
+            return f"'{port}' asks for logging={value}; the level is one of {', '.join(_LOG_LEVELS)}."
+        if option == "timeout":
+            try:
+                seconds = float(value)
+            except ValueError:
+                seconds = math.nan
+            if not (math.isfinite(seconds) and seconds > 0):
+                return f"'{port}' asks for timeout={value}; the network timeout is a finite number of seconds above 0."
+    return None
+
+
+class SerialPort(click.ParamType):
+    """A serial port (``--port``): a device, or a pyserial URL checked by :func:`serial_port_problem`."""
+
+    name = "port"
+
+    def convert(self, value: Any, param: click.Parameter | None, ctx: click.Context | None) -> Any:
+        problem = serial_port_problem(str(value))
+        if problem is not None:
+            self.fail(problem, param, ctx)
+        return str(value)
+
+
+#: The serial port of a board (``hil --port``).
+PORT = SerialPort()
 #: Local worker processes of the word-length sweep (the pool also refuses more than the machine's cores).
 WORKERS = click.IntRange(1, 1024)
 

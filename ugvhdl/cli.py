@@ -450,7 +450,7 @@ def compare(run_a: str, run_b: str, design_path: str | None, out: str | None, fo
 )
 @click.option(
     "--clock-hz",
-    type=click.FloatRange(min=1e6, max=1e9),
+    type=opt.CLOCK_HZ,
     help="Core clock of the board build: the board's PLL makes the nearest frequency it can (icebreaker, ulx3s) "
     "[the board's oscillator].",
 )
@@ -596,6 +596,7 @@ def build(
 @click.option(
     "--port",
     "-p",
+    type=opt.PORT,
     help="Serial port of the board: a device (/dev/ttyUSB0, COM3) or a pyserial URL (socket://HOST:PORT).",
 )
 @click.option(
@@ -624,7 +625,7 @@ def build(
 @click.option("--pins", type=click.Path(dir_okay=False), help="Pin file of the board (ugv_autopilot only).")
 @click.option(
     "--clock-hz",
-    type=click.FloatRange(min=1e6, max=1e9),
+    type=opt.CLOCK_HZ,
     help="The --clock-hz the board was built with [the board's oscillator].",
 )
 @_force
@@ -809,7 +810,7 @@ def _echo_open_board(folder: Path, b: dict) -> None:
     help="Judge candidates by a Monte Carlo campaign instead: this many runs per mission with the design's sensors "
     "and uncertainty on the fixed backend, each to complete within TOLERANCE of its float twin.",
 )
-@click.option("--min-success", type=float, help="With --runs: the least share of runs to complete [0.99].")
+@click.option("--min-success", type=opt.SHARE, help="With --runs: the least share of runs to complete [0.99].")
 @click.option("--seed", type=click.IntRange(min=0), help="With --runs: the seed of every candidate's campaign [0].")
 @_force
 def wordlength(
@@ -850,8 +851,6 @@ def wordlength(
     if mc_runs is not None:
         from .wordlength.evaluate import CampaignCriterion
 
-        if min_success is not None and not (0 < min_success <= 1):  # NaN too
-            raise click.BadParameter("must be a share of the runs, above 0 and at most 1.", param_hint="--min-success")
         criterion = CampaignCriterion(mc_runs, 0.99 if min_success is None else min_success, seed or 0)
     d = _load(design)
     for m in missions:

@@ -21,12 +21,15 @@ __all__ = [
     "MAX_TIME_LIMIT_S",
     "MIN_BAUD",
     "MIN_CLOCK_HZ",
+    "MIN_CORE_CLOCK_HZ",
 ]
 
 #: The controller's clock: from a slow 1 kHz (a microcontroller-like test clock) to 1 GHz, beyond anything
 #: the supported FPGA families reach.
 MIN_CLOCK_HZ = 1e3
 MAX_CLOCK_HZ = 1e9
+#: Slowest core clock a board build's PLL is asked for (``--clock-hz``); every PLL here makes at least 10 MHz.
+MIN_CORE_CLOCK_HZ = 1e6
 #: Longest sample period: a controller that looks at the truck less often than every 10 s cannot steer it.
 MAX_SAMPLE_PERIOD_S = 10.0
 #: Most clock cycles in one sample period: the board top's sample timer is at most 32 bits.

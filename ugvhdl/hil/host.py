@@ -24,6 +24,7 @@ from typing import Any
 import numpy as np
 import serial
 
+from .._options import serial_port_problem
 from ..ir import Graph
 from ..limits import MAX_BAUD, MAX_TIMEOUT_S, MIN_BAUD
 from ..link.frame import Frame, FrameCodec
@@ -90,6 +91,9 @@ class HilBackend(Backend):
             raise ValueError(f"The baud rate must be from {MIN_BAUD:.0f} to {MAX_BAUD:.0f}, not {baud!r}.")
         if not isinstance(retries, int) or retries < 0:
             raise ValueError(f"The number of resends must be a non-negative int, not {retries!r}.")
+        problem = None if isinstance(port, serial.SerialBase) else serial_port_problem(port)
+        if problem is not None:  # the checks of --port
+            raise ValueError(problem[:1].upper() + problem[1:])
         super().__init__(graph, n, vcd)
         self.sensor = FrameCodec(sensor_fields(graph))
         self.response = FrameCodec(response_fields(graph))
