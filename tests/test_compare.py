@@ -91,6 +91,18 @@ def _edit_summary(run: Path, **changes) -> None:
     (run / "summary.json").write_text(json.dumps(s, indent=2) + "\n", encoding="utf-8")
 
 
+def _as_older(run: Path) -> None:
+    """Make ``run`` what an ugvhdl older than the design fingerprint wrote: no identity, nor the fields added since."""
+    _edit_summary(
+        run,
+        design_fingerprint=None,
+        sample_period_s=None,
+        cross_track_m=None,
+        waypoint_distance_m=None,
+        batch_diverged=None,
+    )
+
+
 def _drop_columns(run: Path, prefix: str) -> list[str]:
     """Remove the trace's columns whose names start with ``prefix`` (as an incomplete backend writes it)."""
     with open(run / "trace.csv", newline="") as f:
@@ -306,9 +318,13 @@ def test_the_fingerprint_ignores_comments_and_is_deterministic(tmp_path):
 def test_older_runs_without_a_fingerprint_are_compared_by_name_and_say_so(runs, tmp_path):
     a, b = _copy(runs["star-fixed"], tmp_path, "a"), _copy(runs["star-float"], tmp_path, "b")
     for r in (a, b):
-        _edit_summary(r, design_fingerprint=None, sample_period_s=None)
+        _as_older(r)
     res = _compare(a, b, "-o", str(tmp_path / "o"))
     assert res.exit_code == 0, res.output
+    assert res.stdout.splitlines()[-1] == (
+        f"  note: {a} and {b} record no design fingerprint (written by an older ugvhdl); the design was matched by "
+        "name only."
+    )
     r = _result(tmp_path / "o")
     assert r["design_check"] == "name only: a run written by an older ugvhdl records no design fingerprint"
     assert r["a"]["sample_period_s"] == r["b"]["sample_period_s"] == 0.1  # from the trace's time column
@@ -316,7 +332,7 @@ def test_older_runs_without_a_fingerprint_are_compared_by_name_and_say_so(runs, 
 
 def test_an_older_run_takes_its_sample_period_from_the_trace(runs, tmp_path):
     a = _copy(runs["star-fixed"], tmp_path, "a")
-    _edit_summary(a, design_fingerprint=None, sample_period_s=None)
+    _as_older(a)
     _set_field(a, 10, "time", "0.9")  # sample 8 at 0.9 s: the first two times say 0.1 s
     res = _compare(a, a, "-o", str(tmp_path / "o"))
     assert res.exit_code == 1
@@ -331,7 +347,7 @@ def test_an_older_run_takes_its_sample_period_from_the_trace(runs, tmp_path):
 def test_older_runs_with_different_sample_periods_are_refused(runs, other_designs, tmp_path):
     a, b = _copy(runs["star-fixed"], tmp_path, "a"), _copy(other_designs["period-run"], tmp_path, "b")
     for r in (a, b):
-        _edit_summary(r, design_fingerprint=None, sample_period_s=None)
+        _as_older(r)
     res = _compare(a, b, "-o", str(tmp_path / "o"))
     assert res.exit_code == 1
     assert res.stderr == (
@@ -516,6 +532,67 @@ DAMAGE = {
         _summary(sample_period_s=-0.1),
         'summary.json:{period_line}: error: "sample_period_s" is -0.1; it must be a positive number of seconds.',
     ),
+    # issue 22, item 15: an ambiguous or tampered summary (the last "backend" won: a fixed run taken for float)
+    '"backend" given twice': (
+        _replace_bytes("summary.json", 2, b'"backend": "fixed",', b'"backend": "fixed",\n  "backend": "float",'),
+        'summary.json:3: error: the key "backend" is given twice in one object (first at line 2); the file is '
+        "ambiguous, so it is damaged.",
+    ),
+    "a key given twice inside an object": (
+        _replace_bytes("summary.json", 18, b'"max": ', b'"max": 1.0, "max": '),
+        'summary.json:18: error: the key "max" is given twice in one object (first at line 18); the file is '
+        "ambiguous, so it is damaged.",
+    ),
+    # the design-identity check was skipped without a word
+    "no design fingerprint": (
+        _summary(design_fingerprint=None),
+        'summary.json:1: error: the summary has no "design_fingerprint" but has "sample_period_s", which ugvhdl '
+        "writes only beside it; the file is damaged.",
+    ),
+    "no design fingerprint nor sample period, but the fields written since": (
+        _summary(design_fingerprint=None, sample_period_s=None),
+        'summary.json:1: error: the summary has no "design_fingerprint" but has "cross_track_m", which ugvhdl '
+        "writes only beside it; the file is damaged.",
+    ),
+    "no sample period": (
+        _summary(sample_period_s=None),
+        'summary.json:1: error: the summary has no "sample_period_s" but has "design_fingerprint", which ugvhdl '
+        "writes only beside it; the file is damaged.",
+    ),
+    # issue 22, item 11: a RecursionError and a ValueError (Exceeds the limit (4300 digits))
+    "a summary of 100 000 nested lists": (
+        _write("summary.json", "[" * 100_000),
+        "summary.json:1: error: the file nests objects and lists more than 32 deep; it is damaged.",
+    ),
+    "a 5000-digit number of samples": (
+        _replace_bytes("summary.json", 6, b'"samples": 30', b'"samples": ' + b"9" * 5000),
+        "summary.json:6: error: a whole number of 5000 digits; none that ugvhdl writes has more than 20 (64 bits), "
+        "so the file is damaged.",
+    ),
+    "a 5000-digit raw value": (
+        _field(17, "in_x", "9" * 5000),
+        "trace.csv:17: error: column 'in_x' holds a whole number of 5000 digits, wider than the 64 bits of any raw "
+        "value; the file is damaged.",
+    ),
+    "a raw value of 65 bits": (
+        _field(17, "in_x", str(2**64)),
+        "trace.csv:17: error: column 'in_x' holds '18446744073709551616', wider than the 64 bits of any raw value; "
+        "the file is damaged.",
+    ),
+    "a 5000-digit sample number": (
+        _field(17, "sample", "-" + "1" * 5000),
+        "trace.csv:17: error: column 'sample' holds a whole number of 5000 digits, wider than the 64 bits of any raw "
+        "value; the file is damaged.",
+    ),
+    "a 5000-digit position": (
+        _field(17, "x", "1" * 5000),
+        "trace.csv:17: error: column 'x' holds a text of 5000 characters; the values of a run must be finite numbers.",
+    ),
+    "a summary of 11 MB (a few kB as ugvhdl writes it)": (
+        lambda run: os.truncate(run / "summary.json", 11 * 1024 * 1024),
+        "{run}: error: the run's summary.json '{run}/summary.json' is 11.5 MB; a run's summary.json may be at most "
+        "10 MB.",
+    ),
     "more samples than the summary says": (
         _summary(samples=12),
         "trace.csv:14: error: the trace has more samples than the 12 that summary.json records.",
@@ -579,3 +656,20 @@ def test_load_run_gives_typed_values(runs):
     assert all(type(v) is float for v in flt.data["in_x"]) and not flt.bit_true
     assert all(type(v) is int for v in flt.data["waypoint"])
     assert fixed.design_fingerprint == flt.design_fingerprint and fixed.sample_period == 0.1
+
+
+def test_the_json_reader_tells_keys_and_strings_apart():
+    from ugvhdl._read import JSONTextError, parse_json
+
+    # the same key in sibling objects, brackets and quotes inside strings, deep but not too deep: all fine
+    text = '{"a": {"max": 1}, "b": {"max": 2}, "s": "[{\\"k\\": 1, ", "n": ' + "[" * 31 + "]" * 31 + "}"
+    assert parse_json(text)["s"] == '[{"k": 1, '
+    assert parse_json('{"x": 1.' + "5" * 5000 + "}")["x"] == 1.5555555555555556  # a real number has no limit
+    for text, line, message in (
+        ('{"ab": 1,\n "a\\u0062": 2}', 2, 'the key "ab" is given twice in one object (first at line 1)'),
+        ("[" * 33 + "]" * 33, 1, "the file nests objects and lists more than 32 deep"),
+        ('{"a":\n[1, ' + "2" * 21 + "]}", 2, "a whole number of 21 digits"),
+    ):
+        with pytest.raises(JSONTextError) as info:
+            parse_json(text)
+        assert info.value.line == line and info.value.message.startswith(message), info.value.message

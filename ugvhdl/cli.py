@@ -418,6 +418,12 @@ def compare(run_a: str, run_b: str, design_path: str | None, out: str | None, fo
         f"  cross-track error to the mission path, max (rms): {result['a']['backend']} {xt['a']['max']:.3f} m "
         f"({xt['a']['rms']:.3f} m), {result['b']['backend']} {xt['b']['max']:.3f} m ({xt['b']['rms']:.3f} m)"
     )
+    older = list(dict.fromkeys(str(r.folder) for r in (ra, rb) if r.design_fingerprint is None))
+    if older:
+        click.echo(
+            f"  note: {' and '.join(older)} record{'s' if len(older) == 1 else ''} no design fingerprint (written by "
+            "an older ugvhdl); the design was matched by name only."
+        )
 
 
 @cli.command()

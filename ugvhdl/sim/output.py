@@ -18,6 +18,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from ..limits import MAX_FORMAT_WIDTH, MAX_INPUT_BYTES
 from .loop import MissionRun
 
 __all__ = ["Run", "RunError", "RunErrors", "design_fingerprint", "load_run", "write_run"]
@@ -140,12 +141,12 @@ _FLOAT = re.compile(r"[-+]?(?:[0-9]+\.?[0-9]*|\.[0-9]+)(?:[eE][-+]?[0-9]+)?")
 _MAX_RUN_FILE_BYTES = 1 << 36
 
 
-def _text(path: Path) -> str:
+def _text(path: Path, limit: int = _MAX_RUN_FILE_BYTES) -> str:
     """The file as UTF-8 text; a byte that is not UTF-8 is reported at its line."""
     from .._read import InputFileError, read_input_file
 
     try:  # a FIFO or a device in the place of a run's file is refused, not read (without end)
-        data = read_input_file(path, f"run's {path.name}", limit=_MAX_RUN_FILE_BYTES)
+        data = read_input_file(path, f"run's {path.name}", limit=limit)
     except InputFileError as exc:
         raise RunError(str(path.parent), None, str(exc)) from None
     data = data.removeprefix(b"\xef\xbb\xbf")  # a BOM that an editor added
@@ -157,6 +158,12 @@ def _text(path: Path) -> str:
         raise RunError(
             str(path), line, f"byte 0x{data[exc.start]:02x} at column {col} is not UTF-8 text; the file is damaged."
         ) from None
+
+
+#: What identifies a run's design and clock in its summary (written together since they were added), and
+#: the fields added after them: a summary with any of these was written by an ugvhdl that writes both.
+_IDENTITY = ("design_fingerprint", "sample_period_s")
+_LATER = ("cross_track_m", "waypoint_distance_m", "batch_diverged")
 
 
 def _key_line(text: str, key: str) -> int:
@@ -171,12 +178,14 @@ def _is_int(v: Any) -> bool:
 
 def _summary(path: Path) -> dict[str, Any]:
     """``summary.json``, with every field that ``compare`` reads checked (the others are not its business)."""
-    text = _text(path)
+    from .._read import JSONTextError, parse_json
+
+    text = _text(path, MAX_INPUT_BYTES)  # a few kB as ugvhdl writes it
     f = str(path)
-    try:
-        s = json.loads(text)
-    except json.JSONDecodeError as exc:
-        raise RunError(f, exc.lineno, f"the file is not valid JSON ({exc.msg}); it is damaged.") from None
+    try:  # a key given twice (which would be read as its last value), deep nesting, absurd whole numbers
+        s = parse_json(text)
+    except JSONTextError as exc:
+        raise RunError(f, exc.line, exc.message) from None
     if not isinstance(s, dict):
         raise RunError(f, 1, "the summary must be a JSON object, as ugvhdl simulate writes it.")
 
@@ -214,6 +223,17 @@ def _summary(path: Path) -> dict[str, Any]:
         "a positive number of seconds",
         optional=True,
     )
+    # A run written before the design fingerprint has neither identity field nor any field added since; one
+    # that has some of them but not both was edited or damaged, and would be compared by name alone.
+    has = [k for k in (*_IDENTITY, *_LATER) if k in s]
+    missing = [k for k in _IDENTITY if k not in s]
+    if has and missing:
+        raise RunError(
+            f,
+            1,
+            f'the summary has no "{missing[0]}" but has "{has[0]}", which ugvhdl writes only beside it; '
+            "the file is damaged.",
+        )
     return s
 
 
@@ -292,18 +312,37 @@ def _trace(path: Path, summary: dict[str, Any]) -> tuple[dict[str, list[int | fl
     return data, period
 
 
+#: A raw value is at most 64 bits wide: from -2**63 (signed) to 2**64 - 1 (unsigned).
+_RAW_MIN, _RAW_END = -(2 ** (MAX_FORMAT_WIDTH - 1)), 2**MAX_FORMAT_WIDTH
+_RAW_DIGITS = len(str(_RAW_END))
+
+
+def _shown(text: str) -> str:
+    """A field's text for a message: quoted, or described where it is too long to print."""
+    return repr(text) if len(text) <= 40 else f"a text of {len(text)} characters"
+
+
 def _value(file: str, line: int, column: str, text: str, is_int: bool) -> int | float:
     if is_int:
-        if _INT.fullmatch(text):
-            return int(text)
-        raise RunError(file, line, f"column '{column}' holds {text!r}, which is not a whole number.")
+        if not _INT.fullmatch(text):
+            raise RunError(file, line, f"column '{column}' holds {_shown(text)}, which is not a whole number.")
+        # int() of more than 4300 digits is a ValueError; no raw value has more than 20
+        if len(text.lstrip("-")) <= _RAW_DIGITS and _RAW_MIN <= (v := int(text)) < _RAW_END:
+            return v
+        what = repr(text) if len(text) <= 40 else f"a whole number of {len(text.lstrip('-'))} digits"
+        raise RunError(
+            file,
+            line,
+            f"column '{column}' holds {what}, wider than the {MAX_FORMAT_WIDTH} bits of any raw value; the file "
+            "is damaged.",
+        )
     if _FLOAT.fullmatch(text):
         v = float(text)
         if math.isfinite(v):
             return v
     elif text.lower().lstrip("+-") not in ("nan", "inf", "infinity"):
-        raise RunError(file, line, f"column '{column}' holds {text!r}, which is not a number.")
-    raise RunError(file, line, f"column '{column}' holds {text!r}; the values of a run must be finite numbers.")
+        raise RunError(file, line, f"column '{column}' holds {_shown(text)}, which is not a number.")
+    raise RunError(file, line, f"column '{column}' holds {_shown(text)}; the values of a run must be finite numbers.")
 
 
 def load_run(folder: Path | str) -> Run:
