@@ -304,6 +304,17 @@ def test_a_design_file_that_is_gone_asks_for_the_design_option(runs, tmp_path):
     assert _compare(a, a, "--design", str(DESIGN), "-o", str(tmp_path / "o")).exit_code == 0
 
 
+def test_a_design_path_too_long_for_the_file_system_asks_for_the_design_option(runs, tmp_path):
+    a = _copy(runs["star-fixed"], tmp_path, "a")
+    _edit_summary(a, design_path="x" * 5000)  # was an OSError (File name too long) from Path.is_file
+    res = _compare(a, a, "-o", str(tmp_path / "o"))
+    assert res.exit_code == 1 and (res.exception is None or isinstance(res.exception, SystemExit))
+    assert res.stderr == (
+        f"Error: the runs were made from the design file {'x' * 5000}, which is not there (any more); give the "
+        "design with --design.\n"
+    )
+
+
 def test_the_fingerprint_ignores_comments_and_is_deterministic(tmp_path):
     from ugvhdl.sim.output import design_fingerprint
     from ugvhdl.spec import load_design
@@ -587,6 +598,11 @@ DAMAGE = {
     "a 5000-digit position": (
         _field(17, "x", "1" * 5000),
         "trace.csv:17: error: column 'x' holds a text of 5000 characters; the values of a run must be finite numbers.",
+    ),
+    "a design path with a NUL": (
+        _summary(design_path="designs/rc\u0000truck.yaml"),
+        'summary.json:5: error: "design_path" is "designs/rc\\u0000truck.yaml"; it must be the path of a design '
+        "file or null.",
     ),
     "a summary of 11 MB (a few kB as ugvhdl writes it)": (
         lambda run: os.truncate(run / "summary.json", 11 * 1024 * 1024),

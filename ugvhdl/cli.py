@@ -381,7 +381,7 @@ def compare(run_a: str, run_b: str, design_path: str | None, out: str | None, fo
         path = design_path or ra.design_path or rb.design_path
         if path is None:
             raise click.UsageError("give --design: the runs do not say which design they came from.")
-        if design_path is None and not Path(path).is_file():
+        if design_path is None and not os.path.isfile(path):  # False, not an OSError, for a name too long
             raise click.ClickException(
                 f"the runs were made from the design file {path}, which is not there (any more); give the "
                 "design with --design."

@@ -201,7 +201,12 @@ def _summary(path: Path) -> dict[str, Any]:
     need("backend", lambda v: v in backends, "one of " + ", ".join(f'"{b}"' for b in backends))
     need("mission", lambda v: isinstance(v, str) and v != "", "the name of a mission")
     need("design", lambda v: isinstance(v, str) and v != "", "the name of a design")
-    need("design_path", lambda v: v is None or isinstance(v, str), "the path of a design file or null", optional=True)
+    need(
+        "design_path",
+        lambda v: v is None or (isinstance(v, str) and v != "" and v.isprintable()),
+        "the path of a design file or null",
+        optional=True,
+    )
     need("samples", lambda v: _is_int(v) and v >= 0, "a whole number of samples")
     need("waypoints_total", lambda v: _is_int(v) and v >= 1, "the number of waypoints of the mission")
     need("completed", lambda v: isinstance(v, bool), "true or false")
