@@ -502,3 +502,126 @@ def test_a_signal_during_the_swap_waits_for_its_end_even_when_another_thread_rec
             done.append("renames finished")
     assert done == ["renames finished"]
     assert signal.getsignal(signal.SIGINT) is signal.default_int_handler
+
+
+# -- issue 22, items 1-2: no output replaces a file the command reads, however it is named ---------------------------
+
+#: designs/lib/bearing.yaml one `use:` deeper: the design reads lib/bearing.yaml, which reads lib/deep/bearing.yaml.
+WRAP = """\
+ugvhdl: 1
+subsystem: bearing_wrap
+params: {fmt: , iterations: 16, width: 24}
+inputs: [xs, ys, x, y]
+outputs: {out: inner}
+blocks:
+  - name: inner
+    use: deep/bearing.yaml
+    inputs: {xs: xs, ys: ys, x: x, y: y}
+    params: {fmt: $fmt, iterations: $iterations, width: $width}
+"""
+PINS = "clock: {pin: C13, frequency: 100e6}\nuart: {tx: A3, rx: B3}\n"
+
+
+@pytest.fixture
+def project(tmp_path, monkeypatch) -> Path:
+    """rc_truck_expr.yaml as proj/design.yaml, its bearing two `use:` deep; the current folder is tmp_path."""
+    proj = tmp_path / "proj"
+    (proj / "lib" / "deep").mkdir(parents=True)
+    (proj / "design.yaml").write_text((ROOT / "designs" / "rc_truck_expr.yaml").read_text())
+    (proj / "lib" / "bearing.yaml").write_text(WRAP)
+    (proj / "lib" / "deep" / "bearing.yaml").write_text((ROOT / "designs" / "lib" / "bearing.yaml").read_text())
+    monkeypatch.chdir(tmp_path)
+    monkeypatch.delenv("UGVHDL_AUTOPILOT_PINS", raising=False)
+    return proj
+
+
+def test_a_vcd_never_replaces_a_subsystem_file_under_any_spelling(project, tmp_path):
+    deep = project / "lib" / "deep" / "bearing.yaml"
+    before = snapshot(project)
+    (tmp_path / "link.yaml").symlink_to(deep)
+    os.link(deep, tmp_path / "hard.yaml")
+    args = ["simulate", "proj/design.yaml", "-b", "amaranth", "--time-limit", "0.2", "--no-plots", "-o", "out"]
+    for vcd in ("proj/lib/deep/bearing.yaml", "proj/lib/../lib/deep/./bearing.yaml", "link.yaml", "hard.yaml"):
+        r = run(*args, "--vcd", vcd)
+        assert r.exit_code == 2, r.output
+        shown = Path(vcd)  # as click's path names it: "./" dropped, ".." kept
+        assert r.stderr.endswith(
+            f"Error: Invalid value for --vcd: cannot write {shown}: this command reads that file.\n"
+        )
+    assert snapshot(project) == before
+    assert not (tmp_path / "out").exists()
+    r = run(*args, "--vcd", "w.vcd")  # the design runs: the refusals were not of a broken design
+    assert r.exit_code == 3, r.output
+    assert "$enddefinitions" in (tmp_path / "w.vcd").read_text()
+
+
+@pytest.mark.parametrize("command", ["simulate", "build", "montecarlo", "wordlength", "hil", "compare"])
+def test_no_command_replaces_the_folder_of_a_subsystem_file_two_uses_deep(project, tmp_path, command):
+    design = "proj/design.yaml"
+    if command == "compare":
+        for o in ("a", "b"):
+            assert run("simulate", design, "-b", "fixed", "--time-limit", "0.3", "--no-plots", "-o", o).exit_code == 3
+    args = {
+        "simulate": ["simulate", design, "-b", "fixed", "--time-limit", "0.3"],
+        "build": ["build", design, "--no-synth"],
+        "montecarlo": ["montecarlo", design, "-n", "2", "--time-limit", "0.3"],
+        "wordlength": ["wordlength", design, "--no-synth", "--no-amaranth", "--workers", "1"],
+        "hil": ["hil", design, "--simulate", "--time-limit", "0.3"],
+        "compare": ["compare", "a", "b", "--design", "proj/./design.yaml"],
+    }[command]
+    before = snapshot(project)
+    r = run(*args, "-o", "proj/lib/deep", "--force")
+    assert r.exit_code == 1, r.output
+    assert r.stderr == (
+        "Error: proj/lib/deep cannot be the output folder: it contains proj/lib/deep/bearing.yaml, which this "
+        "command reads, and replacing the folder would delete it; name another folder (--force does not override "
+        "this).\n"
+    )
+    assert snapshot(project) == before
+    assert temporaries(project / "lib") == []
+
+
+@pytest.mark.parametrize("how", ["environment", "option"])
+@pytest.mark.parametrize("command", ["build", "hil"])
+def test_the_pin_file_is_never_replaced_whether_named_by_option_or_environment(tmp_path, monkeypatch, how, command):
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "P").mkdir()
+    (tmp_path / "P" / "pins.yaml").write_text(PINS)
+    pins = "P/../P/pins.yaml"
+    if how == "environment":
+        monkeypatch.setenv("UGVHDL_AUTOPILOT_PINS", pins)
+        extra = []
+    else:
+        monkeypatch.delenv("UGVHDL_AUTOPILOT_PINS", raising=False)
+        extra = ["--pins", pins]
+    args = ["build", "--no-synth"] if command == "build" else ["hil", "--simulate", "--time-limit", "0.3"]
+    r = run(args[0], str(RC_TRUCK), *args[1:], "--board", "ugv_autopilot", *extra, "-o", "P", "--force")
+    assert r.exit_code == 1, r.output
+    assert r.stderr == (
+        f"Error: P cannot be the output folder: it contains {pins}, which this command reads, and replacing the "
+        "folder would delete it; name another folder (--force does not override this).\n"
+    )
+    assert snapshot(tmp_path / "P") == {"pins.yaml": PINS.encode()}
+    assert temporaries(tmp_path) == []
+
+
+def test_atomic_dir_refuses_what_was_read_while_recording_and_only_then(tmp_path):
+    from ugvhdl._read import read_input_file, recording_inputs
+
+    (tmp_path / "in").mkdir()
+    (tmp_path / "in" / "f.yaml").write_text("x")
+    with recording_inputs():
+        read_input_file(tmp_path / "in" / "f.yaml")
+        with pytest.raises(OutputError) as exc, atomic_dir(tmp_path / "in", command="test", force=True):
+            pass
+        assert str(exc.value) == (
+            f"{tmp_path / 'in'} cannot be the output folder: it contains {tmp_path / 'in' / 'f.yaml'}, which this "
+            "command reads, and replacing the folder would delete it; name another folder (--force does not "
+            "override this)."
+        )
+        with pytest.raises(OutputError) as exc:
+            _files.write_atomic(tmp_path / "in" / "f.yaml", "y")
+        assert str(exc.value) == f"cannot write {tmp_path / 'in' / 'f.yaml'}: this command reads that file."
+    with atomic_dir(tmp_path / "in", command="test", force=True) as tmp:  # nothing recorded outside the block
+        (tmp / "g").write_text("y")
+    assert sorted(p.name for p in (tmp_path / "in").iterdir()) == [MANIFEST, "g"]

@@ -5,8 +5,10 @@ deletes what it held, so it is replaced only when it is empty or holds nothing b
 every output folder carries a manifest (:data:`MANIFEST`: the command and the files it wrote, nothing of the
 machine, so that outputs stay byte-identical) and the folder may hold only the files the manifest lists, plus
 folders that are outputs themselves (``compare`` writes ``RUN/compare`` into a simulation folder). ``force``
-overrides that check, but never allows replacing a folder that holds what the command reads (the design) or the
-current folder.
+overrides that check, but never allows replacing a folder that holds what the command reads or the current folder,
+nor writing a file over one the command reads. What a command reads is what it names (``inputs``) and every file
+read under :func:`ugvhdl._read.recording_inputs` (the design, its subsystem files, a pin file, however named);
+a file is the same as an input if its real path or its device and inode are.
 
 A temporary folder is named ``.OUT.ugvhdl-PID-RANDOM.tmp`` and holds a marker with the host and the pid. A
 failed or interrupted run removes it; after a ``kill -9`` the next run into the same parent removes it once that
@@ -31,16 +33,25 @@ import socket
 import stat
 import threading
 from collections.abc import Iterable, Iterator
+from dataclasses import dataclass
 from pathlib import Path
 
-from ._read import file_kind
+from ._read import file_kind, inputs_read
 
 try:
     import fcntl
 except ImportError:  # pragma: no cover - Windows: no lock, one run per folder at a time
     fcntl = None  # type: ignore[assignment]
 
-__all__ = ["MANIFEST", "OutputError", "atomic_dir", "check_file_target", "remove_stale", "write_atomic"]
+__all__ = [
+    "MANIFEST",
+    "OutputError",
+    "atomic_dir",
+    "check_file_target",
+    "check_folder_target",
+    "remove_stale",
+    "write_atomic",
+]
 
 #: The mark of an output folder of ugvhdl: which command wrote it and which files.
 MANIFEST = ".ugvhdl-output.json"
@@ -61,12 +72,13 @@ class OutputError(Exception):
 def atomic_dir(out: Path, *, command: str, force: bool = False, inputs: Iterable[Path | str] = ()) -> Iterator[Path]:
     """Yield a fresh temporary folder beside ``out``; on success it replaces ``out`` (see the module's rules).
 
-    ``inputs`` are the files and folders the command reads: ``out`` may never contain them. Raises
+    ``inputs`` are files and folders the command reads besides those recorded as read (see the module): ``out``
+    may never contain them. Raises
     :class:`OutputError` before any work if ``out`` may not be replaced, and for a file-system error while the
     output is written (the previous ``out`` is then left as it was).
     """
     out = Path(out)
-    inputs = tuple(Path(p) for p in inputs)
+    inputs = tuple(inputs)
     _check_folder_target(out, force, inputs)
     parent = out.parent
     _make_parents(parent, out)
@@ -129,8 +141,8 @@ def _check_file_target(path: Path, inputs: Iterable[Path | str]) -> None:
             raise OutputError(
                 f"cannot write {path}: it is {file_kind(mode)}, which ugvhdl does not replace; name a file."
             )
-    for p in inputs:
-        if _same(path, Path(p)):
+    for p in _inputs(inputs):
+        if _same(path, p):
             raise OutputError(f"cannot write {path}: this command reads that file.")
     _first_existing_is_folder(path.parent, path)
 
@@ -182,25 +194,30 @@ def _shown(path: Path) -> str:
     return text if len(text) <= 200 else f"{text[:100]}...{text[-60:]}"
 
 
-def _check_folder_target(out: Path, force: bool, inputs: tuple[Path, ...]) -> None:
+def check_folder_target(out: Path, force: bool = False, inputs: Iterable[Path | str] = ()) -> None:
+    """Refuse, as :func:`atomic_dir` would, a folder that may not become the output (before a long preparation)."""
+    _check_folder_target(Path(out), force, tuple(inputs))
+
+
+def _check_folder_target(out: Path, force: bool, inputs: tuple[Path | str, ...]) -> None:
     """Raise OutputError if ``out`` may not become the output folder; touches nothing."""
     with _checking(out):
         _check_folder_target_on_disk(out, force, inputs)
 
 
-def _check_folder_target_on_disk(out: Path, force: bool, inputs: tuple[Path, ...]) -> None:
-    here = Path.cwd()
+def _check_folder_target_on_disk(out: Path, force: bool, inputs: tuple[Path | str, ...]) -> None:
+    here = _input(Path.cwd())
     why = None
     if _same(out, here):
         why = "it is the current folder"
     elif _inside(here, out):
         why = "it contains the current folder"
     else:
-        for p in inputs:
+        for p in _inputs(inputs):
             if _same(out, p):
-                why = f"it is {p}, which this command reads"
+                why = f"it is {p.shown}, which this command reads"
             elif _inside(p, out):
-                why = f"it contains {p}, which this command reads"
+                why = f"it contains {p.shown}, which this command reads"
             if why:
                 break
     if why:
@@ -308,14 +325,51 @@ def _first_existing_is_folder(parent: Path, target: Path) -> None:
         raise OutputError(f"cannot write {target}: {p} is a file, not a folder.")
 
 
-def _same(a: Path, b: Path) -> bool:
-    return os.path.realpath(a) == os.path.realpath(b)
+@dataclass(frozen=True)
+class _Input:
+    """A file or folder the command reads: as named (for messages), its real path, its device and inode."""
+
+    shown: str
+    real: str
+    ident: tuple[int, int] | None
 
 
-def _inside(p: Path, folder: Path) -> bool:
-    """Whether ``p`` lies inside ``folder`` (not equal to it), symbolic links resolved."""
-    rp, rf = Path(os.path.realpath(p)), Path(os.path.realpath(folder))
-    return rf in rp.parents
+def _ident(path: Path | str) -> tuple[int, int] | None:
+    try:
+        st = os.stat(path)
+    except (OSError, ValueError):
+        return None
+    return st.st_dev, st.st_ino
+
+
+def _input(path: Path | str) -> _Input:
+    return _Input(str(path), os.path.realpath(path), _ident(path))
+
+
+def _inputs(named: Iterable[Path | str]) -> list[_Input]:
+    """The inputs ``named`` and the files read under ``recording_inputs``, each once."""
+    found = [_input(p) for p in named]
+    found += [_Input(p, os.path.realpath(p), (dev, ino)) for p, dev, ino in inputs_read()]
+    out: list[_Input] = []
+    for i in found:
+        if not any(i.real == o.real or (i.ident is not None and i.ident == o.ident) for o in out):
+            out.append(i)
+    return out
+
+
+def _same(path: Path, inp: _Input) -> bool:
+    """Whether ``path`` is ``inp`` under any spelling: the same real path, or the same file (a hard link)."""
+    return os.path.realpath(path) == inp.real or (inp.ident is not None and _ident(path) == inp.ident)
+
+
+def _inside(inp: _Input, folder: Path) -> bool:
+    """Whether ``inp`` lies inside ``folder`` (not equal to it): symbolic links resolved, and a folder on the way
+    compared by device and inode too (a bind mount, another spelling the real path does not reveal)."""
+    rp, rf = Path(inp.real), Path(os.path.realpath(folder))
+    if rf in rp.parents:
+        return True
+    ident = _ident(folder)
+    return ident is not None and any(_ident(p) == ident for p in rp.parents)
 
 
 def _alive(pid: int) -> bool:

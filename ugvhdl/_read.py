@@ -7,13 +7,18 @@ a check of the path and the open) to be a regular file, and read up to :data:`~u
 
 from __future__ import annotations
 
+import contextlib
 import os
 import stat
+from collections.abc import Iterator
 from pathlib import Path
 
 from .limits import MAX_INPUT_BYTES
 
-__all__ = ["InputFileError", "file_kind", "read_input_file"]
+__all__ = ["InputFileError", "file_kind", "inputs_read", "read_input_file", "recording_inputs"]
+
+#: The files read while :func:`recording_inputs` is active: (the path as named, device, inode).
+_recorded: list[tuple[str, int, int]] | None = None
 
 _KINDS = (
     (stat.S_ISDIR, "a folder"),
@@ -47,6 +52,8 @@ def read_input_file(path: Path | str, what: str = "design file", limit: int = MA
         raise InputFileError(f"cannot read the {what} '{p}': {exc.strerror}.") from None
     try:
         st = os.fstat(fd)
+        if _recorded is not None:
+            _recorded.append((p, st.st_dev, st.st_ino))
         if not stat.S_ISREG(st.st_mode):
             raise InputFileError(f"'{p}' is {file_kind(st.st_mode)}, not a {what}.")
         too_big = f"a {what} may be at most {limit / 1e6:g} MB"
@@ -66,3 +73,25 @@ def read_input_file(path: Path | str, what: str = "design file", limit: int = MA
         raise InputFileError(f"cannot read the {what} '{p}': {exc.strerror}.") from None
     finally:
         os.close(fd)
+
+
+@contextlib.contextmanager
+def recording_inputs() -> Iterator[None]:
+    """Record every file :func:`read_input_file` opens until the block ends (a command: ``ugvhdl/cli.py``), so that
+    no output of the command replaces one (``ugvhdl/_files.py``): the design, its subsystem files at any depth and
+    a pin file, however they were named (a pin file only in the environment, too). A nested block shares the record.
+    """
+    global _recorded
+    if _recorded is not None:
+        yield
+        return
+    _recorded = []
+    try:
+        yield
+    finally:
+        _recorded = None
+
+
+def inputs_read() -> tuple[tuple[str, int, int], ...]:
+    """The files read so far under :func:`recording_inputs`: (the path as named, device, inode), in order."""
+    return tuple(_recorded or ())

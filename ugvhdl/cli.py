@@ -103,13 +103,24 @@ def _tool_errors() -> Iterator[None]:
 @contextlib.contextmanager
 def _output(folder: Path, command: str, force: bool, reads: tuple[str | Path | None, ...] = ()) -> Iterator[Path]:
     """The one way a command writes its output folder (see ugvhdl/_files.py): a folder that holds anything but
-    an earlier output is not replaced without --force, and a file-system error ends the command with a message
-    that names the path (exit 1), the previous output left as it was."""
+    an earlier output is not replaced without --force, nor one that holds a file the command read (``reads``: the
+    folders it reads; the files are recorded as they are read), and a file-system error ends the command with a
+    message that names the path (exit 1), the previous output left as it was."""
     from ._files import OutputError, atomic_dir
 
     try:
         with atomic_dir(folder, command=command, force=force, inputs=[p for p in reads if p is not None]) as tmp:
             yield tmp
+    except OutputError as exc:
+        raise click.ClickException(str(exc)) from None
+
+
+def _check_output(folder: Path, force: bool) -> None:
+    """Refuse an output folder that ``_output`` would refuse, before a long preparation (touches nothing)."""
+    from ._files import OutputError, check_folder_target
+
+    try:
+        check_folder_target(folder, force)
     except OutputError as exc:
         raise click.ClickException(str(exc)) from None
 
@@ -158,11 +169,15 @@ def _silence_unused_hardware() -> None:
 
 class _Cli(click.Group):
     """The group: an interrupted command (Ctrl-C, or SIGTERM from ``timeout`` or a service manager) ends with a
-    message and exit code 130 or 143, after its temporary output is removed, instead of click's "Aborted!"."""
+    message and exit code 130 or 143, after its temporary output is removed, instead of click's "Aborted!". Every
+    input file a command reads is recorded, so that none of its outputs replaces one."""
 
     def invoke(self, ctx: click.Context):
+        from ._read import recording_inputs
+
         try:
-            return super().invoke(ctx)
+            with recording_inputs():  # no output may replace a file the command read (ugvhdl/_files.py)
+                return super().invoke(ctx)
         except KeyboardInterrupt as exc:
             term = isinstance(exc, _Terminated)
             _silence_unused_hardware()
@@ -313,11 +328,11 @@ def simulate(
                 )
         else:
             try:
-                check_file_target(Path(vcd), inputs=[design])
+                check_file_target(Path(vcd))
             except OutputError as exc:
                 raise click.BadParameter(str(exc), param_hint="--vcd") from None
     progress = _Progress(f"{g.mission.name} [{backend}]")
-    with _output(folder, "simulate", force, reads=(design, *d.files)) as tmp:
+    with _output(folder, "simulate", force) as tmp:
         tmp_vcd = None if vcd is None else tmp / ".ugvhdl-wave.vcd"  # moved into place after the run's files
         try:
             run = run_mission(g, backend, time_limit=time_limit, vcd=tmp_vcd, progress=progress)
@@ -327,7 +342,7 @@ def simulate(
             progress.close()
         write_run(run, tmp, plots=not no_plots)
         if tmp_vcd is not None and vcd_in is None:
-            write_atomic(Path(vcd), tmp_vcd.read_bytes(), inputs=[design])
+            write_atomic(Path(vcd), tmp_vcd.read_bytes())
             tmp_vcd.unlink()
         elif tmp_vcd is not None:
             if os.path.lexists(tmp / vcd_in):  # the run wrote a file of that name: neither may replace the other
@@ -387,7 +402,7 @@ def compare(run_a: str, run_b: str, design_path: str | None, out: str | None, fo
                 "design with --design."
             )
         mission = check_design([ra, rb], _load(path), given=design_path is not None)
-        with _output(folder, "compare", force, reads=(run_a, run_b, path)) as tmp:
+        with _output(folder, "compare", force, reads=(run_a, run_b)) as tmp:
             result = compare_runs(ra, rb, tmp, mission)
     except CompareError as exc:
         raise click.ClickException(str(exc)) from None
@@ -533,7 +548,7 @@ def build(
         )  # one Verilog for all the targets: scheduled for every one of them
     folder = Path(out) if out else Path("build") / d.name
     say = _say()
-    with _output(folder, "build", force, reads=(design, *d.files, pins)) as tmp, _tool_errors():
+    with _output(folder, "build", force) as tmp, _tool_errors():
         summary = run_build(
             g,
             tmp,
@@ -670,6 +685,7 @@ def hil(
     if simulate and click.get_current_context().get_parameter_source("baud") is not ParameterSource.DEFAULT:
         board_kw["divisor"] = _divisor(g.clock_hz, baud)  # the simulated board runs at the given rate
     folder = Path(out) if out else Path("build") / "sim" / f"{d.name}-{g.mission.name}-hil"
+    _check_output(folder, force)  # before a board is compiled or opened
     progress = _Progress(f"{g.mission.name} [hil]")
     server = None
     try:
@@ -679,7 +695,7 @@ def hil(
                 server = stack.enter_context(serve_simulated(g, "pty", progress=say, **board_kw))
                 port = server.port
             backend = stack.enter_context(HilBackend(g, port=port, baud=baud, timeout=timeout, retries=retries))
-            with _output(folder, "hil", force, reads=(design, *d.files)) as tmp:
+            with _output(folder, "hil", force) as tmp:
                 try:
                     run = run_mission(g, backend, time_limit=time_limit, progress=progress)
                 finally:
@@ -869,7 +885,7 @@ def wordlength(
     )
     progress = SweepProgress()
     try:
-        with _tool_errors(), _output(Path(out), "wordlength", force, reads=(design, *d.files)) as tmp:
+        with _tool_errors(), _output(Path(out), "wordlength", force) as tmp:
             try:
                 prop = propose(
                     design,
@@ -1020,7 +1036,7 @@ def montecarlo(
         left = f", ~{eta:.0f} s left" if eta == eta else ""
         status.show(f"{label} {bar(done, total, 24)} {done}/{total} runs, {failed} failed{left}   ")
 
-    with _output(folder, "montecarlo", force, reads=(design, *d.files)) as tmp:
+    with _output(folder, "montecarlo", force) as tmp:
         try:
             res = run_campaign(
                 g,
