@@ -24,7 +24,7 @@ from ugvhdl.cli import cli
 from ugvhdl.fixed import Format
 from ugvhdl.ir import build_graph
 from ugvhdl.sim import run_mission
-from ugvhdl.spec import parse_design_text
+from ugvhdl.spec import load_design, parse_design_text
 from ugvhdl.wordlength import (
     BudgetPoint,
     CampaignCriterion,
@@ -738,3 +738,87 @@ def test_rc_truck_proposal_meets_the_issue(tmp_path):
     for target in ("xc3s1400an-4", "xc2vp30-7"):
         assert p.synthesis["after"][target]["luts"] < p.synthesis["before"][target]["luts"]
     assert math.isfinite(sum(e.worst_m for e in p.budget))
+
+
+# --- issue 22, item 12: a proposal loads where it is written ---------------------------------------------------
+
+#: designs/lib/bearing.yaml one `use:` deeper: lib/bearing.yaml reads lib/deep/bearing.yaml.
+BEARING_WRAP = """\
+ugvhdl: 1
+subsystem: bearing_wrap
+params: {fmt: , iterations: 16, width: 24}
+inputs: [xs, ys, x, y]
+outputs: {out: inner}
+blocks:
+  - name: inner
+    use: deep/bearing.yaml
+    inputs: {xs: xs, ys: ys, x: x, y: y}
+    params: {fmt: $fmt, iterations: $iterations, width: $width}
+"""
+
+
+def _expr_project(root: Path, use: str = "lib/bearing.yaml") -> Path:
+    """rc_truck_expr with the tiny missions as root/proj/design.yaml; its bearing two files deep at ``use``."""
+    t = Path("designs/rc_truck_expr.yaml").read_text()
+    t = re.sub(r"missions:.*?\n\nformats:", TINY_MISSIONS, t, flags=re.S)
+    t = replaced(
+        re.sub(r"^time_limit: [\d.]+", "time_limit: 30.0", t, flags=re.M), ("use: lib/bearing.yaml", f"use: {use}")
+    )
+    design = root / "proj" / "design.yaml"
+    lib = design.parent / Path(use).parent
+    (lib / "deep").mkdir(parents=True)
+    design.write_text(t)
+    (design.parent / use).write_text(BEARING_WRAP)
+    (lib / "deep" / "bearing.yaml").write_text(Path("designs/lib/bearing.yaml").read_text())
+    return design
+
+
+def _raw_rows(g) -> list[list[int]]:
+    """Every sample's raw inputs, outputs and state registers on the fixed backend."""
+    run = run_mission(g, "fixed")
+    keys = [k for k in run.rows[0] if k.startswith(("in_", "out_", "state_"))]
+    assert keys
+    return [[r[k] for k in keys] for r in run.rows]
+
+
+def test_cli_proposal_of_a_design_with_subsystem_files_loads_where_it_is_written(tmp_path):
+    design = _expr_project(tmp_path)
+    out = tmp_path / "W"
+    args = ["--mission", "hook", "--no-synth", "--no-amaranth", "--workers", "1", "--no-split", "--no-params"]
+    r = CliRunner().invoke(cli, ["wordlength", str(design), "--out", str(out), "--max-frac", "8", *args])
+    assert r.exit_code == 0, r.output
+    proposed = (out / "proposed.yaml").read_text()
+    assert "    use: lib/bearing.yaml\n" in proposed  # as the user wrote it: it may be copied back over the design
+    for rel in ("lib/bearing.yaml", "lib/deep/bearing.yaml"):
+        assert (out / rel).read_bytes() == (design.parent / rel).read_bytes()
+    assert sorted(json.loads((out / ".ugvhdl-output.json").read_text())["files"]) == [
+        "lib/bearing.yaml", "lib/deep/bearing.yaml", "proposed.yaml", "report.md", "wordlength.json",
+    ]  # fmt: skip
+    c = CliRunner().invoke(cli, ["check", str(out / "proposed.yaml")])
+    assert c.exit_code == 0, c.output
+    # the fixed trace where it is written is the one the search verified (the proposal read beside the design)
+    here = build_graph(load_design(out / "proposed.yaml"), "hook")
+    verified = build_graph(parse_design_text(proposed, str(design)), "hook")
+    rows = _raw_rows(here)
+    assert rows == _raw_rows(verified)
+    j = json.loads((out / "wordlength.json").read_text())
+    assert j["deviation"]["proposal"]["fixed"]["hook"]["samples"] == len(rows)
+
+
+def test_a_proposal_whose_subsystem_file_lies_outside_the_design_folder_gets_its_uses_rewritten(tmp_path):
+    from types import SimpleNamespace
+
+    from ugvhdl.wordlength.report import relocated
+
+    design = _expr_project(tmp_path, use="../shared/bearing.yaml")
+    d = load_design(design)
+    p = SimpleNamespace(path=str(design), text=design.read_text(), files={f: Path(f).read_bytes() for f in d.files})
+    text, copies = relocated(p)
+    assert sorted(copies) == ["subsystems/shared/bearing.yaml", "subsystems/shared/deep/bearing.yaml"]
+    assert text == p.text.replace("use: ../shared/bearing.yaml", "use: subsystems/shared/bearing.yaml")
+    out = tmp_path / "W"
+    for rel, data in copies.items():
+        (out / rel).parent.mkdir(parents=True, exist_ok=True)
+        (out / rel).write_bytes(data)
+    (out / "proposed.yaml").write_text(text)
+    assert _raw_rows(build_graph(load_design(out / "proposed.yaml"), "hook")) == _raw_rows(build_graph(d, "hook"))

@@ -853,6 +853,7 @@ def wordlength(
 
     \b
     OUT/proposed.yaml    the design with the new formats, each change commented
+    OUT/lib/...          copies of the design's subsystem files, so that proposed.yaml loads where it is
     OUT/wordlength.json  ranges, overflow risks, formats old/new, error budget, cost before/after, every run
     OUT/report.md        the same for people: before/after table, error budget, overflow risks
 

@@ -24,6 +24,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from .._read import InputFileError, read_input_file
+from ..errors import DesignError, DesignErrors
 from ..fixed import Format
 from ..ir import Graph, Ref
 from ..spec import parse_design_text
@@ -67,6 +69,9 @@ class Proposal:
     campaigns: dict[str, dict[str, CampaignOutcome]] = field(default_factory=dict)  # float/original/proposal
     interrupted: bool = False
     timing: dict[str, float] = field(default_factory=dict)
+    #: The subsystem files the design reads (as its messages name them) and their bytes: copied beside
+    #: proposed.yaml (``report.relocated``).
+    files: dict[str, bytes] = field(default_factory=dict)
 
     @property
     def knobs(self) -> list[Knob]:
@@ -193,6 +198,10 @@ def propose(
             pool.close()
     prop = Proposal(path, result, pool.describe(), model, original_text=text, interrupted=result.interrupted)
     prop.timing["search"] = round(time.perf_counter() - t0, 3)
+    try:
+        prop.files = {f: read_input_file(f, "subsystem file") for f in search.space.design.files}
+    except InputFileError as exc:  # changed during the search
+        raise DesignErrors([DesignError(str(exc), None)]) from None
     prop.original_formats = {n: str(f) for n, f in search.space.design.formats.items()}
     prop.original_formats.update({k.name: str(k.original) for k in search.knobs if k.kind == "param"})
     missions = search.space.missions

@@ -2,14 +2,23 @@
 
 Everything but the ``timing`` object of wordlength.json is deterministic: the same design and options give the
 same files (evaluations are listed in a fixed order, not in the order the workers finished them).
+
+``proposed.yaml`` must load where it is written, so the subsystem files the design reads are copied beside it
+as they lie beside the design (``lib/bearing.yaml``): its ``use:`` lines stay as the user wrote them, and the
+proposal can be copied back over the design. Only if a subsystem file lies outside the design's folder
+(``use: ../shared/x.yaml``) or is itself called proposed.yaml do the copies go into ``subsystems/``, laid out as
+from the nearest folder that holds them all and the design, and the design's own ``use:`` lines are rewritten.
 """
 
 from __future__ import annotations
 
 import json
 import math
-from pathlib import Path
+import os
+from pathlib import Path, PurePosixPath
 from typing import Any
+
+import yaml
 
 from ..ir import Ref
 from .evaluate import CampaignOutcome, MissionResult
@@ -291,10 +300,54 @@ def report_markdown(p: Proposal) -> str:
     return "\n".join(out)
 
 
+def _file_uses(node: yaml.Node, path: tuple[str | int, ...] = ()) -> list[tuple[tuple[str | int, ...], str]]:
+    """The ``use:`` of a subsystem file in the design text: (its path for YamlEditor, the file named)."""
+    found: list[tuple[tuple[str | int, ...], str]] = []
+    if isinstance(node, yaml.MappingNode):
+        for k, v in node.value:
+            if not isinstance(k, yaml.ScalarNode):
+                continue
+            if k.value == "use" and isinstance(v, yaml.ScalarNode) and v.value.endswith((".yaml", ".yml")):
+                found.append(((*path, "use"), v.value))
+            else:
+                found += _file_uses(v, (*path, k.value))
+    elif isinstance(node, yaml.SequenceNode):
+        for i, v in enumerate(node.value):
+            found += _file_uses(v, (*path, i))
+    return found
+
+
+def relocated(p: Proposal) -> tuple[str, dict[str, bytes]]:
+    """proposed.yaml's text as written into the output folder, and the subsystem files to copy beside it
+    (path inside the folder -> bytes): see the module docstring."""
+    from .edit import YamlEditor
+
+    assert p.text is not None
+    home = os.path.abspath(os.path.dirname(p.path))
+    files = {os.path.abspath(f): data for f, data in p.files.items()}
+    top = os.path.commonpath([home, *files]) if files else home
+
+    def inside(a: str) -> str:
+        return PurePosixPath(*Path(os.path.relpath(a, top)).parts).as_posix()
+
+    copies = {inside(a): data for a, data in sorted(files.items())}
+    if top == home and "proposed.yaml" not in copies:
+        return p.text, copies
+    ed = YamlEditor(p.text)
+    for path, name in _file_uses(ed.root):
+        ed.replace(path, "subsystems/" + inside(os.path.normpath(os.path.join(home, name))))
+    return ed.result(), {f"subsystems/{rel}": data for rel, data in copies.items()}
+
+
 def write_outputs(p: Proposal, folder: Path) -> None:
-    """Write the three files into ``folder`` (an empty temporary folder; the caller renames it)."""
+    """Write the three files into ``folder`` (an empty temporary folder; the caller renames it), and the copies
+    of the design's subsystem files that proposed.yaml uses."""
     folder = Path(folder)
     if p.text is not None:
-        (folder / "proposed.yaml").write_text(p.text, encoding="utf-8")
+        text, copies = relocated(p)
+        (folder / "proposed.yaml").write_text(text, encoding="utf-8")
+        for rel, data in copies.items():
+            (folder / rel).parent.mkdir(parents=True, exist_ok=True)
+            (folder / rel).write_bytes(data)
     (folder / "wordlength.json").write_text(json.dumps(report_json(p), indent=2, sort_keys=True) + "\n")
     (folder / "report.md").write_text(report_markdown(p), encoding="utf-8")
