@@ -236,6 +236,40 @@ def test_a_routed_board_that_misses_its_clock_exits_1(tmp_path, monkeypatch):
 
 
 @pytest.mark.slow(minutes=2)
+def test_a_real_nextpnr_run_that_misses_the_clock_keeps_its_reports(tmp_path):
+    """nextpnr itself fails a design short of its clock; the build routes it all the same (issue 22, item 13)."""
+    from click.testing import CliRunner
+
+    from ugvhdl._files import MANIFEST
+    from ugvhdl.cli import cli
+
+    out = tmp_path / "B"
+    args = ["build", PROPOSED, "--board", "icebreaker", "--clock-hz", "100e6", "-t", "ice40up5k-sg48", "--no-explore"]
+    res = CliRunner().invoke(cli, [*args, "-o", str(out)])
+    assert res.exit_code == 1, res.output
+    rep = json.loads((out / "icebreaker" / "report.json").read_text())
+    t = rep["timing"]
+    assert t["source"] == "nextpnr" and not t["meets_clock"] and t["worst_slack_ns"] < 0
+    routed = json.loads((out / "icebreaker" / "nextpnr.json").read_text())["fmax"]["board.clk"]
+    assert t["fmax_mhz"] == pytest.approx(routed["achieved"], abs=0.01)
+    assert routed["achieved"] < routed["constraint"]  # nextpnr's own verdict: short of the clock
+    assert res.stderr == (
+        f"error: the routed board top reaches {t['fmax_mhz']:.1f} MHz, short of its 100.5 MHz core clock: the "
+        "bitstream would not work reliably. Ask for a slower clock (--clock-hz) or a smaller design; the reports "
+        f"are in {out / 'icebreaker'}.\n"
+    )
+    assert f"board top on ice40up5k-sg48, routed: Fmax {t['fmax_mhz']:.1f} MHz (FAILS 100.5 MHz" in res.stdout
+    assert "FAIL at 100.56 MHz" in (out / "icebreaker" / "nextpnr.log").read_text()
+    listed = set(json.loads((out / MANIFEST).read_text())["files"])
+    assert {
+        "icebreaker/report.json",
+        "icebreaker/report.txt",
+        "icebreaker/top.bin",
+        "ice40up5k-sg48/report.json",
+    } <= listed
+
+
+@pytest.mark.slow(minutes=2)
 def test_hil_with_the_board_flies_the_boards_graph(tmp_path, proposed):
     """The simulated iCEBreaker (its iCE40 graph at the PLL's 24 MHz) against the host's model of the same graph:
     bit-exact past sample 35, where the iCE40 graph's truck leaves the thesis family's."""

@@ -59,8 +59,10 @@ _VOLATILE = re.compile(r"(\btime\b|\d+(\.\d+)?\s*s\b|Checksum|Program finished|^
 
 def nextpnr(tool: Tool, argv: list[str], workdir: Path, device: str) -> tuple[dict[str, Any], str]:
     """Run nextpnr with ``argv`` (plus its report and log files) in ``workdir``; returns the report and the
-    log without its run-time lines. A design that does not fit says so, with the counts."""
-    args = [*argv, "--report", "nextpnr.json", "--log", "nextpnr.log", "--quiet"]
+    log without its run-time lines. A design that does not fit says so, with the counts. A design that misses
+    its clock is routed all the same (``--timing-allow-fail``): the build judges the routed Fmax itself and
+    keeps the reports that say by how much."""
+    args = [*argv, "--report", "nextpnr.json", "--log", "nextpnr.log", "--quiet", "--timing-allow-fail"]
     try:
         run_tool(tool, args, workdir, log="nextpnr.log")
     except PlaceRouteError:
