@@ -251,7 +251,7 @@ def test_a_real_nextpnr_run_that_misses_the_clock_keeps_its_reports(tmp_path):
     t = rep["timing"]
     assert t["source"] == "nextpnr" and not t["meets_clock"] and t["worst_slack_ns"] < 0
     routed = json.loads((out / "icebreaker" / "nextpnr.json").read_text())["fmax"]["board.clk"]
-    assert t["fmax_mhz"] == pytest.approx(routed["achieved"], abs=0.01)
+    assert t["fmax_mhz"] <= routed["achieved"] + 0.01  # nextpnr's, or lower through an untimed SB_MAC16
     assert routed["achieved"] < routed["constraint"]  # nextpnr's own verdict: short of the clock
     assert res.stderr == (
         f"error: the routed board top reaches {t['fmax_mhz']:.1f} MHz, short of its 100.5 MHz core clock: the "
