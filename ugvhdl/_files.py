@@ -73,9 +73,8 @@ def atomic_dir(out: Path, *, command: str, force: bool = False, inputs: Iterable
     """Yield a fresh temporary folder beside ``out``; on success it replaces ``out`` (see the module's rules).
 
     ``inputs`` are files and folders the command reads besides those recorded as read (see the module): ``out``
-    may never contain them. Raises
-    :class:`OutputError` before any work if ``out`` may not be replaced, and for a file-system error while the
-    output is written (the previous ``out`` is then left as it was).
+    may never contain them. Raises :class:`OutputError` before any work if ``out`` may not be replaced, and for a
+    file-system error while the output is written (the previous ``out`` is then left as it was).
     """
     out = Path(out)
     inputs = tuple(inputs)

@@ -17,7 +17,7 @@ from .limits import MAX_INPUT_BYTES
 
 __all__ = ["InputFileError", "file_kind", "inputs_read", "read_input_file", "recording_inputs"]
 
-#: The files read while :func:`recording_inputs` is active: (the path as named, device, inode).
+#: The regular files read while :func:`recording_inputs` is active: (the path as named, device, inode).
 _recorded: list[tuple[str, int, int]] | None = None
 
 _KINDS = (
@@ -52,10 +52,10 @@ def read_input_file(path: Path | str, what: str = "design file", limit: int = MA
         raise InputFileError(f"cannot read the {what} '{p}': {exc.strerror}.") from None
     try:
         st = os.fstat(fd)
-        if _recorded is not None:
-            _recorded.append((p, st.st_dev, st.st_ino))
         if not stat.S_ISREG(st.st_mode):
             raise InputFileError(f"'{p}' is {file_kind(st.st_mode)}, not a {what}.")
+        if _recorded is not None:
+            _recorded.append((p, st.st_dev, st.st_ino))
         too_big = f"a {what} may be at most {limit / 1e6:g} MB"
         if st.st_size > limit:
             raise InputFileError(f"the {what} '{p}' is {st.st_size / 1e6:.1f} MB; {too_big}.")
