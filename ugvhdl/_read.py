@@ -11,16 +11,29 @@ a ``ValueError`` and at deep nesting with a ``RecursionError``; here each is a l
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 import re
 import stat
+from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
 from .limits import MAX_FORMAT_WIDTH, MAX_INPUT_BYTES
 
-__all__ = ["InputFileError", "JSONTextError", "file_kind", "parse_json", "read_input_file"]
+__all__ = [
+    "InputFileError",
+    "JSONTextError",
+    "file_kind",
+    "inputs_read",
+    "parse_json",
+    "read_input_file",
+    "recording_inputs",
+]
+
+#: The regular files read while :func:`recording_inputs` is active: (the path as named, device, inode).
+_recorded: list[tuple[str, int, int]] | None = None
 
 _KINDS = (
     (stat.S_ISDIR, "a folder"),
@@ -56,6 +69,8 @@ def read_input_file(path: Path | str, what: str = "design file", limit: int = MA
         st = os.fstat(fd)
         if not stat.S_ISREG(st.st_mode):
             raise InputFileError(f"'{p}' is {file_kind(st.st_mode)}, not a {what}.")
+        if _recorded is not None:
+            _recorded.append((p, st.st_dev, st.st_ino))
         too_big = f"a {what} may be at most {limit / 1e6:g} MB"
         if st.st_size > limit:
             raise InputFileError(f"the {what} '{p}' is {st.st_size / 1e6:.1f} MB; {too_big}.")
@@ -168,3 +183,25 @@ def parse_json(text: str) -> Any:
     if problem is not None:
         raise JSONTextError(at(problem[0]), problem[1])
     return value
+
+
+@contextlib.contextmanager
+def recording_inputs() -> Iterator[None]:
+    """Record every file :func:`read_input_file` opens until the block ends (a command: ``ugvhdl/cli.py``), so that
+    no output of the command replaces one (``ugvhdl/_files.py``): the design, its subsystem files at any depth and
+    a pin file, however they were named (a pin file only in the environment, too). A nested block shares the record.
+    """
+    global _recorded
+    if _recorded is not None:
+        yield
+        return
+    _recorded = []
+    try:
+        yield
+    finally:
+        _recorded = None
+
+
+def inputs_read() -> tuple[tuple[str, int, int], ...]:
+    """The files read so far under :func:`recording_inputs`: (the path as named, device, inode), in order."""
+    return tuple(_recorded or ())
