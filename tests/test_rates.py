@@ -329,6 +329,80 @@ def test_verilator_equals_fixed_on_the_whole_mission():
     assert hw.summary()["bit_true_check"]["agree"]
 
 
+# --- held outputs read straight from a state register (issue 22, item 5) ----------------------------------------
+
+HELD_DESIGN = "tests/data/multirate_held.yaml"
+#: The blocks of HELD_DESIGN whose output is their state register: delays (rate, phase, samples, raw init) and
+#: the forward integrator; every one read with 'transition: hold' on every sample.
+HELD_DELAYS = {"z": (3, 0, 1, 0), "z3": (2, 1, 3, 8192), "zi": (3, 2, 1, -32768)}
+
+
+@functools.cache
+def _held_run(backend: str, samples: int = 30):
+    g = build_graph(load_design(HELD_DESIGN))
+    return run_mission(g, backend, time_limit=samples * g.design.sample_period)
+
+
+def _held(outputs: dict[int, int], samples: int) -> list[int]:
+    """Per sample, the output of a block that outputs ``outputs[n]`` on its own samples n and holds it on the
+    others (0 before its first)."""
+    held, last = [], 0
+    for n in range(samples):
+        last = outputs.get(n, last)
+        held.append(last)
+    return held
+
+
+def test_a_slow_registered_output_holds_what_it_output_last():
+    """On the samples a slow delay or forward integrator skips, its output is what it output on its last own
+    sample (0 before the first), not the state it has stored since; a block that reads it before it steps (the
+    feedback loop through 'fb') sees the same."""
+    rows = _held_run("fixed").rows
+    v = [r["in_velocity"] for r in rows]
+    n = len(rows)
+    for name, (k, p, depth, init) in HELD_DELAYS.items():
+        own = [m for m in range(n) if m % k == p]
+        expected = _held({m: v[own[j - depth]] if j >= depth else init for j, m in enumerate(own)}, n)
+        assert [r[f"state_{name}.held_out"] for r in rows] == expected, name
+    own = [m for m in range(n) if m % 3 == 1]  # fwd: from 0.25, the velocity of its own samples added after
+    expected = _held({m: 16384 + sum(v[own[i]] for i in range(j)) for j, m in enumerate(own)}, n)
+    assert [r["state_fwd.held_out"] for r in rows] == expected
+    # loop_sum (every sample) = velocity + fb; fb (a delay at 1/2 from 0.5) reads loop_sum on the even samples
+    loop, fb = [], {}
+    for m in range(n):
+        out = (32768 if m == 0 else loop[m - 2]) if m % 2 == 0 else fb[m - 1]
+        fb[m] = out
+        loop.append(v[m] + out)
+    assert [r["state_fb.held_out"] for r in rows] == [fb[m] for m in range(n)]
+    assert [r["state_loop_seen.d1"] for r in rows] == loop  # on the samples fb skips too
+    assert len({r["state_z.held_out"] for r in rows}) > 5  # the truck moves: the held values change
+
+
+@pytest.mark.parametrize("backend", ["amaranth", "verilator"])
+def test_the_hardware_holds_a_slow_registered_output(backend):
+    """The hardware latches a registered output only before its block's own samples: every input, output and
+    state register equals the bit-true model's on every sample (on e5e9ca5 it showed the newly stored state on
+    the samples skipped, and the init in place of 0 before a block's first sample)."""
+    hw, ref = _held_run(backend), _held_run("fixed")
+    assert hw.samples == ref.samples == 30
+    assert _raw_rows(hw) == _raw_rows(ref)
+    assert hw.summary()["bit_true_check"] == {"samples": 30, "agree": True, "first_divergence": None}
+
+
+@pytest.mark.slow(minutes=1)
+def test_a_campaign_holds_a_slow_registered_output_on_verilator():
+    """The Verilator batch of a campaign (one instance per uncertain truck) gives the rows of the bit-true
+    model: the held outputs are those of the models in every run."""
+    from ugvhdl.montecarlo import parse_vary, runs_csv, simulate_runs
+
+    g = build_graph(load_design(HELD_DESIGN))
+    vary = parse_vary(["M=±20%"], g.design)
+    fixed = simulate_runs(g, "fixed", 1, range(4), vary, time_limit=5.0)
+    veri = simulate_runs(g, "verilator", 1, range(4), vary, time_limit=5.0)
+    a, b = (runs_csv(r.rows, list(vary)) for r in (fixed, veri))
+    assert len(a.splitlines()) == 5 and a == b
+
+
 def test_the_messages_in_the_format_reference_are_those_given():
     """The warning and errors that docs/design-format.md shows under "Several rates" are word for word (and at
     the places) what tests/data/multirate.yaml with those mistakes gets."""

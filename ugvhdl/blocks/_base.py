@@ -400,6 +400,15 @@ class Block(ABC):
         controller latches them from the state at ``start`` (:func:`~ugvhdl.ops.emit`'s ``begin``)."""
         return _registered(self.datapath)
 
+    def registered_value(self, port: str, state: Signals) -> Any:
+        """The value of the registered output ``port`` in the sample that ``state`` is the state before: the
+        state register, but at a lower rate on the samples the block skips its held output (what it output
+        last; the hardware latches the register only before the block's own samples)."""
+        value = state[self.registered_outputs[port]]
+        if not self.rate.multirate:
+            return value
+        return np.where(self.computes(state), value, state[f"{HELD}{port}"])
+
     def probe_registered_outputs(self) -> dict[str, str]:
         """:attr:`registered_outputs` from the block's datapath as built, without the schedule and the models
         (after :meth:`infer`): what the graph asks before the formats are known."""

@@ -229,12 +229,14 @@ class _Emitter:
         """An output that is a state register, loaded from it at ``begin`` (before the sample's first cycle,
         when every update of the previous sample is done): it holds the sample's value from its first cycle to
         its last, so a reader that starts before the block (in a feedback loop) sees it, and one that reads it
-        after the state's update still sees the old value. Its reset value is the state's."""
+        after the state's update still sees the old value. Its reset value is the state's; at a lower rate
+        (``enable``) 0, like every held output before the block's first sample (``begin`` is then high only
+        before the block's own samples)."""
         st = self.dp.states[o.attrs["state"]]
         attrs = self.owner("output", port)
         if self.origin is not None:
             attrs[CYCLE_ATTR] = "0"  # loaded in the controller's start cycle, held for the sample
-        reg = Signal(Fixed(o.fmt), name=port, init=st.init, attrs=attrs)
+        reg = Signal(Fixed(o.fmt), name=port, init=st.init if self.enable is None else 0, attrs=attrs)
         with self.m.If(self.begin):
             self.m.d.sync += reg.eq(self.states[st.name])
         return reg

@@ -20,8 +20,10 @@ input's held register, so no path needs balancing registers. A block at a lower 
 own samples, and hold in the others. A block's registered outputs (read straight from a state register: a
 delay's, a forward integrator's) are latched from that state in cycle 0, with the inputs, and are valid from
 ``valid[0]`` on: a feedback loop through one reads the previous sample's state, and the state's update later in
-the sample does not disturb it. Each block is its own submodule named after the
-design block, so its signals keep the block's name in the Verilog, in VCD files and in timing paths.
+the sample does not disturb it. At a lower rate they are latched only in the block's own samples, so on the
+others they hold what it output last, like its other outputs, not the state it has stored since. Each block
+is its own submodule named after the design block, so its signals keep the block's name in the Verilog, in VCD
+files and in timing paths.
 
 The core's ports are one :class:`~amaranth.lib.wiring.Signature` (:func:`controller_signature`): the Verilog
 ports, the Verilator ports and the board's wiring are all read from it, in its order.
@@ -119,13 +121,18 @@ def block_hardware(graph: Graph, name: str, expose_state: bool, begin: bool = Fa
     )
 
 
-def sample_counters(m: Module, graph: Graph, start: Value) -> dict[str, Value]:
+def sample_counters(m: Module, graph: Graph, start: Value) -> tuple[dict[str, Value], dict[str, Value]]:
     """Per block at a lower rate, high in the samples it computes in: for one at rate 1/k, phase p, the
     sample counter of k (``sample_mod<k>``, n mod k in sample n: it counts every ``start``,
     from k-1 at reset, so that it is 0 in the first sample) equals p. One counter per k and one comparator per
-    block: a single counter would need the least common multiple of every k, and a modulo per block."""
+    block: a single counter would need the least common multiple of every k, and a modulo per block.
+
+    Second, per block, high in the ``start`` cycle of a sample it computes in, where the counter still holds
+    the sample before's count (p − 1 mod k): its registered outputs load from their state only then, and hold
+    on the samples it skips."""
     counters: dict[int, Signal] = {}
     computes: dict[str, Value] = {}
+    starts: dict[str, Value] = {}
     for name, b in graph.blocks.items():
         k = b.rate.every
         if k == 1:
@@ -135,7 +142,8 @@ def sample_counters(m: Module, graph: Graph, start: Value) -> dict[str, Value]:
             with m.If(start):
                 m.d.sync += c.eq(Mux(c == k - 1, 0, c + 1))
         computes[name] = counters[k] == b.rate.phase
-    return computes
+        starts[name] = counters[k] == (b.rate.phase - 1) % k
+    return computes, starts
 
 
 def controller_signature(graph: Graph) -> wiring.Signature:
@@ -237,7 +245,7 @@ class ControllerTop(wiring.Component):
         for name, hw in self._hw.items():
             if hw.block.latency > 0:
                 valid.setdefault(g.start[name] + hw.block.latency, hw.ready)
-        computes = sample_counters(m, g, self.start)
+        computes, starts = sample_counters(m, g, self.start)
 
         def valid_at(t: int) -> Value:
             if t not in valid:
@@ -261,7 +269,7 @@ class ControllerTop(wiring.Component):
             if hw.enable is not None:
                 m.d.comb += hw.enable.eq(computes[name])
             if hw.begin is not None:  # registered outputs: from the state, before valid[0] (see Graph.ready)
-                m.d.comb += hw.begin.eq(self.start)
+                m.d.comb += hw.begin.eq(self.start if hw.enable is None else self.start & starts[name])
             for e in g.inputs_of(name):
                 port = e.dst.port
                 src = signals[e.src]

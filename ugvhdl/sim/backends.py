@@ -126,12 +126,13 @@ def evaluate(graph: Graph, inputs: Arrays, states: dict[str, Arrays], step: Call
     """Evaluate the graph once (one sample) in the graph's order; returns all signals and the new states.
 
     The registered outputs (read straight from a state register) are known before any block steps, from the
-    state before the sample: a block in a feedback loop reads one before its own block steps (and updates).
+    state before the sample: a block in a feedback loop reads one before its own block steps (and updates);
+    at a lower rate, on the samples its block skips, it is the held output (:meth:`Block.registered_value`).
     """
     signals: Arrays = dict(inputs)
     for text in graph.registered:
         ref = Ref.parse(text)
-        signals[text] = states[ref.block][graph.blocks[ref.block].registered_outputs[ref.port]]
+        signals[text] = graph.blocks[ref.block].registered_value(ref.port, states[ref.block])
     new_states: dict[str, Arrays] = {}
     for name, block in graph.blocks.items():
         ins = {}
