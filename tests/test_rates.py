@@ -403,6 +403,39 @@ def test_a_campaign_holds_a_slow_registered_output_on_verilator():
     assert len(a.splitlines()) == 5 and a == b
 
 
+# --- held outputs wider than 64 bits (issue 22, item 9) -----------------------------------------------------------
+
+WIDE_DESIGN = "tests/data/multirate_wide.yaml"
+
+
+@functools.cache
+def _wide_run(backend: str):
+    g = build_graph(load_design(WIDE_DESIGN))
+    return run_mission(g, backend, time_limit=20 * g.design.sample_period)
+
+
+def test_a_held_output_is_as_wide_as_its_format():
+    """The sixth power of the velocity (s32.16: 192 bits) at 1/2, held on every sample: the held register has
+    the full width, and it holds values far beyond 64 bits."""
+    g = build_graph(load_design(WIDE_DESIGN))
+    assert g.blocks["sixth"].state_formats["held_out"].width == 192
+    rows = _wide_run("fixed").rows
+    held = [r["state_sixth.held_out"] for r in rows]
+    assert max(held) > 2**100
+    assert held == _held({m: rows[m]["in_velocity"] ** 6 for m in range(0, len(rows), 2)}, len(rows))
+
+
+@pytest.mark.parametrize("backend", ["amaranth", "verilator"])
+def test_the_hardware_holds_an_output_wider_than_64_bits(backend):
+    """On e5e9ca5 the bit-true check beside the hardware stopped with an OverflowError; now every column of
+    every sample equals the bit-true model's, the 192-bit held output included."""
+    hw, ref = _wide_run(backend), _wide_run("fixed")
+    assert hw.samples == ref.samples == 20
+    assert _raw_rows(hw) == _raw_rows(ref)
+    assert max(r["state_sixth.held_out"] for r in hw.rows) > 2**100
+    assert hw.summary()["bit_true_check"] == {"samples": 20, "agree": True, "first_divergence": None}
+
+
 def test_the_messages_in_the_format_reference_are_those_given():
     """The warning and errors that docs/design-format.md shows under "Several rates" are word for word (and at
     the places) what tests/data/multirate.yaml with those mistakes gets."""

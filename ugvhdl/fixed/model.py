@@ -26,6 +26,7 @@ __all__ = [
     "overflows",
     "quantize",
     "quantize_constant",
+    "raw_array",
     "resize",
     "shift",
     "sub",
@@ -43,6 +44,12 @@ def _mag_bits(fmt: Format) -> int:
 def _int64_holds(fmt: Format) -> bool:
     """True if an int64 array can store every raw of ``fmt`` (the storage dtype rule)."""
     return fmt.width <= 64 if fmt.signed else fmt.width <= 63
+
+
+def raw_array(values: Any, fmt: Format) -> np.ndarray:
+    """Raw integers of ``fmt`` (Python ints, any sequence) as an array stored by the dtype rule: ``int64`` where
+    it holds every raw of the format, else ``object`` (a value wider than 64 bits from a simulator)."""
+    return np.array(values, dtype=np.int64 if _int64_holds(fmt) else object)
 
 
 def _is_scalar(x: Any) -> bool:

@@ -18,7 +18,7 @@ import numpy as np
 
 from .._backends import BACKEND_NAMES, BACKENDS
 from ..blocks import Events
-from ..fixed import overflows, quantize, quantize_float, resize, to_real
+from ..fixed import overflows, quantize, quantize_float, raw_array, resize, to_real
 from ..ir import Graph, Ref
 
 __all__ = [
@@ -265,25 +265,27 @@ class BitTrueCheck:
             st = blk.fixed_state(n)
             if "_sample" in st:  # a block at a lower rate: which samples of the run it computes on
                 st["_sample"] = np.arange(self.samples, self.samples + n, dtype=np.int64)
+            fmts = blk.state_formats
             for k in self._keys[b]:
                 before = [self._state[b][k]] + [int(r.state[f"{b}.{k}"][0]) for r in pending[:-1]]
-                st[k] = np.array(before, dtype=np.int64)
+                st[k] = raw_array(before, fmts[k])
             states[b] = st
         signals, new = evaluate_fixed(g, raw_in, states, self.events)
         columns = [
-            (f"out_{name}", signals[p.source.source], [r.outputs_raw[name] for r in pending])
+            (f"out_{name}", signals[p.source.source], [r.outputs_raw[name] for r in pending], p.format)
             for name, p in g.design.outputs.items()
         ]
         for b, keys in self._keys.items():
+            fmts = g.blocks[b].state_formats
             for k in keys:
                 hw = [r.state.get(f"{b}.{k}") for r in pending]
                 if hw[0] is not None:
-                    columns.append((f"state_{b}.{k}", new[b][k], hw))
+                    columns.append((f"state_{b}.{k}", new[b][k], hw, fmts[k]))
         if self.divergence is None:
             first = None
-            for col, model, hw in columns:
-                hw_raw = np.array([int(v[0]) for v in hw], dtype=np.int64)
-                bad = np.flatnonzero(np.asarray(model, dtype=np.int64) != hw_raw)
+            for col, model, hw, fmt in columns:
+                hw_raw = raw_array([int(v[0]) for v in hw], fmt)
+                bad = np.flatnonzero(raw_array(model, fmt) != hw_raw)
                 if bad.size and (first is None or bad[0] < first[0]):
                     first = (int(bad[0]), col, int(hw_raw[bad[0]]), int(np.asarray(model)[bad[0]]))
             if first is not None:
