@@ -375,6 +375,9 @@ def test_a_slow_registered_output_holds_what_it_output_last():
         loop.append(v[m] + out)
     assert [r["state_fb.held_out"] for r in rows] == [fb[m] for m in range(n)]
     assert [r["state_loop_seen.d1"] for r in rows] == loop  # on the samples fb skips too
+    floats = _held_run("float").rows  # the float model reads the loop the same way
+    assert [r["state_loop_seen.d1"] for r in floats] == [r["in_velocity"] + r["state_fb.held_out"] for r in floats]
+    assert all(m % 2 == 0 for m in _changes(floats, "state_fb.held_out"))
     assert len({r["state_z.held_out"] for r in rows}) > 5  # the truck moves: the held values change
 
 
