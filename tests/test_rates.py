@@ -393,6 +393,24 @@ def test_the_hardware_holds_a_slow_registered_output(backend):
 
 
 @pytest.mark.slow(minutes=1)
+def test_the_simulated_board_holds_a_slow_registered_output():
+    """The board top behind a pty (its core reset by the restart frame) answers what the bit-true model does."""
+    from ugvhdl.hil import BoardServer, HilBackend, SimulatedBoard
+
+    g = build_graph(load_design(HELD_DESIGN))
+    board = SimulatedBoard(g)
+    try:
+        with BoardServer(board, "pty") as server, HilBackend(g, port=server.port, timeout=1.0) as hil:
+            run = run_mission(g, hil, time_limit=30 * g.design.sample_period)
+    finally:
+        board.close()
+    ref = _held_run("fixed")
+    names = [c for c in ref.rows[0] if c.startswith(("in_", "out_"))] + ["waypoint"]
+    assert run.samples == 30 and [[r[c] for c in names] for r in run.rows] == [[r[c] for c in names] for r in ref.rows]
+    assert run.summary()["bit_true_check"] == {"samples": 30, "agree": True, "first_divergence": None}
+
+
+@pytest.mark.slow(minutes=1)
 def test_a_campaign_holds_a_slow_registered_output_on_verilator():
     """The Verilator batch of a campaign (one instance per uncertain truck) gives the rows of the bit-true
     model: the held outputs are those of the models in every run."""
