@@ -9,6 +9,10 @@ on one thread and on two (``--workers 2``: threads of this process, the models s
 the parallel CORDIC (``--architecture parallel``: the same integers in 28 cycles) on two threads. The machine
 is shared, so the figures per CPU second are given too (user + system time of this process: the campaign runs
 in it). The fixed rows and every Verilator campaign's rows must be identical.
+
+A campaign on Verilator runs the bit-true model beside the hardware on every sample of every run (the check
+``simulate`` makes); ``verilator_unchecked`` is the one-thread campaign without it, so
+``montecarlo_bit_true_check_cost`` is what the check costs: the wall time with it over the time without.
 """
 
 from __future__ import annotations
@@ -25,12 +29,13 @@ from ugvhdl.spec import load_design
 
 DESIGN = Path(__file__).resolve().parent.parent / "designs" / "rc_truck.yaml"
 RUNS = 1000
-#: (name, backend, architecture override, workers)
+#: (name, backend, architecture override, workers, the bit-true check beside the hardware)
 CAMPAIGNS = (
-    ("fixed", "fixed", None, 1),
-    ("verilator", "verilator", None, 1),
-    ("verilator_2_threads", "verilator", None, 2),
-    ("verilator_parallel_2_threads", "verilator", "parallel", 2),
+    ("fixed", "fixed", None, 1, False),
+    ("verilator", "verilator", None, 1, True),
+    ("verilator_unchecked", "verilator", None, 1, False),
+    ("verilator_2_threads", "verilator", None, 2, True),
+    ("verilator_parallel_2_threads", "verilator", "parallel", 2, True),
 )
 
 
@@ -44,15 +49,21 @@ def run() -> dict[str, tuple[float, str]]:
     vary = parse_vary(["M=±20%", "x0=N(0,1)"], d)
     out: dict[str, tuple[float, str]] = {}
     rows = {}
-    for name, backend, arch, workers in CAMPAIGNS:
+    for name, backend, arch, workers, checked in CAMPAIGNS:
         g = build_graph(d, "star", architecture=arch)
         text = None
         if backend == "verilator":
             text = controller_verilog(g, d.name)
             VerilatorBatchBackend(g, 1, verilog=text)  # compile (or find in the cache) before timing
         t0, c0 = time.perf_counter(), _cpu()
-        res = run_campaign(g, backend, RUNS, 0, vary, workers=workers, architecture=arch, verilog=text)
+        VerilatorBatchBackend.hardware = checked  # off: no bit-true model beside it (only to measure its cost)
+        try:
+            res = run_campaign(g, backend, RUNS, 0, vary, workers=workers, architecture=arch, verilog=text)
+        finally:
+            VerilatorBatchBackend.hardware = True
         wall, cpu = time.perf_counter() - t0, _cpu() - c0
+        if backend == "verilator":
+            assert (res.bit_true_check["truck_samples"] > 0) == checked and res.bit_true_check["agree"]
         samples = sum(r.samples for r in res.rows)
         assert len(res.rows) == RUNS and not res.interrupted
         out[f"montecarlo_{name}_truck_samples_per_s"] = (samples / wall, "truck-samples/s")
@@ -64,6 +75,9 @@ def run() -> dict[str, tuple[float, str]]:
         rows[name] = [(r.samples, r.max_xtrack_m, r.waypoints_reached) for r in res.rows]
     for name in rows:
         assert rows[name] == rows["fixed"], f"the fixed and {name} campaigns differ"
+    walls = {k: v for k, (v, _) in out.items() if k.endswith("_wall_s")}
+    cost = walls["montecarlo_verilator_1000_star_wall_s"] / walls["montecarlo_verilator_unchecked_1000_star_wall_s"]
+    out["montecarlo_bit_true_check_cost"] = (cost, "x wall time")
     return out
 
 

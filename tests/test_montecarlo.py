@@ -523,3 +523,88 @@ def test_verilator_threads_and_architectures_give_the_rows_of_fixed():
         res = run_campaign(g, "verilator", 4, 3, vary, time_limit=5.0, workers=2, architecture=arch)
         assert res.pool == "2 threads of this process"
         assert runs_csv(res.rows, list(vary)) == want
+
+
+def _planted_fault(monkeypatch, truck: int, sample: int) -> list[int]:
+    """Flip the low bit of the Verilator batch's steering for one truck in one sample (a fault planted in the
+    hardware's result, as a wrong register would give); returns [the value it had] once it happened."""
+    from ugvhdl.sim.verilated_batch import VerilatorBatchBackend
+
+    compute = VerilatorBatchBackend.compute
+    seen: list[int] = []
+
+    def faulty(self, inputs):
+        res = compute(self, inputs)
+        self._planted = getattr(self, "_planted", -1) + 1
+        if self._planted == sample and self.n > truck:
+            seen.append(int(res.outputs_raw["steering"][truck]))
+            res.outputs_raw["steering"][truck] ^= 1
+        return res
+
+    monkeypatch.setattr(VerilatorBatchBackend, "compute", faulty)
+    return seen
+
+
+def test_montecarlo_on_verilator_stops_where_the_hardware_disagrees_with_the_model(tmp_path, monkeypatch):
+    """A campaign on verilator runs the bit-true model beside the hardware on every sample of every run: a bit
+    flipped in run 2's steering at sample 7 stops it with the run, the sample and the column (exit 4), and
+    what it writes are the runs that finished before, with the check in summary.json."""
+    seen = _planted_fault(monkeypatch, truck=2, sample=7)
+    out = tmp_path / "o"
+    r = CliRunner().invoke(
+        cli,
+        ["montecarlo", str(RC_TRUCK), "-b", "verilator", "--runs", "4", "--seed", "1", "--vary", "M=±20%",
+         "--time-limit", "2", "--no-plots", "-o", str(out)],
+    )  # fmt: skip
+    assert r.exit_code == 4, r.output
+    (hw,) = seen
+    assert r.stderr == (
+        f"error: the verilator hardware and the bit-true model disagree in run 2 from sample 7 on: out_steering is "
+        f"{hw ^ 1} in the hardware and {hw} in the model; the campaign stopped there with 0 of 4 runs written; this "
+        "is a bug in ugvhdl (summary.json records it).\n"
+    )
+    s = json.loads((out / "summary.json").read_text())
+    assert s["bit_true_check"] == {
+        "truck_samples": 4 * 8,  # samples 0-7 of the four runs
+        "agree": False,
+        "first_divergence": {"run": 2, "sample": 7, "column": "out_steering", "hardware": hw ^ 1, "model": hw},
+    }
+    assert (out / "runs.csv").read_text().count("\n") == 1  # no run had finished before sample 7
+
+
+def test_montecarlo_threads_stop_at_a_disagreement_too(tmp_path, monkeypatch):
+    """Two threads (runs 0 and 2 in one batch, 1 and 3 in the other), the fault in the second truck of each:
+    the campaign stops at run 2's or run 3's sample 7, whichever thread finds it first, and says which."""
+    seen = _planted_fault(monkeypatch, truck=1, sample=7)
+    r = CliRunner().invoke(
+        cli,
+        ["montecarlo", str(RC_TRUCK), "-b", "verilator", "--runs", "4", "--seed", "1", "--vary", "M=±20%",
+         "--time-limit", "2", "--workers", "2", "--no-plots", "-o", str(tmp_path / "o")],
+    )  # fmt: skip
+    assert r.exit_code == 4, r.output
+    m = re.fullmatch(
+        r"error: the verilator hardware and the bit-true model disagree in run ([23]) from sample 7 on: out_steering "
+        r"is (-?\d+) in the hardware and (-?\d+) in the model; the campaign stopped there with 0 of 4 runs "
+        r"written; this is a bug in ugvhdl \(summary.json records it\).\n",
+        r.stderr,
+    )
+    assert m is not None, r.stderr
+    assert int(m.group(2)) == int(m.group(3)) ^ 1 and int(m.group(3)) in seen
+
+
+def test_montecarlo_on_verilator_checks_every_sample_of_every_run(tmp_path):
+    out = tmp_path / "o"
+    r = CliRunner().invoke(
+        cli,
+        ["montecarlo", str(RC_TRUCK), "-b", "verilator", "--runs", "3", "--seed", "1", "--time-limit", "2",
+         "--no-plots", "-o", str(out)],
+    )  # fmt: skip
+    assert r.exit_code == 0, r.output
+    s = json.loads((out / "summary.json").read_text())
+    assert s["bit_true_check"] == {"truck_samples": 3 * 20, "agree": True, "first_divergence": None}
+    assert "bit_true_check" not in json.loads(
+        (tmp_path / "f" / "summary.json").read_text()
+        if CliRunner().invoke(cli, ["montecarlo", str(RC_TRUCK), "--runs", "3", "--time-limit", "2", "--no-plots",
+                                    "-o", str(tmp_path / "f")]).exit_code == 0
+        else "{}"
+    )  # fmt: skip

@@ -177,8 +177,9 @@ def _bit_true_verdict(summary: dict, what: str, meaning: str) -> None:
     check = summary.get("bit_true_check")
     if check is not None and not check["agree"]:
         d = check["first_divergence"]
+        where = f" in run {d['run']}" if "run" in d else ""  # a campaign's
         click.echo(
-            f"error: {what} and the bit-true model disagree from sample {d['sample']} on: {d['column']} is "
+            f"error: {what} and the bit-true model disagree{where} from sample {d['sample']} on: {d['column']} is "
             f"{d['hardware']} in the hardware and {d['model']} in the model; {meaning} (summary.json records it).",
             err=True,
         )
@@ -1000,8 +1001,10 @@ def montecarlo(
     OUT/summary.json      runs, completed, success_rate with its 95 % Wilson interval, error percentiles
     OUT/paths.png, OUT/histograms.png, OUT/success_vs_NAME.png
 
-    Run r depends on the seed and r only, so fixed and verilator give identical rows. Ctrl-C writes the runs
-    finished so far (exit code 130; 143 after SIGTERM).
+    Run r depends on the seed and r only, so fixed and verilator give identical rows. On verilator the bit-true
+    model runs beside the hardware on every sample of every run: a disagreement stops the campaign with the
+    run, the sample and the column (exit code 4; the runs finished before it are written). Ctrl-C writes the
+    runs finished so far (exit code 130; 143 after SIGTERM).
     """
     from .montecarlo import merge_vary, parse_vary, run_campaign, write_campaign
     from .sim.verilator import VerilatorError
@@ -1050,11 +1053,14 @@ def montecarlo(
         texts = {k: v.text for k, v in dists.items()}
         s = write_campaign(res, g, tmp, backend, seed, texts, plots=not no_plots)
     lo, hi = s["success_rate_ci95"]
+    rate = "none" if s["success_rate"] is None else f"{s['success_rate']:.3f}"  # no run finished (a mismatch)
     click.echo(
-        f"{label}: {s['completed']}/{s['runs']} runs completed, success rate {s['success_rate']:.3f} "
+        f"{label}: {s['completed']}/{s['runs']} runs completed, success rate {rate} "
         f"(95 % interval {lo:.3f}-{hi:.3f}) in {s['wall_s']:.1f} s ({s['truck_samples_per_s']} truck-samples/s, "
         f"{res.pool}); wrote {folder}"
     )
+    stopped = f"the campaign stopped there with {s['runs']} of {runs} runs written; this is a bug in ugvhdl"
+    _bit_true_verdict(s, f"the {backend} hardware", stopped)
     if res.interrupted:
         click.echo(f"montecarlo: interrupted; {s['runs']} of {runs} runs written.", err=True)
         raise SystemExit(_interrupted_code())

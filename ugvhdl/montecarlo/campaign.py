@@ -178,6 +178,24 @@ class ChunkResult:
     truck_samples: int = 0  # samples simulated, summed over trucks (those of a batch after arrival too)
     xy: np.ndarray | None = None  # with keep_xy: every truck's position per sample (n, samples, 2)
     stopped_at: int | None = None  # the sample at which ``stop_when`` ended the batch
+    #: On simulated hardware: the first sample (of the lowest run) on which it and the bit-true model run
+    #: beside it disagreed; the batch stopped there and ``rows`` are the runs finished before it.
+    mismatch: dict[str, Any] | None = None
+    checked: int = 0  # truck-samples the bit-true model checked on simulated hardware
+
+
+class _Mismatch(Exception):
+    """The simulated hardware and the bit-true model disagreed (in a worker): ``divergence`` says where."""
+
+    def __init__(self, divergence: dict[str, Any]) -> None:
+        super().__init__(divergence)
+        self.divergence = divergence
+
+
+def _in_runs(divergence: dict[str, Any], runs: Sequence[int]) -> dict[str, Any]:
+    """A backend's divergence (its truck in the batch) as the campaign's: the run it was."""
+    d = dict(divergence)
+    return {"run": int(runs[d.pop("truck", 0)]), **d}
 
 
 class _StopBatch(Exception):
@@ -227,7 +245,14 @@ def simulate_runs(
         metrics.compare_with(reference, tolerance)
     last = [time.perf_counter()]
 
+    check = getattr(ctrl, "check", None)  # simulated hardware: the bit-true model beside it, every sample
+
+    def checked() -> int:
+        return check.samples * trucks.n if check is not None else 0
+
     def monitor(*args: Any) -> None:
+        if check is not None and check.divergence is not None:  # before this sample counts for any run
+            raise _Mismatch(check.divergence)
         metrics(*args)
         if cancel is not None and cancel.is_set():
             raise KeyboardInterrupt
@@ -247,16 +272,26 @@ def simulate_runs(
         return ChunkResult(metrics.rows(runs, trucks.drawn, only_done=True), True, metrics.k * trucks.n)
     except _StopBatch:
         stopped_at = metrics.k
+    except _Mismatch as exc:  # keep the runs finished before it: every sample of theirs agreed
+        rows = metrics.rows(runs, trucks.drawn, only_done=True)
+        return ChunkResult(
+            rows, False, metrics.k * trucks.n, mismatch=_in_runs(exc.divergence, runs), checked=checked()
+        )
     else:
         metrics.finish(run)
     rows = metrics.rows(runs, trucks.drawn)
+    mismatch = None
+    if check is not None and check.divergence is not None:  # found after the last sample the monitor saw
+        rows = [r for r in rows if r.samples <= check.divergence["sample"]]  # the runs over before it
+        mismatch = _in_runs(check.divergence, runs)
     try:
         for row in rows:
             if on_run is not None:
                 on_run(row)
     except KeyboardInterrupt:  # every run of the batch has finished: keep them all
         return ChunkResult(rows, True, metrics.k * trucks.n)
-    return ChunkResult(rows, False, metrics.k * trucks.n, metrics.xy_array() if keep_xy else None, stopped_at)
+    xy = metrics.xy_array() if keep_xy else None
+    return ChunkResult(rows, False, metrics.k * trucks.n, xy, stopped_at, mismatch, checked())
 
 
 def _one_by_one(graph, seed, runs, vary, time_limit, on_run) -> ChunkResult:
@@ -266,7 +301,7 @@ def _one_by_one(graph, seed, runs, vary, time_limit, on_run) -> ChunkResult:
     p = graph.design.plant
     verilog = controller_verilog(graph, graph.design.name)
     rows: list[RunRow] = []
-    samples = 0
+    samples = checked = 0
     try:
         for r in runs:
             trucks = sample_trucks(p.params, p.initial, vary, seed, [r])
@@ -277,14 +312,18 @@ def _one_by_one(graph, seed, runs, vary, time_limit, on_run) -> ChunkResult:
             )
             ctrl.model.close()
             metrics.finish(run)
+            samples += metrics.k
+            check = ctrl.check
+            checked += check.samples
+            if check.divergence is not None:  # this run does not stand; the ones before it were checked whole
+                return ChunkResult(rows, False, samples, mismatch=_in_runs(check.divergence, [r]), checked=checked)
             (row,) = metrics.rows([r], trucks.drawn)
             rows.append(row)
-            samples += metrics.k
             if on_run is not None:
                 on_run(row)
     except KeyboardInterrupt:
-        return ChunkResult(rows, True, samples)
-    return ChunkResult(rows, False, samples)
+        return ChunkResult(rows, True, samples, checked=checked)
+    return ChunkResult(rows, False, samples, checked=checked)
 
 
 _WORKER_CACHE: dict[tuple, tuple[Graph, str | None]] = {}
@@ -336,12 +375,14 @@ def _threads(
     verilog: str | None,
     on_run: Callable[[RunRow], None],
     on_progress: Callable[[int, float], None],
+    check: _Check,
 ) -> tuple[str, int, bool]:
     """The verilator batches of a campaign on ``workers`` threads of this process (see :func:`run_campaign`):
     the runs dealt out round-robin, at most :data:`BATCH` trucks per batch. ``on_progress(done, fraction)``
     hears the runs finished in the batches under way and the share of the campaign flown. Returns the pool's
     description, the truck-samples simulated and whether a Ctrl-C interrupted it (the finished runs are kept:
-    the threads are told to stop and hand back theirs)."""
+    the threads are told to stop and hand back theirs). A batch whose hardware disagrees with the bit-true
+    model stops the others too (``check`` hears of it)."""
     from concurrent.futures import FIRST_COMPLETED, ThreadPoolExecutor, wait
 
     parts = max(workers, math.ceil(len(numbers) / BATCH))
@@ -386,7 +427,9 @@ def _threads(
                 if fut.cancelled():
                     continue
                 res = fut.result()
-                interrupted |= res.interrupted
+                interrupted |= res.interrupted and not check.failed
+                if check.add(res):
+                    cancel.set()
                 with lock:
                     under_way.pop(c, None)
                     finished[0] += 1
@@ -399,6 +442,32 @@ def _threads(
     return f"{workers} thread{'s' if workers != 1 else ''} of this process", samples, interrupted
 
 
+class _Check:
+    """The campaign's bit-true check on simulated hardware, summed over its batches: the truck-samples checked
+    and the first divergence (of the lowest run, where batches side by side found several)."""
+
+    def __init__(self) -> None:
+        self.checked = 0
+        self.divergence: dict[str, Any] | None = None
+
+    @property
+    def failed(self) -> bool:
+        return self.divergence is not None
+
+    def add(self, res: ChunkResult) -> bool:
+        """Take a batch's check; true if it found a divergence."""
+        self.checked += res.checked
+        d = res.mismatch
+        if d is not None and (
+            self.divergence is None or (d["run"], d["sample"]) < (self.divergence["run"], self.divergence["sample"])
+        ):
+            self.divergence = d
+        return d is not None
+
+    def report(self) -> dict[str, Any]:
+        return {"truck_samples": self.checked, "agree": self.divergence is None, "first_divergence": self.divergence}
+
+
 @dataclass
 class CampaignResult:
     rows: list[RunRow]
@@ -407,6 +476,9 @@ class CampaignResult:
     truck_samples: int
     interrupted: bool
     pool: str
+    #: On simulated hardware (verilator): the bit-true model's check of every sample of every run, as
+    #: ``simulate``'s ``bit_true_check`` with the run of the first divergence; the campaign stopped there.
+    bit_true_check: dict[str, Any] | None = None
 
 
 def run_campaign(
@@ -442,6 +514,7 @@ def run_campaign(
     failed = [0]
     interrupted = False
     samples = 0
+    check = _Check()
     design = graph.design
     limit = design.time_limit if time_limit is None else time_limit
     max_samples = math.ceil(limit / design.sample_period - 1e-9)
@@ -484,10 +557,10 @@ def run_campaign(
                 verilog=text,
             )
             samples += res.truck_samples
-            if res.interrupted:  # keep this chunk's finished runs (some may have been reported already)
+            if res.interrupted or check.add(res):  # keep this chunk's finished runs (some may have been reported)
                 del rows[before:]
                 rows.extend(res.rows)
-                interrupted = True
+                interrupted = res.interrupted
                 break
     elif backend == "verilator" and scheduler is None:
 
@@ -496,7 +569,7 @@ def run_campaign(
                 progress(len(rows) + under_way, runs, failed[0], eta(fraction))
 
         pool_name, samples, interrupted = _threads(
-            graph, seed, numbers, vary, time_limit, workers, text, on_run, on_progress
+            graph, seed, numbers, vary, time_limit, workers, text, on_run, on_progress, check
         )
     else:
         pool = make_pool(workers, scheduler)
@@ -516,10 +589,16 @@ def run_campaign(
                         samples += res.truck_samples
                         for row in res.rows:
                             on_run(row)
+                        if check.add(res):
+                            pool.cancel()
+                            break
                 except KeyboardInterrupt:
                     pool.cancel()
                     interrupted = True
         except KeyboardInterrupt:
             interrupted = True
     rows.sort(key=lambda r: r.run)
-    return CampaignResult(rows, runs, time.perf_counter() - t0, samples, interrupted, pool_name)
+    hardware = backend == "verilator"
+    return CampaignResult(
+        rows, runs, time.perf_counter() - t0, samples, interrupted, pool_name, check.report() if hardware else None
+    )

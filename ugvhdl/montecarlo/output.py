@@ -94,6 +94,8 @@ def summary(res: CampaignResult, graph: Graph, backend: str, seed: int, vary: di
         "truck_samples_per_s": round(sum(r.samples for r in rows) / res.wall_s) if res.wall_s > 0 else None,
         "pool": res.pool,
     }
+    if res.bit_true_check is not None:  # simulated hardware: the bit-true model checked every sample of every run
+        out["bit_true_check"] = res.bit_true_check
     dt = d.sample_period
     for f in (*FIGURES, "mission_time_s"):
         v = np.array([r.samples * dt if f == "mission_time_s" else getattr(r, f) for r in rows])

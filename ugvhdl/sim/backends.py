@@ -58,7 +58,7 @@ class Backend(ABC):
         self.graph = graph
         self.n = n
         self.events = Events()
-        self.check: BitTrueCheck | None = BitTrueCheck(graph, self.events) if self.hardware else None
+        self.check: BitTrueCheck | None = BitTrueCheck(graph, self.events, n=n) if self.hardware else None
         if vcd is not None and not self.supports_vcd:
             raise ValueError(f"the '{self.name}' backend simulates no hardware, so it cannot write a VCD file.")
         self.vcd = vcd
@@ -223,21 +223,23 @@ class BitTrueCheck:
     Given the hardware's state, the samples are independent, so they are evaluated a chunk at a time as one
     batch (the fixed backend's vectorised path, tested equal to single runs): about 10 µs per sample instead
     of the millisecond of one scalar evaluation, which would cut the Verilator backend's speed tenfold. A
-    hardware backend that reports only part of the state (the board's status) is checked sample by sample,
-    the rest of the state carried by the model.
+    hardware backend that reports only part of the state (the board's status, a campaign's Verilator batch) is
+    checked sample by sample, the rest of the state carried by the model. With ``n`` trucks (a campaign's
+    batch) each sample holds one value per truck, and the first divergence also names its ``truck``.
     """
 
-    def __init__(self, graph: Graph, events: Events, chunk: int = 512) -> None:
+    def __init__(self, graph: Graph, events: Events, chunk: int = 512, n: int = 1) -> None:
         self.graph = graph
         self.events = events
+        self.n = n
         self.samples = 0
-        #: The first sample on which hardware and model differ: sample, column, hardware and model value.
+        #: The first sample on which hardware and model differ: sample, column, hardware and model value (and
+        #: with several trucks, the truck).
         self.divergence: dict[str, int | str] | None = None
-        self._keys = {b: [k for k in blk.fixed_state(1) if not k.startswith("_")] for b, blk in graph.blocks.items()}
+        reset = {b: blk.fixed_state(n) for b, blk in graph.blocks.items()}
+        self._keys = {b: [k for k in st if not k.startswith("_")] for b, st in reset.items()}
         # the state before the next pending sample; first the reset state, which the registers' inits are
-        self._state = {
-            b: {k: int(graph.blocks[b].fixed_state(1)[k][0]) for k in keys} for b, keys in self._keys.items()
-        }
+        self._state = {b: {k: _trucks(reset[b][k], n) for k in keys} for b, keys in self._keys.items()}
         self._chunk = chunk
         self._pending: list[SampleResult] = []
 
@@ -255,18 +257,17 @@ class BitTrueCheck:
         pending, self._pending = self._pending, []
         if not pending:
             return
-        g, n = self.graph, len(pending)
-        raw_in = {
-            name: np.array([int(r.inputs_raw[name][0]) for r in pending], dtype=np.int64) for name in g.design.inputs
-        }
+        g, m, n = self.graph, len(pending), self.n
+        # sample-major: entry s*n + j is truck j in pending sample s
+        raw_in = {name: np.concatenate([_trucks(r.inputs_raw[name], n) for r in pending]) for name in g.design.inputs}
         states = {}
         for b, blk in g.blocks.items():
-            st = blk.fixed_state(n)
+            st = blk.fixed_state(m * n)
             if "_sample" in st:  # a block at a lower rate: which samples of the run it computes on
-                st["_sample"] = np.arange(self.samples, self.samples + n, dtype=np.int64)
+                st["_sample"] = np.repeat(np.arange(self.samples, self.samples + m, dtype=np.int64), n)
             for k in self._keys[b]:
-                before = [self._state[b][k]] + [int(r.state[f"{b}.{k}"][0]) for r in pending[:-1]]
-                st[k] = np.array(before, dtype=np.int64)
+                before = [self._state[b][k]] + [_trucks(r.state[f"{b}.{k}"], n) for r in pending[:-1]]
+                st[k] = np.concatenate(before)
             states[b] = st
         signals, new = evaluate_fixed(g, raw_in, states, self.events)
         columns = [
@@ -281,23 +282,36 @@ class BitTrueCheck:
         if self.divergence is None:
             first = None
             for col, model, hw in columns:
-                hw_raw = np.array([int(v[0]) for v in hw], dtype=np.int64)
-                bad = np.flatnonzero(np.asarray(model, dtype=np.int64) != hw_raw)
-                if bad.size and (first is None or bad[0] < first[0]):
-                    first = (int(bad[0]), col, int(hw_raw[bad[0]]), int(np.asarray(model)[bad[0]]))
+                hw_raw = np.stack([_trucks(v, n) for v in hw])
+                model_raw = np.broadcast_to(np.asarray(model, dtype=np.int64).reshape(-1), (m * n,)).reshape(m, n)
+                bad = np.argwhere(model_raw != hw_raw)  # row-major: the earliest sample, then the lowest truck
+                if len(bad) and (first is None or (bad[0][0], bad[0][1]) < first[:2]):
+                    s, j = int(bad[0][0]), int(bad[0][1])
+                    first = (s, j, col, int(hw_raw[s, j]), int(model_raw[s, j]))
             if first is not None:
-                k, col, hw_v, model_v = first
-                self.divergence = {"sample": self.samples + k, "column": col, "hardware": hw_v, "model": model_v}
+                s, j, col, hw_v, model_v = first
+                self.divergence = {"sample": self.samples + s, "column": col, "hardware": hw_v, "model": model_v}
+                if n > 1:
+                    self.divergence["truck"] = j
         last = pending[-1]
         for b, keys in self._keys.items():
             for k in keys:
                 v = last.state.get(f"{b}.{k}")
-                self._state[b][k] = int(v[0]) if v is not None else int(np.asarray(new[b][k])[-1])
-        self.samples += n
+                self._state[b][k] = _trucks(v if v is not None else np.asarray(new[b][k]).reshape(-1)[-n:], n)
+        self.samples += m
 
     def report(self) -> dict[str, object]:
         """For the summary: how many samples were checked, whether all agreed, and the first that did not."""
         return {"samples": self.samples, "agree": self.divergence is None, "first_divergence": self.divergence}
+
+
+def _trucks(v, n: int) -> np.ndarray:
+    """One sample's value of ``n`` trucks (an array, a tuple, or one value for all) as int64 integers."""
+    a = np.asarray(v)
+    if a.dtype == object:
+        a = np.array([int(x) for x in a.reshape(-1)], dtype=np.int64)
+    a = a.astype(np.int64, copy=False).reshape(-1)
+    return np.broadcast_to(a, (n,)) if a.size == 1 else a.reshape(n)
 
 
 _LOADED: dict[str, type[Backend]] = {}

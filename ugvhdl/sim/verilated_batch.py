@@ -33,6 +33,8 @@ class VerilatorBatchBackend(Backend):
     """The generated Verilog of the controller, one Verilated instance per truck, stepped from C++."""
 
     name = "verilator"
+    #: It reports the outputs and the planner's status only: the model beside it carries the rest of the state.
+    hardware = True
 
     def __init__(
         self,
