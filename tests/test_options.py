@@ -46,6 +46,7 @@ HIL_SIM = ["hil", DESIGN, "--simulate"]
 HIL = ["hil", DESIGN, "--port", "/dev/null"]
 BUILD = ["build", DESIGN, "--no-synth"]
 WORDLENGTH = ["wordlength", DESIGN]
+MONTECARLO = ["montecarlo", DESIGN]
 TIME, BAUD, TIMEOUT = "0<x<=86400", "300<=x<=12000000", "0<x<=60"
 
 
@@ -89,9 +90,16 @@ OPTION_CASES = [
     (WORDLENGTH, "--mult-weight", "nan", nonfinite("nan", "0<=x<=1000000")),
     (WORDLENGTH, "--mult-weight", "-1", outside("-1.0", "0<=x<=1000000")),
     (WORDLENGTH, "--workers", "0", outside("0", "1<=x<=1024")),
+    # numpy allocated 7.28 TiB for this (ArrayMemoryError): the criterion flies the runs as one batch
+    (WORDLENGTH, "--runs", "1000000000000", outside("1000000000000", "1<=x<=10000")),
+    (MONTECARLO, "--runs", "10000001", outside("10000001", "1<=x<=10000000")),
+    (MONTECARLO, "--runs", "0", outside("0", "1<=x<=10000000")),
+    (MONTECARLO, "--workers", "1025", outside("1025", "1<=x<=1024")),
     (WORDLENGTH, "--scheduler", "garbage", not_an_address("garbage")),  # Dask waited 60 s, then a traceback
     (WORDLENGTH, "--scheduler", "tcp://h:99999", not_an_address("tcp://h:99999")),
 ]
+#: How click names an option that has a short form too.
+LABELS = {("montecarlo", "--runs"): "'--runs' / '-n'"}
 
 
 @pytest.mark.parametrize(
@@ -101,8 +109,40 @@ def test_a_bad_number_is_a_usage_error_before_any_work(tmp_path, no_work, comman
     out = tmp_path / "out"
     result = CliRunner().invoke(cli, [*command, option, value, "--out", str(out)])
     assert result.exit_code == 2, result.output
-    assert _error_line(result) == f"Error: Invalid value for '{option}': {message}"
+    label = LABELS.get((command[0], option), f"'{option}'")
+    assert _error_line(result) == f"Error: Invalid value for {label}: {message}"
     assert not out.exists() and list(tmp_path.iterdir()) == []
+
+
+#: Integer options that count nothing: a seed names a random stream, any size is as cheap as another.
+NOT_COUNTS = {"seed"}
+
+
+def test_every_count_option_has_its_bound_from_limits_in_its_help():
+    """Every integer option of every command is bounded above by a constant of ugvhdl.limits, which --help
+    shows: none can ask for work (or memory) without end."""
+    import click
+
+    from ugvhdl import limits
+
+    bounds = {getattr(limits, k) for k in limits.__all__ if isinstance(getattr(limits, k), int)}
+    seen = []
+    for name, command in cli.commands.items():
+        help_text = " ".join(CliRunner().invoke(cli, [name, "--help"]).output.split())
+        for p in command.params:
+            if isinstance(p.type, click.IntRange) and p.name not in NOT_COUNTS:
+                seen.append(f"{name} --{p.name.replace('_', '-')}")
+                assert p.type.max in bounds, (name, p.name, p.type.max)
+                assert f"<=x<={p.type.max}]" in help_text, (name, p.name)
+    assert sorted(seen) == [
+        "build --paths",
+        "hil --retries",
+        "montecarlo --runs",
+        "montecarlo --workers",
+        "wordlength --max-frac",
+        "wordlength --mc-runs",
+        "wordlength --workers",
+    ]
 
 
 def test_help_states_the_ranges():

@@ -18,6 +18,7 @@ from . import limits
 
 __all__ = [
     "BAUD",
+    "CAMPAIGN_RUNS",
     "MARGIN",
     "MAX_FRAC",
     "MULT_WEIGHT",
@@ -28,6 +29,7 @@ __all__ = [
     "TIMEOUT",
     "TIME_LIMIT",
     "TOLERANCE",
+    "WORDLENGTH_RUNS",
     "WORKERS",
     "Real",
 ]
@@ -60,7 +62,7 @@ TIMEOUT = Real(0, limits.MAX_TIMEOUT_S, min_open=True)
 #: Resends of one HIL frame.
 RETRIES = click.IntRange(0, limits.MAX_RETRIES)
 #: Worst timing paths in a build report.
-PATHS = click.IntRange(0, 1000)
+PATHS = click.IntRange(0, limits.MAX_PATHS)
 #: Largest distance (m) of a word-length candidate's path from the float path.
 TOLERANCE = Real(0, 1000, min_open=True)
 #: Integer-bit headroom of the word-length search: the format holds this many times the float range.
@@ -88,7 +90,10 @@ class Address(click.ParamType):
 #: Address of a Dask scheduler.
 SCHEDULER = Address()
 #: Local worker processes of the word-length sweep (the pool also refuses more than the machine's cores).
-WORKERS = click.IntRange(1, 1024)
+WORKERS = click.IntRange(1, limits.MAX_WORKERS)
+#: Runs of a Monte Carlo campaign, and per mission of the word-length search's campaign criterion.
+CAMPAIGN_RUNS = click.IntRange(1, limits.MAX_CAMPAIGN_RUNS)
+WORDLENGTH_RUNS = click.IntRange(1, limits.MAX_WORDLENGTH_RUNS)
 
 
 class OutFolder(click.Path):

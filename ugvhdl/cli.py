@@ -806,7 +806,7 @@ def _echo_open_board(folder: Path, b: dict) -> None:
 @click.option(
     "--runs",
     "mc_runs",
-    type=click.IntRange(min=1),
+    type=opt.WORDLENGTH_RUNS,
     help="Judge candidates by a Monte Carlo campaign instead: this many runs per mission with the design's sensors "
     "and uncertainty on the fixed backend, each to complete within TOLERANCE of its float twin.",
 )
@@ -934,9 +934,7 @@ def wordlength(
 @cli.command()
 @click.argument("design", type=click.Path(dir_okay=False))
 @click.option("--mission", "-m", help="Mission to fly (default: the design's first).")
-@click.option(
-    "--runs", "-n", type=click.IntRange(1, 10_000_000), default=100, show_default=True, help="Missions to fly."
-)
+@click.option("--runs", "-n", type=opt.CAMPAIGN_RUNS, default=100, show_default=True, help="Missions to fly.")
 @click.option("--seed", type=click.IntRange(min=0), default=0, show_default=True, help="Seed of every random draw.")
 @click.option(
     "--backend",

@@ -11,14 +11,18 @@ from __future__ import annotations
 __all__ = [
     "ARCHITECTURES",
     "MAX_BAUD",
+    "MAX_CAMPAIGN_RUNS",
     "MAX_CLOCK_HZ",
     "MAX_CYCLES_PER_SAMPLE",
     "MAX_FORMAT_WIDTH",
     "MAX_INPUT_BYTES",
+    "MAX_PATHS",
     "MAX_RETRIES",
     "MAX_SAMPLE_PERIOD_S",
     "MAX_TIMEOUT_S",
     "MAX_TIME_LIMIT_S",
+    "MAX_WORDLENGTH_RUNS",
+    "MAX_WORKERS",
     "MIN_BAUD",
     "MIN_CLOCK_HZ",
 ]
@@ -44,6 +48,20 @@ MAX_RETRIES = 1000
 MAX_FORMAT_WIDTH = 64
 #: Largest input file (design, pin file) that ugvhdl reads; the real ones are a few kB.
 MAX_INPUT_BYTES = 10_000_000
+
+# --- counts on the command line: each bounds the work (and memory) one option can ask for ----------------
+#: Runs of one Monte Carlo campaign (``montecarlo --runs``). Its rows stream to disk, so memory does not bound
+#: it; time does: ten million runs of the thesis' star mission are about a day on one core of the fixed model.
+MAX_CAMPAIGN_RUNS = 10_000_000
+#: Runs per mission of the word-length search's Monte Carlo criterion (``wordlength --runs``): every candidate
+#: flies them as one numpy batch keeping every run's path (16 bytes per truck and sample, about 0.6 GB for ten
+#: thousand runs of the thesis' 4000-sample missions), beside the float twins' paths.
+MAX_WORDLENGTH_RUNS = 10_000
+#: Local workers of a campaign or of the word-length sweep (processes or threads); the pool also refuses more
+#: than the machine's cores where it starts processes.
+MAX_WORKERS = 1024
+#: Worst timing paths a build report lists (``build --paths``).
+MAX_PATHS = 1000
 
 #: The values of ``architecture:`` (a design's, a block's, ``build --architecture``): the hardware form of
 #: blocks that have several. Here, beside the limits, because the CLI checks it without loading a design.
