@@ -608,3 +608,61 @@ def test_montecarlo_on_verilator_checks_every_sample_of_every_run(tmp_path):
                                     "-o", str(tmp_path / "f")]).exit_code == 0
         else "{}"
     )  # fmt: skip
+
+
+HUGE = """sensors:
+  heading: {noise: 1.0e+308}
+  x: {bias: -1.0e+308, resolution: 300}
+
+plant:"""
+
+
+def test_a_sensor_error_larger_than_its_inputs_format_is_refused_at_its_value():
+    """noise 1e308 passed check, then simulate failed with 'Cannot quantise nan' and montecarlo printed Usage."""
+    ln = _line(HUGE, "  heading: {noise: 1.0e+308}"), _line(HUGE, "  x: {bias: -1.0e+308, resolution: 300}")
+    assert _errors(HUGE) == [
+        f"mc.yaml:{ln[0]}:20: error: 'sensors.heading.noise' must be at most 65536 rad, the full range of the "
+        "input's format 'angle' (s32.16) (a reading off by more cannot fit it), not 1e+308 rad.",
+        f"mc.yaml:{ln[1]}:13: error: 'sensors.x.bias' must be within ±255.938, the full range of the input's format "
+        "'position' (s12.4) (a reading off by more cannot fit it), not -1e+308.",
+        f"mc.yaml:{ln[1]}:36: error: 'sensors.x.resolution' must be at most 255.938, the full range of the input's "
+        "format 'position' (s12.4) (a reading off by more cannot fit it), not 300.",
+    ]
+    # at the bound itself: a reading can still be far off, but it is a number the gateway saturates
+    _design("sensors:\n  x: {noise: 255.9375, bias: -255.9375, resolution: 255.9375}\n\nplant:")
+
+
+@pytest.mark.parametrize("command", ["simulate", "montecarlo", "check"])
+def test_a_sensor_error_of_1e308_stops_every_command_at_its_line(tmp_path, command):
+    design = tmp_path / "mc.yaml"
+    design.write_text(BASE.replace("\nplant:", "\n" + HUGE, 1))
+    args = [command, str(design)] + ([] if command == "check" else ["-b", "fixed", "-o", str(tmp_path / "o")])
+    r = CliRunner().invoke(cli, args)
+    assert r.exit_code == 1, r.output
+    assert "Usage:" not in r.output and (r.exception is None or isinstance(r.exception, SystemExit))
+    assert r.stderr.splitlines()[0].startswith(f"{design}:{_line(HUGE, '  heading: {noise: 1.0e+308}')}:20: error:")
+    assert r.stderr.splitlines()[-1] == "3 errors found."
+    assert not (tmp_path / "o").exists()
+
+
+def test_a_reading_out_of_float64_ends_its_run_as_diverged_not_with_a_traceback():
+    """A library user can still hand the loop a sensor the checker refuses: a reading that is no finite number
+    (noise 1e308 draws inf once |z| > 1.8, the wrapped heading NaN) ends that truck's run as diverged in that
+    sample, and the others fly on."""
+    import dataclasses
+
+    huge = {"heading": SensorSpec("heading", noise=1e308)}
+    g = build_graph(dataclasses.replace(load_design(RC_TRUCK), sensors=huge), "star")
+
+    def first_lost(run: int) -> int | None:
+        bank = SensorBank(huge, 2, [run])
+        with np.errstate(over="ignore", invalid="ignore"):
+            lost = [not np.isfinite(bank.apply(k, {"heading": np.zeros(1)})["heading"][0]) for k in range(10)]
+        return lost.index(True) if any(lost) else None
+
+    want = [first_lost(r) for r in range(8)]
+    assert want[0] is not None and None in want  # some runs lose a reading within the 10 samples, some do not
+    run = run_mission(g, "fixed", time_limit=1.0, seed=2)
+    assert (run.diverged_s, run.samples, run.summary()["completed"]) == (round(want[0] * 0.1, 9), want[0], False)
+    rows = simulate_runs(g, "fixed", 2, range(8), {}, time_limit=1.0).rows
+    assert [(r.diverged, r.samples) for r in rows] == [(k is not None, 10 if k is None else k + 1) for k in want]

@@ -333,3 +333,17 @@ def test_a_pin_file_that_is_not_utf8(tmp_path):
     with pytest.raises(boards.BoardError) as info:
         boards.load_pin_file(p)
     assert info.value.message == f"The ugv_autopilot pin file '{p}' is not UTF-8 text."
+
+
+def test_montecarlo_refuses_more_worker_processes_than_cores_before_any_work(tmp_path, no_work):
+    """Checked before the design is loaded; it used to be found inside the campaign, where every ValueError
+    (a NaN reading among them) was then reported as this usage error."""
+    cores = os.cpu_count() or 1
+    out = tmp_path / "out"
+    result = CliRunner().invoke(cli, [*MONTECARLO, "--workers", str(cores + 1), "--out", str(out)])
+    assert result.exit_code == 2, result.output
+    assert _error_line(result) == (
+        f"Error: Invalid value for --workers: this machine has {cores} cores; more local workers than that only "
+        "slow the sweep down (use --scheduler for a cluster)."
+    )
+    assert not out.exists()

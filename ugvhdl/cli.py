@@ -1006,7 +1006,13 @@ def montecarlo(
     """
     from .montecarlo import merge_vary, parse_vary, run_campaign, write_campaign
     from .sim.verilator import VerilatorError
+    from .wordlength.pool import check_local_workers
 
+    if backend != "verilator" and scheduler is None:  # worker processes (verilator's are threads)
+        try:
+            check_local_workers(workers)
+        except ValueError as exc:
+            raise click.BadParameter(str(exc), param_hint="--workers") from None
     d = _load(design)
     g = _graph(d, mission, architecture=architecture)
     try:
@@ -1039,8 +1045,6 @@ def montecarlo(
             res = None
         except VerilatorError as exc:
             raise click.ClickException(f"the Verilog could not be compiled or run: {exc}") from None
-        except ValueError as exc:  # too many workers
-            raise click.UsageError(str(exc)) from None
         except OSError as exc:
             raise click.ClickException(f"cannot reach the Dask scheduler {scheduler}: {exc}") from None
         finally:

@@ -19,6 +19,7 @@ __all__ = [
     "MAX_PATHS",
     "MAX_RETRIES",
     "MAX_SAMPLE_PERIOD_S",
+    "MAX_SENSOR_ERROR_SPAN",
     "MAX_TIMEOUT_S",
     "MAX_TIME_LIMIT_S",
     "MAX_WORDLENGTH_RUNS",
@@ -62,6 +63,12 @@ MAX_WORDLENGTH_RUNS = 10_000
 MAX_WORKERS = 1024
 #: Worst timing paths a build report lists (``build --paths``).
 MAX_PATHS = 1000
+
+# --- sensors -------------------------------------------------------------------------------------------------
+#: Largest noise σ, bias or resolution of a sensor (``sensors:``), as a share of the full range (max − min) of
+#: its input's format: a reading off by more than the whole format cannot fit it, and one of 1e308 leaves
+#: float64 before it reaches the gateway.
+MAX_SENSOR_ERROR_SPAN = 1.0
 
 #: The values of ``architecture:`` (a design's, a block's, ``build --architecture``): the hardware form of
 #: blocks that have several. Here, beside the limits, because the CLI checks it without loading a design.

@@ -4,7 +4,8 @@ Each sample the plant senses the signals the design reads (by name, :mod:`ugvhdl
 the heading is wrapped to (-π, π], as a compass gives it), the design's sensors act on them, the controller
 computes, and its outputs are held over the sample period while the plant advances exactly (zero-order hold).
 The loop stops when every truck has reached its last waypoint or diverged, or when the time limit has passed.
-A truck *diverges* when an unstable loop runs its state or its controller's outputs out of float64: that truck
+A truck *diverges* when an unstable loop runs its state or its controller's outputs out of float64, or a sensed
+reading is no finite number (a sensor error near float64's limit, which the design checker refuses): that truck
 stops there (its state, waypoint and arrival are frozen, and it has not arrived unless it had before), and the
 other trucks of the batch drive on, so one absurd sampled truck does not end a Monte Carlo batch. A single truck
 thus ends its run where it diverged (``diverged_at_s``).
@@ -97,6 +98,15 @@ class MissionRun:
         }
 
 
+def _lost_readings(sensed: Arrays, names: tuple[str, ...], n: int) -> np.ndarray | None:
+    """Which trucks have a reading that is not a finite number, or None if all are (the common case, tested
+    with scalars for one truck: the loop around a fast simulator must stay cheap)."""
+    if n == 1 and all(math.isfinite(float(sensed[s][0])) for s in names):
+        return None
+    lost = ~np.logical_and.reduce([np.isfinite(np.asarray(sensed[s], dtype=float)) for s in names])
+    return lost if lost.any() else None
+
+
 def run_mission(
     graph: Graph,
     backend: str | Backend,
@@ -156,6 +166,12 @@ def run_mission(
         sensed = plant.sense(state, sensed_names)
         if sensors is not None:
             sensed = sensors.apply(k, sensed)
+        lost = _lost_readings(sensed, sensed_names, n)
+        if lost is not None:  # a reading out of float64 (a sensor error near 1e308): no gateway can take it
+            diverge(lost, k * dt)
+            sensed = {s: np.where(lost, 0.0, np.asarray(sensed[s], dtype=float)) for s in sensed_names}
+            if (arrived | dead).all():
+                return None
         for flag, signal in flags.items():
             fresh = sensors.fresh.get(signal) if sensors is not None else None
             sensed[flag] = fresh.astype(float) if fresh is not None else np.ones(n)

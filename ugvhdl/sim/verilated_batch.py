@@ -50,7 +50,7 @@ class VerilatorBatchBackend(Backend):
         text = verilog if verilog is not None else controller_verilog(graph, top)
         ports = [Port(nm, w, d, s) for nm, w, d, s in controller_ports(graph)]
         if any(p.width > 64 for p in ports):
-            raise ValueError("the batch Verilator backend needs ports of at most 64 bits.")
+            raise VerilatorError("the batch Verilator backend needs ports of at most 64 bits.")
         model = compile_model(
             text, top, ports, progress=progress, extra_cpp=harness_template("batch.cpp"), optimize=_OPTIMIZE
         )

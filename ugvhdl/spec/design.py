@@ -885,7 +885,9 @@ def parse_design(root: Node, path: str, text: str = "") -> Design:
 
     sensors_node, uncertainty_node = section("sensors"), section("uncertainty")
     sensors = (
-        check_sensors(sensors_node, ctx, read, top.get("sample_period"), model) if sensors_node is not None else {}
+        check_sensors(sensors_node, ctx, read, top.get("sample_period"), model, inputs)
+        if sensors_node is not None
+        else {}
     )
     uncertainty = check_uncertainty(uncertainty_node, ctx, plant, inputs) if uncertainty_node is not None else {}
     ctx.errors = [e for e in ctx.errors if e.loc not in expansion.repeated] + expansion.errors

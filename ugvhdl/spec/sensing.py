@@ -23,6 +23,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Any
 
+from .. import limits
 from ..errors import Location
 from ._yaml import Node
 from .schema import INVALID, Context, Number, Record, describe, did_you_mean, one_of
@@ -90,10 +91,16 @@ def _sensor_fields(angle: bool) -> dict[str, Number]:
 
 
 def check_sensors(
-    node: Node, ctx: Context, inputs: tuple[str, ...], sample_period: Any, plant: Any = None
+    node: Node,
+    ctx: Context,
+    inputs: tuple[str, ...],
+    sample_period: Any,
+    plant: Any = None,
+    ports: dict[str, Any] | None = None,
 ) -> dict[str, SensorSpec]:
     """The sensors of ``node`` (the value of ``sensors:``), reporting every mistake at its place; ``inputs`` are
-    the sensed signals the design reads, ``plant`` the plant class (its angles take ``deg``)."""
+    the sensed signals the design reads, ``plant`` the plant class (its angles take ``deg``), ``ports`` the
+    checked input gateways (a sensor's errors must fit their formats)."""
     angles = {s.name for s in plant.SENSED if s.angle} if plant is not None else {"heading"}
     sensed = plant.sensed_names() if plant is not None else inputs
     if not isinstance(node.value, dict):
@@ -131,6 +138,9 @@ def check_sensors(
         )
         if v is INVALID:
             continue
+        port = (ports or {}).get(name)
+        if port is not None and not _errors_fit(name, v, snode, port, name in angles, ctx):
+            continue
         every = 1
         rate = v["rate"]
         if rate is not None and isinstance(sample_period, float):
@@ -147,6 +157,31 @@ def check_sensors(
     return out
 
 
+def _errors_fit(name: str, v: dict[str, Any], snode: Node, port: Any, angle: bool, ctx: Context) -> bool:
+    """Whether the sensor's noise, bias and resolution are within the full range of its input's format
+    (:data:`ugvhdl.limits.MAX_SENSOR_ERROR_SPAN` of it); each one that is not is reported at its value."""
+    fmt = port.format
+    bound = limits.MAX_SENSOR_ERROR_SPAN * (fmt.max_real - fmt.min_real)
+    unit = " rad" if angle else ""
+    ok = True
+    for key in ("noise", "bias", "resolution"):
+        if abs(v[key]) > bound:
+            within = f"within ±{bound:g}{unit}" if key == "bias" else f"at most {bound:g}{unit}"
+            ctx.error(
+                f"'sensors.{name}.{key}' must be {within}, the full range of the input's format "
+                f"{_format_name(port)} (a reading off by more cannot fit it), not {v[key]:g}{unit}.",
+                snode.value[key].loc,
+            )
+            ok = False
+    return ok
+
+
+def _format_name(port: Any) -> str:
+    """An input's format for a message: its name in ``formats:`` with what it is, or the format itself."""
+    fmt, text = port.format, port.format_text
+    return f"'{text}' ({fmt})" if text and text != str(fmt) else str(fmt)
+
+
 def _hint(name: str, options: tuple[str, ...], noun: str) -> str:
     hint = did_you_mean(name, list(options))
     return hint if hint != "." else f"; the {noun} are {one_of(options, word='and')}."
@@ -159,8 +194,7 @@ def sensed_ranges(inputs: dict[str, Any]) -> dict[str, tuple[str, float, float]]
     for state in ("x", "y", "velocity"):
         port = inputs.get(state)
         if port is not None:
-            fmt, text = port.format, port.format_text
-            out[state] = (f"'{text}' ({fmt})" if text and text != str(fmt) else str(fmt), fmt.min_real, fmt.max_real)
+            out[state] = (_format_name(port), port.format.min_real, port.format.max_real)
     return out
 
 

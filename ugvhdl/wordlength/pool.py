@@ -16,7 +16,7 @@ from abc import ABC, abstractmethod
 from collections.abc import Callable, Iterator, Sequence
 from typing import Any
 
-__all__ = ["DEFAULT_WORKERS", "DaskPool", "LocalPool", "Pool", "SerialPool", "make_pool"]
+__all__ = ["DEFAULT_WORKERS", "DaskPool", "LocalPool", "Pool", "SerialPool", "check_local_workers", "make_pool"]
 
 DEFAULT_WORKERS = 2
 MAX_LOCAL_WORKERS = os.cpu_count() or 1
@@ -127,13 +127,18 @@ class DaskPool(Pool):
         return f"Dask scheduler {self.client.scheduler.address} ({self.workers} workers)"
 
 
-def make_pool(workers: int = DEFAULT_WORKERS, scheduler: str | None = None) -> Pool:
-    """A Dask pool for ``scheduler``, else local processes (``workers`` of them; 1: in this process)."""
-    if scheduler:
-        return DaskPool(scheduler)
+def check_local_workers(workers: int) -> None:
+    """Refuse more local worker processes than cores (ValueError), before anything starts."""
     if workers > MAX_LOCAL_WORKERS:
         raise ValueError(
             f"this machine has {MAX_LOCAL_WORKERS} cores; more local workers than that only slow the sweep down "
             "(use --scheduler for a cluster)."
         )
+
+
+def make_pool(workers: int = DEFAULT_WORKERS, scheduler: str | None = None) -> Pool:
+    """A Dask pool for ``scheduler``, else local processes (``workers`` of them; 1: in this process)."""
+    if scheduler:
+        return DaskPool(scheduler)
+    check_local_workers(workers)
     return SerialPool() if workers <= 1 else LocalPool(workers)
