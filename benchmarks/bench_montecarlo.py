@@ -12,7 +12,8 @@ in it). The fixed rows and every Verilator campaign's rows must be identical.
 
 A campaign on Verilator runs the bit-true model beside the hardware on every sample of every run (the check
 ``simulate`` makes); ``verilator_unchecked`` is the one-thread campaign without it, so
-``montecarlo_bit_true_check_cost`` is what the check costs: the wall time with it over the time without.
+``montecarlo_bit_true_check_cpu_cost`` is what the check costs: the CPU seconds with it over those without
+(the wall-time ratio is given too, but on a shared machine it measures the neighbours as much).
 """
 
 from __future__ import annotations
@@ -49,6 +50,7 @@ def run() -> dict[str, tuple[float, str]]:
     vary = parse_vary(["M=±20%", "x0=N(0,1)"], d)
     out: dict[str, tuple[float, str]] = {}
     rows = {}
+    cpus: dict[str, tuple[float, float]] = {}  # name -> (wall, CPU seconds)
     for name, backend, arch, workers, checked in CAMPAIGNS:
         g = build_graph(d, "star", architecture=arch)
         text = None
@@ -62,6 +64,7 @@ def run() -> dict[str, tuple[float, str]]:
         finally:
             VerilatorBatchBackend.hardware = True
         wall, cpu = time.perf_counter() - t0, _cpu() - c0
+        cpus[name] = (wall, cpu)
         if backend == "verilator":
             assert (res.bit_true_check["truck_samples"] > 0) == checked and res.bit_true_check["agree"]
         samples = sum(r.samples for r in res.rows)
@@ -75,9 +78,9 @@ def run() -> dict[str, tuple[float, str]]:
         rows[name] = [(r.samples, r.max_xtrack_m, r.waypoints_reached) for r in res.rows]
     for name in rows:
         assert rows[name] == rows["fixed"], f"the fixed and {name} campaigns differ"
-    walls = {k: v for k, (v, _) in out.items() if k.endswith("_wall_s")}
-    cost = walls["montecarlo_verilator_1000_star_wall_s"] / walls["montecarlo_verilator_unchecked_1000_star_wall_s"]
-    out["montecarlo_bit_true_check_cost"] = (cost, "x wall time")
+    checked, unchecked = cpus["verilator"], cpus["verilator_unchecked"]
+    out["montecarlo_bit_true_check_cpu_cost"] = (checked[1] / unchecked[1], "x CPU time")
+    out["montecarlo_bit_true_check_wall_cost"] = (checked[0] / unchecked[0], "x wall time")
     return out
 
 
