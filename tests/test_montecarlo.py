@@ -7,7 +7,10 @@ import csv
 import io
 import json
 import math
+import os
 import re
+import subprocess
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -18,6 +21,7 @@ from ugvhdl.cli import cli
 from ugvhdl.errors import DesignErrors
 from ugvhdl.ir import build_graph
 from ugvhdl.montecarlo import parse_vary, run_campaign, runs_csv, simulate_runs, wilson
+from ugvhdl.montecarlo.table import RunTable
 from ugvhdl.plant import RCTruck, TruckParams, TruckState
 from ugvhdl.plant.uncertainty import parse_distribution, sample_trucks
 from ugvhdl.sim import run_mission
@@ -376,7 +380,7 @@ def test_montecarlo_command_interrupted(tmp_path, monkeypatch):
     design.write_text(BASE.replace("\nplant:", "\n" + SENSED, 1))
 
     def interrupted(*a, **k):
-        return mc.CampaignResult(part.rows, 10, 1.0, 40, True, "this process")
+        return mc.CampaignResult(RunTable.of(part.rows, 10), 10, 1.0, 40, True, "this process")
 
     monkeypatch.setattr(mc, "run_campaign", interrupted)
     r = CliRunner().invoke(cli, ["montecarlo", str(design), "--runs", "10", "-o", str(tmp_path / "o"), "--no-plots"])
@@ -666,3 +670,54 @@ def test_a_reading_out_of_float64_ends_its_run_as_diverged_not_with_a_traceback(
     assert (run.diverged_s, run.samples, run.summary()["completed"]) == (round(want[0] * 0.1, 9), want[0], False)
     rows = simulate_runs(g, "fixed", 2, range(8), {}, time_limit=1.0).rows
     assert [(r.diverged, r.samples) for r in rows] == [(k is not None, 10 if k is None else k + 1) for k in want]
+
+
+_PEAK_RSS = """
+import resource, sys
+from ugvhdl.cli import cli
+try:
+    cli(["montecarlo", "designs/rc_truck.yaml", "--runs", sys.argv[1], "--time-limit", "0.1", "--no-plots",
+         "-o", sys.argv[2]], standalone_mode=False)
+finally:
+    print(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss)
+"""
+
+
+def _peak_rss_mb(runs: int, out: Path) -> float:
+    """The peak resident memory (MB) of ``montecarlo --runs RUNS`` of one-sample runs, in a process of its own."""
+    root = Path(__file__).resolve().parent.parent
+    env = {**os.environ, "PYTHONPATH": str(root)}
+    r = subprocess.run(
+        [sys.executable, "-c", _PEAK_RSS, str(runs), str(out)], cwd=root, env=env, capture_output=True, text=True
+    )
+    assert r.returncode == 0, r.stderr
+    return int(r.stdout.split()[-1]) / 1024  # ru_maxrss is in kB on Linux
+
+
+@pytest.mark.slow(minutes=2)  # measured: 10^6 one-sample runs in 90 s on a loaded 2-core machine
+def test_montecarlo_memory_stays_flat_for_any_run_count(tmp_path):
+    """The rows stream to disk and the summary is read back a column at a time: 10^6 runs take no more memory
+    than 10^4 (each run took 0.7 kB more: 930 MB after 482 000 runs), and every row is written."""
+    small = _peak_rss_mb(10_000, tmp_path / "small")
+    large = _peak_rss_mb(1_000_000, tmp_path / "large")
+    assert abs(large - small) < 50, (small, large)
+    with (tmp_path / "large" / "runs.csv").open() as f:
+        assert sum(1 for _ in f) == 1_000_001
+    assert json.loads((tmp_path / "large" / "summary.json").read_text())["runs"] == 1_000_000
+
+
+def test_run_table_keeps_each_run_once_in_run_order_and_leaves_no_file(tmp_path):
+    """Rows come back in any order (threads deal runs round-robin) and a batch's may come twice (Ctrl-C while
+    they were reported): the table stores each run once at its place, in a file without a name."""
+    g = build_graph(_design(SENSED), "star")
+    vary = g.design.uncertainty
+    rows = simulate_runs(g, "fixed", 4, range(6), vary, time_limit=2.0).rows
+    table = RunTable(7, list(vary), tmp_path)
+    table.add([rows[5], rows[1], rows[3]])
+    table.add([rows[0], rows[1], rows[4], rows[2]])
+    assert list(tmp_path.iterdir()) == []
+    assert len(table) == 6
+    assert runs_csv(table.rows(), list(vary)) == runs_csv(rows, list(vary))
+    assert table.column("drawn_M").tolist() == [r.drawn["M"] for r in rows]
+    assert [r.path.tolist() for r in table.rows()] == [r.path.tolist() for r in rows]
+    table.close()

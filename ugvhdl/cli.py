@@ -1040,6 +1040,7 @@ def montecarlo(
                 scheduler=scheduler,
                 progress=progress,
                 architecture=architecture,
+                spool=tmp,  # the rows wait on disk, in a file without a name that goes with the folder
             )
         except KeyboardInterrupt:  # before the flying started (while compiling, say)
             res = None
@@ -1049,11 +1050,12 @@ def montecarlo(
             raise click.ClickException(f"cannot reach the Dask scheduler {scheduler}: {exc}") from None
         finally:
             status.close()
-        if res is None or (res.interrupted and not res.rows):
+        if res is None or (res.interrupted and not len(res.table)):
             click.echo("montecarlo: interrupted before any run finished; nothing written.", err=True)
             raise SystemExit(_interrupted_code())
         texts = {k: v.text for k, v in dists.items()}
         s = write_campaign(res, g, tmp, backend, seed, texts, plots=not no_plots)
+        res.table.close()
     lo, hi = s["success_rate_ci95"]
     rate = "none" if s["success_rate"] is None else f"{s['success_rate']:.3f}"  # no run finished (a mismatch)
     click.echo(

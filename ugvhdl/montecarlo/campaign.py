@@ -18,14 +18,16 @@ import threading
 import time
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from ..ir import Graph
-from ..plant.uncertainty import Distribution, TruckSample, sample_trucks
+from ..plant.uncertainty import Distribution, TruckSample, sample_trucks, varied_names
 from ..sim.loop import MissionRun, run_mission
 from ..sim.path import cross_track, waypoint_distance
+from .table import RunTable
 
 __all__ = ["CampaignResult", "Metrics", "RunRow", "run_campaign", "simulate_runs"]
 
@@ -368,7 +370,7 @@ def _chunk_job(
 def _threads(
     graph: Graph,
     seed: int,
-    numbers: list[int],
+    numbers: Sequence[int],
     vary: Mapping[str, Distribution],
     time_limit: float | None,
     workers: int,
@@ -470,7 +472,7 @@ class _Check:
 
 @dataclass
 class CampaignResult:
-    rows: list[RunRow]
+    table: RunTable  # the finished runs, on disk
     runs_requested: int
     wall_s: float
     truck_samples: int
@@ -479,6 +481,12 @@ class CampaignResult:
     #: On simulated hardware (verilator): the bit-true model's check of every sample of every run, as
     #: ``simulate``'s ``bit_true_check`` with the run of the first divergence; the campaign stopped there.
     bit_true_check: dict[str, Any] | None = None
+
+    @property
+    def rows(self) -> list[RunRow]:
+        """Every finished run in run order, read back into memory (a library caller's small campaign; the
+        command line streams ``table`` instead)."""
+        return self.table.rows()
 
 
 def run_campaign(
@@ -494,8 +502,12 @@ def run_campaign(
     progress: Callable[[int, int, int, float], None] | None = None,
     architecture: str | None = None,
     verilog: str | None = None,
+    spool: Path | None = None,
 ) -> CampaignResult:
     """Run ``runs`` missions; ``progress(done, total, failed, eta_s)`` is called now and then.
+
+    The rows go to a :class:`RunTable` on disk as they finish (an unnamed file in ``spool``, else the system's
+    temporary folder), so memory does not grow with ``runs``.
 
     ``architecture`` is the override ``graph`` was built with (``build_graph(..., architecture=)``), if any:
     worker processes rebuild the graph from the design and need it to build the same hardware. ``verilog`` is
@@ -509,8 +521,9 @@ def run_campaign(
     from ..wordlength.pool import make_pool
 
     t0 = time.perf_counter()
-    numbers = list(range(runs))
-    rows: list[RunRow] = []
+    numbers = range(runs)  # not a list: ten million ints are 300 MB
+    table = RunTable(runs, [n for n in varied_names() if n in vary], spool)
+    finished = [0]  # rows reported (a row of an interrupted batch may come twice; the table keeps one)
     failed = [0]
     interrupted = False
     samples = 0
@@ -524,10 +537,11 @@ def run_campaign(
         return el * (1 - done_fraction) / done_fraction if done_fraction > 0 else math.nan
 
     def on_run(row: RunRow) -> None:
-        rows.append(row)
+        table.add((row,))
+        finished[0] += 1
         failed[0] += not row.completed
         if progress is not None:
-            progress(len(rows), runs, failed[0], eta(len(rows) / runs))
+            progress(finished[0], runs, failed[0], eta(finished[0] / runs))
 
     text = verilog
     if backend == "verilator" and text is None:  # one Verilog text for every batch and every worker
@@ -538,7 +552,7 @@ def run_campaign(
         pool_name = "this process"
         chunks = [numbers[i : i + BATCH] for i in range(0, runs, BATCH)]
         for c, chunk in enumerate(chunks):
-            before = len(rows)
+            before = finished[0]
 
             def on_sample(m: Metrics, c: int = c, before: int = before) -> None:
                 if progress is not None:
@@ -558,15 +572,14 @@ def run_campaign(
             )
             samples += res.truck_samples
             if res.interrupted or check.add(res):  # keep this chunk's finished runs (some may have been reported)
-                del rows[before:]
-                rows.extend(res.rows)
+                table.add(res.rows)
                 interrupted = res.interrupted
                 break
     elif backend == "verilator" and scheduler is None:
 
         def on_progress(under_way: int, fraction: float) -> None:
             if progress is not None:
-                progress(len(rows) + under_way, runs, failed[0], eta(fraction))
+                progress(finished[0] + under_way, runs, failed[0], eta(fraction))
 
         pool_name, samples, interrupted = _threads(
             graph, seed, numbers, vary, time_limit, workers, text, on_run, on_progress, check
@@ -597,8 +610,7 @@ def run_campaign(
                     interrupted = True
         except KeyboardInterrupt:
             interrupted = True
-    rows.sort(key=lambda r: r.run)
     hardware = backend == "verilator"
     return CampaignResult(
-        rows, runs, time.perf_counter() - t0, samples, interrupted, pool_name, check.report() if hardware else None
+        table, runs, time.perf_counter() - t0, samples, interrupted, pool_name, check.report() if hardware else None
     )

@@ -187,10 +187,13 @@ def sample_trucks(
     plist: list[TruckParams] = []
     pose = {k: np.empty(len(runs)) for k in POSE_NAMES.values()}
     drawn = {n: np.empty(len(runs)) for n in names}
+    # the nominal truck, checked once: where no parameter varies every run has it (a frozen object)
+    nominal_truck = None if any(n not in POSE_NAMES for n in names) else TruckParams.from_mapping(params)
     for j, run in enumerate(runs):
-        rng = run_generator(seed, run, STREAM_TRUCK)
         p = dict(params)
         init = dict(initial)
+        if names:
+            rng = run_generator(seed, run, STREAM_TRUCK)
         for name in names:
             nominal = p[name] if name in p else init[POSE_NAMES[name]]
             v = vary[name].draw(rng, nominal)
@@ -199,7 +202,7 @@ def sample_trucks(
                 init[POSE_NAMES[name]] = v
             else:
                 p[name] = v
-        plist.append(TruckParams.from_mapping(p))
+        plist.append(nominal_truck if nominal_truck is not None else TruckParams.from_mapping(p))
         for k in pose:
             pose[k][j] = init[k]
     return TruckSample(plist, pose, drawn)
