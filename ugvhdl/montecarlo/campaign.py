@@ -571,7 +571,8 @@ def run_campaign(
                 verilog=text,
             )
             samples += res.truck_samples
-            if res.interrupted or check.add(res):  # keep this chunk's finished runs (some may have been reported)
+            mismatch = check.add(res)
+            if res.interrupted or mismatch:  # keep this chunk's finished runs (some may have been reported)
                 table.add(res.rows)
                 interrupted = res.interrupted
                 break
