@@ -187,7 +187,7 @@ class ChunkResult:
 
 
 class _Mismatch(Exception):
-    """The simulated hardware and the bit-true model disagreed (in a worker): ``divergence`` says where."""
+    """Raised by the monitor once the bit-true model beside the hardware disagreed: ``divergence`` says where."""
 
     def __init__(self, divergence: dict[str, Any]) -> None:
         super().__init__(divergence)
