@@ -676,7 +676,7 @@ def test_cli_campaign_that_cannot_pass_at_high_precision(mc_tiny, tmp_path):
          "Invalid value for --min-success: must be a share of the runs, above 0 and at most 1."),
         (["--runs", "5", "--min-success", "1.01"],
          "Invalid value for --min-success: must be a share of the runs, above 0 and at most 1."),
-        (["--runs", "0"], "Invalid value for '--runs': 0 is not in the range x>=1."),
+        (["--runs", "0"], "Invalid value for '--runs': 0 is not in the range 1<=x<=10000."),
         (["--min-success", "0.9"], "--min-success and --seed need --runs (the Monte Carlo criterion's runs per "
          "mission)."),
         (["--runs", "5", "--seed", "-1"], "Invalid value for '--seed': -1 is not in the range x>=0."),
