@@ -7,7 +7,10 @@ import csv
 import io
 import json
 import math
+import os
 import re
+import subprocess
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -18,6 +21,7 @@ from ugvhdl.cli import cli
 from ugvhdl.errors import DesignErrors
 from ugvhdl.ir import build_graph
 from ugvhdl.montecarlo import parse_vary, run_campaign, runs_csv, simulate_runs, wilson
+from ugvhdl.montecarlo.table import RunTable
 from ugvhdl.plant import RCTruck, TruckParams, TruckState
 from ugvhdl.plant.uncertainty import parse_distribution, sample_trucks
 from ugvhdl.sim import run_mission
@@ -376,7 +380,7 @@ def test_montecarlo_command_interrupted(tmp_path, monkeypatch):
     design.write_text(BASE.replace("\nplant:", "\n" + SENSED, 1))
 
     def interrupted(*a, **k):
-        return mc.CampaignResult(part.rows, 10, 1.0, 40, True, "this process")
+        return mc.CampaignResult(RunTable.of(part.rows, 10), 10, 1.0, 40, True, "this process")
 
     monkeypatch.setattr(mc, "run_campaign", interrupted)
     r = CliRunner().invoke(cli, ["montecarlo", str(design), "--runs", "10", "-o", str(tmp_path / "o"), "--no-plots"])
@@ -523,3 +527,197 @@ def test_verilator_threads_and_architectures_give_the_rows_of_fixed():
         res = run_campaign(g, "verilator", 4, 3, vary, time_limit=5.0, workers=2, architecture=arch)
         assert res.pool == "2 threads of this process"
         assert runs_csv(res.rows, list(vary)) == want
+
+
+def _planted_fault(monkeypatch, truck: int, sample: int) -> list[int]:
+    """Flip the low bit of the Verilator batch's steering for one truck in one sample (a fault planted in the
+    hardware's result, as a wrong register would give); returns [the value it had] once it happened."""
+    from ugvhdl.sim.verilated_batch import VerilatorBatchBackend
+
+    compute = VerilatorBatchBackend.compute
+    seen: list[int] = []
+
+    def faulty(self, inputs):
+        res = compute(self, inputs)
+        self._planted = getattr(self, "_planted", -1) + 1
+        if self._planted == sample and self.n > truck:
+            seen.append(int(res.outputs_raw["steering"][truck]))
+            res.outputs_raw["steering"][truck] ^= 1
+        return res
+
+    monkeypatch.setattr(VerilatorBatchBackend, "compute", faulty)
+    return seen
+
+
+def test_montecarlo_on_verilator_stops_where_the_hardware_disagrees_with_the_model(tmp_path, monkeypatch):
+    """A campaign on verilator runs the bit-true model beside the hardware on every sample of every run: a bit
+    flipped in run 2's steering at sample 7 stops it with the run, the sample and the column (exit 4), and
+    what it writes are the runs that finished before, with the check in summary.json."""
+    seen = _planted_fault(monkeypatch, truck=2, sample=7)
+    out = tmp_path / "o"
+    r = CliRunner().invoke(
+        cli,
+        ["montecarlo", str(RC_TRUCK), "-b", "verilator", "--runs", "4", "--seed", "1", "--vary", "M=±20%",
+         "--time-limit", "2", "--no-plots", "-o", str(out)],
+    )  # fmt: skip
+    assert r.exit_code == 4, r.output
+    (hw,) = seen
+    assert r.stderr == (
+        f"error: the verilator hardware and the bit-true model disagree in run 2 from sample 7 on: out_steering is "
+        f"{hw ^ 1} in the hardware and {hw} in the model; the campaign stopped there with 0 of 4 runs written; this "
+        "is a bug in ugvhdl (summary.json records it).\n"
+    )
+    s = json.loads((out / "summary.json").read_text())
+    assert s["bit_true_check"] == {
+        "truck_samples": 4 * 8,  # samples 0-7 of the four runs
+        "agree": False,
+        "first_divergence": {"run": 2, "sample": 7, "column": "out_steering", "hardware": hw ^ 1, "model": hw},
+    }
+    assert (out / "runs.csv").read_text().count("\n") == 1  # no run had finished before sample 7
+
+
+def test_montecarlo_threads_stop_at_a_disagreement_too(tmp_path, monkeypatch):
+    """Two threads (runs 0 and 2 in one batch, 1 and 3 in the other), the fault in the second truck of each:
+    the campaign stops at run 2's or run 3's sample 7, whichever thread finds it first, and says which."""
+    seen = _planted_fault(monkeypatch, truck=1, sample=7)
+    r = CliRunner().invoke(
+        cli,
+        ["montecarlo", str(RC_TRUCK), "-b", "verilator", "--runs", "4", "--seed", "1", "--vary", "M=±20%",
+         "--time-limit", "2", "--workers", "2", "--no-plots", "-o", str(tmp_path / "o")],
+    )  # fmt: skip
+    assert r.exit_code == 4, r.output
+    m = re.fullmatch(
+        r"error: the verilator hardware and the bit-true model disagree in run ([23]) from sample 7 on: out_steering "
+        r"is (-?\d+) in the hardware and (-?\d+) in the model; the campaign stopped there with 0 of 4 runs "
+        r"written; this is a bug in ugvhdl \(summary.json records it\).\n",
+        r.stderr,
+    )
+    assert m is not None, r.stderr
+    assert int(m.group(2)) == int(m.group(3)) ^ 1 and int(m.group(3)) in seen
+
+
+def test_montecarlo_on_verilator_checks_every_sample_of_every_run(tmp_path):
+    out = tmp_path / "o"
+    r = CliRunner().invoke(
+        cli,
+        ["montecarlo", str(RC_TRUCK), "-b", "verilator", "--runs", "3", "--seed", "1", "--time-limit", "2",
+         "--no-plots", "-o", str(out)],
+    )  # fmt: skip
+    assert r.exit_code == 0, r.output
+    s = json.loads((out / "summary.json").read_text())
+    assert s["bit_true_check"] == {"truck_samples": 3 * 20, "agree": True, "first_divergence": None}
+    assert "bit_true_check" not in json.loads(
+        (tmp_path / "f" / "summary.json").read_text()
+        if CliRunner().invoke(cli, ["montecarlo", str(RC_TRUCK), "--runs", "3", "--time-limit", "2", "--no-plots",
+                                    "-o", str(tmp_path / "f")]).exit_code == 0
+        else "{}"
+    )  # fmt: skip
+
+
+HUGE = """sensors:
+  heading: {noise: 1.0e+308}
+  x: {bias: -1.0e+308, resolution: 300}
+
+plant:"""
+
+
+def test_a_sensor_error_larger_than_its_inputs_format_is_refused_at_its_value():
+    """noise 1e308 passed check, then simulate failed with 'Cannot quantise nan' and montecarlo printed Usage."""
+    ln = _line(HUGE, "  heading: {noise: 1.0e+308}"), _line(HUGE, "  x: {bias: -1.0e+308, resolution: 300}")
+    assert _errors(HUGE) == [
+        f"mc.yaml:{ln[0]}:20: error: 'sensors.heading.noise' must be at most 65536 rad, the full range of the "
+        "input's format 'angle' (s32.16) (a reading off by more cannot fit it), not 1e+308 rad.",
+        f"mc.yaml:{ln[1]}:13: error: 'sensors.x.bias' must be within ±255.938, the full range of the input's format "
+        "'position' (s12.4) (a reading off by more cannot fit it), not -1e+308.",
+        f"mc.yaml:{ln[1]}:36: error: 'sensors.x.resolution' must be at most 255.938, the full range of the input's "
+        "format 'position' (s12.4) (a reading off by more cannot fit it), not 300.",
+    ]
+    # at the bound itself: a reading can still be far off, but it is a number the gateway saturates
+    _design("sensors:\n  x: {noise: 255.9375, bias: -255.9375, resolution: 255.9375}\n\nplant:")
+
+
+@pytest.mark.parametrize("command", ["simulate", "montecarlo", "check"])
+def test_a_sensor_error_of_1e308_stops_every_command_at_its_line(tmp_path, command):
+    design = tmp_path / "mc.yaml"
+    design.write_text(BASE.replace("\nplant:", "\n" + HUGE, 1))
+    args = [command, str(design)] + ([] if command == "check" else ["-b", "fixed", "-o", str(tmp_path / "o")])
+    r = CliRunner().invoke(cli, args)
+    assert r.exit_code == 1, r.output
+    assert "Usage:" not in r.output and (r.exception is None or isinstance(r.exception, SystemExit))
+    assert r.stderr.splitlines()[0].startswith(f"{design}:{_line(HUGE, '  heading: {noise: 1.0e+308}')}:20: error:")
+    assert r.stderr.splitlines()[-1] == "3 errors found."
+    assert not (tmp_path / "o").exists()
+
+
+def test_a_reading_out_of_float64_ends_its_run_as_diverged_not_with_a_traceback():
+    """A library user can still hand the loop a sensor the checker refuses: a reading that is no finite number
+    (noise 1e308 draws inf once |z| > 1.8, the wrapped heading NaN) ends that truck's run as diverged in that
+    sample, and the others fly on."""
+    import dataclasses
+
+    huge = {"heading": SensorSpec("heading", noise=1e308)}
+    g = build_graph(dataclasses.replace(load_design(RC_TRUCK), sensors=huge), "star")
+
+    def first_lost(run: int) -> int | None:
+        bank = SensorBank(huge, 2, [run])
+        with np.errstate(over="ignore", invalid="ignore"):
+            lost = [not np.isfinite(bank.apply(k, {"heading": np.zeros(1)})["heading"][0]) for k in range(10)]
+        return lost.index(True) if any(lost) else None
+
+    want = [first_lost(r) for r in range(8)]
+    assert want[0] is not None and None in want  # some runs lose a reading within the 10 samples, some do not
+    run = run_mission(g, "fixed", time_limit=1.0, seed=2)
+    assert (run.diverged_s, run.samples, run.summary()["completed"]) == (round(want[0] * 0.1, 9), want[0], False)
+    rows = simulate_runs(g, "fixed", 2, range(8), {}, time_limit=1.0).rows
+    assert [(r.diverged, r.samples) for r in rows] == [(k is not None, 10 if k is None else k + 1) for k in want]
+
+
+_PEAK_RSS = """
+import resource, sys
+from ugvhdl.cli import cli
+try:
+    cli(["montecarlo", "designs/rc_truck.yaml", "--runs", sys.argv[1], "--time-limit", "0.1", "--no-plots",
+         "-o", sys.argv[2]], standalone_mode=False)
+finally:
+    print(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss)
+"""
+
+
+def _peak_rss_mb(runs: int, out: Path) -> float:
+    """The peak resident memory (MB) of ``montecarlo --runs RUNS`` of one-sample runs, in a process of its own."""
+    root = Path(__file__).resolve().parent.parent
+    env = {**os.environ, "PYTHONPATH": str(root)}
+    r = subprocess.run(
+        [sys.executable, "-c", _PEAK_RSS, str(runs), str(out)], cwd=root, env=env, capture_output=True, text=True
+    )
+    assert r.returncode == 0, r.stderr
+    return int(r.stdout.split()[-1]) / 1024  # ru_maxrss is in kB on Linux
+
+
+@pytest.mark.slow(minutes=2)  # measured: 10^6 one-sample runs in 90 s on a loaded 2-core machine
+def test_montecarlo_memory_stays_flat_for_any_run_count(tmp_path):
+    """The rows stream to disk and the summary is read back a column at a time: 10^6 runs take no more memory
+    than 10^4 (each run took 0.7 kB more: 930 MB after 482 000 runs), and every row is written."""
+    small = _peak_rss_mb(10_000, tmp_path / "small")
+    large = _peak_rss_mb(1_000_000, tmp_path / "large")
+    assert abs(large - small) < 50, (small, large)
+    with (tmp_path / "large" / "runs.csv").open() as f:
+        assert sum(1 for _ in f) == 1_000_001
+    assert json.loads((tmp_path / "large" / "summary.json").read_text())["runs"] == 1_000_000
+
+
+def test_run_table_keeps_each_run_once_in_run_order_and_leaves_no_file(tmp_path):
+    """Rows come back in any order (threads deal runs round-robin) and a batch's may come twice (Ctrl-C while
+    they were reported): the table stores each run once at its place, in a file without a name."""
+    g = build_graph(_design(SENSED), "star")
+    vary = g.design.uncertainty
+    rows = simulate_runs(g, "fixed", 4, range(6), vary, time_limit=2.0).rows
+    table = RunTable(7, list(vary), tmp_path)
+    table.add([rows[5], rows[1], rows[3]])
+    table.add([rows[0], rows[1], rows[4], rows[2]])
+    assert list(tmp_path.iterdir()) == []
+    assert len(table) == 6
+    assert runs_csv(table.rows(), list(vary)) == runs_csv(rows, list(vary))
+    assert table.column("drawn_M").tolist() == [r.drawn["M"] for r in rows]
+    assert [r.path.tolist() for r in table.rows()] == [r.path.tolist() for r in rows]
+    table.close()

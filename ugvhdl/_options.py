@@ -19,6 +19,7 @@ from . import limits
 
 __all__ = [
     "BAUD",
+    "CAMPAIGN_RUNS",
     "CLOCK_HZ",
     "MARGIN",
     "MAX_FRAC",
@@ -32,6 +33,7 @@ __all__ = [
     "TIMEOUT",
     "TIME_LIMIT",
     "TOLERANCE",
+    "WORDLENGTH_RUNS",
     "WORKERS",
     "Real",
     "serial_port_problem",
@@ -69,7 +71,7 @@ TIMEOUT = Real(0, limits.MAX_TIMEOUT_S, min_open=True)
 #: Resends of one HIL frame.
 RETRIES = click.IntRange(0, limits.MAX_RETRIES)
 #: Worst timing paths in a build report.
-PATHS = click.IntRange(0, 1000)
+PATHS = click.IntRange(0, limits.MAX_PATHS)
 #: Largest distance (m) of a word-length candidate's path from the float path.
 TOLERANCE = Real(0, 1000, min_open=True)
 #: Integer-bit headroom of the word-length search: the format holds this many times the float range.
@@ -177,7 +179,10 @@ class SerialPort(click.ParamType):
 #: The serial port of a board (``hil --port``).
 PORT = SerialPort()
 #: Local worker processes of the word-length sweep (the pool also refuses more than the machine's cores).
-WORKERS = click.IntRange(1, 1024)
+WORKERS = click.IntRange(1, limits.MAX_WORKERS)
+#: Runs of a Monte Carlo campaign, and per mission of the word-length search's campaign criterion.
+CAMPAIGN_RUNS = click.IntRange(1, limits.MAX_CAMPAIGN_RUNS)
+WORDLENGTH_RUNS = click.IntRange(1, limits.MAX_WORDLENGTH_RUNS)
 
 
 class OutFolder(click.Path):

@@ -192,8 +192,9 @@ def _bit_true_verdict(summary: dict, what: str, meaning: str) -> None:
     check = summary.get("bit_true_check")
     if check is not None and not check["agree"]:
         d = check["first_divergence"]
+        where = f" in run {d['run']}" if "run" in d else ""  # a campaign's
         click.echo(
-            f"error: {what} and the bit-true model disagree from sample {d['sample']} on: {d['column']} is "
+            f"error: {what} and the bit-true model disagree{where} from sample {d['sample']} on: {d['column']} is "
             f"{d['hardware']} in the hardware and {d['model']} in the model; {meaning} (summary.json records it).",
             err=True,
         )
@@ -828,7 +829,7 @@ def _echo_open_board(folder: Path, b: dict) -> None:
 @click.option(
     "--runs",
     "mc_runs",
-    type=click.IntRange(min=1),
+    type=opt.WORDLENGTH_RUNS,
     help="Judge candidates by a Monte Carlo campaign instead: this many runs per mission with the design's sensors "
     "and uncertainty on the fixed backend, each to complete within TOLERANCE of its float twin.",
 )
@@ -955,9 +956,7 @@ def wordlength(
 @cli.command()
 @click.argument("design", type=click.Path(dir_okay=False))
 @click.option("--mission", "-m", help="Mission to fly (default: the design's first).")
-@click.option(
-    "--runs", "-n", type=click.IntRange(1, 10_000_000), default=100, show_default=True, help="Missions to fly."
-)
+@click.option("--runs", "-n", type=opt.CAMPAIGN_RUNS, default=100, show_default=True, help="Missions to fly.")
 @click.option("--seed", type=click.IntRange(min=0), default=0, show_default=True, help="Seed of every random draw.")
 @click.option(
     "--backend",
@@ -1022,12 +1021,20 @@ def montecarlo(
     OUT/summary.json      runs, completed, success_rate with its 95 % Wilson interval, error percentiles
     OUT/paths.png, OUT/histograms.png, OUT/success_vs_NAME.png
 
-    Run r depends on the seed and r only, so fixed and verilator give identical rows. Ctrl-C writes the runs
-    finished so far (exit code 130; 143 after SIGTERM).
+    Run r depends on the seed and r only, so fixed and verilator give identical rows. On verilator the bit-true
+    model runs beside the hardware on every sample of every run: a disagreement stops the campaign with the
+    run, the sample and the column (exit code 4; the runs finished before it are written). Ctrl-C writes the
+    runs finished so far (exit code 130; 143 after SIGTERM).
     """
     from .montecarlo import merge_vary, parse_vary, run_campaign, write_campaign
     from .sim.verilator import VerilatorError
+    from .wordlength.pool import check_local_workers
 
+    if backend != "verilator" and scheduler is None:  # worker processes (verilator's are threads)
+        try:
+            check_local_workers(workers)
+        except ValueError as exc:
+            raise click.BadParameter(str(exc), param_hint="--workers") from None
     d = _load(design)
     g = _graph(d, mission, architecture=architecture)
     try:
@@ -1055,28 +1062,31 @@ def montecarlo(
                 scheduler=scheduler,
                 progress=progress,
                 architecture=architecture,
+                spool=tmp,  # the rows wait on disk, in a file without a name that goes with the folder
             )
         except KeyboardInterrupt:  # before the flying started (while compiling, say)
             res = None
         except VerilatorError as exc:
             raise click.ClickException(f"the Verilog could not be compiled or run: {exc}") from None
-        except ValueError as exc:  # too many workers
-            raise click.UsageError(str(exc)) from None
         except OSError as exc:
             raise click.ClickException(f"cannot reach the Dask scheduler {scheduler}: {exc}") from None
         finally:
             status.close()
-        if res is None or (res.interrupted and not res.rows):
+        if res is None or (res.interrupted and not len(res.table)):
             click.echo("montecarlo: interrupted before any run finished; nothing written.", err=True)
             raise SystemExit(_interrupted_code())
         texts = {k: v.text for k, v in dists.items()}
         s = write_campaign(res, g, tmp, backend, seed, texts, plots=not no_plots)
+        res.table.close()
     lo, hi = s["success_rate_ci95"]
+    rate = "none" if s["success_rate"] is None else f"{s['success_rate']:.3f}"  # no run finished (a mismatch)
     click.echo(
-        f"{label}: {s['completed']}/{s['runs']} runs completed, success rate {s['success_rate']:.3f} "
+        f"{label}: {s['completed']}/{s['runs']} runs completed, success rate {rate} "
         f"(95 % interval {lo:.3f}-{hi:.3f}) in {s['wall_s']:.1f} s ({s['truck_samples_per_s']} truck-samples/s, "
         f"{res.pool}); wrote {folder}"
     )
+    stopped = f"the campaign stopped there with {s['runs']} of {runs} runs written; this is a bug in ugvhdl"
+    _bit_true_verdict(s, f"the {backend} hardware", stopped)
     if res.interrupted:
         click.echo(f"montecarlo: interrupted; {s['runs']} of {runs} runs written.", err=True)
         raise SystemExit(_interrupted_code())
