@@ -168,3 +168,29 @@ def test_a_delay_that_feeds_itself_through_a_resize_holds_its_init():
     assert str(g.formats["ring.out"]) == "s8.4" and g.ready("ring.out") == 0
     run = run_mission(g, "fixed", time_limit=1.0)
     assert {r["state_ring.d1"] for r in run.rows} == {24}  # 1.5 in s8.4, forever
+
+
+def test_a_delay_on_a_loop_whose_init_does_not_fit_reports_its_init():
+    """The init 100000 fits neither the loop's format nor the probe's s32.16: that is the mistake, not a
+    combinational loop (the delay rejected the probe that finds the registered outputs)."""
+    text, locs = _design(IIR_BLOCKS.replace("    inputs: {in: lp}\n", "    inputs: {in: lp}\n    init: §100000\n"))
+    assert errors(text, graph=True) == [
+        f"{locs[0]}: error: block 'z' (delay): its init: Constant 100000.0 does not fit format s32.16: "
+        "it quantises to raw 6553600000, outside -2147483648..2147483647 (reals -32768.0 .. "
+        "32767.99998474121)."
+    ]
+
+
+def test_a_combinational_loop_through_a_block_that_rejects_the_probe_is_still_one():
+    """The saturation's limit 50000 does not fit the probe's s32.16 but fits the loop's s40.4: no state on the
+    loop, so it is a combinational loop."""
+    loop = (
+        "  - name: sat\n    type: saturate\n    inputs: {in: lp}\n    limit: 50000\n"
+        "  - name: lp\n    type: gain\n    inputs: {in: §sat}\n    gain: 0.5\n    format: s40.4\n"
+    )
+    text, locs = _design(loop)
+    assert errors(text, graph=True) == [
+        f"{locs[0]}: error: combinational loop through the blocks sat -> lp -> sat; connections may form a loop "
+        "only through an output that holds state from the previous sample (a delay, an integrator with "
+        "integration: forward), and this one passes through none."
+    ]

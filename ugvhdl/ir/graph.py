@@ -337,12 +337,14 @@ FEEDBACK_GUESS = Format(True, 32, 16)
 FEEDBACK_PASSES = 4
 
 
-def _probe_registered(blocks: dict[str, Block]) -> frozenset[str]:
+def _probe_registered(blocks: dict[str, Block]) -> tuple[frozenset[str], frozenset[str]]:
     """The registered outputs (``block.port``) of the blocks, found before the formats are: each block is
     inferred on probe formats (a resized connection's format, the block's required format, else
     :data:`FEEDBACK_GUESS`) and its datapath asked which outputs are read straight from a state register. The
-    structure does not depend on the formats; a block that rejects the probe counts as having none."""
+    structure does not depend on the formats. Second, the outputs of the blocks that reject the probe (a delay
+    whose init does not fit the guess): whether they are registered is not known."""
     out: set[str] = set()
+    unknown: set[str] = set()
     for name, b in blocks.items():
         try:
             required = b.required_input_formats()
@@ -353,8 +355,8 @@ def _probe_registered(blocks: dict[str, Block]) -> frozenset[str]:
             b.infer(fmts)
             out |= {f"{name}.{p}" for p in b.probe_registered_outputs()}
         except Exception:  # a probe only: the real formats report what is wrong
-            continue
-    return frozenset(out)
+            unknown |= {f"{name}.{p}" for p in b.OUTPUTS}
+    return frozenset(out), frozenset(unknown)
 
 
 def _fed_back(edges: list[Edge], order: list[str], registered: frozenset[str]) -> dict[str, list[Edge]]:
@@ -535,14 +537,22 @@ def build_graph(
                     formats[f"{name}.{port}"] = f
         return blocks, formats, errors
 
+    loop_error: DesignErrors | None = None  # a combinational loop, unless a block that rejected the probe breaks it
     try:
         order = _order(design, edges)
         looped: frozenset[str] = frozenset()
     except DesignErrors:
         # A loop: the outputs that come from state break it (or it is a combinational loop, an error).
         probes = instantiate([b.name for b in design.blocks])
-        looped = _probe_registered(probes)
-        order = _order(design, edges, looped)
+        looped, unknown = _probe_registered(probes)
+        try:
+            order = _order(design, edges, looped)
+        except DesignErrors as exc:
+            if not unknown:
+                raise
+            # Assume them registered: the real formats then say what is wrong with such a block.
+            loop_error, looped = exc, looped | unknown
+            order = _order(design, edges, looped)
     fed_back = _fed_back(edges, order, looped)
     if fed_back:
         guess = {
@@ -557,7 +567,12 @@ def build_graph(
             for ref, readers in fed_back.items()
             if not any(e.dst.port in probes[e.dst.block].required_input_formats() for e in readers)
         )
-        blocks, formats, errors = _settle(design, fed_back, guess, infer_formats, free)
+        try:
+            blocks, formats, errors = _settle(design, fed_back, guess, infer_formats, free)
+        except DesignErrors:
+            if loop_error is not None:
+                raise loop_error from None
+            raise
     else:
         blocks, formats, errors = infer_formats({})
     for name, p in design.outputs.items():
@@ -580,6 +595,8 @@ def build_graph(
         raise DesignErrors(rate_errors)
 
     registered = frozenset(f"{n}.{p}" for n, b in blocks.items() for p in b.registered_outputs)
+    if loop_error is not None and not looped <= registered:
+        raise loop_error
     if not looped <= registered:
         raise AssertionError(f"The outputs {sorted(looped - registered)} came from state with other formats only.")
     start: dict[str, int] = {}
