@@ -208,6 +208,19 @@ def test_a_square_root_whose_value_is_used_is_needed(do):
     assert remarks(root_into_expr(do)) == []
 
 
+def test_a_square_root_that_a_matvec_multiplies_by_zero_is_not_compared():
+    """Its entry quantises to 0, so the matvec reads the root nowhere: the warning is the lost entry's."""
+    text = with_blocks(
+        ROOT_BLOCK + "  - name: mv\n    type: matvec\n    inputs: {in0: root, in1: speed_error}\n"
+        "    format: control\n    matrix: [[1.0e-9, 1.0]]\n",
+        "mv.out0",
+    )
+    assert remarks(text) == [
+        f"{at(text, 'matrix:', '[[')}: warning: block 'mv' (matvec): its matrix[0][0] 1e-09 quantises to 0 in "
+        "s18.16 (steps of 1.52588e-05): none of it is left."
+    ]
+
+
 # --- costly math on a state's path within one sample ----------------------------------------------------------
 
 

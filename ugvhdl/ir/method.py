@@ -330,7 +330,8 @@ def _expr_products(b: Block) -> list[DesignWarning]:
 
 def _only_compared(b: Block, port: str) -> bool:
     """The input ``port`` of ``b`` is read by comparisons only (through resizes and shifts, which keep the
-    order), and is not itself an output or a state's next value."""
+    order), at least one, and is not itself an output or a state's next value (an input read by nothing, a
+    matvec column of zeros, is not compared)."""
     dp = b.datapath
     start = dp.inputs.get(port)
     if start is None:
@@ -341,7 +342,7 @@ def _only_compared(b: Block, port: str) -> bool:
     for o in live:
         for a in _args(o):
             readers[a.index].append(o)
-    stack, seen = [start], set()
+    stack, seen, compared = [start], set(), False
     while stack:
         o = stack.pop()
         if o.index in seen:
@@ -351,12 +352,12 @@ def _only_compared(b: Block, port: str) -> bool:
             return False
         for r in readers[o.index]:
             if r.kind == "compare":
-                continue
-            if r.kind in ("resize", "shift"):
+                compared = True
+            elif r.kind in ("resize", "shift"):
                 stack.append(r)
             else:
                 return False
-    return True
+    return compared
 
 
 def _compared_roots(graph: Graph) -> list[DesignWarning]:
