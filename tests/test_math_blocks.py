@@ -167,7 +167,7 @@ def test_the_formula_reader_refuses_what_is_not_arithmetic():
         ("x.real", 0, "cannot contain an attribute"),
         ("x if x else 1", 0, "cannot contain an 'if'"),
         ("2 * x % 3", 6, "has the operator '%'"),
-        ("sin(x, 2)", 0, "calls 'sin' with 2 arguments"),
+        ("sin(x, 2)", 0, "calls 'sin' with 2 arguments; it takes one: sin(x)"),
         ("'text'", 0, "takes numbers, not 'text'"),
         ("y + 1", 0, "has the unknown name 'y'"),
         ("1 + sin", 4, "uses the function 'sin' without calling it"),
@@ -313,6 +313,19 @@ MALFORMED = [
             "{0}: error: 'formula' of block 'feed_forward' calls 'tan', which is not one of its functions 'sin', "
             "'cos', 'sqrt', 'exp' or 'atan'; did you mean 'atan'?"
         ],
+    ),
+    (
+        "formula-keyword-argument",
+        [('formula: "0.5 * (1 - x) ** 2"', "formula: 0.5 * §sin(x=1)")],
+        [
+            "{0}: error: 'formula' of block 'feed_forward' calls 'sin' with an argument by name or unpacked ('*'); "
+            "it takes one argument, by position: sin(x)."
+        ],
+    ),
+    (
+        "formula-no-argument",
+        [('formula: "0.5 * (1 - x) ** 2"', "formula: 0.5 * §cos()")],
+        ["{0}: error: 'formula' of block 'feed_forward' calls 'cos' with 0 arguments; it takes one: cos(x)."],
     ),
     (
         "formula-not-finite",

@@ -127,8 +127,15 @@ class Formula(str):
                     + did_you_mean(name, list(FUNCTIONS)).rstrip("."),
                     n,
                 )
-            if len(n.args) != 1 or n.keywords:
-                raise self._err(f"calls '{n.func.id}' with {len(n.args) + len(n.keywords)} arguments; it takes one", n)
+            name = n.func.id
+            if n.keywords or any(isinstance(a, ast.Starred) for a in n.args):
+                raise self._err(
+                    f"calls '{name}' with an argument by name or unpacked ('*'); it takes one argument, by "
+                    f"position: {name}({self.variable})",
+                    n,
+                )
+            if len(n.args) != 1:
+                raise self._err(f"calls '{name}' with {len(n.args)} arguments; it takes one: {name}({self.variable})", n)
             self._check(n.args[0], depth + 1)
         else:
             raise self._err(
