@@ -391,6 +391,16 @@ MALFORMED = [
         ["{0}: error: 'points[1]' of block 'feed_forward' must be a pair [x, y], not a list of 3 numbers."],
     ),
     (
+        "lookup-too-many-points",  # 200 001 points took 42 s to check
+        [
+            (
+                'formula: "0.5 * (1 - x) ** 2"\n    range: [0, 2]\n    segments: 16',
+                "points: §[" + ", ".join(f"[{i}, 0]" for i in range(4098)) + "]",
+            )
+        ],
+        ["{0}: error: 'points' of block 'feed_forward' has 4098 points; a table has at most 4097 (4096 segments)."],
+    ),
+    (
         "formula-not-text",
         [('formula: "0.5 * (1 - x) ** 2"', "formula: §3")],
         ["{0}: error: 'formula' of block 'feed_forward' must be a formula of 'x' such as 'sin(x) / 2', not 3."],

@@ -17,6 +17,7 @@ __all__ = [
     "MAX_INPUT_BYTES",
     "MAX_RETRIES",
     "MAX_SAMPLE_PERIOD_S",
+    "MAX_TABLE_SEGMENTS",
     "MAX_TIMEOUT_S",
     "MAX_TIME_LIMIT_S",
     "MIN_BAUD",
@@ -44,6 +45,10 @@ MAX_RETRIES = 1000
 MAX_FORMAT_WIDTH = 64
 #: Largest input file (design, pin file) that ugvhdl reads; the real ones are a few kB.
 MAX_INPUT_BYTES = 10_000_000
+
+#: Most segments of a ``lookup`` table, whether given by ``segments`` (with a formula) or as ``points`` (one
+#: more than the segments): the ROM's entries are checked, quantised and elaborated one by one.
+MAX_TABLE_SEGMENTS = 4096
 
 #: The values of ``architecture:`` (a design's, a block's, ``build --architecture``): the hardware form of
 #: blocks that have several. Here, beside the limits, because the CLI checks it without loading a design.

@@ -28,6 +28,7 @@ import itertools
 import numpy as np
 
 from ..fixed import Format, Overflow, Rounding
+from ..limits import MAX_TABLE_SEGMENTS
 from ..ops import clamp
 from ..spec._yaml import Node
 from ..spec.schema import INVALID, Choice, Context, Field, FormatRef, Integer, ListOf, Number, item
@@ -38,9 +39,16 @@ __all__ = ["Lookup"]
 
 
 class Points(Field):
-    """A table ``[[x, y], ...]``: at least two pairs of numbers, the x increasing in equal steps."""
+    """A table ``[[x, y], ...]``: two to :data:`~ugvhdl.limits.MAX_TABLE_SEGMENTS` + 1 pairs of numbers, the x
+    increasing in equal steps."""
 
     def check(self, node: Node, ctx: Context, what: str) -> object:
+        if isinstance(node.value, list) and len(node.value) > MAX_TABLE_SEGMENTS + 1:  # before checking each
+            return ctx.error(
+                f"{what} has {len(node.value)} points; a table has at most {MAX_TABLE_SEGMENTS + 1} "
+                f"({MAX_TABLE_SEGMENTS} segments).",
+                node.loc,
+            )
         pairs = ListOf(ListOf(Number())).check(node, ctx, what)
         if pairs is INVALID:
             return INVALID
@@ -76,7 +84,7 @@ class Lookup(Block):
         "points": Points(required=False, default=None),
         "formula": FormulaField(required=False, default=None),
         "range": ListOf(Number(), required=False, default=None),
-        "segments": Integer(minimum=1, maximum=4096, default=32),
+        "segments": Integer(minimum=1, maximum=MAX_TABLE_SEGMENTS, default=32),
         "fraction_bits": Integer(minimum=1, maximum=32, default=12),
         "table_format": FormatRef(required=False, default=None),
         "scale_format": FormatRef(required=False, default=None),
