@@ -500,6 +500,35 @@ BAD = [
         ],
     ),
     (
+        "tf-tustin-pole-at-2-over-t",  # s = 20 = 2/T at 0.1 s: the discretised den began with 0 (LinAlgError)
+        "  - name: lp\n    type: discrete_tf\n    inputs: {in: velocity}\n    format: control\n    num: [1]\n"
+        "    den: §[1.0, -20.0]\n    domain: s\n    method: tustin\n",
+        [
+            "{0}: error: block 'lp' (discrete_tf): its continuous transfer function has a pole at s = 2/T = 20 (T "
+            "the sample period of 0.1 s), which tustin maps to z = infinity; use method: zoh, or another sample "
+            "period."
+        ],
+    ),
+    (
+        "tf-zoh-not-finite",  # exp(1e300 * 0.1): numpy's LinAlgError on the infinite matrix
+        "  - name: lp\n    type: discrete_tf\n    inputs: {in: velocity}\n    format: control\n    num: [1]\n"
+        "    den: §[1.0, -1.0e+300]\n    domain: s\n    method: zoh\n",
+        [
+            "{0}: error: block 'lp' (discrete_tf): its continuous transfer function discretised by zoh with the "
+            "sample period of 0.1 s gives coefficients that are not finite numbers: its poles are too far from 0 "
+            "for that sample period."
+        ],
+    ),
+    (
+        "tf-coefficient-huge",  # den normalised by 1e-300: a 300-digit raw value was printed in full
+        "  - name: lp\n    type: discrete_tf\n    inputs: {in: velocity}\n    format: control\n    num: §[1]\n"
+        "    den: [1.0e-300, 1.0]\n",
+        [
+            "{0}: error: block 'lp' (discrete_tf): its b0: Constant 9.999999999999999e+299 does not fit format "
+            "s18.0: it quantises to raw 9.999e+299, outside -131072..131071 (reals -131072.0 .. 131071.0)."
+        ],
+    ),
+    (
         "tf-coefficient",
         "  - name: lp\n    type: discrete_tf\n    inputs: {in: velocity}\n    format: control\n"
         "    num: [1, §one]\n    den: [1, 0.5]\n",

@@ -165,8 +165,28 @@ class DiscreteTF(Block):
                 raise self.error(
                     "its continuous transfer function (domain: s) needs a method: tustin or zoh.", "domain"
                 )
+            k = 2.0 / self.sample_period
+            if p["method"] == "tustin" and abs(np.polyval(den, k)) <= 1e-12 * np.polyval(np.abs(den), k):
+                raise self.error(
+                    f"its continuous transfer function has a pole at s = 2/T = {k:g} (T the sample period of "
+                    f"{self.sample_period:g} s), which tustin maps to z = infinity; use method: zoh, or another "
+                    "sample period.",
+                    "den",
+                )
             fn = tustin if p["method"] == "tustin" else zoh
-            num, den = fn(num, den, self.sample_period)
+            try:
+                with np.errstate(all="ignore"):
+                    num, den = fn(num, den, self.sample_period)
+                finite = bool(np.all(np.isfinite(num)) and np.all(np.isfinite(den)))
+            except np.linalg.LinAlgError:  # the roots of an infinite matrix exponential (zoh)
+                finite = False
+            if not finite:
+                raise self.error(
+                    f"its continuous transfer function discretised by {p['method']} with the sample period of "
+                    f"{self.sample_period:g} s gives coefficients that are not finite numbers: its poles are too far from 0 "
+                    "for that sample period.",
+                    "den",
+                )
             self.remarks.append(
                 DesignNote(
                     f"block '{self.name}' ({self.TYPE}): its continuous transfer function discretised by "

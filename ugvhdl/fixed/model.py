@@ -370,6 +370,14 @@ def quantize_float(x: float, fmt: Format, rounding: Rounding, overflow: Overflow
     return _quantize_scalar(x, fmt, rounding, overflow)
 
 
+def _int_text(n: int) -> str:
+    """An integer for a message: in full up to 20 digits, else rounded (1e-300 / 1e-300 would print 300)."""
+    digits = str(abs(n))
+    if len(digits) <= 20:
+        return str(n)
+    return f"{'-' if n < 0 else ''}{digits[0]}.{digits[1:4]}e+{len(digits) - 1}"
+
+
 def quantize_constant(x: float, fmt: Format, rounding: Rounding = Rounding.ROUND) -> tuple[int, float]:
     """Quantise a constant; returns ``(raw, error)`` with ``error = quantised - x``.
 
@@ -385,7 +393,7 @@ def quantize_constant(x: float, fmt: Format, rounding: Rounding = Rounding.ROUND
     q = _round_fraction(exact * Fraction(2) ** fmt.frac, rounding)
     if not fmt.contains_raw(q):
         raise FormatError(
-            f"Constant {x!r} does not fit format {fmt}: it quantises to raw {q}, outside "
+            f"Constant {x!r} does not fit format {fmt}: it quantises to raw {_int_text(q)}, outside "
             f"{fmt.min_raw}..{fmt.max_raw} (reals {fmt.min_real!r} .. {fmt.max_real!r})."
         )
     return q, float(Fraction(q) / Fraction(2) ** fmt.frac - exact)
