@@ -701,3 +701,42 @@ def test_a_wrong_instance_rate_is_located_at_the_instance(tmp_path):
         f"{at(path, design, 'rate: 3', '3')}: error: 'rate' of instance 'speed' of subsystem 'pi_speed' is 3, but "
         "a block computes at most once per sample; for every third sample write 1/3."
     ]
+
+
+def test_an_instance_within_an_instance_computes_on_the_samples_of_both(tmp_path):
+    """nav at 1/2, phase 1 computes on the samples 1, 3, 5, ...; its instance ctl at 1/3 on every third of those,
+    j = 0, 3, 6, ...: the samples 1, 7, 13, ... = 1/6, phase 1 (the outer instance's rate was nested within the
+    inner one's: phase 3)."""
+    from ugvhdl.spec.rates import Rate
+
+    nav = "    inputs: {xs: planner.x_sp, ys: planner.y_sp, px: x, py: y, h: heading}\n"
+    ctl = "        inputs: {e: heading_error}\n"
+    design = DESIGN.replace(nav, nav + "    rate: 1/2\n    phase: 1\n").replace(ctl, ctl + "        rate: 1/3\n")
+    d = load_design(write(tmp_path, design))
+    assert d.block("nav.dx").rate == Rate(2, 1)
+    assert d.block("nav.ctl.p").rate == Rate(6, 1)
+    assert [n for n in range(20) if d.block("nav.ctl.wrap").rate.runs_on(n)] == [1, 7, 13, 19]
+
+
+def test_rates_whose_product_is_beyond_the_sample_counter_are_located(tmp_path):
+    design = DESIGN.replace("    use: lib/pi.yaml\n", "    use: lib/pi.yaml\n    rate: 1/2\n")
+    trapezoidal = "    integration: trapezoidal\n"
+    lib = PI_LIB.replace(trapezoidal, trapezoidal + "    rate: 1/65536\n    phase: 65535\n")
+    path = write(tmp_path, design, lib)
+    assert errors_of(path) == [
+        f"{at(tmp_path / 'lib' / 'pi.yaml', lib, 'rate: 1/65536', '1/65536')}: error: block 'speed.ctl' at rate "
+        "1/65536, phase 65535 within instance 'speed' at rate 1/2 would compute at rate 1/131072, but k may be at "
+        "most 65536 (the hardware's sample counter has at most 16 bits)."
+    ]
+
+
+def test_instances_whose_rates_multiply_beyond_the_sample_counter_are_reported_once(tmp_path):
+    nav = "    inputs: {xs: planner.x_sp, ys: planner.y_sp, px: x, py: y, h: heading}\n"
+    ctl = "        inputs: {e: heading_error}\n"
+    design = DESIGN.replace(nav, nav + "    rate: 1/256\n").replace(ctl, ctl + "        rate: 1/512\n")
+    path = write(tmp_path, design)
+    assert errors_of(path) == [
+        f"{at(path, design, 'rate: 1/512', '1/512')}: error: instance 'nav.ctl' at rate 1/512 within instance "
+        "'nav' at rate 1/256 would compute at rate 1/131072, but k may be at most 65536 (the hardware's sample "
+        "counter has at most 16 bits)."
+    ]

@@ -23,7 +23,7 @@ from typing import Any
 from .._read import InputFileError, read_input_file
 from ..errors import DesignError, DesignErrors, Location
 from ._yaml import Node, parse_yaml
-from .rates import EVERY_SAMPLE, Rate, check_rate
+from .rates import EVERY_SAMPLE, MAX_RATE_DIVISOR, Rate, check_rate
 from .schema import NAME_PATTERN, NAME_RULE, Context, closest, describe, did_you_mean, one_of
 
 __all__ = ["MAX_EXPANDED_BLOCKS", "MAX_NESTING", "UNRESOLVED", "Expansion", "QualifiedName", "expand_subsystems"]
@@ -106,6 +106,8 @@ class _Expander:
         #: The places of the ``$name`` left in place (a parameter unknown or not given): the design's check of
         #: the block would only repeat the mistake there.
         self.quiet: set[Location | None] = set()
+        #: The places of the rates whose nesting is reported as too slow (once, not for each block inside).
+        self.rates_reported: set[Location | None] = set()
 
     def error(self, message: str, loc: Location | None) -> None:
         self.errors.append(DesignError(message, loc))
@@ -648,24 +650,51 @@ class _Expander:
 
     def nest_rate(self, scope: _Scope, b: dict[str, Node], name: str) -> None:
         """Write the rate a block of an instance computes at into the block: its own (if any) within its
-        instances' (``Rate.within``), located at the innermost instance's ``rate``. A block's own rate that is
-        wrong is left for the design's check to report."""
-        outer, s = EVERY_SAMPLE, scope
+        instances' (``Rate.within``, the outermost first), located at the innermost instance's ``rate``. A
+        block's own rate that is wrong is left for the design's check to report."""
+        chain: list[_Scope] = []
+        s: _Scope | None = scope
         while s is not None:
-            if s.rate.multirate:
-                outer = s.rate.within(outer) if outer.multirate else s.rate
+            chain.append(s)
             s = s.parent
+        outer, where = EVERY_SAMPLE, ""
+        for s in reversed(chain):
+            if s.rate.multirate:
+                what = f"instance '{s.prefix[:-1]}'"
+                nested = self.nested_rate(s.rate, outer, what, where)
+                if nested is None:
+                    return
+                outer, where = nested, what
         if not outer.multirate:
             return
         ctx = Context()
         own = check_rate(b.get("rate"), b.get("phase"), ctx, f"block '{name}'")
         if ctx.errors:
             return
-        rate = own.within(outer) if own.multirate else outer
+        rate = self.nested_rate(own, outer, f"block '{name}'", where) if own.multirate else outer
+        if rate is None:
+            return
         loc = own.loc if own.multirate and own.loc is not None else outer.loc
         assert loc is not None
         b["rate"] = Node(f"1/{rate.every}", loc)
         b["phase"] = Node(rate.phase, loc)
+
+    def nested_rate(self, inner: Rate, outer: Rate, what: str, where: str) -> Rate | None:
+        """``inner`` (the rate of ``what``) within ``outer`` (the rate of the instance ``where``), or None after
+        reporting (once, at ``inner``'s place) a product beyond the hardware's sample counter."""
+        if not outer.multirate:
+            return inner
+        every = inner.every * outer.every
+        if every <= MAX_RATE_DIVISOR:
+            return inner.within(outer)
+        if inner.loc not in self.rates_reported:
+            self.rates_reported.add(inner.loc)
+            self.error(
+                f"{what} at {inner.text()} within {where} at {outer.text()} would compute at rate 1/{every}, but "
+                f"k may be at most {MAX_RATE_DIVISOR} (the hardware's sample counter has at most 16 bits).",
+                inner.loc,
+            )
+        return None
 
 
 @dataclass
