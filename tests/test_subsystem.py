@@ -16,6 +16,7 @@ from ugvhdl.spec import load_design
 ROOT = Path(__file__).resolve().parents[1]
 RC_TRUCK = (ROOT / "designs" / "rc_truck.yaml").read_text(encoding="utf-8")
 HEAD = RC_TRUCK[: RC_TRUCK.index("\noutputs:") + 1]  # the timing, the plant, the missions, formats and inputs
+QUOTE = '"'  # where a quoted value starts
 
 #: rc_truck's speed loop as a subsystem of its own file.
 PI_LIB = """\
@@ -202,6 +203,13 @@ CASES = {
         lambda D, d, L, lt: [
             f"{at(D, d, 'lib/nope.yaml')}: error: 'use' names a file that cannot be read: the subsystem file "
             f"'{D.parent / 'lib' / 'nope.yaml'}' does not exist."
+        ],
+    ),
+    "a NUL character in a file name": (
+        _case(design=[("use: lib/pi.yaml", 'use: "lib/p\\0i.yaml"')]),
+        lambda D, d, L, lt: [
+            f"{at(D, d, 'lib/p', QUOTE)}: error: 'use' names the file 'lib/p\\x00i.yaml', whose name has a NUL "
+            "character ('\\0'); a file name cannot contain one."
         ],
     ),
     "use cycle through files": (

@@ -24,7 +24,7 @@ from .._read import InputFileError, read_input_file
 from ..errors import DesignError, DesignErrors, Location
 from ._yaml import Node, parse_yaml
 from .rates import EVERY_SAMPLE, MAX_RATE_DIVISOR, Rate, check_rate
-from .schema import NAME_PATTERN, NAME_RULE, Context, closest, describe, did_you_mean, one_of
+from .schema import NAME_PATTERN, NAME_RULE, Context, closest, describe, did_you_mean, one_of, short
 
 __all__ = ["MAX_EXPANDED_BLOCKS", "MAX_NESTING", "UNRESOLVED", "Expansion", "QualifiedName", "expand_subsystems"]
 
@@ -347,6 +347,13 @@ class _Expander:
             self.error(
                 f"'use' must name a subsystem of this file or a subsystem file such as 'lib/pid.yaml', not "
                 f"{describe(use)}.",
+                use.loc,
+            )
+            return None
+        if "\0" in use.value:  # no file system takes it (os.path.realpath raised ValueError)
+            self.error(
+                f"'use' names the file {short(repr(use.value))}, whose name has a NUL character ('\\0'); a file "
+                "name cannot contain one.",
                 use.loc,
             )
             return None
