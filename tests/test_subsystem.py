@@ -212,6 +212,10 @@ CASES = {
             "character ('\\0'); a file name cannot contain one."
         ],
     ),
+    "an empty subsystem file": (
+        _case(files={"empty": "# nothing yet\n"}, design=[("use: lib/pi.yaml", "use: lib/empty.yaml")]),
+        lambda D, d, L, lt: [f"{L.parent / 'empty.yaml'}:1:1: error: the subsystem file is empty."],
+    ),
     "use cycle through files": (
         _case(
             lib=[("  - name: ctl\n", "  - name: again\n    use: loop.yaml\n    inputs: {v: v}\n  - name: ctl\n")],

@@ -201,8 +201,9 @@ def _syntax_error(exc: yaml.MarkedYAMLError, file: str) -> DesignError:
     return DesignError(f"invalid YAML: {problem}{context}.", loc)
 
 
-def parse_yaml(text: str, file: str) -> Node:
-    """Parse YAML text into located nodes, raising :class:`DesignErrors` for any mistake in it."""
+def parse_yaml(text: str, file: str, what: str = "design file") -> Node:
+    """Parse YAML text into located nodes, raising :class:`DesignErrors` for any mistake in it (``what``
+    names the file in messages: "the subsystem file is empty.")."""
     loader = None
     try:
         loader = _Loader(text)  # the reader checks every character here
@@ -227,19 +228,19 @@ def parse_yaml(text: str, file: str) -> Node:
         raise DesignErrors([DesignError(f"invalid YAML: {exc}.", Location(file, 1, 1))]) from None
     except RecursionError:
         raise DesignErrors(
-            [DesignError("the design file nests lists or mappings too deeply.", Location(file, 1, 1))]
+            [DesignError(f"the {what} nests lists or mappings too deeply.", Location(file, 1, 1))]
         ) from None
     finally:
         if loader is not None:
             loader.dispose()
     if root is None:
-        raise DesignErrors([DesignError("the design file is empty.", Location(file, 1, 1))])
+        raise DesignErrors([DesignError(f"the {what} is empty.", Location(file, 1, 1))])
     conv = _Converter(file, text.splitlines())
     try:
         tree = conv.convert(root)
     except RecursionError:
         raise DesignErrors(
-            [DesignError("the design file nests lists or mappings too deeply.", Location(file, 1, 1))]
+            [DesignError(f"the {what} nests lists or mappings too deeply.", Location(file, 1, 1))]
         ) from None
     if conv.errors:
         raise DesignErrors(conv.errors)

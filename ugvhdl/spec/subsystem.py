@@ -154,7 +154,7 @@ class _Expander:
         self.texts.append(text)
         self.files.append(label)
         try:
-            root = parse_yaml(text, label)
+            root = parse_yaml(text, label, "subsystem file")
         except DesignErrors as exc:
             self.errors += exc.errors
             return None
