@@ -68,6 +68,13 @@ def test_rates_and_transitions_are_read():
     assert d.block("bearing").rate.loc.line == BASE.splitlines().index("    rate: 1/2") + 1
 
 
+@pytest.mark.parametrize("rate", ["    rate: 1/1\n", ""], ids=["1/1", "no-rate"])
+def test_phase_0_is_the_one_phase_of_every_sample(rate):
+    """The phases of rate 1/k are 0 to k - 1: for 1/1 (or no rate), 0."""
+    text, _ = _edit(("    type: integrator\n    rate: 1/3\n", f"    type: integrator\n{rate}    phase: 0\n"))
+    assert parse_design_text(text, FILE).block("ramp").rate == EVERY_SAMPLE
+
+
 def test_a_rate_inside_a_subsystem_at_a_rate():
     """A subsystem at 1/3, phase 2 computes on samples 2, 5, 8, 11, ...; a block in it at 1/2, phase 1 on its
     2nd, 4th, ... of them: 5, 11, 17, ... = rate 1/6, phase 5."""

@@ -89,6 +89,8 @@ def check_rate(rate: Node | None, phase: Node | None, ctx: Context, label: str) 
         return EVERY_SAMPLE  # the rate is wrong: its phase cannot be checked
     what = f"'phase' of {label}"
     v = phase.value
+    if every == 1 and v == 0 and not isinstance(v, bool):  # the one phase of 1/1 (docs: 0 to k - 1)
+        return EVERY_SAMPLE
     if every == 1:
         ctx.error(
             f"{what} needs a 'rate' 1/k with k above 1: a block that computes on every sample has no phase.",
