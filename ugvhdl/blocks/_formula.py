@@ -135,7 +135,9 @@ class Formula(str):
                     n,
                 )
             if len(n.args) != 1:
-                raise self._err(f"calls '{name}' with {len(n.args)} arguments; it takes one: {name}({self.variable})", n)
+                raise self._err(
+                    f"calls '{name}' with {len(n.args)} arguments; it takes one: {name}({self.variable})", n
+                )
             self._check(n.args[0], depth + 1)
         else:
             raise self._err(

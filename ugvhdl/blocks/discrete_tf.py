@@ -183,8 +183,8 @@ class DiscreteTF(Block):
             if not finite:
                 raise self.error(
                     f"its continuous transfer function discretised by {p['method']} with the sample period of "
-                    f"{self.sample_period:g} s gives coefficients that are not finite numbers: its poles are too far from 0 "
-                    "for that sample period.",
+                    f"{self.sample_period:g} s gives coefficients that are not finite numbers: its poles are too far "
+                    "from 0 for that sample period.",
                     "den",
                 )
             self.remarks.append(
