@@ -328,7 +328,48 @@ def test_hostile_expressions_are_messages():
     ]
     deeper = expr_design(PI_DO.replace("e * kp", "-" * 20000 + "e"))
     assert errors(deeper) == [
-        f"{at(deeper, 'do: |', '|')}: error: 'do' of block 'speed_ctl' cannot be read: its expressions nest too deeply."
+        f"{at(deeper, 'out =')}: error: 'do' of block 'speed_ctl' cannot be read: an expression is too long or "
+        "nests too deeply for Python's parser; split it into assignments."
+    ]
+
+
+def test_a_flat_chain_is_not_nesting():
+    """``e + e + ... + e`` is nested in Python's tree as deep as it is long: 150 terms translate (in a loop, at
+    181 bits) and compute 150·e; 101 terms crashed with AttributeError."""
+    chain = "resize(" + " + ".join(["e"] * 150) + ", control, truncate, saturate)"
+    text = expr_design(f"acc = acc\nprev = prev\nout = {chain}")
+    block = build_graph(parse_design_text(text)).blocks["speed_ctl"]
+    e = np.array([0, 1, -1, 1 << 16, -(3 << 10), 218 << 16, -(219 << 16)])
+    assert fixed_sequence(block, {"e": e})["out"] == [max(min(150 * int(v), (1 << 31) - 1), -(1 << 31)) for v in e]
+    assert sum(o.kind == "add" for o in block.datapath.live()) == 149
+
+
+@pytest.mark.parametrize("terms", [300, 2000])
+def test_a_long_flat_chain_is_refused_where_it_grows_too_wide(terms):
+    text = expr_design(PI_DO.replace("e * kp", " + ".join(["e"] * terms)))
+    # the 225th operand's add makes it 257 bits (s32.16 + 224 bits)
+    assert errors(text) == [
+        f"{at(text, 'out =', 'e')}: error: '{' + '.join(['e'] * 226)[:56]} ...' grows to s257.16 (257 bits), more "
+        "than the 256 bits an expression may have; resize a part of it."
+    ]
+
+
+def test_a_chain_too_long_for_the_parser_is_located_at_its_line():
+    text = expr_design(PI_DO.replace("e * kp", " + ".join(["e"] * 10_000)))
+    assert errors(text) == [
+        f"{at(text, 'out =')}: error: 'do' of block 'speed_ctl' cannot be read: an expression is too long or "
+        "nests too deeply for Python's parser; split it into assignments."
+    ]
+
+
+def test_a_name_python_folds_is_refused_where_it_is_written():
+    """Python reads the full-width 'ｖ' as 'v' (NFKC): 'ｅ' read the input e without a word."""
+    text = expr_design(PI_DO.replace("prev = e", "prev = ｅ").replace("out = e", "ｏｕｔ = e"))
+    assert errors(text) == [
+        f"{at(text, 'prev = ', 'ｅ')}: error: the name 'ｅ' in 'do' of block 'speed_ctl' is read by Python as 'e' (it "
+        "folds such letters, NFKC); write 'e', or another name.",
+        f"{at(text, 'ｏｕｔ =')}: error: the name 'ｏｕｔ' in 'do' of block 'speed_ctl' is read by Python as 'out' (it "
+        "folds such letters, NFKC); write 'out', or another name.",
     ]
 
 

@@ -408,6 +408,8 @@ class _Code(Field):
                 "its lines are the file's lines.",
                 node.loc,
             )
+        if "\0" in node.value:
+            return ctx.error(f"{what} cannot be read: it contains a NUL character ('\\0').", node.loc)
         source = _FORMAT_LITERAL.sub(lambda m: f"{m.group(1)}{_MARK}{m.group(2)}", node.value)
         lines = source.split("\n")
         try:
@@ -416,30 +418,80 @@ class _Code(Field):
             line = exc.lineno or 1
             col = max(0, (exc.offset or 1) - 1)
             return ctx.error(f"{what} cannot be read: {exc.msg.rstrip('.')}.", node.text_loc(line, col))
-        except (RecursionError, MemoryError, ValueError):
-            return ctx.error(f"{what} cannot be read: its expressions nest too deeply.", node.loc)
+        except (RecursionError, MemoryError):
+            return ctx.error(
+                f"{what} cannot be read: an expression is too long or nests too deeply for Python's parser; split "
+                "it into assignments.",
+                node.text_loc(_deepest_line(lines), 0),
+            )
         if not tree.body:
             return ctx.error(f"{what} has no assignments.", node.loc)
         prog = Program(node.value, tree, node, lines)
+        bad = False
         for stmt in tree.body:
             deep = _too_deep(stmt)
             if deep is not None:
-                return ctx.error(
+                bad = True
+                ctx.error(
                     f"{what} nests an expression more than {MAX_NESTING} levels deep; split it into assignments.",
                     prog.loc(deep),
                 )
-        return prog
+        if not source.isascii():
+            names = sorted(
+                (n for n in ast.walk(tree) if isinstance(n, ast.Name)), key=lambda n: (n.lineno, n.col_offset)
+            )
+            for n in names:
+                if (written := _written_name(n, lines)) != n.id:
+                    bad = True
+                    ctx.error(
+                        f"the name '{written}' in {what} is read by Python as '{n.id}' (it folds such letters, "
+                        f"NFKC); write '{n.id}', or another name.",
+                        prog.loc(n),
+                    )
+        return INVALID if bad else prog
+
+
+#: The arithmetic that a flat chain (``a + b - c + ...``, left-nested in ``ast``) is made of: the translation
+#: and the nesting check walk down its left operands in a loop, so only the chain's width limits it.
+_CHAINED = (ast.Add, ast.Sub, ast.Mult)
+
+
+def _chained(n: ast.AST) -> bool:
+    return isinstance(n, ast.BinOp) and isinstance(n.op, _CHAINED)
 
 
 def _too_deep(stmt: ast.stmt) -> ast.AST | None:
-    """The first node nested deeper than MAX_NESTING in ``stmt`` (the translation recurses over the tree)."""
+    """The first expression nested deeper than MAX_NESTING in ``stmt`` (the translation recurses over the
+    tree; the left operand of a chained operator is no deeper than the operator)."""
     stack: list[tuple[ast.AST, int]] = [(stmt, 0)]
     while stack:
         n, depth = stack.pop()
         if depth > MAX_NESTING:
             return n
-        stack.extend((c, depth + 1) for c in ast.iter_child_nodes(n))
+        for c in ast.iter_child_nodes(n):
+            if isinstance(c, ast.expr):  # not a context (Load) or an operator: they have no place
+                same = _chained(n) and c is n.left and _chained(c)  # type: ignore[attr-defined]
+                stack.append((c, depth if same else depth + 1))
     return None
+
+
+def _deepest_line(lines: list[str]) -> int:
+    """The line (from 1) that Python's parser cannot read on its own for its depth, else 1."""
+    for i, line in enumerate(lines, start=1):
+        try:
+            ast.parse(line.strip(), mode="exec")
+        except (RecursionError, MemoryError):
+            return i
+        except SyntaxError:  # a line of a longer statement
+            continue
+    return 1
+
+
+def _written_name(n: ast.Name, lines: list[str]) -> str:
+    """The text of a name as written: Python folds names to their NFKC form (``ｖ`` is ``v``)."""
+    if n.lineno != n.end_lineno or n.end_col_offset is None or not 0 < n.lineno <= len(lines):
+        return n.id
+    return lines[n.lineno - 1].encode("utf-8")[n.col_offset : n.end_col_offset].decode("utf-8", errors="replace")
 
 
 # --- the translation into ops -----------------------------------------------------------------------------
@@ -565,11 +617,7 @@ class _Translate:
         if method is not None:
             v = method(n)
             if v is not None and v.format.width > MAX_RESULT_WIDTH:
-                self.err(
-                    n,
-                    f"'{short(self.prog.text(n))}' grows to {v.format} ({v.format.width} bits), more than the "
-                    f"{MAX_RESULT_WIDTH} bits an expression may have; resize a part of it.",
-                )
+                self.err(n, self.too_wide(n, v))
                 return None
             return v
         what = _SYNTAX_NAMES.get(type(n), f"'{self.prog.text(n)}' is")
@@ -678,14 +726,29 @@ class _Translate:
             return None
         if isinstance(n.op, ast.LShift | ast.RShift):
             return self.shift(n)
-        a, b = self.expr(n.left), self.expr(n.right)
-        if a is None or b is None:
-            return None
-        if isinstance(n.op, ast.Add):
-            return arith("add", a, b)
-        if isinstance(n.op, ast.Sub):
-            return arith("sub", a, b)
-        return arith("mul", a, b)
+        chain = [n]  # a flat chain a + b - c ...: its left operands, outermost first, in a loop (no recursion)
+        while _chained(chain[-1].left):
+            chain.append(chain[-1].left)  # type: ignore[arg-type]
+        acc = self.expr(chain[-1].left)
+        for i, op in enumerate(reversed(chain)):
+            b = self.expr(op.right)
+            if acc is None or b is None:
+                acc = None
+                continue
+            kind = "add" if isinstance(op.op, ast.Add) else "sub" if isinstance(op.op, ast.Sub) else "mul"
+            acc = arith(kind, acc, b)
+            if op is not n and acc.format.width > MAX_RESULT_WIDTH:  # as expr() checks every other node
+                self.err(op, self.too_wide(op, acc))
+                for rest in list(reversed(chain))[i + 1 :]:
+                    self.expr(rest.right)  # the mistakes in the operands that follow
+                return None
+        return acc
+
+    def too_wide(self, n: ast.AST, v: Val) -> str:
+        return (
+            f"'{short(self.prog.text(n))}' grows to {v.format} ({v.format.width} bits), more than the "
+            f"{MAX_RESULT_WIDTH} bits an expression may have; resize a part of it."
+        )
 
     def shift(self, n: ast.BinOp) -> Val | None:
         word = "<<" if isinstance(n.op, ast.LShift) else ">>"
