@@ -347,7 +347,7 @@ def test_a_flat_chain_is_not_nesting():
 @pytest.mark.parametrize("terms", [300, 2000])
 def test_a_long_flat_chain_is_refused_where_it_grows_too_wide(terms):
     text = expr_design(PI_DO.replace("e * kp", " + ".join(["e"] * terms)))
-    # the 225th operand's add makes it 257 bits (s32.16 + 224 bits)
+    # the 226th operand makes it 257 bits (s32.16, one bit more per add)
     assert errors(text) == [
         f"{at(text, 'out =', 'e')}: error: '{' + '.join(['e'] * 226)[:56]} ...' grows to s257.16 (257 bits), more "
         "than the 256 bits an expression may have; resize a part of it."
