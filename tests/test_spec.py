@@ -1151,6 +1151,60 @@ def test_fuzz_text_only_design_errors(edits):
             assert "\n" not in e.message and e.message.endswith((".", "?")), e.message
 
 
+def _parsed(text: str, fast: bool) -> object:
+    """Everything parse_yaml gives for ``text`` (values, locations, texts, line starts), or its messages; with
+    ``fast`` False, by PyYAML's parser alone."""
+    import ugvhdl.spec._yaml as yaml_module
+
+    def dump(n):
+        inner = n.value
+        if isinstance(inner, dict):
+            inner = {k: dump(v) for k, v in inner.items()}
+        elif isinstance(inner, list):
+            inner = [dump(v) for v in inner]
+        return (type(n.value).__name__, inner, n.loc, n.key_loc, n.key_locs, n.text, n.quoted, n.line_starts)
+
+    saved = yaml_module._CParser
+    try:
+        if not fast:
+            yaml_module._CParser = None
+        return dump(parse_yaml(text, FILE))
+    except DesignErrors as exc:
+        return [str(e) for e in exc.errors]
+    finally:
+        yaml_module._CParser = saved
+
+
+@settings(max_examples=150, deadline=None, derandomize=True, suppress_health_check=[HealthCheck.too_slow])
+@given(
+    st.lists(
+        st.tuples(
+            st.integers(0, len(BASE)),
+            st.integers(0, 3),
+            st.text(alphabet="{}[]:,-#&*!|>'\"%@`?\t\n x0.\x00\x07é~", max_size=3),
+        ),
+        min_size=1,
+        max_size=3,
+    )
+)
+def test_libyaml_reads_what_pyyaml_reads_with_the_same_locations(edits):
+    """The loader parses with libyaml (six times faster on a long table) and falls back to PyYAML for its
+    messages: on any text, the same nodes, locations and errors as PyYAML alone."""
+    text = BASE
+    for pos, cut, insert in edits:
+        pos = min(pos, len(text))
+        text = text[:pos] + insert + text[pos + cut :]
+    assert _parsed(text, fast=True) == _parsed(text, fast=False)
+
+
+def test_the_fast_parser_is_used():
+    import ugvhdl.spec._yaml as yaml_module
+
+    assert yaml_module._fast_compose(BASE)[0]
+    assert not yaml_module._fast_compose("a: [1, \n")[0]  # a mistake: PyYAML says what it is
+    assert not yaml_module._fast_compose("a: {b: , c: 1}\n")[0]  # libyaml puts an empty value elsewhere
+
+
 def test_the_example_of_the_format_reference_is_valid():
     doc = Path("docs/design-format.md").read_text(encoding="utf-8")
     example = doc.split("## A short example", 1)[1].split("```yaml\n", 1)[1].split("```", 1)[0]

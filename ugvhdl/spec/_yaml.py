@@ -4,6 +4,8 @@ PyYAML's safe composer gives a node tree with positions; we turn it into :class:
 later check can point back at the user's text. Only plain data comes out: mappings, lists, text, numbers,
 booleans and nothing. Tags that would make anything else (``!!python/object``, ``!!binary``, ``!!set``, local
 ``!tags``) are errors, and so are aliases (``*name``), which would let a small file expand into a huge one.
+The events come from libyaml when it is there and reads the text as PyYAML does (the same nodes, several times
+faster); otherwise, and for every mistake, from PyYAML's own parser, whose messages are the ones reported.
 """
 
 from __future__ import annotations
@@ -89,13 +91,64 @@ class _AliasError(Exception):
         self.mark = mark
 
 
-class _Loader(yaml.SafeLoader):
-    """The safe loader, refusing aliases before they are composed (so no expansion ever happens)."""
+class _NoAliases(yaml.composer.Composer):
+    """PyYAML's composer, refusing aliases before they are composed (so no expansion ever happens)."""
 
     def compose_node(self, parent: Any, index: Any) -> Any:
         if self.check_event(yaml.AliasEvent):
             raise _AliasError(self.peek_event().start_mark)
         return super().compose_node(parent, index)
+
+
+class _Loader(_NoAliases, yaml.SafeLoader):
+    """The safe loader of PyYAML, all in Python: its messages are the ones reported."""
+
+
+try:
+    from yaml._yaml import CParser as _CParser
+except ImportError:  # pragma: no cover - PyYAML built without libyaml
+    _CParser = None
+
+if _CParser is not None:
+
+    class _FastLoader(_NoAliases, yaml.resolver.Resolver, _CParser):  # type: ignore[misc, valid-type]
+        """The same composer and resolver on the events of libyaml's parser: the same nodes and marks, about six
+        times faster (a design of thousands of numbers took seconds)."""
+
+        def __init__(self, text: str) -> None:
+            _CParser.__init__(self, text)
+            yaml.composer.Composer.__init__(self)
+            yaml.resolver.Resolver.__init__(self)
+
+
+#: Characters that libyaml reads otherwise than PyYAML: it takes tabs where PyYAML refuses them and 'a?b' in a
+#: flow as one scalar, and counts columns otherwise after a byte order mark or a Unicode line break.
+_NOT_FAST = re.compile("[\t?\x85\u2028\u2029\ufeff]")
+
+
+def _fast_compose(text: str) -> tuple[bool, Any]:
+    """(True, the node tree) if libyaml reads ``text``; (False, None) if it is not there or finds a mistake,
+    which PyYAML's own parser then reports in its words."""
+    if _CParser is None or _NOT_FAST.search(text) or yaml.reader.Reader.NON_PRINTABLE.search(text):
+        return False, None
+    loader = _FastLoader(text)
+    try:
+        root = loader.get_single_node()
+    except (yaml.YAMLError, _AliasError, RecursionError, UnicodeError):
+        return False, None
+    finally:
+        loader.dispose()
+    stack = [root] if root is not None else []
+    while stack:  # libyaml places an empty value ('{a: , b: 1}') at the next token, PyYAML after the ':'
+        n = stack.pop()
+        if isinstance(n, yaml.ScalarNode):
+            if n.value == "" and not n.style:
+                return False, None
+        elif isinstance(n, yaml.SequenceNode):
+            stack.extend(n.value)
+        else:
+            stack.extend(v for kv in n.value for v in kv)
+    return True, root
 
 
 def _tag_text(tag: str) -> str:
@@ -117,7 +170,7 @@ class _Converter:
         return self.resolver.resolve(yaml.ScalarNode, node.value, (True, False))
 
     def scalar(self, node: yaml.ScalarNode, loc: Location) -> Node:
-        text, quoted = node.value, node.style is not None
+        text, quoted = node.value, bool(node.style)  # plain: None from PyYAML, "" from libyaml
         tag = node.tag
         if tag in _IMPLICIT_TEXT_TAGS and not quoted and self._implicit_tag(node) == tag:
             return Node(text, loc, text=text)  # a date, '<<' or '=' written as plain text is just text
@@ -206,8 +259,10 @@ def parse_yaml(text: str, file: str, what: str = "design file") -> Node:
     names the file in messages: "the subsystem file is empty.")."""
     loader = None
     try:
-        loader = _Loader(text)  # the reader checks every character here
-        root = loader.get_single_node()
+        fast, root = _fast_compose(text)
+        if not fast:
+            loader = _Loader(text)  # the reader checks every character here
+            root = loader.get_single_node()
     except _AliasError as exc:
         raise DesignErrors(
             [
