@@ -552,7 +552,10 @@ def build_graph(
                 raise
             # Assume them registered: the real formats then say what is wrong with such a block.
             loop_error, looped = exc, looped | unknown
-            order = _order(design, edges, looped)
+            try:
+                order = _order(design, edges, looped)
+            except DesignErrors:
+                raise exc from None  # a loop through none of them
     fed_back = _fed_back(edges, order, looped)
     if fed_back:
         guess = {
