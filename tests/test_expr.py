@@ -21,6 +21,7 @@ from ugvhdl.spec import load_design, parse_design_text
 ROOT = Path(__file__).resolve().parent.parent
 RC_TRUCK = (ROOT / "designs" / "rc_truck.yaml").read_text(encoding="utf-8")
 CUT = RC_TRUCK.index("  - name: speed_ctl")
+QUOTE = '"'  # where a quoted value starts
 
 #: The PI controller of rc_truck.yaml as an expr block.
 PI_DO = """\
@@ -359,6 +360,15 @@ def test_a_chain_too_long_for_the_parser_is_located_at_its_line():
     assert errors(text) == [
         f"{at(text, 'out =')}: error: 'do' of block 'speed_ctl' cannot be read: an expression is too long or "
         "nests too deeply for Python's parser; split it into assignments."
+    ]
+
+
+def test_a_nul_character_in_the_assignments_is_named():
+    """Python's parser refuses it with a ValueError, which was reported as nesting too deeply."""
+    text = expr_design(PI_DO).split("    do: |\n")[0] + '    do: "out = e\\0"\n'
+    assert errors(text) == [
+        f"{at(text, 'do: ', QUOTE)}: error: 'do' of block 'speed_ctl' cannot be read: it contains a NUL character "
+        "('\\0')."
     ]
 
 
