@@ -167,7 +167,7 @@ def test_the_formula_reader_refuses_what_is_not_arithmetic():
         ("x.real", 0, "cannot contain an attribute"),
         ("x if x else 1", 0, "cannot contain an 'if'"),
         ("2 * x % 3", 6, "has the operator '%'"),
-        ("sin(x, 2)", 0, "calls 'sin' with 2 arguments"),
+        ("sin(x, 2)", 0, "calls 'sin' with 2 arguments; it takes one: sin(x)"),
         ("'text'", 0, "takes numbers, not 'text'"),
         ("y + 1", 0, "has the unknown name 'y'"),
         ("1 + sin", 4, "uses the function 'sin' without calling it"),
@@ -315,6 +315,19 @@ MALFORMED = [
         ],
     ),
     (
+        "formula-keyword-argument",
+        [('formula: "0.5 * (1 - x) ** 2"', "formula: 0.5 * §sin(x=1)")],
+        [
+            "{0}: error: 'formula' of block 'feed_forward' calls 'sin' with an argument by name or unpacked ('*'); "
+            "it takes one argument, by position: sin(x)."
+        ],
+    ),
+    (
+        "formula-no-argument",
+        [('formula: "0.5 * (1 - x) ** 2"', "formula: 0.5 * §cos()")],
+        ["{0}: error: 'formula' of block 'feed_forward' calls 'cos' with 0 arguments; it takes one: cos(x)."],
+    ),
+    (
         "formula-not-finite",
         [('formula: "0.5 * (1 - x) ** 2"', 'formula: §"1 / (x - 1)"')],
         [
@@ -376,6 +389,16 @@ MALFORMED = [
         "lookup-points-not-pairs",
         [('formula: "0.5 * (1 - x) ** 2"\n    range: [0, 2]\n    segments: 16', "points: [[0, 1], §[1, 2, 3]]")],
         ["{0}: error: 'points[1]' of block 'feed_forward' must be a pair [x, y], not a list of 3 numbers."],
+    ),
+    (
+        "lookup-too-many-points",  # 200 001 points took 42 s to check
+        [
+            (
+                'formula: "0.5 * (1 - x) ** 2"\n    range: [0, 2]\n    segments: 16',
+                "points: §[" + ", ".join(f"[{i}, 0]" for i in range(4098)) + "]",
+            )
+        ],
+        ["{0}: error: 'points' of block 'feed_forward' has 4098 points; a table has at most 4097 (4096 segments)."],
     ),
     (
         "formula-not-text",

@@ -20,6 +20,7 @@ __all__ = [
     "MAX_RETRIES",
     "MAX_SAMPLE_PERIOD_S",
     "MAX_SENSOR_ERROR_SPAN",
+    "MAX_TABLE_SEGMENTS",
     "MAX_TIMEOUT_S",
     "MAX_TIME_LIMIT_S",
     "MAX_WORDLENGTH_RUNS",
@@ -72,6 +73,10 @@ MAX_PATHS = 1000
 #: its input's format: a reading off by more than the whole format cannot fit it, and one of 1e308 leaves
 #: float64 before it reaches the gateway.
 MAX_SENSOR_ERROR_SPAN = 1.0
+
+#: Most segments of a ``lookup`` table, whether given by ``segments`` (with a formula) or as ``points`` (one
+#: more than the segments): the ROM's entries are checked, quantised and elaborated one by one.
+MAX_TABLE_SEGMENTS = 4096
 
 #: The values of ``architecture:`` (a design's, a block's, ``build --architecture``): the hardware form of
 #: blocks that have several. Here, beside the limits, because the CLI checks it without loading a design.
