@@ -185,6 +185,8 @@ class Design:
     architecture: str = "auto"
     #: The subsystem files the design uses (``use: lib/pid.yaml``), as messages name them: read like the design.
     files: tuple[str, ...] = ()
+    #: ``vehicle:``, the truck's actuators, receiver and encoder (``ugvhdl.vehicle.Vehicle``), or None.
+    vehicle: Any = None
 
     @property
     def cycles_per_sample(self) -> int:
@@ -247,6 +249,8 @@ class Design:
             extra["sensors"] = {k: v.to_json() for k, v in self.sensors.items()}
         if self.uncertainty:
             extra["uncertainty"] = {k: v.text for k, v in self.uncertainty.items()}
+        if self.vehicle is not None:
+            extra["vehicle"] = self.vehicle.to_json()
         return {
             "ugvhdl": SCHEMA_VERSION,
             "name": self.name,
@@ -852,6 +856,7 @@ def parse_design(root: Node, path: str, text: str = "") -> Design:
         "blocks": _Pass(),
         "sensors": _Pass(default=None),
         "uncertainty": _Pass(default=None),
+        "vehicle": _Pass(default=None),
     }
     top, _ = Record(fields).check_entries(root, ctx, "the design", fields)
     if isinstance(top.get("name"), str):
@@ -888,6 +893,11 @@ def parse_design(root: Node, path: str, text: str = "") -> Design:
         check_sensors(sensors_node, ctx, read, top.get("sample_period"), model) if sensors_node is not None else {}
     )
     uncertainty = check_uncertainty(uncertainty_node, ctx, plant, inputs) if uncertainty_node is not None else {}
+    vehicle_node = section("vehicle")
+    if vehicle_node is not None:
+        from ..vehicle.spec import check_vehicle
+
+        vehicle = check_vehicle(vehicle_node, ctx, top.get("clock_hz"), period, plant)
     ctx.errors = [e for e in ctx.errors if e.loc not in expansion.repeated] + expansion.errors
     if ctx.errors:
         raise DesignErrors(ctx.errors)
@@ -927,6 +937,7 @@ def parse_design(root: Node, path: str, text: str = "") -> Design:
         uncertainty=uncertainty,
         architecture=top["architecture"],
         files=tuple(expansion.files),
+        vehicle=vehicle if vehicle_node is not None else None,
     )
 
 
