@@ -365,7 +365,7 @@ class _Checker:
             if abs(cycles - round(cycles)) > 1e-9 * cycles or round(cycles) < 1:
                 self.ctx.error(
                     f"'vehicle.tick' must be a whole number of clock cycles, but {self.text(node, 'tick', tick)} at "
-                    f"{self.clock:g} Hz is {cycles:.6g} cycles.",
+                    f"{show(self.clock, 'frequency')} is {cycles:.6g} cycles.",
                     self.loc(node, "tick"),
                 )
                 return
@@ -403,7 +403,7 @@ class _Checker:
                     why = f"{self.text(node, a, v[a])} is not below {self.text(node, b, v[b])}"
                 else:
                     why = f"both are {ta} ticks of {show(self.tick, 'time')}"
-                self.ctx.error(f"'{what}.{a}' must be shorter than '{what}.{b}', but {why}.", self.loc(node, b))
+                self.ctx.error(f"'{what}.{a}' must be shorter than '{what}.{b}', but {why}.", self.loc(node, a))
                 return None
         return PulseOutput(self.ticks(period), t[0], t[1], t[2], v["reversed"], limit, node.where)
 
@@ -474,11 +474,17 @@ class _Checker:
                     self.loc(node, name),
                 )
                 ok = False
-        if ok and self.ticks(v["manual_below"]) >= self.ticks(v["auto_above"]):
+        lo_mode, hi_mode = v["manual_below"], v["auto_above"]
+        if ok and self.ticks(lo_mode) >= self.ticks(hi_mode):
+            if lo_mode >= hi_mode:
+                why = (
+                    f"{self.text(node, 'manual_below', lo_mode)} is not below {self.text(node, 'auto_above', hi_mode)}"
+                )
+            else:
+                why = f"both are {self.ticks(lo_mode)} ticks of {show(self.tick, 'time')}"
             self.ctx.error(
                 f"'vehicle.receiver.manual_below' must be shorter than 'vehicle.receiver.auto_above' (the band between "
-                f"them is the mode switch's hysteresis), but {self.text(node, 'manual_below', v['manual_below'])} is "
-                f"not below {self.text(node, 'auto_above', v['auto_above'])}.",
+                f"them is the mode switch's hysteresis), but {why}.",
                 self.loc(node, "auto_above"),
             )
             ok = False
@@ -509,7 +515,7 @@ class _Checker:
         said = f"{self.text(node, 'max_wheel_speed', speed, 'angular speed')} with {cpr} counts per revolution"
         if self.clock is not None and self.clock / rate < DECODER_CYCLES_PER_COUNT:
             self.ctx.error(
-                f"'vehicle.encoder.max_wheel_speed' is {said}, {rate:.6g} counts/s: one every "
+                f"'vehicle.encoder.max_wheel_speed' is {said}, {rate:.0f} counts/s: one every "
                 f"{self.clock / rate:.3g} clock cycles at {show(self.clock, 'frequency')}, but the decoder needs "
                 f"at least {DECODER_CYCLES_PER_COUNT} cycles between counts.",
                 self.loc(node, "max_wheel_speed"),
