@@ -1,0 +1,221 @@
+"""Bit-true models of the truck's I/O: small integer functions of one sample, one pulse or one clock cycle.
+
+The simulator flies the truck through these (a servo that reads the pulse width in ticks, an encoder that
+counts from the wheel's angle), and the hardware of :mod:`ugvhdl.rtl.autopilot` is tested against them, so
+"trace equals model" holds at the pins. Every function is exact on Python integers; none of them rounds
+through a float except where the physical world does (the wheel's angle, the servo's angle).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, replace
+
+from ..fixed import Format
+from .spec import Encoder, HBridge, PulseOutput, Receiver
+
+__all__ = [
+    "AUTO",
+    "CAUSE_MISSION_END",
+    "CAUSE_NONE",
+    "CAUSE_RC_LOST",
+    "CAUSE_STALE",
+    "GUARD_BITS",
+    "HOLD",
+    "MANUAL",
+    "DutyMap",
+    "ModeState",
+    "PulseMap",
+    "duty_map",
+    "encoder_counts",
+    "encoder_phases",
+    "encoder_position",
+    "hbridge_duty",
+    "mode_step",
+    "pulse_map",
+    "pulse_ticks",
+    "pulse_value",
+    "select_pulse",
+    "wheel_speed",
+]
+
+#: Fractional bits of the scale factors beyond the limit's own width: the ends of the range land on
+#: ``low``/``high`` exactly (the factor's error over the whole range is below 2^-GUARD_BITS of a tick).
+GUARD_BITS = 16
+
+
+def _ratio(num: int, den: int) -> int:
+    """``round(num / den)`` for positive integers, exactly (halves up)."""
+    return (2 * num + den) // (2 * den)
+
+
+def _limit_raw(limit: float, fmt: Format) -> int:
+    """The limit as a raw value of ``fmt`` (rounded, within the format, at least 1)."""
+    raw = round(limit * 2**fmt.frac)
+    return max(1, min(raw, fmt.max_raw))
+
+
+# --- servo and ESC pulses ------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class PulseMap:
+    """A signed command onto pulse ticks: the command clamped to ±``limit`` (raw), then ``centre`` plus
+    ``round(c·k / 2^shift)`` with ``k_pos`` above 0 and ``k_neg`` below, then clamped to ``low``..``high``."""
+
+    low: int
+    centre: int
+    high: int
+    limit: int
+    k_pos: int
+    k_neg: int
+    shift: int
+    reversed: bool
+
+    @classmethod
+    def make(cls, low: int, centre: int, high: int, limit: int, reversed: bool = False) -> PulseMap:
+        if not (0 <= low < centre < high and limit >= 1):
+            raise ValueError(f"A pulse map needs 0 <= low < centre < high and a limit of at least 1, not {locals()}.")
+        shift = limit.bit_length() + GUARD_BITS
+        k_pos = _ratio((high - centre) << shift, limit)
+        k_neg = _ratio((centre - low) << shift, limit)
+        return cls(low, centre, high, limit, k_pos, k_neg, shift, reversed)
+
+
+def pulse_map(out: PulseOutput, fmt: Format) -> PulseMap:
+    """The map of a controller output in ``fmt`` (the steering in rad, the motor voltage in V) onto ``out``."""
+    return PulseMap.make(out.low, out.centre, out.high, _limit_raw(out.limit, fmt), out.reversed)
+
+
+def pulse_ticks(raw: int, m: PulseMap) -> int:
+    """The pulse width in ticks for the raw command ``raw``; always within ``m.low``..``m.high``."""
+    c = max(-m.limit, min(m.limit, raw))
+    if m.reversed:
+        c = -c
+    half = 1 << (m.shift - 1)
+    p = m.centre + ((c * m.k_pos + half) >> m.shift) if c >= 0 else m.centre - ((-c * m.k_neg + half) >> m.shift)
+    return max(m.low, min(m.high, p))
+
+
+def pulse_value(ticks: int, out: PulseOutput) -> float:
+    """What a servo or ESC makes of a pulse of ``ticks``: the angle (rad) or voltage (V), linear on either side
+    of ``centre`` and saturated at ±``limit`` (the inverse of :func:`pulse_ticks` up to its rounding)."""
+    t = max(out.low, min(out.high, ticks)) - out.centre
+    value = out.limit * (t / (out.high - out.centre) if t >= 0 else t / (out.centre - out.low))
+    return -value if out.reversed else value
+
+
+def select_pulse(mode: int, rc_ticks: int, auto_ticks: int, out: PulseOutput) -> int:
+    """The pulse an output sends in ``mode``: the receiver's (kept within ``low``..``high``) in MANUAL, the
+    controller's in AUTO, ``centre`` (the steering centred, the throttle neutral) in HOLD."""
+    if mode == MANUAL:
+        return max(out.low, min(out.high, rc_ticks))
+    if mode == AUTO:
+        return auto_ticks
+    return out.centre
+
+
+# --- an H-bridge ---------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class DutyMap:
+    """|command| clamped to ``limit`` onto 0..``steps`` duty steps (``round(|c|·k / 2^shift)``)."""
+
+    steps: int
+    limit: int
+    k: int
+    shift: int
+    reversed: bool
+
+
+def duty_map(out: HBridge, fmt: Format) -> DutyMap:
+    limit = _limit_raw(out.limit, fmt)
+    shift = limit.bit_length() + GUARD_BITS
+    return DutyMap(out.steps, limit, _ratio(out.steps << shift, limit), shift, out.reversed)
+
+
+def hbridge_duty(raw: int, m: DutyMap) -> tuple[int, int]:
+    """(duty steps, direction pin) for the raw command: the pin is 1 for a negative command unless reversed."""
+    c = max(-m.limit, min(m.limit, raw))
+    duty = min(m.steps, (abs(c) * m.k + (1 << (m.shift - 1))) >> m.shift)
+    return duty, int((c < 0) != m.reversed)
+
+
+# --- the wheel encoder ---------------------------------------------------------------------------------
+
+
+def encoder_position(theta: float, counts_per_rev: int) -> int:
+    """The decoder's count at the wheel angle ``theta`` (rad, from where it was 0): whole counts passed."""
+    return math.floor(theta * counts_per_rev / (2 * math.pi))
+
+
+#: The phases (A, B) at a quadrature position modulo 4: A leads B when the count rises.
+_GRAY = ((0, 0), (1, 0), (1, 1), (0, 1))
+
+
+def encoder_phases(position: int, quadrature: bool) -> tuple[int, int]:
+    """The pins (A, B) at a count: Gray code for a quadrature encoder, A alone (toggling each count) else."""
+    return _GRAY[position % 4] if quadrature else (position % 2, 0)
+
+
+def encoder_counts(theta_before: float, theta_after: float, enc: Encoder) -> int:
+    """Counts of one sample, from the wheel's angle at the two strobes: signed for a quadrature encoder,
+    the number of edges for a single-channel one (which assumes the wheel does not turn back within a sample)."""
+    d = encoder_position(theta_after, enc.counts_per_rev) - encoder_position(theta_before, enc.counts_per_rev)
+    return d if enc.quadrature else abs(d)
+
+
+def wheel_speed(counts: int, enc: Encoder, sample_period: float) -> float:
+    """The wheel speed (rad/s) that ``counts`` in one sample period stand for."""
+    return counts * 2 * math.pi / (enc.counts_per_rev * sample_period)
+
+
+# --- modes -----------------------------------------------------------------------------------------------
+
+MANUAL, AUTO, HOLD = 0, 1, 2
+#: Why the truck holds (telemetry's failsafe cause).
+CAUSE_NONE, CAUSE_RC_LOST, CAUSE_STALE, CAUSE_MISSION_END = 0, 1, 2, 3
+
+
+@dataclass(frozen=True)
+class ModeState:
+    """The mode, why it holds, and the mode switch's position (MANUAL or AUTO; kept inside the hysteresis band).
+
+    At power-on the receiver has not been heard: HOLD for a lost receiver, the switch at MANUAL."""
+
+    mode: int = HOLD
+    cause: int = CAUSE_RC_LOST
+    switch: int = MANUAL
+
+
+def mode_step(
+    s: ModeState,
+    rx: Receiver,
+    until: str,
+    *,
+    mode_pulse: int | None,
+    rc_lost: bool,
+    stale: bool,
+    mission_done: bool,
+) -> ModeState:
+    """One step (a clock cycle of the hardware): ``mode_pulse`` is the mode channel's width in ticks in a step
+    where a valid one was measured, else None. A lost receiver holds; a receiver that says MANUAL always wins;
+    in AUTO, stale readings or the mission's end hold. ``until='manual'`` keeps a hold until the switch says
+    MANUAL; ``'recovered'`` ends it with its cause."""
+    switch = s.switch
+    if mode_pulse is not None:
+        if mode_pulse >= rx.auto_above:
+            switch = AUTO
+        elif mode_pulse <= rx.manual_below:
+            switch = MANUAL
+    if rc_lost:
+        return ModeState(HOLD, CAUSE_RC_LOST, switch)
+    if switch == MANUAL:
+        return ModeState(MANUAL, CAUSE_NONE, switch)
+    cause = CAUSE_STALE if stale else CAUSE_MISSION_END if mission_done else CAUSE_NONE
+    if cause != CAUSE_NONE:
+        return ModeState(HOLD, cause, switch)
+    if s.mode == HOLD and until == "manual":
+        return replace(s, switch=switch)
+    return ModeState(AUTO, CAUSE_NONE, switch)
