@@ -1,0 +1,17 @@
+"""The autopilot's I/O units in hardware (issue 24): pulses for the servo and ESC, the receiver's pulse capture,
+the wheel encoder's decoder and the mode logic, each bit for bit the model of :mod:`ugvhdl.vehicle.model`."""
+
+from .encoder import PIN_LATENCY, EncoderDecoder
+from .mode import ModeLogic, PulseSelect
+from .pulse import PulseCapture, PulseGenerator, PulseMapper, TickGenerator
+
+__all__ = [
+    "PIN_LATENCY",
+    "EncoderDecoder",
+    "ModeLogic",
+    "PulseCapture",
+    "PulseGenerator",
+    "PulseMapper",
+    "PulseSelect",
+    "TickGenerator",
+]
