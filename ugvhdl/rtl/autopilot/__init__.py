@@ -4,9 +4,14 @@ the wheel encoder's decoder and the mode logic, each bit for bit the model of :m
 from .encoder import PIN_LATENCY, EncoderDecoder
 from .mode import ModeLogic, PulseSelect
 from .pulse import PulseCapture, PulseGenerator, PulseMapper, TickGenerator
+from .top import AUTOPILOT_PINS, TELEMETRY_VERSION, AutopilotCore, AutopilotTop, telemetry_fields
 
 __all__ = [
+    "AUTOPILOT_PINS",
     "PIN_LATENCY",
+    "TELEMETRY_VERSION",
+    "AutopilotCore",
+    "AutopilotTop",
     "EncoderDecoder",
     "ModeLogic",
     "PulseCapture",
@@ -14,4 +19,5 @@ __all__ = [
     "PulseMapper",
     "PulseSelect",
     "TickGenerator",
+    "telemetry_fields",
 ]

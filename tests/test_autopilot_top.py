@@ -1,0 +1,202 @@
+"""The autopilot core in Amaranth's simulator, at its pins: receiver pulses, the companion's UART frames and the
+PWM outputs, with periods scaled down (2 cycles a tick, a 60-tick frame) so a whole scenario takes seconds.
+
+One run: MANUAL passes the receiver through; a sensor frame and the switch to AUTO make the servo follow the
+controller (its outputs the bit-true model's, sample by sample); a silent receiver gives HOLD within
+``lost_after`` plus one PWM period.
+"""
+
+from __future__ import annotations
+
+from dataclasses import replace
+
+import numpy as np
+import pytest
+from amaranth.sim import Simulator
+
+from ugvhdl.ir import build_graph
+from ugvhdl.link.frame import FrameCodec
+from ugvhdl.rtl.autopilot import AutopilotCore
+from ugvhdl.rtl.autopilot.top import AUTOPILOT_PINS, TELEMETRY_VERSION, AutopilotTop
+from ugvhdl.sim.backends import FixedBackend
+from ugvhdl.spec import load_design
+from ugvhdl.vehicle import AUTO, HOLD, MANUAL, pulse_map, pulse_ticks
+from ugvhdl.vehicle.model import CAUSE_NONE, CAUSE_RC_LOST
+
+DESIGN = load_design("examples/rc_truck_autopilot.yaml")
+DIVISOR = 4
+CLK = 115_200.0 * DIVISOR
+TICK = 2  # cycles
+PERIOD = 60  # ticks of a servo, ESC and receiver frame
+SAMPLE = 400  # cycles of a sample period
+
+
+def _vehicle():
+    v = DESIGN.vehicle
+    out = {"period": PERIOD, "low": 20, "centre": 30, "high": 40}
+    rx = replace(v.receiver, pulse_min=15, pulse_max=45, manual_below=26, auto_above=34, lost_after=150)
+    return replace(v, steering=replace(v.steering, **out), throttle=replace(v.throttle, **out), receiver=rx)
+
+
+def _rc(cycles, width, start, stop):
+    """A receiver channel: a pulse of ``width`` ticks every frame from cycle ``start`` to ``stop``."""
+    pin = np.zeros(cycles, dtype=np.uint8)
+    for t in range(start, stop - width * TICK, PERIOD * TICK):
+        pin[t : t + width * TICK] = 1
+    return pin
+
+
+def _uart(line, start, data):
+    """8N1 bytes onto the line from cycle ``start``."""
+    t = start
+    for byte in data:
+        for bit in [0, *((byte >> i) & 1 for i in range(8)), 1]:
+            line[t : t + DIVISOR] = bit
+            t += DIVISOR
+    return t
+
+
+def _pulses(pin):
+    """(start cycle, high cycles) of every pulse on a recorded pin."""
+    edges = np.flatnonzero(np.diff(np.concatenate([[0], pin, [0]])))
+    return [(int(a), int(b - a)) for a, b in zip(edges[::2], edges[1::2], strict=True)]
+
+
+def _uart_bytes(tx):
+    out, t = [], 1
+    while t < len(tx) - 10 * DIVISOR:
+        if tx[t - 1] and not tx[t]:
+            mid = t + DIVISOR // 2
+            out.append(sum(int(tx[mid + DIVISOR * (i + 1)]) << i for i in range(8)))
+            t = mid + 9 * DIVISOR
+        else:
+            t += 1
+    return bytes(out)
+
+
+@pytest.fixture(scope="module")
+def run():
+    graph = build_graph(DESIGN, None, clock_hz=CLK)
+    vehicle = _vehicle()
+    core = AutopilotCore(graph, clk_hz=CLK, vehicle=vehicle, cycles_per_tick=TICK, sample_period_cycles=SAMPLE)
+    cycles, auto_at, off_at = 8000, 1500, 5600
+    rc = np.zeros((4, cycles), dtype=np.uint8)
+    rc[0] = _rc(cycles, 25, 10, off_at)  # steering
+    rc[1] = _rc(cycles, 35, 30, off_at)  # throttle
+    rc[2] = _rc(cycles, 20, 50, auto_at) | _rc(cycles, 40, auto_at + 50, off_at)  # mode: MANUAL, then AUTO
+    sensor = FrameCodec(core.rx_fields)
+    backend = FixedBackend(graph)
+    real = {"x": 3.0, "y": -2.0, "heading": 0.4, "velocity": 1.5}
+    raw_in = backend.gateway_in_one({k: np.array([v]) for k, v in real.items()})
+    line = np.ones(cycles, dtype=np.uint8)
+    frame_end = _uart(line, 200, sensor.encode(7, {**raw_in, "flags": 0}))
+    assert frame_end < auto_at
+    servo, esc, tx = (np.zeros(cycles, dtype=np.uint8) for _ in range(3))
+
+    async def bench(ctx):
+        for k in range(cycles):
+            ctx.set(core.rc, int(rc[0, k] | rc[1, k] << 1 | rc[2, k] << 2))
+            ctx.set(core.rx, int(line[k]))
+            servo[k], esc[k], tx[k] = ctx.get(core.servo), ctx.get(core.esc), ctx.get(core.tx)
+            await ctx.tick()
+
+    sim = Simulator(core)
+    sim.add_clock(1 / CLK)
+    sim.add_testbench(bench)
+    sim.run()
+    frames = FrameCodec(core.tx_fields).decoder().feed(_uart_bytes(tx))
+    return {
+        "graph": graph,
+        "vehicle": vehicle,
+        "backend": backend,
+        "raw_in": {k: np.array([v]) for k, v in raw_in.items()},
+        "real": real,
+        "servo": _pulses(servo),
+        "esc": _pulses(esc),
+        "frames": frames,
+        "auto_at": auto_at,
+        "off_at": off_at,
+    }
+
+
+def test_manual_passes_the_receiver_through(run):
+    before_auto = [w for t, w in run["servo"] if 3 * PERIOD * TICK < t < run["auto_at"]]
+    assert before_auto and set(before_auto) == {25 * TICK}
+    assert {w for t, w in run["esc"] if 3 * PERIOD * TICK < t < run["auto_at"]} == {35 * TICK}
+    manual = [f for f in run["frames"] if f.values["mode"] == MANUAL]
+    assert manual and all(f.values["version"] == TELEMETRY_VERSION and f.values["cause"] == CAUSE_NONE for f in manual)
+
+
+def test_auto_drives_the_servo_and_esc_from_the_controller_as_the_bit_true_model(run):
+    # a frame carries the values of when it leaves: the first AUTO frame may leave before the first sample
+    auto = [f for f in run["frames"] if f.values["mode"] == AUTO and f.values["samples"]]
+    assert len(auto) >= 3 and len({f.values["motor_voltage"] for f in auto}) >= 3  # the PI integrates
+    backend, v, graph = run["backend"], run["vehicle"], run["graph"]
+    model = [backend.compute({k: np.array([x]) for k, x in run["real"].items()}) for _ in range(20)]
+    for f in auto:  # the same sensor frame every sample: the model steps from its state as the core does
+        res = model[f.values["samples"] - 1]  # telemetry at this baud rate skips samples; it says which it is
+        assert f.values["frame_seq"] == f.seq == 7
+        assert (f.values["steering"], f.values["motor_voltage"]) == (
+            int(res.outputs_raw["steering"][0]),
+            int(res.outputs_raw["motor_voltage"][0]),
+        )
+    steer = pulse_ticks(auto[-1].values["steering"], pulse_map(v.steering, graph.design.outputs["steering"].format))
+    last_auto = run["off_at"]
+    assert [w for t, w in run["servo"] if last_auto - 3 * PERIOD * TICK < t < last_auto][-1] == steer * TICK
+    assert steer != 30 and steer != 25  # neither the centre nor the receiver's
+
+
+def test_a_silent_receiver_holds_within_lost_after_and_one_pwm_period(run):
+    v, off = run["vehicle"], run["off_at"]
+    last_rc = max(t for t in range(0, off, PERIOD * TICK))  # the receiver's last frames start before off_at
+    centred = [t for t, w in run["servo"] if t > off and w == v.steering.centre * TICK]
+    neutral = [t for t, w in run["esc"] if t > off and w == v.throttle.centre * TICK]
+    bound = (v.receiver.lost_after + PERIOD) * TICK + 8  # + the synchronisers and the width's latch
+    assert centred and centred[0] - last_rc <= bound and neutral[0] - last_rc <= bound
+    held = [f for f in run["frames"] if f.values["mode"] == HOLD]
+    assert held and held[-1].values["cause"] == CAUSE_RC_LOST
+
+
+def test_the_top_takes_its_pins_from_the_icebreaker_table_and_no_other_board_has_one():
+    from amaranth.hdl import Fragment
+
+    from boards.icebreaker import IcebreakerPlatform
+
+    graph = build_graph(DESIGN, None, clock_hz=12e6)
+    with pytest.raises(ValueError, match="The ulx3s board has no autopilot pin table yet"):
+        AutopilotTop(graph, "ulx3s", clk_hz=25e6)
+    platform = IcebreakerPlatform()
+    top = AutopilotTop.for_platform(graph, "icebreaker", platform)
+    core = top.core
+    assert (core.cycles_per_tick, core.divisor, core.n_rc, core.n_leds) == (12, 104, 4, 4)
+    Fragment.get(top, platform)  # requests every pin of the table
+
+    def package_pin(name):  # 'pmod_0:7' -> the chip's pin
+        conn, pin = name.split(":")
+        kind, number = conn.rsplit("_", 1)
+        return [platform.connectors[kind, int(number)].mapping[pin]]
+
+    pins = {(r.name, r.number): package_pin(r.ios[0].names[0]) for r in platform.resources.values() if r.name in NAMES}
+    assert pins == {
+        **{("rc", i): [p] for i, p in enumerate(["4", "2", "47", "45"])},  # PMOD1A 1-4
+        ("encoder_a", 0): ["3"],  # PMOD1A 7, 8
+        ("encoder_b", 0): ["48"],
+        ("servo", 0): ["43"],  # PMOD1B 1, 2
+        ("esc", 0): ["38"],
+    }
+    assert AUTOPILOT_PINS.keys() == {"icebreaker"}
+
+
+NAMES = ("rc", "encoder_a", "encoder_b", "servo", "esc")
+
+
+def test_a_design_without_vehicle_or_with_a_channel_the_board_lacks_is_refused():
+    plain = build_graph(load_design("designs/rc_truck.yaml"), None, clock_hz=12e6)
+    with pytest.raises(ValueError, match="The design 'rc_truck' has no 'vehicle:' section"):
+        AutopilotCore(plain, clk_hz=12e6)
+    graph = build_graph(DESIGN, None, clock_hz=12e6)
+    six = replace(DESIGN.vehicle, receiver=replace(DESIGN.vehicle.receiver, mode=6))
+    with pytest.raises(
+        ValueError, match=r"The board has 4 receiver inputs, but 'vehicle.receiver.mode' is channel 6\."
+    ):
+        AutopilotCore(graph, clk_hz=12e6, vehicle=six)
