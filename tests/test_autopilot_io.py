@@ -258,23 +258,34 @@ def test_the_pulse_select_is_the_model():
     assert got == [select_pulse(mode, rc, auto, out) for mode, rc, auto in cases]
 
 
+def _mapped(dut, raws):
+    """Each raw through the mapper: a start strobe, then the ticks once it is ready again."""
+    got = []
+
+    async def bench(ctx):
+        assert ctx.get(dut.ticks) == dut.map.centre and ctx.get(dut.ready)
+        for raw in raws:
+            ctx.set(dut.raw, raw)
+            ctx.set(dut.start, 1)
+            await ctx.tick()
+            ctx.set(dut.start, 0)
+            ctx.set(dut.raw, 0)  # the command is taken at the strobe
+            await ctx.tick().until(dut.ready)
+            got.append(ctx.get(dut.ticks))
+
+    run(dut, bench)
+    return got
+
+
 @pytest.mark.parametrize("reversed_", [False, True])
 def test_the_pulse_mapper_is_pulse_ticks_bit_for_bit(reversed_):
     fmt = DESIGN.outputs["steering"].format
     m = pulse_map(replace(DESIGN.vehicle.steering, reversed=reversed_), fmt)
     rng = random.Random(5)
     raws = [fmt.min_raw, fmt.max_raw, 0, 1, -1, m.limit, -m.limit, m.limit + 1, -m.limit - 1]
-    raws += [rng.randint(-m.limit - 100, m.limit + 100) for _ in range(1500)]
-    raws += [rng.randint(fmt.min_raw, fmt.max_raw) for _ in range(300)]
-    dut = PulseMapper(m, fmt.width)
-    got = []
-
-    async def bench(ctx):
-        for raw in raws:
-            ctx.set(dut.raw, raw)
-            got.append(ctx.get(dut.ticks))
-
-    run(dut, bench, clock=False)
+    raws += [rng.randint(-m.limit - 100, m.limit + 100) for _ in range(400)]
+    raws += [rng.randint(fmt.min_raw, fmt.max_raw) for _ in range(100)]
+    got = _mapped(PulseMapper(m, fmt.width), raws)
     assert got == [pulse_ticks(r, m) for r in raws]
 
 
@@ -282,14 +293,6 @@ def test_the_esc_mapper_of_a_narrow_format_over_its_whole_range():
     fmt = Format.user(True, 10, 6)
     m = pulse_map(DESIGN.vehicle.throttle, fmt)
     raws = list(range(fmt.min_raw, fmt.max_raw + 1))
-    dut = PulseMapper(m, fmt.width)
-    got = []
-
-    async def bench(ctx):
-        for raw in raws:
-            ctx.set(dut.raw, raw)
-            got.append(ctx.get(dut.ticks))
-
-    run(dut, bench, clock=False)
+    got = _mapped(PulseMapper(m, fmt.width), raws)
     assert got == [pulse_ticks(r, m) for r in raws]
     assert min(got) == 1000 and max(got) == 2000

@@ -23,7 +23,8 @@ from ugvhdl.spec import load_design
 from ugvhdl.vehicle import AUTO, HOLD, MANUAL, pulse_map, pulse_ticks
 from ugvhdl.vehicle.model import CAUSE_NONE, CAUSE_RC_LOST
 
-DESIGN = load_design("examples/rc_truck_autopilot.yaml")
+EXAMPLE = "examples/rc_truck_autopilot.yaml"
+DESIGN = load_design(EXAMPLE)
 DIVISOR = 4
 CLK = 115_200.0 * DIVISOR
 TICK = 2  # cycles
@@ -200,3 +201,64 @@ def test_a_design_without_vehicle_or_with_a_channel_the_board_lacks_is_refused()
         ValueError, match=r"The board has 4 receiver inputs, but 'vehicle.receiver.mode' is channel 6\."
     ):
         AutopilotCore(graph, clk_hz=12e6, vehicle=six)
+
+
+def _build(*args):
+    from click.testing import CliRunner
+
+    from ugvhdl.cli import cli
+
+    return CliRunner().invoke(cli, ["build", *args])
+
+
+def test_build_top_autopilot_writes_the_icebreaker_project_with_its_pins(tmp_path):
+    import json
+
+    out = tmp_path / "b"
+    r = _build(str(EXAMPLE), "--board", "icebreaker", "--top", "autopilot", "--no-synth", "-o", str(out))
+    assert r.exit_code == 0, r.output
+    board = json.loads((out / "icebreaker" / "board.json").read_text())
+    assert board["top"] == "autopilot" and board["strobe"] == "timer" and board["uart_divisor"] == 104
+    assert [f["name"] for f in board["response_frame"]["fields"]][-6:] == [
+        "version",
+        "mode",
+        "cause",
+        "frame_seq",
+        "samples",
+        "encoder_count",
+    ]
+    assert board["leds"]["0"] == "mode AUTO" and board["leds"]["1"] == "mode HOLD (failsafe)"
+    pcf = (out / "icebreaker" / "top.pcf").read_text()
+    for pin in ("4", "2", "47", "45", "3", "48", "43", "38"):
+        assert f" {pin}\n" in pcf
+    readme = (out / "icebreaker" / "README.txt").read_text()
+    assert "--top autopilot" in readme and "ugvhdl hil" not in readme
+
+
+@pytest.mark.parametrize(
+    "args,message",
+    [
+        (["--top", "autopilot"], "Error: --top autopilot is a board top; it needs --board icebreaker."),
+        (
+            ["--board", "ulx3s", "--top", "autopilot"],
+            "Error: Invalid value for --top: The ulx3s board has no autopilot pin table yet; the autopilot top is "
+            "built for icebreaker.",
+        ),
+    ],
+)
+def test_build_top_autopilot_usage_errors(tmp_path, args, message):
+    r = _build(str(EXAMPLE), *args, "--no-synth", "-o", str(tmp_path / "b"))
+    assert r.exit_code == 2 and message in " ".join(r.output.split()), r.output
+    assert not (tmp_path / "b").exists()
+
+
+def test_build_top_autopilot_needs_a_vehicle(tmp_path):
+    r = _build(
+        "designs/rc_truck.yaml", "--board", "icebreaker", "--top", "autopilot", "--no-synth", "-o", str(tmp_path / "b")
+    )
+    assert r.exit_code == 2
+    assert (
+        "Error: Invalid value for --top: The design 'rc_truck' has no 'vehicle:' section; the autopilot top needs its "
+        "servo, throttle and receiver (docs/design-format.md, Vehicle)." in " ".join(r.output.split())
+    )
+    assert not (tmp_path / "b").exists()

@@ -462,6 +462,14 @@ def compare(run_a: str, run_b: str, design_path: str | None, out: str | None, fo
     help="frame: a sample per sensor frame (hardware in the loop); timer: every sample period (stand-alone).",
 )
 @click.option(
+    "--top",
+    type=click.Choice(("link", "autopilot")),
+    default="link",
+    show_default=True,
+    help="The board top: link (the core behind the serial link) or autopilot (the core driving the truck's servo "
+    "and ESC from the design's vehicle: section; icebreaker).",
+)
+@click.option(
     "--architecture",
     type=click.Choice(ARCHITECTURES),
     help="Hardware form of the blocks that have several (the CORDIC): serial (one stage reused), parallel "
@@ -487,6 +495,7 @@ def build(
     baud: float,
     strobe: str,
     clock_hz: float | None,
+    top: str,
     architecture: str | None,
     no_explore: bool,
     force: bool,
@@ -519,14 +528,17 @@ def build(
         raise click.UsageError("--pins needs --board ugv_autopilot.")
     if clock_hz is not None and board is None:
         raise click.UsageError("--clock-hz is the core clock of a board build; it needs --board.")
+    if top != "link" and board is None:
+        raise click.UsageError("--top autopilot is a board top; it needs --board icebreaker.")
     d = _load(design)
     g = _graph(d, mission, board, pins, clock_hz, architecture=architecture)
     targets = tuple(dict.fromkeys(targets)) or DEFAULT_TARGETS
     if board is not None:
         from .back.board_build import check_board
 
-        check = functools.partial(check_board, clock_hz=clock_hz)
-        targets = tuple(dict.fromkeys((*targets, _board_check(check, g, board, pins, baud, strobe))))
+        check = functools.partial(check_board, clock_hz=clock_hz, top=top)
+        hint = "--top" if top == "autopilot" else "--baud"
+        targets = tuple(dict.fromkeys((*targets, _board_check(check, g, board, pins, baud, strobe, hint))))
     elif targets != g.targets:
         g = _graph(
             d, mission, targets=targets, architecture=architecture
@@ -558,6 +570,7 @@ def build(
                 n_paths=paths,
                 progress=say,
                 clock_hz=clock_hz,
+                top=top,
             )
     click.echo(f"wrote {folder}: {summary['verilog']}, design.json")
     if board is not None:
@@ -719,7 +732,7 @@ def _divisor(clk_hz: float, baud: float) -> int:
         raise click.BadParameter(str(exc), param_hint="--baud") from None
 
 
-def _board_check(check, graph, board: str, pins: str | None, baud: float, strobe: str) -> str:
+def _board_check(check, graph, board: str, pins: str | None, baud: float, strobe: str, hint: str = "--baud") -> str:
     """The board's target, or the user's mistake (unknown board, pin file, baud rate) as a message."""
     try:
         return check(graph, board, pins=pins, baud=baud, strobe=strobe)
@@ -728,7 +741,7 @@ def _board_check(check, graph, board: str, pins: str | None, baud: float, strobe
     except DesignError as exc:
         _fail(DesignErrors([exc]))
     except ValueError as exc:
-        raise click.BadParameter(str(exc), param_hint="--baud") from None
+        raise click.BadParameter(str(exc), param_hint=hint) from None
 
 
 def _echo_board(folder: Path, b: dict) -> None:

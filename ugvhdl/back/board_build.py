@@ -46,9 +46,23 @@ from .pnr import routed_timing, routed_utilization
 from .synth import Netlist, resources, synthesize
 from .timing import advise, analyze, histogram_text
 
-__all__ = ["board_build", "board_clock", "board_graph", "board_platform", "board_target", "check_board"]
+__all__ = ["TOPS", "board_build", "board_clock", "board_graph", "board_platform", "board_target", "check_board"]
 
 _TOP = "top"
+#: The board tops: ``link`` (the core behind the serial link: HIL, or stand-alone with the timer strobe) and
+#: ``autopilot`` (the core driving the truck's servo and ESC, :mod:`ugvhdl.rtl.autopilot.top`).
+TOPS = ("link", "autopilot")
+
+
+def _make_top(graph: Graph, board: str, platform, *, baud: float, strobe: str, pll: Pll | None, top: str):
+    """The board top ``top`` of ``board`` (ValueError for one this board or design cannot have)."""
+    if top == "autopilot":
+        from ..rtl.autopilot.top import AutopilotTop
+
+        return AutopilotTop.for_platform(graph, board, platform, pll=pll)
+    if top != "link":
+        raise ValueError(f"The board top must be one of {', '.join(TOPS)}, not {top!r}.")
+    return BoardTop.for_platform(graph, platform, baud=baud, strobe=strobe, pll=pll)
 
 
 def board_platform(board: str, pins: str | os.PathLike | None = None):
@@ -111,14 +125,20 @@ def check_board(
     baud: float = DEFAULT_BAUD,
     strobe: str = "frame",
     clock_hz: float | None = None,
+    top: str = "link",
 ) -> str:
     """Check a board build's options before anything is built; returns the board's build target.
 
     :class:`boards.BoardError` (or ``DesignErrors`` of a pin file) for the board, ``ValueError`` for a baud
-    rate, sample period or core clock that the board's clock cannot make, or an unknown strobe.
+    rate, sample period or core clock that the board's clock cannot make, or an unknown strobe; for the
+    ``autopilot`` top also a design without ``vehicle:`` or a board without its pins.
     """
     platform = board_platform(board, pins)
     clk, pll = board_clock(platform, clock_hz)
+    if top == "autopilot":
+        made = _make_top(graph, board, platform, baud=baud, strobe=strobe, pll=pll, top=top)
+        made._MustUse__silence = made.core._MustUse__silence = True  # made to be checked, not built
+        return board_target(platform)
     baud_divisor(clk, baud)
     sample_cycles(graph, clk, exact=pll is None)
     if strobe not in STROBES:
@@ -190,6 +210,14 @@ def _facts(graph: Graph, board: str, platform, top: BoardTop) -> dict[str, Any]:
     leds = {str(i): f"waypoint index bit {i}" for i in range(core.n_leds - 1)}
     if core.n_leds:
         leds[str(core.n_leds - 1)] = "link error (sticky; a sensor frame was dropped)"
+    autopilot = getattr(core, "vehicle", None) is not None
+    if autopilot:
+        leds = core.led_meaning
+        notes.append(
+            f"The autopilot top (docs/boards.md, Autopilot pins): the receiver, encoder, servo and ESC on the "
+            f"board's pins, a tick of {core.cycles_per_tick} cycles, the companion's link at {core.baud:g} baud; "
+            "the response frame is the telemetry frame."
+        )
     speed = getattr(platform, "speed", None)
     return {
         "board": board,
@@ -212,6 +240,7 @@ def _facts(graph: Graph, board: str, platform, top: BoardTop) -> dict[str, Any]:
         "sample_period_cycles": core.sample_period_cycles,
         "sample_period_actual_s": actual_period,
         "leds": leds,
+        "top": "autopilot" if autopilot else "link",
         "clear_errors": "button 0" if _has(platform, "button") else None,
         "sensor_frame": {"fields": _layout(sensor), "body_bytes": sensor.body_len, "flags_restart": FLAG_RESTART},
         "response_frame": {"fields": _layout(response), "body_bytes": response.body_len},
@@ -287,12 +316,24 @@ def _readme_open(graph: Graph, facts: dict[str, Any], platform, built: bool) -> 
         ),
         "Amaranth's own build script for the same top (yosys, nextpnr, packer on the PATH): sh build_top.sh",
         "",
-        "Hardware in the loop, with the board on a serial port:",
-        f"  ugvhdl hil {design} --mission {graph.mission.name} --board {facts['board']}{pin_opt}{clock} "
-        f"--port /dev/ttyUSB0 --baud {facts['baud']:g}",
-        "",
-        f"(this build: ugvhdl build {design} --mission {graph.mission.name} --board {facts['board']}{clock} "
-        f"--baud {facts['baud']:g})",
+        *(
+            [
+                "The autopilot top: wire the receiver, encoder, servo and ESC as docs/boards.md shows for this board;",
+                "the companion computer sends sensor frames and reads telemetry on the serial port.",
+                "",
+                f"(this build: ugvhdl build {design} --mission {graph.mission.name} --board {facts['board']}{clock} "
+                "--top autopilot)",
+            ]
+            if facts["top"] == "autopilot"
+            else [
+                "Hardware in the loop, with the board on a serial port:",
+                f"  ugvhdl hil {design} --mission {graph.mission.name} --board {facts['board']}{pin_opt}{clock} "
+                f"--port /dev/ttyUSB0 --baud {facts['baud']:g}",
+                "",
+                f"(this build: ugvhdl build {design} --mission {graph.mission.name} --board {facts['board']}{clock} "
+                f"--baud {facts['baud']:g})",
+            ]
+        ),
     ]
     return "\n".join(lines) + "\n"
 
@@ -324,6 +365,7 @@ def board_build(
     n_paths: int = 10,
     progress: Callable[[str], None] | None = None,
     clock_hz: float | None = None,
+    top: str = "link",
 ) -> dict[str, Any]:
     """Write the board project of ``board`` into the (new, empty) folder ``out``; returns its summary.
 
@@ -336,7 +378,7 @@ def board_build(
     say = progress or (lambda _m: None)
     platform = board_platform(board, pins)
     _clk, pll = board_clock(platform, clock_hz)
-    top = BoardTop.for_platform(graph, platform, baud=baud, strobe=strobe, pll=pll)
+    top = _make_top(graph, board, platform, baud=baud, strobe=strobe, pll=pll, top=top)
     facts = _facts(graph, board, platform, top)
     fam = family(platform.yosys_family)
     routed = fam.pnr_tool is not None

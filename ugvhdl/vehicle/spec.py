@@ -330,6 +330,7 @@ class _Checker:
         self.node, self.ctx = node, ctx
         self.clock = clock_hz if isinstance(clock_hz, float) else None
         self.period = sample_period if isinstance(sample_period, float) else None
+        self.plant = plant
         self.plant_params = getattr(plant, "params", None) or {}
         self.tick: float | None = None
 
@@ -410,6 +411,12 @@ class _Checker:
     def steering(self, node: Node | None) -> PulseOutput | None:
         v, node, ok = self.record(node, _STEERING, "'vehicle.steering'")
         limit = self.plant_params.get("steer_limit")
+        if limit is None and self.plant is not None:
+            self.ctx.error(
+                f"'vehicle.steering' maps the plant's steering limit onto its pulses, but the plant "
+                f"'{self.plant.model}' has no 'steer_limit'.",
+                node.where,
+            )
         if not ok or limit is None:
             return None
         return self.pulses(v, node, "vehicle.steering", "centre", limit)

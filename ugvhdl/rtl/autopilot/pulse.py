@@ -99,32 +99,56 @@ class PulseCapture(wiring.Component):
 
 
 class PulseMapper(wiring.Component):
-    """A controller output (``raw``, signed, in its format) onto a pulse width in ticks, combinationally: the
-    :class:`~ugvhdl.vehicle.model.PulseMap` of :func:`~ugvhdl.vehicle.model.pulse_ticks`, bit for bit."""
+    """A controller output (``raw``, signed, in its format) onto a pulse width in ticks: the
+    :class:`~ugvhdl.vehicle.model.PulseMap` of :func:`~ugvhdl.vehicle.model.pulse_ticks`, bit for bit.
+
+    The product is made by shift and add, one bit of the command a cycle, from a ``start`` strobe (the
+    controller's ``done``): at most the limit's width plus one cycles, against a sample period of millions,
+    and no multiplier block (the iCE40UP5K's eight are the controller's). ``ticks`` holds the last result
+    (``centre`` from power-on, which is the map of 0); ``ready`` is high while no product is being made.
+    """
 
     def __init__(self, pulse: PulseMap, raw_width: int) -> None:
         self.map = pulse
-        super().__init__({"raw": In(signed(raw_width)), "ticks": Out(range(pulse.high + 1))})
+        super().__init__(
+            {
+                "raw": In(signed(raw_width)),
+                "start": In(1),
+                "ticks": Out(range(pulse.high + 1), init=pulse.centre),
+                "ready": Out(1),
+            }
+        )
 
     def elaborate(self, platform) -> Module:
         m = Module()
         p = self.map
         lim_bits = p.limit.bit_length() + 1
-        c = Signal(signed(lim_bits))
         raw = self.raw
-        m.d.comb += c.eq(Mux(raw > p.limit, p.limit, Mux(raw < -p.limit, -p.limit, raw)))
-        if p.reversed:
-            c_dir = Signal(signed(lim_bits + 1))
-            m.d.comb += c_dir.eq(-c)
-        else:
-            c_dir = c
+        c = Signal(signed(lim_bits + 1))
+        clamped = Mux(raw > p.limit, p.limit, Mux(raw < -p.limit, -p.limit, raw))
+        m.d.comb += c.eq(-clamped if p.reversed else clamped)
+        k_bits = max(p.k_pos, p.k_neg).bit_length()
         mag = Signal(unsigned(lim_bits))
-        m.d.comb += mag.eq(Mux(c_dir < 0, -c_dir, c_dir))
-        half = 1 << (p.shift - 1)
-        up = Signal(unsigned(p.high.bit_length() + 1))
-        down = Signal(unsigned(p.high.bit_length() + 1))
-        m.d.comb += [up.eq((mag * p.k_pos + half) >> p.shift), down.eq((mag * p.k_neg + half) >> p.shift)]
-        value = Signal(signed(p.high.bit_length() + 3))
-        m.d.comb += value.eq(Mux(c_dir < 0, p.centre - down, p.centre + up))
-        m.d.comb += self.ticks.eq(Mux(value < p.low, p.low, Mux(value > p.high, p.high, value)))
+        k = Signal(unsigned(k_bits + lim_bits))
+        acc = Signal(unsigned(k_bits + lim_bits + 1))
+        negative = Signal()
+        busy = Signal()
+        m.d.comb += self.ready.eq(~busy)
+        with m.If(self.start):
+            m.d.sync += [
+                mag.eq(Mux(c < 0, -c, c)),
+                negative.eq(c < 0),
+                k.eq(Mux(c < 0, p.k_neg, p.k_pos)),
+                acc.eq(1 << (p.shift - 1)),  # the half that rounds
+                busy.eq(1),
+            ]
+        with m.Elif(busy & (mag != 0)):
+            with m.If(mag[0]):
+                m.d.sync += acc.eq(acc + k)
+            m.d.sync += [mag.eq(mag >> 1), k.eq(k << 1)]
+        with m.Elif(busy):
+            step = acc >> p.shift
+            value = Signal(signed(p.high.bit_length() + 3))
+            m.d.comb += value.eq(Mux(negative, p.centre - step, p.centre + step))
+            m.d.sync += [self.ticks.eq(Mux(value < p.low, p.low, Mux(value > p.high, p.high, value))), busy.eq(0)]
         return m

@@ -252,6 +252,7 @@ class AutopilotCore(wiring.Component):
             raw = Value.cast(getattr(ctrl, name))
             m.d.comb += [
                 mapper.raw.eq(raw.as_signed() if fmt.signed else raw),
+                mapper.start.eq(ctrl.done),  # the outputs of a new sample
                 select.mode.eq(mode.mode),
                 select.rc.eq(caps[role].width),
                 select.auto.eq(mapper.ticks),
