@@ -201,6 +201,11 @@ def test_a_design_without_vehicle_or_with_a_channel_the_board_lacks_is_refused()
         ValueError, match=r"The board has 4 receiver inputs, but 'vehicle.receiver.mode' is channel 6\."
     ):
         AutopilotCore(graph, clk_hz=12e6, vehicle=six)
+    fast = replace(DESIGN.vehicle, encoder=replace(DESIGN.vehicle.encoder, counts_per_rev=60_000))
+    with pytest.raises(
+        ValueError, match=r"one every 3\.14 cycles of the 1\.2e\+07 Hz clock; the decoder needs at least 4\."
+    ):
+        AutopilotCore(graph, clk_hz=12e6, vehicle=fast)
 
 
 def _build(*args):

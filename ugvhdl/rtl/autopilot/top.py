@@ -18,6 +18,8 @@ or ``wheel_speed``, an H-bridge throttle, missions at run time, and the boards o
 
 from __future__ import annotations
 
+import math
+
 from amaranth.build import Attrs, Pins, Resource
 from amaranth.hdl import Elaboratable, Module, ResetInserter, Signal, Value
 from amaranth.lib import io, wiring
@@ -27,7 +29,7 @@ from amaranth.lib.wiring import In, Out
 from ...ir import Graph
 from ...link.frame import Field
 from ...vehicle.model import AUTO, HOLD, pulse_map
-from ...vehicle.spec import HBridge, Vehicle
+from ...vehicle.spec import DECODER_CYCLES_PER_COUNT, HBridge, Vehicle
 from ..board import _count, _pll_domain, response_fields, sample_cycles, sensor_fields
 from ..controller import ControllerTop
 from ..link import LinkEndpoint
@@ -121,6 +123,15 @@ class AutopilotCore(wiring.Component):
             if cycles_per_tick < 1 or abs(exact - cycles_per_tick) > 1e-6 * exact:
                 raise ValueError(
                     f"The tick of {v.tick * 1e6:g} us is not a whole number of cycles of the {clk_hz:g} Hz clock."
+                )
+        enc = v.encoder
+        if enc is not None:
+            rate = enc.max_wheel_speed * enc.counts_per_rev / (2 * math.pi)
+            if clk_hz / rate < DECODER_CYCLES_PER_COUNT:
+                raise ValueError(
+                    f"At {enc.max_wheel_speed:g} rad/s the encoder counts {rate:.0f} times a second, one every "
+                    f"{clk_hz / rate:.3g} cycles of the {clk_hz:g} Hz clock; the decoder needs at least "
+                    f"{DECODER_CYCLES_PER_COUNT}."
                 )
         self.graph, self.vehicle = graph, v
         self.clk_hz = float(clk_hz)
