@@ -330,3 +330,9 @@ def test_check_prints_every_vehicle_error_and_exits_1(tmp_path):
     assert "'vehicle.steering.max' is 25 ms" in result.output
     assert "'vehicle.receiver.auto_above' is 2.5 ms" in result.output
     assert "2 errors found." in result.output
+
+
+def test_check_passes_on_the_example():
+    result = CliRunner().invoke(cli, ["check", str(EXAMPLE)])
+    assert result.exit_code == 0, result.output
+    assert result.output.startswith(f"{EXAMPLE}: ok: 10 blocks")
