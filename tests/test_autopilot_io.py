@@ -296,3 +296,37 @@ def test_the_esc_mapper_of_a_narrow_format_over_its_whole_range():
     got = _mapped(PulseMapper(m, fmt.width), raws)
     assert got == [pulse_ticks(r, m) for r in raws]
     assert min(got) == 1000 and max(got) == 2000
+
+
+@pytest.mark.parametrize("quadrature", [True, False])
+def test_the_count_scaler_is_counts_raw_bit_for_bit(quadrature):
+    from ugvhdl.rtl.autopilot import CountScaler
+    from ugvhdl.vehicle.model import count_scale, counts_raw
+
+    enc = replace(DESIGN.vehicle.encoder, quadrature=quadrature, counter_bits=12)
+    fmt = Format.user(True, 10, 6)  # 3.14 raw a count (0.049 m/s): saturates from 163 counts on
+    scale = count_scale("velocity", enc, 0.1, fmt)
+    lo, hi = (-2048, 2047) if quadrature else (0, 4095)
+    rng = random.Random(9)
+    counts = [lo, hi, 0, 1, 162, 163, 164] + [rng.randint(-200, 200) for _ in range(100)]
+    counts += [rng.randint(lo, hi) for _ in range(50)]
+    counts = [c for c in counts if lo <= c <= hi]
+    if quadrature:
+        counts += [-1, -162, -163, -164]
+    dut = CountScaler(scale, enc.counter_bits, quadrature)
+    got = []
+
+    async def bench(ctx):
+        for c in counts:
+            ctx.set(dut.counts, c)
+            ctx.set(dut.start, 1)
+            await ctx.tick()
+            ctx.set(dut.start, 0)
+            for _ in range(dut.latency()):
+                await ctx.tick()
+            assert ctx.get(dut.ready)
+            got.append(ctx.get(dut.raw))
+
+    run(dut, bench)
+    assert got == [counts_raw(c, scale) for c in counts]
+    assert fmt.max_raw in got and (fmt.min_raw in got) == quadrature

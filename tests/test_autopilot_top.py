@@ -1,8 +1,9 @@
 """The autopilot core in Amaranth's simulator, at its pins: receiver pulses, the companion's UART frames and the
 PWM outputs, with periods scaled down (2 cycles a tick, a 60-tick frame) so a whole scenario takes seconds.
 
-One run: MANUAL passes the receiver through; a sensor frame and the switch to AUTO make the servo follow the
-controller (its outputs the bit-true model's, sample by sample); a silent receiver gives HOLD within
+One run: MANUAL passes the receiver through; a sensor frame, the wheel encoder (the speed input) and the switch
+to AUTO make the servo follow the controller (its outputs the bit-true model's, sample by sample); a silent
+receiver gives HOLD within
 ``lost_after`` plus one PWM period.
 """
 
@@ -21,7 +22,7 @@ from ugvhdl.rtl.autopilot.top import AUTOPILOT_PINS, TELEMETRY_VERSION, Autopilo
 from ugvhdl.sim.backends import FixedBackend
 from ugvhdl.spec import load_design
 from ugvhdl.vehicle import AUTO, HOLD, MANUAL, pulse_map, pulse_ticks
-from ugvhdl.vehicle.model import CAUSE_NONE, CAUSE_RC_LOST
+from ugvhdl.vehicle.model import CAUSE_NONE, CAUSE_RC_LOST, count_scale, counts_raw, encoder_phases
 
 EXAMPLE = "examples/rc_truck_autopilot.yaml"
 DESIGN = load_design(EXAMPLE)
@@ -87,15 +88,21 @@ def run():
     rc[2] = _rc(cycles, 20, 50, auto_at) | _rc(cycles, 40, auto_at + 50, off_at)  # mode: MANUAL, then AUTO
     sensor = FrameCodec(core.rx_fields)
     backend = FixedBackend(graph)
-    real = {"x": 3.0, "y": -2.0, "heading": 0.4, "velocity": 1.5}
+    real = {"x": 3.0, "y": -2.0, "heading": 0.4, "velocity": 1.5}  # the frame's velocity is not used:
     raw_in = backend.gateway_in_one({k: np.array([v]) for k, v in real.items()})
+    fmt = DESIGN.inputs["velocity"].format
+    real["velocity"] = counts_raw(50, count_scale("velocity", vehicle.encoder, DESIGN.sample_period, fmt)) / 2**fmt.frac
+    assert core.encoder_inputs == ["velocity"] and real["velocity"] != 1.5
     line = np.ones(cycles, dtype=np.uint8)
     frame_end = _uart(line, 200, sensor.encode(7, {**raw_in, "flags": 0}))
     assert frame_end < auto_at
     servo, esc, tx = (np.zeros(cycles, dtype=np.uint8) for _ in range(3))
+    wheel = [encoder_phases(k // 8, True) for k in range(cycles)]  # a count every 8 cycles: 50 a sample
 
     async def bench(ctx):
         for k in range(cycles):
+            ctx.set(core.enc_a, wheel[k][0])
+            ctx.set(core.enc_b, wheel[k][1])
             ctx.set(core.rc, int(rc[0, k] | rc[1, k] << 1 | rc[2, k] << 2))
             ctx.set(core.rx, int(line[k]))
             servo[k], esc[k], tx[k] = ctx.get(core.servo), ctx.get(core.esc), ctx.get(core.tx)
@@ -136,7 +143,7 @@ def test_auto_drives_the_servo_and_esc_from_the_controller_as_the_bit_true_model
     model = [backend.compute({k: np.array([x]) for k, x in run["real"].items()}) for _ in range(20)]
     for f in auto:  # the same sensor frame every sample: the model steps from its state as the core does
         res = model[f.values["samples"] - 1]  # telemetry at this baud rate skips samples; it says which it is
-        assert f.values["frame_seq"] == f.seq == 7
+        assert f.values["frame_seq"] == f.seq == 7 and f.values["encoder_count"] == 50
         assert (f.values["steering"], f.values["motor_voltage"]) == (
             int(res.outputs_raw["steering"][0]),
             int(res.outputs_raw["motor_voltage"][0]),

@@ -236,3 +236,18 @@ def test_a_failsafe_that_ends_when_recovered():
         (AUTO, CAUSE_NONE),  # the switch kept its AUTO position while the receiver was silent
         (HOLD, CAUSE_MISSION_END),
     ]
+
+
+def test_counts_become_the_speed_inputs_in_their_formats():
+    from ugvhdl.vehicle.model import count_scale, counts_raw
+
+    fmt = DESIGN.inputs["velocity"].format  # s32.16
+    enc = VEHICLE.encoder
+    s = count_scale("velocity", enc, 0.1, fmt)
+    per_count = 2 * math.pi * enc.radius / (enc.counts_per_rev * 0.1)  # 0.049 m/s
+    for counts in (-407, -102, -1, 0, 1, 101, 102, 407, 32767):
+        assert abs(counts_raw(counts, s) - counts * per_count * 2**16) <= 0.5 + 1e-6 * abs(counts), counts
+    assert counts_raw(-5, s) == -counts_raw(5, s)
+    w = count_scale("wheel_speed", enc, 0.1, Format.user(True, 12, 4))
+    assert counts_raw(102, w) == round(102 * 2 * math.pi / 6.4 * 16) == 1602
+    assert counts_raw(10_000, w) == 2047 and counts_raw(-10_000, w) == -2048  # saturated in s12.4

@@ -20,12 +20,16 @@ __all__ = [
     "CAUSE_NONE",
     "CAUSE_RC_LOST",
     "CAUSE_STALE",
+    "ENCODER_INPUTS",
     "GUARD_BITS",
     "HOLD",
     "MANUAL",
+    "CountScale",
     "DutyMap",
     "ModeState",
     "PulseMap",
+    "count_scale",
+    "counts_raw",
     "duty_map",
     "encoder_counts",
     "encoder_phases",
@@ -169,6 +173,35 @@ def encoder_counts(theta_before: float, theta_after: float, enc: Encoder) -> int
 def wheel_speed(counts: int, enc: Encoder, sample_period: float) -> float:
     """The wheel speed (rad/s) that ``counts`` in one sample period stand for."""
     return counts * 2 * math.pi / (enc.counts_per_rev * sample_period)
+
+
+#: The inputs an encoder supplies, and what one count a sample period is of each (rad/s, m/s).
+ENCODER_INPUTS = ("wheel_speed", "velocity")
+
+
+@dataclass(frozen=True)
+class CountScale:
+    """Counts of a sample onto a raw input of ``fmt``: ``round(|counts|·k / 2^shift)``, signed, saturated."""
+
+    k: int
+    shift: int
+    fmt: Format
+
+
+def count_scale(name: str, enc: Encoder, sample_period: float, fmt: Format) -> CountScale:
+    """The scale of the encoder's counts onto the input ``name`` (``wheel_speed`` or ``velocity``) in ``fmt``."""
+    per_count = 2 * math.pi / (enc.counts_per_rev * sample_period) * (enc.radius if name == "velocity" else 1.0)
+    raw = per_count * 2**fmt.frac
+    shift = max(0, 40 - math.floor(math.log2(raw)))  # k has 40 significant bits: exact over a 32-bit counter
+    return CountScale(round(raw * 2**shift), shift, fmt)
+
+
+def counts_raw(counts: int, s: CountScale) -> int:
+    """The raw input value of ``counts`` in one sample period (rounded half up in magnitude, saturated)."""
+    half = (1 << (s.shift - 1)) if s.shift else 0
+    r = (abs(counts) * s.k + half) >> s.shift
+    r = -r if counts < 0 else r
+    return max(s.fmt.min_raw, min(s.fmt.max_raw, r))
 
 
 # --- modes -----------------------------------------------------------------------------------------------

@@ -7,7 +7,9 @@ from amaranth.lib import wiring
 from amaranth.lib.cdc import FFSynchronizer
 from amaranth.lib.wiring import In, Out
 
-__all__ = ["PIN_LATENCY", "EncoderDecoder"]
+from ...vehicle.model import CountScale
+
+__all__ = ["PIN_LATENCY", "CountScaler", "EncoderDecoder"]
 
 #: Clock cycles from a pin to the count: a change of the pins in cycle t counts in a ``sample`` strobe of
 #: cycle t + PIN_LATENCY or later (the two synchroniser stages).
@@ -52,4 +54,52 @@ class EncoderDecoder(wiring.Component):
             m.d.sync += [self.count.eq(acc + step), acc.eq(0)]
         with m.Else():
             m.d.sync += acc.eq(acc + step)
+        return m
+
+
+class CountScaler(wiring.Component):
+    """A sample's counts onto a raw speed input: :func:`ugvhdl.vehicle.model.counts_raw`, bit for bit.
+
+    By shift and add from a ``start`` strobe, one bit of the counts a cycle: at most :meth:`latency` cycles
+    until ``ready`` is high again and ``raw`` holds the result (0 from power-on).
+    """
+
+    def __init__(self, scale: CountScale, counter_bits: int, signed_counts: bool) -> None:
+        self.scale, self.counter_bits = scale, counter_bits
+        shape = signed(counter_bits) if signed_counts else unsigned(counter_bits)
+        super().__init__({"counts": In(shape), "start": In(1), "raw": Out(signed(scale.fmt.width)), "ready": Out(1)})
+
+    def latency(self) -> int:
+        """Cycles from ``start`` until ``raw`` holds the result, at most."""
+        return self.counter_bits + 2
+
+    def elaborate(self, platform) -> Module:
+        m = Module()
+        s, fmt = self.scale, self.scale.fmt
+        mag = Signal(unsigned(self.counter_bits + 1))
+        k = Signal(unsigned(s.k.bit_length() + self.counter_bits + 1))
+        acc = Signal(unsigned(len(k) + 1))
+        negative, busy = Signal(), Signal()
+        counts = self.counts
+        m.d.comb += self.ready.eq(~busy)
+        with m.If(self.start):
+            m.d.sync += [
+                mag.eq(Mux(counts < 0, -counts, counts)),
+                negative.eq(counts < 0),
+                k.eq(s.k),
+                acc.eq((1 << (s.shift - 1)) if s.shift else 0),
+                busy.eq(1),
+            ]
+        with m.Elif(busy & (mag != 0)):
+            with m.If(mag[0]):
+                m.d.sync += acc.eq(acc + k)
+            m.d.sync += [mag.eq(mag >> 1), k.eq(k << 1)]
+        with m.Elif(busy):
+            r = acc >> s.shift
+            value = Signal(signed(len(acc) + 1))
+            m.d.comb += value.eq(Mux(negative, -r, r))
+            m.d.sync += [
+                self.raw.eq(Mux(value > fmt.max_raw, fmt.max_raw, Mux(value < fmt.min_raw, fmt.min_raw, value))),
+                busy.eq(0),
+            ]
         return m

@@ -12,8 +12,11 @@ RC takeover, a failsafe HOLD, a wheel encoder and the companion computer's senso
   ``frame_seq``, ``samples`` (the samples computed, modulo 256: telemetry at a low baud rate skips some) and
   the encoder's counts of the last sample period.
 
-Not yet here (issue 24): resetting the controller's state on entering AUTO, the encoder feeding ``velocity``
-or ``wheel_speed``, an H-bridge throttle, missions at run time, and the boards other than the iCEBreaker.
+* The wheel encoder supplies the design's ``wheel_speed`` and ``velocity`` inputs (its counts of the sample
+  period just ended, scaled into their formats; the sensor frame's values of them are unused).
+
+Not yet here (issue 24): resetting the controller's state on entering AUTO, an H-bridge throttle, missions at
+run time, and the boards other than the iCEBreaker.
 """
 
 from __future__ import annotations
@@ -21,20 +24,20 @@ from __future__ import annotations
 import math
 
 from amaranth.build import Attrs, Pins, Resource
-from amaranth.hdl import Elaboratable, Module, ResetInserter, Signal, Value
+from amaranth.hdl import Elaboratable, Module, Mux, ResetInserter, Signal, Value
 from amaranth.lib import io, wiring
 from amaranth.lib.cdc import FFSynchronizer
 from amaranth.lib.wiring import In, Out
 
 from ...ir import Graph
 from ...link.frame import Field
-from ...vehicle.model import AUTO, HOLD, pulse_map
+from ...vehicle.model import AUTO, ENCODER_INPUTS, HOLD, count_scale, pulse_map
 from ...vehicle.spec import DECODER_CYCLES_PER_COUNT, HBridge, Vehicle
 from ..board import _count, _pll_domain, response_fields, sample_cycles, sensor_fields
 from ..controller import ControllerTop
 from ..link import LinkEndpoint
 from ..uart import baud_divisor
-from .encoder import EncoderDecoder
+from .encoder import CountScaler, EncoderDecoder
 from .mode import ModeLogic, PulseSelect
 from .pulse import PulseCapture, PulseGenerator, PulseMapper, TickGenerator
 
@@ -134,6 +137,10 @@ class AutopilotCore(wiring.Component):
                     f"{DECODER_CYCLES_PER_COUNT}."
                 )
         self.graph, self.vehicle = graph, v
+        #: The speed inputs the encoder supplies instead of the sensor frame (the frame's values are unused).
+        self.encoder_inputs = [n for n in ENCODER_INPUTS if n in graph.design.inputs] if enc is not None else []
+        #: Cycles from the timer's strobe to the core's start: the counts' latch, then their scaling.
+        self.start_delay = 1 + ((enc.counter_bits + 3) if self.encoder_inputs else 0)
         self.clk_hz = float(clk_hz)
         self.baud = float(v.link.baud)
         self.divisor = baud_divisor(clk_hz, self.baud)
@@ -144,7 +151,7 @@ class AutopilotCore(wiring.Component):
             if sample_period_cycles is None
             else int(sample_period_cycles)
         )
-        if self.sample_period_cycles < graph.cycles_to_done + 2:
+        if self.sample_period_cycles < graph.cycles_to_done + 2 + self.start_delay:
             raise ValueError(
                 f"A sample period of {self.sample_period_cycles} cycles is shorter than the controller's "
                 f"latency ({graph.cycles_to_done} cycles)."
@@ -180,7 +187,8 @@ class AutopilotCore(wiring.Component):
             if name in ("start", "done"):
                 continue
             if member.flow is In:
-                m.d.comb += Value.cast(port).eq(link.rx_data[name])
+                if name not in self.encoder_inputs:  # those come from the encoder, below
+                    m.d.comb += Value.cast(port).eq(link.rx_data[name])
             else:
                 m.d.comb += link.tx_data[name].eq(Value.cast(port))
         m.d.comb += link.tx_data["link_errors"].eq(link.error_count)
@@ -212,13 +220,20 @@ class AutopilotCore(wiring.Component):
             mode.mission_done.eq(ctrl.arrived if "arrived" in ctrl.signature.members else 0),
         ]
 
-        # The sample timer: a strobe every sample period; the controller starts on it only in AUTO.
+        # The sample timer: a strobe every sample period; the controller starts on it only in AUTO, once the
+        # encoder's counts of the period are latched and scaled (start_delay cycles later).
         timer = Signal(range(self.sample_period_cycles))
         strobe, go, frame_seq = Signal(), Signal(), Signal(8)
-        m.d.comb += strobe.eq(timer == 0)
-        m.d.sync += [timer.eq(timer - 1), go.eq(0)]
+        launch = Signal(range(self.start_delay + 1))
+        m.d.comb += [strobe.eq(timer == 0), go.eq(launch == 1)]
+        m.d.sync += timer.eq(timer - 1)
+        with m.If(launch != 0):
+            m.d.sync += launch.eq(launch - 1)
         with m.If(strobe):
-            m.d.sync += [timer.eq(self.sample_period_cycles - 1), go.eq(mode.mode == AUTO)]
+            m.d.sync += [
+                timer.eq(self.sample_period_cycles - 1),
+                launch.eq(Mux(mode.mode == AUTO, self.start_delay, 0)),
+            ]
         m.d.comb += ctrl.start.eq(go)
         samples = Signal(8)
         with m.If(go):
@@ -232,6 +247,19 @@ class AutopilotCore(wiring.Component):
             m.submodules.encoder = enc = EncoderDecoder(v.encoder.counter_bits, v.encoder.quadrature)
             m.d.comb += [enc.a.eq(self.enc_a), enc.b.eq(self.enc_b), enc.sample.eq(strobe)]  # synchronised inside
             m.d.comb += link.tx_data["encoder_count"].eq(enc.count)
+            counted = Signal()  # the counts of the period are in enc.count a cycle after the strobe
+            m.d.sync += counted.eq(strobe)
+            for name in self.encoder_inputs:
+                fmt = g.design.inputs[name].format
+                scale = count_scale(name, v.encoder, g.design.sample_period, fmt)
+                m.submodules[f"scale_{name}"] = scaler = CountScaler(
+                    scale, v.encoder.counter_bits, v.encoder.quadrature
+                )
+                m.d.comb += [
+                    scaler.counts.eq(enc.count),
+                    scaler.start.eq(counted),
+                    Value.cast(getattr(ctrl, name)).eq(scaler.raw),
+                ]
         m.d.comb += [
             link.tx_data["version"].eq(TELEMETRY_VERSION),
             link.tx_data["mode"].eq(mode.mode),
