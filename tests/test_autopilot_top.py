@@ -165,34 +165,44 @@ def test_a_silent_receiver_holds_within_lost_after_and_one_pwm_period(run):
     assert held and held[-1].values["cause"] == CAUSE_RC_LOST
 
 
-def test_the_top_takes_its_pins_from_the_icebreaker_table_and_no_other_board_has_one():
+@pytest.mark.parametrize(
+    "board,clk,pins",
+    [
+        ("icebreaker", 12e6, ["4", "2", "47", "45", "3", "48", "43", "38"]),  # PMOD1A 1-4, 7, 8; PMOD1B 1, 2
+        ("ulx3s", 25e6, ["B11", "A10", "A9", "B9", "A7", "C8", "C11", "A11"]),  # GP0-GP5; GN0, GN1
+    ],
+)
+def test_the_top_takes_its_pins_from_the_board_table(board, clk, pins):
     from amaranth.hdl import Fragment
 
-    from boards.icebreaker import IcebreakerPlatform
+    from boards import get_board
 
-    graph = build_graph(DESIGN, None, clock_hz=12e6)
-    with pytest.raises(ValueError, match="The ulx3s board has no autopilot pin table yet"):
-        AutopilotTop(graph, "ulx3s", clk_hz=25e6)
-    platform = IcebreakerPlatform()
-    top = AutopilotTop.for_platform(graph, "icebreaker", platform)
+    graph = build_graph(DESIGN, None, clock_hz=clk)
+    platform = get_board(board)()
+    top = AutopilotTop.for_platform(graph, board, platform)
     core = top.core
-    assert (core.cycles_per_tick, core.divisor, core.n_rc, core.n_leds) == (12, 104, 4, 4)
+    assert (core.cycles_per_tick, core.n_rc, core.n_leds) == (round(clk * 1e-6), 4, 4)
     Fragment.get(top, platform)  # requests every pin of the table
 
     def package_pin(name):  # 'pmod_0:7' -> the chip's pin
         conn, pin = name.split(":")
         kind, number = conn.rsplit("_", 1)
-        return [platform.connectors[kind, int(number)].mapping[pin]]
+        return platform.connectors[kind, int(number)].mapping[pin]
 
-    pins = {(r.name, r.number): package_pin(r.ios[0].names[0]) for r in platform.resources.values() if r.name in NAMES}
-    assert pins == {
-        **{("rc", i): [p] for i, p in enumerate(["4", "2", "47", "45"])},  # PMOD1A 1-4
-        ("encoder_a", 0): ["3"],  # PMOD1A 7, 8
-        ("encoder_b", 0): ["48"],
-        ("servo", 0): ["43"],  # PMOD1B 1, 2
-        ("esc", 0): ["38"],
-    }
-    assert AUTOPILOT_PINS.keys() == {"icebreaker"}
+    got = {(r.name, r.number): package_pin(r.ios[0].names[0]) for r in platform.resources.values() if r.name in NAMES}
+    names = [("rc", i) for i in range(4)] + [("encoder_a", 0), ("encoder_b", 0), ("servo", 0), ("esc", 0)]
+    assert got == dict(zip(names, pins, strict=True))
+
+
+@pytest.mark.filterwarnings("ignore::amaranth.hdl.UnusedElaboratable")
+def test_the_xilinx_boards_have_no_pin_table_yet():
+    graph = build_graph(DESIGN, None, clock_hz=100e6)
+    with pytest.raises(
+        ValueError,
+        match=r"The xup_v2p board has no autopilot pin table yet; the autopilot top is built for icebreaker, ulx3s\.",
+    ):
+        AutopilotTop(graph, "xup_v2p", clk_hz=100e6)
+    assert AUTOPILOT_PINS.keys() == {"icebreaker", "ulx3s"}
 
 
 NAMES = ("rc", "encoder_a", "encoder_b", "servo", "esc")
@@ -252,9 +262,9 @@ def test_build_top_autopilot_writes_the_icebreaker_project_with_its_pins(tmp_pat
     [
         (["--top", "autopilot"], "Error: --top autopilot is a board top; it needs --board icebreaker."),
         (
-            ["--board", "ulx3s", "--top", "autopilot"],
-            "Error: Invalid value for --top: The ulx3s board has no autopilot pin table yet; the autopilot top is "
-            "built for icebreaker.",
+            ["--board", "s3an_starter", "--top", "autopilot"],
+            "Error: Invalid value for --top: The s3an_starter board has no autopilot pin table yet; the autopilot top "
+            "is built for icebreaker, ulx3s.",
         ),
     ],
 )

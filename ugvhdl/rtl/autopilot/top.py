@@ -16,7 +16,7 @@ RC takeover, a failsafe HOLD, a wheel encoder and the companion computer's senso
   period just ended, scaled into their formats; the sensor frame's values of them are unused).
 
 Not yet here (issue 24): resetting the controller's state on entering AUTO, an H-bridge throttle, missions at
-run time, and the boards other than the iCEBreaker.
+run time, and the Xilinx boards.
 """
 
 from __future__ import annotations
@@ -59,6 +59,17 @@ AUTOPILOT_PINS: dict[str, dict[str, object]] = {
         "esc": "2",
         "attrs": {"IO_STANDARD": "SB_LVCMOS"},
         "pull_up": {"PULLUP": 1},
+    },
+    "ulx3s": {
+        "conn_in": ("gpio", 0),  # header J1: GP0-GP5 in, GN0-GN1 out
+        "rc": ("0+", "1+", "2+", "3+"),
+        "enc_a": "4+",
+        "enc_b": "5+",
+        "conn_out": ("gpio", 0),
+        "servo": "0-",
+        "esc": "1-",
+        "attrs": {"IO_TYPE": "LVCMOS33"},
+        "pull_up": {"PULLMODE": "UP"},
     },
 }
 
