@@ -260,7 +260,7 @@ def test_build_top_autopilot_writes_the_icebreaker_project_with_its_pins(tmp_pat
 @pytest.mark.parametrize(
     "args,message",
     [
-        (["--top", "autopilot"], "Error: --top autopilot is a board top; it needs --board icebreaker."),
+        (["--top", "autopilot"], "Error: --top autopilot is a board top; it needs --board icebreaker or ulx3s."),
         (
             ["--board", "s3an_starter", "--top", "autopilot"],
             "Error: Invalid value for --top: The s3an_starter board has no autopilot pin table yet; the autopilot top "

@@ -467,7 +467,7 @@ def compare(run_a: str, run_b: str, design_path: str | None, out: str | None, fo
     default="link",
     show_default=True,
     help="The board top: link (the core behind the serial link) or autopilot (the core driving the truck's servo "
-    "and ESC from the design's vehicle: section; icebreaker).",
+    "and ESC from the design's vehicle: section; icebreaker, ulx3s).",
 )
 @click.option(
     "--architecture",
@@ -529,7 +529,7 @@ def build(
     if clock_hz is not None and board is None:
         raise click.UsageError("--clock-hz is the core clock of a board build; it needs --board.")
     if top != "link" and board is None:
-        raise click.UsageError("--top autopilot is a board top; it needs --board icebreaker.")
+        raise click.UsageError("--top autopilot is a board top; it needs --board icebreaker or ulx3s.")
     d = _load(design)
     g = _graph(d, mission, board, pins, clock_hz, architecture=architecture)
     targets = tuple(dict.fromkeys(targets)) or DEFAULT_TARGETS
