@@ -467,7 +467,7 @@ def compare(run_a: str, run_b: str, design_path: str | None, out: str | None, fo
     default="link",
     show_default=True,
     help="The board top: link (the core behind the serial link) or autopilot (the core driving the truck's servo "
-    "and ESC from the design's vehicle: section; icebreaker, ulx3s).",
+    "and ESC from the design's vehicle: section, its link at vehicle.link.baud, not --baud; icebreaker, ulx3s).",
 )
 @click.option(
     "--architecture",
