@@ -81,11 +81,16 @@ def run():
     graph = build_graph(DESIGN, None, clock_hz=CLK)
     vehicle = _vehicle()
     core = AutopilotCore(graph, clk_hz=CLK, vehicle=vehicle, cycles_per_tick=TICK, sample_period_cycles=SAMPLE)
-    cycles, auto_at, off_at = 8000, 1500, 5600
+    cycles, auto_at, take_at, back_at, off_at = 11_000, 1500, 4000, 5600, 8400
     rc = np.zeros((4, cycles), dtype=np.uint8)
     rc[0] = _rc(cycles, 25, 10, off_at)  # steering
     rc[1] = _rc(cycles, 35, 30, off_at)  # throttle
-    rc[2] = _rc(cycles, 20, 50, auto_at) | _rc(cycles, 40, auto_at + 50, off_at)  # mode: MANUAL, then AUTO
+    rc[2] = (  # the mode switch: MANUAL, AUTO, a human takes over (MANUAL) and hands back (AUTO)
+        _rc(cycles, 20, 50, auto_at)
+        | _rc(cycles, 40, auto_at + 50, take_at)
+        | _rc(cycles, 20, take_at + 50, back_at)
+        | _rc(cycles, 40, back_at + 50, off_at)
+    )
     sensor = FrameCodec(core.rx_fields)
     backend = FixedBackend(graph)
     real = {"x": 3.0, "y": -2.0, "heading": 0.4, "velocity": 1.5}  # the frame's velocity is not used:
@@ -96,6 +101,7 @@ def run():
     line = np.ones(cycles, dtype=np.uint8)
     frame_end = _uart(line, 200, sensor.encode(7, {**raw_in, "flags": 0}))
     assert frame_end < auto_at
+    assert _uart(line, take_at + 100, sensor.encode(8, {**raw_in, "flags": 0})) < back_at  # not stale after
     servo, esc, tx = (np.zeros(cycles, dtype=np.uint8) for _ in range(3))
     wheel = [encoder_phases(k // 8, True) for k in range(cycles)]  # a count every 8 cycles: 50 a sample
 
@@ -123,6 +129,9 @@ def run():
         "esc": _pulses(esc),
         "frames": frames,
         "auto_at": auto_at,
+        "take_at": take_at,
+        "rc": rc,
+        "back_at": back_at,
         "off_at": off_at,
     }
 
@@ -143,24 +152,34 @@ def test_auto_drives_the_servo_and_esc_from_the_controller_as_the_bit_true_model
     model = [backend.compute({k: np.array([x]) for k, x in run["real"].items()}) for _ in range(20)]
     for f in auto:  # the same sensor frame every sample: the model steps from its state as the core does
         res = model[f.values["samples"] - 1]  # telemetry at this baud rate skips samples; it says which it is
-        assert f.values["frame_seq"] == f.seq == 7 and f.values["encoder_count"] == 50
+        assert f.values["frame_seq"] == f.seq in (7, 8) and f.values["encoder_count"] == 50
         assert (f.values["steering"], f.values["motor_voltage"]) == (
             int(res.outputs_raw["steering"][0]),
             int(res.outputs_raw["motor_voltage"][0]),
         )
     steer = pulse_ticks(auto[-1].values["steering"], pulse_map(v.steering, graph.design.outputs["steering"].format))
-    last_auto = run["off_at"]
-    assert [w for t, w in run["servo"] if last_auto - 3 * PERIOD * TICK < t < last_auto][-1] == steer * TICK
+    for end in (run["take_at"], run["off_at"]):  # the ends of both AUTO spells
+        assert [w for t, w in run["servo"] if end - 3 * PERIOD * TICK < t < end][-1] == steer * TICK
     assert steer != 30 and steer != 25  # neither the centre nor the receiver's
+
+
+def test_a_human_takes_over_and_hands_back_with_the_controller_held_meanwhile(run):
+    take, back = run["take_at"], run["back_at"]
+    assert {w for t, w in run["servo"] if take + 3 * PERIOD * TICK < t < back} == {25 * TICK}
+    held = {f.values["samples"] for f in run["frames"] if f.values["mode"] == MANUAL and f.values["samples"]}
+    assert len(held) == 1  # no sample computed while the human drives
+    later = [f.values["samples"] for f in run["frames"] if f.values["mode"] == AUTO and f.values["samples"] > min(held)]
+    assert later  # AUTO goes on from the held state: the model test checks each of these samples' values
 
 
 def test_a_silent_receiver_holds_within_lost_after_and_one_pwm_period(run):
     v, off = run["vehicle"], run["off_at"]
-    last_rc = max(t for t in range(0, off, PERIOD * TICK))  # the receiver's last frames start before off_at
+    silent = min(max(t + w for t, w in _pulses(ch)) for ch in run["rc"][:3])  # the first channel to fall silent
     centred = [t for t, w in run["servo"] if t > off and w == v.steering.centre * TICK]
     neutral = [t for t, w in run["esc"] if t > off and w == v.throttle.centre * TICK]
     bound = (v.receiver.lost_after + PERIOD) * TICK + 8  # + the synchronisers and the width's latch
-    assert centred and centred[0] - last_rc <= bound and neutral[0] - last_rc <= bound
+    assert centred and centred[0] - silent <= bound and neutral[0] - silent <= bound
+    assert centred[0] - silent > v.receiver.lost_after * TICK  # not before the receiver counts as lost
     held = [f for f in run["frames"] if f.values["mode"] == HOLD]
     assert held and held[-1].values["cause"] == CAUSE_RC_LOST
 
