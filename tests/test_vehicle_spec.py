@@ -332,7 +332,14 @@ def test_check_prints_every_vehicle_error_and_exits_1(tmp_path):
     assert "2 errors found." in result.output
 
 
-def test_check_passes_on_the_example():
+def test_check_passes_on_the_example_and_says_the_ticks():
     result = CliRunner().invoke(cli, ["check", str(EXAMPLE)])
     assert result.exit_code == 0, result.output
     assert result.output.startswith(f"{EXAMPLE}: ok: 10 blocks")
+    assert result.output.splitlines()[3:] == [
+        "  vehicle: tick 1 us (100 cycles); steering 1000/1500/2000 ticks for -30 deg/0/+30 deg, a frame of 20000",
+        "    throttle: ESC 1000/1500/2000 ticks for -1/0/+1 V, a frame of 20000",
+        "    receiver: steering 1, throttle 2, mode 3; MANUAL <= 1300, AUTO >= 1700 ticks; lost after 100000 ticks",
+        "    encoder: 64 counts/rev, quadrature, 16-bit counts a sample",
+        "    link: 115200 baud, stale after 300 ms; failsafe: hold until manual",
+    ]

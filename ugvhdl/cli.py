@@ -251,6 +251,8 @@ def check(design: str) -> None:
         click.echo(f"  rates: every sample but {', '.join(slower)}")
     for line in lines:
         click.echo(line)
+    for line in d.vehicle.summary() if d.vehicle is not None else []:
+        click.echo(f"  {line}")
     for note in notes:
         click.echo(str(note))
 

@@ -241,6 +241,36 @@ class Vehicle:
     failsafe: Failsafe
     loc: Location | None = None
 
+    def summary(self) -> list[str]:
+        """What ``ugvhdl check`` says of the section: every width as the ticks the hardware counts."""
+        tick = show(self.tick, "time")
+        s, t, r = self.steering, self.throttle, self.receiver
+        lim = f"{math.degrees(s.limit):g} deg"
+        lines = [
+            f"vehicle: tick {tick} ({self.cycles_per_tick} cycles); steering {s.low}/{s.centre}/{s.high} ticks for "
+            f"-{lim}/0/+{lim}, a frame of {s.period}" + (" (reversed)" if s.reversed else ""),
+        ]
+        if isinstance(t, HBridge):
+            lines.append(f"  throttle: H-bridge {show(t.frequency, 'frequency')}, {t.steps} steps for 0..{t.limit:g} V")
+        else:
+            lines.append(
+                f"  throttle: ESC {t.low}/{t.centre}/{t.high} ticks for -{t.limit:g}/0/+{t.limit:g} V, "
+                f"a frame of {t.period}" + (" (reversed)" if t.reversed else "")
+            )
+        lines.append(
+            f"  receiver: steering {r.steering}, throttle {r.throttle}, mode {r.mode}; MANUAL <= {r.manual_below}, "
+            f"AUTO >= {r.auto_above} ticks; lost after {r.lost_after} ticks"
+        )
+        e = self.encoder
+        if e is not None:
+            kind = "quadrature" if e.quadrature else "single-channel"
+            lines.append(f"  encoder: {e.counts_per_rev} counts/rev, {kind}, {e.counter_bits}-bit counts a sample")
+        lines.append(
+            f"  link: {self.link.baud:g} baud, stale after {show(self.link.stale_after, 'time')}; failsafe: "
+            f"{self.failsafe.action} until {self.failsafe.until}"
+        )
+        return lines
+
     def to_json(self) -> dict[str, Any]:
         """The resolved section, widths in ticks (for ``design.json``)."""
 
