@@ -216,6 +216,11 @@ CASES = [
         ],
     ),
     (
+        "receiver-loss-beyond-10-s",
+        [("    lost_after: 100 ms ", "    lost_after: §1e9 s ")],
+        ["{0}: error: 'vehicle.receiver.lost_after' must be at most 10 s, not 1e9 s."],
+    ),
+    (
         "reversed-not-a-flag",
         [("    reversed: false ", "    reversed: §1 ")],
         ["{0}: error: 'vehicle.steering.reversed' must be true or false, not 1."],

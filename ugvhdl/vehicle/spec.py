@@ -319,7 +319,7 @@ _RECEIVER = {
     "pulse_max": Quantity("time", default=2.2e-3),
     "manual_below": Quantity("time", default=1.3e-3),
     "auto_above": Quantity("time", default=1.7e-3),
-    "lost_after": Quantity("time", default=0.1),
+    "lost_after": Quantity("time", maximum=10.0, default=0.1),
 }
 _ENCODER = {
     "counts_per_rev": Integer(minimum=1, maximum=2**20),
@@ -330,7 +330,7 @@ _ENCODER = {
 }
 _LINK = {
     "baud": Quantity("baud rate", minimum=MIN_BAUD, maximum=MAX_BAUD, default=115_200.0),
-    "stale_after": Quantity("time", default=0.5),
+    "stale_after": Quantity("time", maximum=60.0, default=0.5),
 }
 _FAILSAFE = {"action": Choice("hold", default="hold"), "until": Choice("manual", "recovered", default="manual")}
 
