@@ -214,7 +214,7 @@ def _facts(graph: Graph, board: str, platform, top: BoardTop) -> dict[str, Any]:
     if autopilot:
         leds = core.led_meaning
         notes.append(
-            f"The autopilot top (docs/boards.md, Autopilot pins): the receiver, encoder, servo and ESC on the "
+            f"The autopilot top (docs/boards.md, 'The autopilot top'): the receiver, encoder, servo and ESC on the "
             f"board's pins, a tick of {core.cycles_per_tick} cycles, the companion's link at {core.baud:g} baud; "
             "the response frame is the telemetry frame."
         )
