@@ -267,6 +267,8 @@ def check(design: str) -> None:
         click.echo(f"  rates: every sample but {', '.join(slower)}")
     for line in lines:
         click.echo(line)
+    for line in d.vehicle.summary() if d.vehicle is not None else []:
+        click.echo(f"  {line}")
     for note in notes:
         click.echo(str(note))
 
@@ -484,6 +486,14 @@ def compare(run_a: str, run_b: str, design_path: str | None, out: str | None, fo
     help="frame: a sample per sensor frame (hardware in the loop); timer: every sample period (stand-alone).",
 )
 @click.option(
+    "--top",
+    type=click.Choice(("link", "autopilot")),
+    default="link",
+    show_default=True,
+    help="The board top: link (the core behind the serial link) or autopilot (the core driving the truck's servo "
+    "and ESC from the design's vehicle: section, its link at vehicle.link.baud, not --baud; icebreaker, ulx3s).",
+)
+@click.option(
     "--architecture",
     type=click.Choice(ARCHITECTURES),
     help="Hardware form of the blocks that have several (the CORDIC): serial (one stage reused), parallel "
@@ -509,6 +519,7 @@ def build(
     baud: float,
     strobe: str,
     clock_hz: float | None,
+    top: str,
     architecture: str | None,
     no_explore: bool,
     force: bool,
@@ -541,14 +552,17 @@ def build(
         raise click.UsageError("--pins needs --board ugv_autopilot.")
     if clock_hz is not None and board is None:
         raise click.UsageError("--clock-hz is the core clock of a board build; it needs --board.")
+    if top != "link" and board is None:
+        raise click.UsageError("--top autopilot is a board top; it needs --board icebreaker or ulx3s.")
     d = _load(design)
     g = _graph(d, mission, board, pins, clock_hz, architecture=architecture)
     targets = tuple(dict.fromkeys(targets)) or DEFAULT_TARGETS
     if board is not None:
         from .back.board_build import check_board
 
-        check = functools.partial(check_board, clock_hz=clock_hz)
-        targets = tuple(dict.fromkeys((*targets, _board_check(check, g, board, pins, baud, strobe))))
+        check = functools.partial(check_board, clock_hz=clock_hz, top=top)
+        hint = "--top" if top == "autopilot" else "--baud"
+        targets = tuple(dict.fromkeys((*targets, _board_check(check, g, board, pins, baud, strobe, hint))))
     elif targets != g.targets:
         g = _graph(
             d, mission, targets=targets, architecture=architecture
@@ -580,6 +594,7 @@ def build(
                 n_paths=paths,
                 progress=say,
                 clock_hz=clock_hz,
+                top=top,
             )
     click.echo(f"wrote {folder}: {summary['verilog']}, design.json")
     if board is not None:
@@ -743,7 +758,7 @@ def _divisor(clk_hz: float, baud: float) -> int:
         raise click.BadParameter(str(exc), param_hint="--baud") from None
 
 
-def _board_check(check, graph, board: str, pins: str | None, baud: float, strobe: str) -> str:
+def _board_check(check, graph, board: str, pins: str | None, baud: float, strobe: str, hint: str = "--baud") -> str:
     """The board's target, or the user's mistake (unknown board, pin file, baud rate) as a message."""
     try:
         return check(graph, board, pins=pins, baud=baud, strobe=strobe)
@@ -752,7 +767,7 @@ def _board_check(check, graph, board: str, pins: str | None, baud: float, strobe
     except DesignError as exc:
         _fail(DesignErrors([exc]))
     except ValueError as exc:
-        raise click.BadParameter(str(exc), param_hint="--baud") from None
+        raise click.BadParameter(str(exc), param_hint=hint) from None
 
 
 def _echo_board(folder: Path, b: dict) -> None:
