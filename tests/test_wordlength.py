@@ -662,7 +662,8 @@ def test_cli_campaign_that_cannot_pass_at_high_precision(mc_tiny, tmp_path):
     assert (
         "wordlength: no proposal: even at high precision the design does not pass (hook: by sample 2, 6 of 6 runs "
         "had strayed beyond the tolerance or diverged, more than the 1 allowed); no word length can: check the "
-        "tolerance (noisy sensors can take a run far from its float twin; --tolerance inf judges completion alone), "
+        "tolerance (noisy sensors can take a run far from its float twin; a large --tolerance, up to 1000 m, judges "
+        "little but completion), "
         f"the least success rate, the missions and the blocks' own precision (gains, CORDIC); wrote {out}"
     ) in r.output
 

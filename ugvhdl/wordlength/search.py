@@ -340,8 +340,8 @@ class WordlengthSearch:
         (ev,) = self._timed(result, "high", lambda: self.evaluate([high]))
         if not ev.verdict.ok:
             what = (
-                "the tolerance (noisy sensors can take a run far from its float twin; --tolerance inf judges "
-                "completion alone), the least success rate"
+                "the tolerance (noisy sensors can take a run far from its float twin; a large --tolerance, up to "
+                "1000 m, judges little but completion), the least success rate"
                 if self.config.campaign
                 else "the tolerance"
             )
