@@ -301,6 +301,24 @@ CASES = {
             "resize it in one place."
         ],
     ),
+    "a signal given a transition twice": (
+        # said "resizes a signal that is resized already", though neither mapping resizes anything
+        _case(
+            design=[
+                ("    use: lib/pi.yaml\n", "    use: lib/pi.yaml\n    rate: 1/2\n"),
+                ("inputs: {v: velocity}", "inputs: {v: {from: velocity, transition: sample}}"),
+            ],
+            lib=[
+                ("name: error\n    type: sub\n", "name: error\n    type: sub\n    rate: 1/3\n"),
+                ("b: v}", "b: {from: v, transition: sample}}"),
+            ],
+        ),
+        lambda D, d, L, lt: [
+            f"{at(L, lt, 'b: {from: v', '{from')}: error: input 'b' of block 'speed.error' gives a transition to a "
+            f"signal that is given a transition already where it is bound (line "
+            f"{d.splitlines().index('    use: lib/pi.yaml') + 3} of '{D}'); write one mapping."
+        ],
+    ),
     "instance name clashes with another": (
         _case(
             design=[

@@ -594,9 +594,11 @@ class _Expander:
             if r is None:
                 return None
             if r[1] is not None:
+                verb, done = _mapping_words(node), _mapping_words(r[1], past=True)
+                advice = "resize it in one place" if (verb, done) == ("resizes", "resized") else "write one mapping"
                 self.error(
-                    f"{what} resizes a signal that is resized already where it is bound (line {r[1].loc.line} of "
-                    f"'{r[1].loc.file}'); resize it in one place.",
+                    f"{what} {verb} a signal that is {done} already where it is bound (line {r[1].loc.line} of "
+                    f"'{r[1].loc.file}'); {advice}.",
                     node.loc,
                 )
                 return None
@@ -769,3 +771,15 @@ def expand_subsystems(root: Node, file: str) -> Expansion:
     for e in ex.errors:
         unique.setdefault((e.loc, e.message), e)
     return Expansion(out, list(unique.values()), ex.files, ex.texts, {loc for loc in ex.quiet if loc is not None})
+
+
+def _mapping_words(node: Node, past: bool = False) -> str:
+    """What a connection's mapping does to its signal: 'resizes', 'gives a transition to', or both (past:
+    'resized', 'given a transition')."""
+    keys = set(node.value) if isinstance(node.value, dict) else set()
+    words = []
+    if keys & {"format", "rounding", "overflow"}:
+        words.append("resized" if past else "resizes")
+    if "transition" in keys:
+        words.append("given a transition" if past else "gives a transition to")
+    return " and ".join(words) or ("resized" if past else "resizes")
