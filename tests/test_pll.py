@@ -290,6 +290,7 @@ def test_a_routed_board_that_misses_its_clock_exits_1(tmp_path, monkeypatch):
     assert "error: the routed board top reaches 20.0 MHz, short of its 24 MHz core clock" in res.output
     assert "12 MHz board clock -> SB_PLL40_PAD PLL -> 24 MHz core clock" in res.output
     assert (tmp_path / "o" / "icebreaker" / "board.json").is_file()  # the reports are kept
+    assert "program the board with" not in res.output  # ... but not offered for the board
     res = CliRunner().invoke(cli, ["build", PROPOSED, "--clock-hz", "24e6", "--no-synth", "-o", str(tmp_path / "p")])
     assert res.exit_code == 2 and "--clock-hz is the core clock of a board build; it needs --board." in res.output
     res = CliRunner().invoke(cli, [*args[:-1], str(tmp_path / "q"), "--clock-hz", "300e6"])

@@ -810,7 +810,8 @@ def _echo_open_board(folder: Path, b: dict) -> None:
             f"{b['core_clock_hz'] / 1e6:.6g} MHz, slack {b['worst_slack_ns']:+.3f} ns; estimate "
             f"{b['fmax_estimate_mhz']:.1f} MHz); {used}"
         )
-        click.echo(f"  program the board with: sh {folder / b['folder'] / 'program.sh'}  ({b['program']})")
+        if b["meets_clock"]:  # a top that misses its clock is kept for its reports, not offered for the board
+            click.echo(f"  program the board with: sh {folder / b['folder'] / 'program.sh'}  ({b['program']})")
 
 
 @cli.command()
