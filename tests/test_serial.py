@@ -313,7 +313,7 @@ def test_a_serial_loop_body_reads_the_registers_that_hold_for_an_iteration_witho
     ports = [valid, *(s.as_value() for s in ins.values()), *(s.as_value() for s in outs.values())]
     regs = set(_LOOP_REGISTER.findall(rtlil.convert(m, ports=ports, emit_src=False)))
     own = {*lp.names, *(f"{lp.names[c]}_shifted" for c in lp.shifted), *(f"{o.name}_reg" for o in lp.indexed)}
-    own |= {"i", "j", "busy", "copy", *(("phase",) if t.k > 1 else ())}
+    own |= {"i", "to_shift", "busy", "copy", "step", "shift", *(("phase",) if t.k > 1 else ())}
     assert own <= regs
     computed = {o.name for o in lp.body.live() if o.kind not in ("input", "const") and o.index not in held}
     assert regs - own <= computed, regs - own - computed

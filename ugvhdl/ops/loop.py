@@ -12,13 +12,12 @@ cycles, a ``phase`` counter:
 
 A shift of a carried value by the index (``x >> i``, the CORDIC's) is not a barrel shifter: a shift register
 ``x_shifted`` copies ``x`` in the first cycle of an iteration and then shifts right by one bit per cycle while a
-second counter ``j`` counts up to ``i``, and only then does the body run (``i + 1`` more cycles in iteration
-``i``). It costs one LUT and one
-flip-flop per bit where a barrel shifter mapped by yosys/ABC9 costs several LUTs per bit, and the cycles are
-free: a sample has millions of them.
+second counter ``to_shift`` counts the ``i`` shifts down, and only then does the body run (``i + 1`` more cycles
+in iteration ``i``). It costs one LUT and one flip-flop per bit where a barrel shifter mapped by yosys/ABC9 costs
+several LUTs per bit, and the cycles are free: a sample has millions of them.
 
 The body is built from its own schedule. The carried registers, ``i``, the shift registers (which stop shifting
-once ``j`` reaches ``i``) and the registers of the copy cycle do not change within an iteration, so the body reads
+once ``to_shift`` reaches 0) and the registers of the copy cycle do not change within an iteration, so the body reads
 them directly in any of its cycles (its schedule takes them as inputs: arrival 0); only a value the body computes
 and reads in a later cycle passes through a free-running register.
 """
@@ -27,7 +26,7 @@ from __future__ import annotations
 
 from typing import TYPE_CHECKING
 
-from amaranth.hdl import Const, Signal, unsigned
+from amaranth.hdl import Const, Mux, Signal, unsigned
 
 from ..fixed import Fixed, FixedValue
 from .graph import Loop, Op
@@ -57,7 +56,7 @@ def _build(em: _Emitter, o: Op, lp: Loop) -> list[FixedValue]:
     i = Signal(unsigned(lp.index.width), name="i", attrs=em.owner("loop", "i"))
     busy = Signal(name="busy", attrs=em.owner("loop", "busy"))
     # A shift register per carried value that the body shifts by the index: loaded with the carried value, then
-    # shifted by one bit per cycle while the shift count ``j`` catches up with ``i``.
+    # shifted by one bit per cycle while the count ``to_shift`` of shifts still to do falls to 0.
     shifters = {
         c: Signal(Fixed(init[c].format), name=f"{lp.names[c]}_shifted", attrs=em.owner("loop", lp.names[c]))
         for c in lp.shifted
@@ -70,10 +69,26 @@ def _build(em: _Emitter, o: Op, lp: Loop) -> list[FixedValue]:
     shifted = {id(v): shifters[c] for c, ops in lp.shifted.items() for v in ops}
     nxt = _body(em, lp, t.body, ins, t.k, shifted, copy)
     phase = Signal(range(t.k), name="phase", attrs=em.owner("loop", "phase")) if t.k > 1 else None
-    j = Signal(unsigned(lp.index.width), name="j", attrs=em.owner("loop", "j")) if shifters else None
-    shifting = ((j != i) | copy) if j is not None and copy is not None else Const(0)
-    last = (phase == t.k - 1) if phase is not None else Const(1)
-    step = busy & ~shifting & last  # the end of an iteration: the body's results are ready
+    # The shifts still to do before the body runs (``i`` of them in iteration ``i``, after the copy cycle).
+    left = Signal(unsigned(lp.index.width), name="to_shift", attrs=em.owner("loop", "to_shift")) if shifters else None
+    # The strobes are registers, loaded with what they are in the next cycle: ``step`` (the end of an
+    # iteration: the body's results are ready) and ``shift`` (the shift registers shift, the copy cycle
+    # included). Computed in the cycle they are used, they were a comparison of two counters and three LUTs
+    # away from the enables of every carried and shift register, through nets of a fan-out of 20 to 75: the
+    # slowest path of the controller (11.0 ns at XC3S1400AN-4). Their next values compare one counter with a
+    # constant (``i`` with 0 and n - 1, ``to_shift`` with 1, ``phase`` with k - 2): a LUT or two.
+    step = Signal(name="step", attrs=em.owner("loop", "step"))
+    shift = Signal(name="shift", attrs=em.owner("loop", "shift")) if shifters else None
+    moves = start | step | (shift if shift is not None else Const(0))
+    busy_next = start | (busy & ~(step & (i == lp.n - 1)))
+    if shift is not None and copy is not None and left is not None:
+        shifting_next = start | step | (shift & Mux(copy, i != 0, left != 1))
+    else:
+        shifting_next = Const(0)
+    last_next = Const(1) if phase is None else (~moves & busy & (phase == t.k - 2))
+    m.d.sync += step.eq(busy_next & ~shifting_next & last_next)
+    if shift is not None:
+        m.d.sync += shift.eq(busy_next & shifting_next)
     for c, (r, v, w) in enumerate(zip(regs, init, nxt, strict=True)):
         with m.If(start):
             m.d.sync += r.eq(v)
@@ -83,7 +98,7 @@ def _build(em: _Emitter, o: Op, lp: Loop) -> list[FixedValue]:
             sh = shifters[c]
             with m.If(copy):
                 m.d.sync += sh.eq(r)
-            with m.Elif(busy & shifting):
+            with m.Elif(shift):
                 m.d.sync += sh.as_value().eq(sh.as_value() >> 1)  # arithmetic for a signed value: floor
     # High in the cycle the results are there (``LoopTiming.done``): where the block's strobes go on from.
     m.d.sync += em.loop_finished[lp].eq(step & (i == lp.n - 1))
@@ -91,25 +106,26 @@ def _build(em: _Emitter, o: Op, lp: Loop) -> list[FixedValue]:
         m.d.sync += [i.eq(0), busy.eq(1)]
         if phase is not None:
             m.d.sync += phase.eq(0)
-        if j is not None and copy is not None:
-            m.d.sync += [j.eq(0), copy.eq(1)]
+        if copy is not None:
+            m.d.sync += copy.eq(1)
+    with m.Elif(shift if shift is not None else Const(0)):
+        if copy is not None and left is not None:
+            m.d.sync += copy.eq(0)
+            with m.If(copy):
+                m.d.sync += left.eq(i)
+            with m.Else():
+                m.d.sync += left.eq(left - 1)
+    with m.Elif(step):
+        m.d.sync += i.eq(i + 1)
+        if copy is not None:
+            m.d.sync += copy.eq(1)
+        if phase is not None:
+            m.d.sync += phase.eq(0)
+        with m.If(i == lp.n - 1):
+            m.d.sync += busy.eq(0)
     with m.Elif(busy):
-        with m.If(shifting):
-            if j is not None and copy is not None:
-                m.d.sync += copy.eq(0)
-                with m.If(~copy):
-                    m.d.sync += j.eq(j + 1)
-        with m.Elif(last):
-            m.d.sync += i.eq(i + 1)
-            if j is not None and copy is not None:
-                m.d.sync += [j.eq(0), copy.eq(1)]
-            if phase is not None:
-                m.d.sync += phase.eq(0)
-            with m.If(i == lp.n - 1):
-                m.d.sync += busy.eq(0)
-        with m.Else():
-            if phase is not None:
-                m.d.sync += phase.eq(phase + 1)
+        if phase is not None:
+            m.d.sync += phase.eq(phase + 1)
     return regs
 
 
