@@ -129,13 +129,15 @@ def test_chosen_row_and_reason(builds):
         str(r["cycles_to_done"]),
         ds._pct(r["sample_share"]).split()[0],
     ]
+    assert row.split()[-1] == str(r["area"])
     assert "    parallel " in text
     assert _reason(text, "serial") == auto_text
     ptext = (builds["base"] / "parallel" / TARGET / "report.txt").read_text()
     assert _reason(ptext, "parallel") == OVERRIDE_REASON
     # the parallel build says what the table shows: serial is the smaller one
     serial = _rows(builds["parallel"])["serial"]
-    assert f"  On this target, serial takes fewer LUTs ({serial['luts']} against {par['parallel']['luts']})." in ptext
+    assert serial["area"] == serial["luts"] + serial["ffs"] + 324 * serial["mults"]  # no block RAM
+    assert f"  On this target, serial is smaller (area {serial['area']} against {par['parallel']['area']})." in ptext
     # the summary line names the alternative briefly
     p = auto["parallel"]
     line = next(x for x in STDOUT[builds["base"] / "auto"].splitlines() if x.startswith(f"  {TARGET}:"))
@@ -264,3 +266,104 @@ def test_a_candidate_that_does_not_fit_the_sample_is_listed_with_its_error(tmp_p
 def ser_cycles(text: str, tmp_path: Path) -> int:
     """The serial CORDIC's cycles at the design's clock (its 0.1 s sample is long enough for them)."""
     return build_graph(load_design(_design(tmp_path, text)), architecture="serial").cycles_to_done
+
+
+def test_area_is_one_figure_with_fixed_weights():
+    """Luts and flip-flops one each, a hard multiplier 324, a block RAM 1152, in every family's names; the
+    weights in docs/timing-model.md are the code's."""
+    assert ds.AREA_WEIGHTS == {"luts": 1, "ffs": 1, "mults": 324, "brams": 1152}
+    assert ds.area({"luts": 100, "ffs": 40, "mults": 2, "brams": 1}) == 100 + 40 + 648 + 1152
+    assert ds.area({"luts": 100, "ffs": 40, "dsps": 3, "ebrs": 2}) == 100 + 40 + 972 + 2304  # iCE40, ECP5
+    doc = (Path(__file__).parent.parent / "docs" / "timing-model.md").read_text()
+    for key, weight in ds.AREA_WEIGHTS.items():
+        assert f"| `{key}` | {weight} |" in doc, f"docs/timing-model.md does not give '{key}' the weight {weight}."
+
+
+PURE_PURSUIT = Path(__file__).parent.parent / "designs" / "pure_pursuit.yaml"
+CORDICS = ("segment_angle", "segment_dir", "bearing", "alpha_dir", "steer_angle")
+
+
+def test_auto_takes_the_smallest_form_that_meets_the_clock_by_the_schedules_model():
+    """At 100 MHz every serial CORDIC of pure_pursuit meets the clock at the three default targets by the model,
+    so auto keeps them serial; at 130 MHz the serial loop's control misses 7.69 ns at XC3S1400AN-4, so auto gives
+    each its parallel form and says why, without synthesis (check, simulate and hil build this graph too)."""
+    d = load_design(PURE_PURSUIT)
+    g = build_graph(d)
+    assert ds.forms_of(g) == dict.fromkeys(CORDICS, "serial") and g.clock_misses == {}
+    assert all(not b.schedule.clock_misses(b.datapath) for b in g.blocks.values())
+    fast = build_graph(d, clock_hz=130e6)
+    assert ds.forms_of(fast) == dict.fromkeys(CORDICS, "parallel")
+    serial = build_graph(d, clock_hz=130e6, architecture="serial")
+    for name in CORDICS:
+        b = serial.blocks[name]
+        misses = {(path, corner) for path, corner, t, period in b.schedule.clock_misses(b.datapath)}
+        assert ("the serial loop's control", "xc3sa-4") in misses
+        form, path, corner, delay, period = fast.clock_misses[name]
+        assert (form, corner, round(period, 3)) == ("serial", "xc3sa-4", 7.692) and delay > period
+    reason = ds.choice_reason(fast, None, ds.candidates(fast, explore=False))
+    form, path, corner, delay, period = fast.clock_misses["bearing"]
+    assert (
+        "with 'architecture: auto', 'bearing' gets its parallel form: its serial form misses the clock by the "
+        f"schedule's timing model ({path} takes {delay:.2f} ns of a 7.69 ns period at xc3sa-4)"
+    ) in reason
+    # the override is obeyed even where its form misses the clock (the build's table then shows it)
+    assert ds.forms_of(serial) == dict.fromkeys(CORDICS, "serial") and serial.clock_misses == {}
+
+
+def test_a_build_where_no_architecture_meets_the_clock_keeps_its_reports_and_exits_1(tmp_path):
+    text = SMALL.read_text().replace("clock_hz: 100_000_000", "clock_hz: 500_000_000")
+    out = tmp_path / "fast"
+    res = CliRunner().invoke(cli, ["build", str(_design(tmp_path, text)), "-t", TARGET, "--out", str(out)])
+    assert res.exit_code == 1, res.output
+    report = json.loads((out / TARGET / "report.json").read_text())
+    assert not any(r["meets_clock"] for r in report["design_space"])
+    p, t = report["timing"]["paths"][0], report["timing"]
+    assert (
+        f"error: no architecture of the design meets the 500 MHz clock on {TARGET} by the estimate; the one "
+        f"built reaches {t['fmax_mhz']:.1f} MHz. {report['guidance']['summary']} "
+    ) in res.output
+    assert f"The reports are in {out / TARGET}." in res.output
+    assert p["start"] in res.output and p["end"] in res.output
+
+
+DESIGNS = sorted((Path(__file__).parent.parent / "designs").glob("*.yaml"))
+
+
+@pytest.mark.slow(minutes=4)
+@pytest.mark.parametrize("design", DESIGNS, ids=[p.stem for p in DESIGNS])
+def test_the_schedules_model_is_never_more_optimistic_than_the_estimate(design):
+    """Every candidate of every design in designs/ on every default target: where the schedule's model says
+    it meets 100 MHz, the netlist estimate says so too. And the default (auto) meets the clock on all three,
+    and is the smallest by the area figure of the candidates that do."""
+    from ugvhdl.back.build import DEFAULT_TARGETS, TARGETS
+    from ugvhdl.back.devices import device
+    from ugvhdl.back.synth import resources, synthesize
+    from ugvhdl.back.timing import analyze
+    from ugvhdl.back.verilog import controller_verilog
+
+    g = build_graph(load_design(design))
+    areas, meets = {}, {}
+    for c in ds.candidates(g):
+        assert c.graph is not None, c.error
+        misses = {m[1] for b in c.graph.blocks.values() for m in b.schedule.clock_misses(b.datapath)}
+        verilog = controller_verilog(c.graph, g.design.name)
+        nets = {}
+        for name in DEFAULT_TARGETS:
+            t = TARGETS[name]
+            if t.family not in nets:
+                nets[t.family] = synthesize(verilog, g.design.name, t.family)
+            rep = analyze(nets[t.family], t.family, t.speed, 10.0, 3, sample_interval=c.graph.min_interval)
+            ok = rep.worst_slack_ns is not None and rep.worst_slack_ns >= 0
+            corner = f"{t.family}{t.speed}"
+            if corner not in misses:
+                worst = rep.paths[0]
+                assert ok, (
+                    f"{design.name} {c.label} on {name}: the model meets the clock, the estimate does not "
+                    f"({worst.start} -> {worst.end}, {worst.delay_ns:.3f} ns)."
+                )
+            meets[(c.label, name)] = ok
+            areas[c.label] = ds.area(resources(nets[t.family], device(t.device)))
+    chosen = next(c.label for c in ds.candidates(g, explore=False))
+    assert all(meets[(chosen, name)] for name in DEFAULT_TARGETS)
+    good = [label for label in areas if all(meets[(label, n)] for n in DEFAULT_TARGETS)]
+    assert areas[chosen] == min(areas[label] for label in good), areas

@@ -579,6 +579,19 @@ def build(
             f"  {name}: {timing}, {t['luts']} LUTs, {t['ffs']} FFs, {t['mults']} {t['mult_unit']}, "
             f"~{t['slices_est']} {t['packed_unit']}" + (f" [{t['architecture']}{others}]" if others else "")
         )
+    missed = [n for n, t in summary["targets"].items() if _no_candidate_meets(t)]
+    for name in missed:
+        t = summary["targets"][name]
+        p = t["worst_path"]
+        where = f"block '{p['block']}', line {p['line']}" if p["line"] else p["block"]
+        click.echo(
+            f"error: no architecture of the design meets the {g.clock_hz / 1e6:g} MHz clock on {name} by the "
+            f"estimate; the one built reaches {t['fmax_mhz']:.1f} MHz. {t['guidance']} ({where}.) The reports are "
+            f"in {folder / name}.",
+            err=True,
+        )
+    if missed:
+        raise SystemExit(1)
     if board is not None and bsum.get("routed") and "bitstream" in bsum and not bsum["meets_clock"]:
         click.echo(
             f"error: the routed board top reaches {bsum['fmax_mhz']:.1f} MHz, short of its "
@@ -588,6 +601,14 @@ def build(
             err=True,
         )
         raise SystemExit(1)
+
+
+def _no_candidate_meets(target: dict) -> bool:
+    """A target of a build on which neither the controller built nor any other architecture synthesised for
+    the table meets the clock by the estimate (one with a timed path: a core without one cannot miss it)."""
+    if target["meets_clock"] or target["fmax_mhz"] is None or target["worst_path"] is None:
+        return False
+    return not any(a["meets_clock"] for a in target["alternatives"])
 
 
 @cli.command()

@@ -299,6 +299,7 @@ def build(
             j = rep.to_json()  # the figures as the report gives them (rounded)
             c.results[t.name] = {
                 **resource_summary(res),
+                "area": ds.area(res),
                 "fmax_mhz": j["fmax_mhz"],
                 "worst_slack_ns": j["worst_slack_ns"],
                 "meets_clock": rep.worst_slack_ns is not None and rep.worst_slack_ns >= 0,
@@ -348,5 +349,7 @@ def build(
             **resource_summary(res),
             "architecture": next(c.label for c in cands if c.chosen),
             "alternatives": [ds.row_json(c, t.name) for c in cands if not c.chosen],
+            "worst_path": timing["paths"][0] if timing["paths"] else None,
+            "guidance": advice.summary if advice is not None else None,
         }
     return summary

@@ -22,7 +22,9 @@ from ..ir import Graph, build_graph
 from ..ir.graph import AUTO_CYCLE_SHARE
 
 __all__ = [
+    "AREA_WEIGHTS",
     "Candidate",
+    "area",
     "candidates",
     "choice_reason",
     "forms_of",
@@ -34,6 +36,26 @@ __all__ = [
 
 #: The forms every block is asked for in turn, in the order of the table (the chosen one, if different, last).
 EXPLORED = ("parallel", "serial")
+
+#: What "smallest" means for a candidate: one area figure, in LUTs, with these fixed weights per resource of
+#: the synthesised netlist. A flip-flop counts as a LUT (a logic element has one of each); LUT RAM and shift
+#: registers are already counted by the LUTs they take (``luts``); a hard multiplier as the 324 LUTs of the
+#: 18 x 18 array it replaces; a block RAM as its 18 kbit in 16-bit LUT RAM (1152 LUTs). ``auto`` takes the
+#: blocks' forms smallest first (``Block.ARCHITECTURES``) without synthesis; the figure is how the build's
+#: table checks that order (docs/timing-model.md, "Design space").
+AREA_WEIGHTS = {"luts": 1, "ffs": 1, "mults": 324, "brams": 1152}
+
+
+def area(res: dict[str, Any]) -> int:
+    """The area figure of a resource report (:data:`AREA_WEIGHTS`; iCE40 and ECP5 name their multipliers
+    ``dsps`` and their block RAMs ``ebrs``)."""
+    counts = {
+        "luts": res["luts"],
+        "ffs": res["ffs"],
+        "mults": res.get("mults", res.get("dsps", 0)),
+        "brams": res.get("brams", res.get("ebrs", 0)),
+    }
+    return sum(AREA_WEIGHTS[k] * int(v) for k, v in counts.items())
 
 
 def forms_of(graph: Graph) -> dict[str, str]:
@@ -144,6 +166,15 @@ def choice_reason(graph: Graph, architecture: str | None, cands: list[Candidate]
         line = f", line {node.loc.line}" if node is not None and node.loc is not None else ""
         names = ", ".join(f"'{n}'" for n in by_design)
         parts.append(f"the design asks for {arch} ('architecture: {arch}'{line}) for {names}")
+    bumped = [n for n in autos if n in graph.clock_misses]
+    autos = [n for n in autos if n not in bumped]
+    for n in bumped:
+        form, path, corner, delay, period = graph.clock_misses[n]
+        parts.append(
+            f"with 'architecture: auto', '{n}' gets its {graph.blocks[n].architecture} form: its {form} form misses "
+            f"the clock by the schedule's timing model ({path} takes {delay:.2f} ns of a {period:.2f} ns period at "
+            f"{corner})"
+        )
     if autos:
         names = ", ".join(f"'{n}'" for n in autos)
         first = graph.blocks[autos[0]]
@@ -181,7 +212,7 @@ def _fig(c: Candidate, target: str) -> dict[str, Any] | None:
 
 def target_note(cands: list[Candidate], target: str) -> str | None:
     """A sentence for one target when the synthesis disagrees with the choice: another candidate is smaller
-    (fewer LUTs) or meets the clock where the chosen one does not. ``auto`` decides from the forms' order and
+    (its :func:`area`) or meets the clock where the chosen one does not. ``auto`` decides from the forms' order and
     the cycle budget, not from the synthesis, so the table is where to see it."""
     chosen = next(c for c in cands if c.chosen)
     mine = _fig(chosen, target)
@@ -192,8 +223,8 @@ def target_note(cands: list[Candidate], target: str) -> str | None:
         r = _fig(c, target)
         if c.chosen or r is None:
             continue
-        if r["luts"] < mine["luts"]:
-            notes.append(f"{c.label} takes fewer LUTs ({r['luts']} against {mine['luts']})")
+        if r["area"] < mine["area"]:
+            notes.append(f"{c.label} is smaller (area {r['area']} against {mine['area']})")
         if r["meets_clock"] and not mine["meets_clock"]:
             notes.append(f"{c.label} meets the clock and the chosen one does not")
     if not notes:
@@ -206,7 +237,7 @@ def row_json(c: Candidate, target: str) -> dict[str, Any]:
     cycles (None where it could not be built, with ``error``)."""
     g = c.graph
     r = _fig(c, target) or {}
-    keys = ("luts", "ffs", "mults", "mult_unit", "slices_est", "packed_unit", "fmax_mhz", "worst_slack_ns")
+    keys = ("luts", "ffs", "mults", "mult_unit", "slices_est", "packed_unit", "area", "fmax_mhz", "worst_slack_ns")
     return {
         "architecture": c.label,
         "blocks": dict(c.forms),
@@ -224,7 +255,7 @@ def table_lines(cands: list[Candidate], target: str, mult_unit: str, packed_unit
     """The report.txt table of the candidates on one target, ``*`` marking the one built."""
     lines = [
         f"    {'architecture':<13}{'LUTs':>6}{'FFs':>7}{mult_unit:>11}{packed_unit:>8}{'Fmax MHz':>10}"
-        f"{'slack ns':>10}{'cycles':>8}  of sample",
+        f"{'slack ns':>10}{'cycles':>8}  {'of sample':<12}{'area':>7}",
     ]
     for c in cands:
         mark = "*" if c.chosen else " "
@@ -236,7 +267,7 @@ def table_lines(cands: list[Candidate], target: str, mult_unit: str, packed_unit
         slack = f"{r['worst_slack_ns']:+10.3f}" if r["worst_slack_ns"] is not None else f"{'-':>10}"
         lines.append(
             f"  {mark} {c.label:<13}{r['luts']:>6}{r['ffs']:>7}{r['mults']:>11}{r['slices_est']:>8}{fmax}{slack}"
-            f"{c.graph.cycles_to_done:>8}  {_pct(_share(c.graph))}"
+            f"{c.graph.cycles_to_done:>8}  {_pct(_share(c.graph)):<12}{r['area']:>7}"
         )
     for c in cands:
         if c.label == "mixed":

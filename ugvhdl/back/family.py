@@ -67,6 +67,9 @@ class OpDelays:
     fill: float = 0.9
     net: Callable[[int], float] | None = None
     name: str = ""
+    #: The strobes' paths, clock to setup (see :class:`ugvhdl.ops.schedule.Corner`); None: not modelled.
+    enable: Callable[[int], float] | None = None
+    count: Callable[[int, int], float] | None = None
 
     def budget_ns(self, period_ns: float) -> float:
         return period_ns * self.fill - self.overhead_ns
@@ -76,7 +79,18 @@ class OpDelays:
         ``multicycle`` where the family's sign-off times multicycle paths (``Family.multicycle``)."""
         from ..ops.schedule import Corner
 
-        return Corner(self.delay, self.budget_ns(period_ns), self.net, self.name, period_ns * self.fill, multicycle)
+        return Corner(
+            self.delay,
+            self.budget_ns(period_ns),
+            self.net,
+            self.name,
+            period_ns * self.fill,
+            multicycle,
+            period_ns=period_ns,
+            overhead_ns=self.overhead_ns,
+            enable=self.enable,
+            count=self.count,
+        )
 
 
 @dataclass

@@ -205,6 +205,20 @@ class XilinxFamily(Family):
             levels = max(1, math.ceil(math.log(max(2, inputs), 4)))
             return levels * lut + (levels - 1) * net(1)
 
+        def enable(loads: int) -> float:
+            """A strobe register with ``loads`` loads, a LUT that combines it with a comparison (``step & (i ==
+            n - 1)``), the LUT of an enable (``start | step``, ``valid & enable``) and its net to the CE pins of
+            ``loads`` flip-flops (clock to setup). XC3S1400AN-4, pure_pursuit: 5.8 ns, the estimate's worst
+            such path 6.0 ns (``step -> busy``)."""
+            return t.ns("Tcko") + net(loads) + lut + net(4) + lut + net(loads) + t.ns("Tceck")
+
+        def count(width: int, loads: int) -> float:
+            """A counter of ``width`` bits compared with a constant (a LUT tree) or a strobe, either with
+            ``loads`` loads, then three LUTs (the loop's next ``busy``, ``shifting`` and ``step``) into a strobe
+            register (clock to setup). XC3S1400AN-4, pure_pursuit: 8.5 ns, the estimate's worst such path
+            7.5 ns (``start -> step``)."""
+            return t.ns("Tcko") + net(loads) + lut_tree(width) + 3 * (net(4) + lut) + t.ns("Tdick")
+
         def delay(o: Op) -> float | tuple[float, ...]:
             k = o.kind
             if k in ("add", "sub", "neg"):
@@ -260,7 +274,14 @@ class XilinxFamily(Family):
                 return lut
             return 0.0  # inputs, state, constants, shifts, pass-throughs
 
-        return OpDelays(delay, t.ns("Tcko") + t.ns("Tdick"), net=net, name=f"{self.name}{self.norm_speed(speed)}")
+        return OpDelays(
+            delay,
+            t.ns("Tcko") + t.ns("Tdick"),
+            net=net,
+            name=f"{self.name}{self.norm_speed(speed)}",
+            enable=enable,
+            count=count,
+        )
 
     def cell_timing(self, cell: Cell, table: DelayTable) -> CellTiming:
         """The timing arcs of one primitive (pin names as in yosys' Xilinx cell library)."""

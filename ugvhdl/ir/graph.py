@@ -131,6 +131,9 @@ class Graph:
     #: The registered outputs (``block.port``, :attr:`Block.registered_outputs`): valid from cycle 0 of a
     #: sample, since the controller latches them from their state before it.
     registered: frozenset[str] = frozenset()
+    #: The blocks ``auto`` gave a larger form than their smallest because the smaller one misses the clock by
+    #: the schedule's model: block -> (the form it did not get, its slowest path, corner, delay ns, period ns).
+    clock_misses: dict[str, tuple[str, str, str, float, float]] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
         if not self.clock_hz:
@@ -430,6 +433,13 @@ def _settle(
 AUTO_CYCLE_SHARE = 0.01
 
 
+def _slowest_miss(block: Block) -> tuple[str, str, float, float] | None:
+    """The block's path that misses the clock by the most by its schedule's model (the schedule's corners are
+    the build's targets), or None if every path meets it."""
+    misses = block.schedule.clock_misses(block.datapath)
+    return max(misses, key=lambda m: m[2] - m[3]) if misses else None
+
+
 def build_graph(
     design: Design,
     mission: str | None = None,
@@ -439,6 +449,7 @@ def build_graph(
     clock_hz: float | None = None,
     architecture: str | None = None,
     _smallest: bool = True,
+    _forms: dict[str, tuple[str, tuple[str, str, float, float]]] | None = None,
 ) -> Graph:
     """Run the passes for one mission (the planner's waypoint ROM); the default is the design's first mission.
 
@@ -449,9 +460,13 @@ def build_graph(
     ``clock_hz`` is the clock the core runs at (a board's oscillator or PLL), for the schedule and the
     cycles of a sample period; the design's ``clock_hz`` by default.
     ``architecture`` (``auto``, ``parallel``, ``serial``) overrides the design's and its blocks' choice of
-    hardware form (``Block.choose_architecture``: ``auto`` is the smallest form, unless the controller then
-    takes more than :data:`AUTO_CYCLE_SHARE` of a sample period).
+    hardware form (``Block.choose_architecture``). ``auto`` gives each block its smallest form that meets the
+    clock at every target by the schedule's timing model (``Schedule.clock_misses``; no synthesis), unless the
+    controller then takes more than :data:`AUTO_CYCLE_SHARE` of a sample period: then every such block gets
+    its fastest form. ``_forms``: the blocks whose smaller forms missed the clock, with their next form and
+    the slowest path of the form they did not get.
     """
+    forced = _forms or {}
     if mission is None:
         mission = next(iter(design.missions))
     if mission not in design.missions:
@@ -480,7 +495,9 @@ def build_graph(
             for name in names
         }
         for b in made.values():
-            b.chosen_architecture = b.choose_architecture(architecture, _smallest)
+            b.chosen_architecture = (
+                forced[b.name][0] if b.name in forced and _smallest else b.choose_architecture(architecture, _smallest)
+            )
         return made
 
     def infer_formats(assumed: dict[str, Format]) -> tuple[dict[str, Block], dict[str, Format], list[DesignError]]:
@@ -602,8 +619,24 @@ def build_graph(
         design, ms, blocks, edges, formats, start, latency, family=family, clock_hz=clock, targets=targets,
         registered=registered,
     )  # fmt: skip
-    need = graph.cycles_to_done
     auto = [b for b in blocks.values() if b.ARCHITECTURES and b.asked_architecture(architecture) == "auto"]
+    if _smallest:
+        slow = {
+            b.name: (b.ARCHITECTURES[b.ARCHITECTURES.index(b.architecture) + 1], miss)
+            for b in auto
+            if b.architecture != b.ARCHITECTURES[-1] and (miss := _slowest_miss(b)) is not None
+        }
+        if slow:  # a form that misses the clock: the block's next larger one (its schedule is its own)
+            return build_graph(
+                design, mission, family=family, targets=targets, clock_hz=clock_hz, architecture=architecture,
+                _forms={**forced, **slow},
+            )  # fmt: skip
+        graph.clock_misses = {
+            n: (b.ARCHITECTURES[b.ARCHITECTURES.index(forced[n][0]) - 1], *forced[n][1])
+            for n, b in blocks.items()
+            if n in forced
+        }
+    need = graph.cycles_to_done
     if (
         _smallest
         and need > AUTO_CYCLE_SHARE * graph.cycles_per_sample

@@ -66,6 +66,20 @@ class Corner:
     #: The corner's timing sign-off takes multicycle paths between held registers (``Family.multicycle``): the
     #: schedule may then let a value cross cycle boundaries without a register (see :func:`schedule`).
     multicycle: bool = False
+    #: The whole clock period and the registers' clock to out and setup: whether a path meets the clock by the
+    #: model (:meth:`Schedule.clock_misses`) is judged against ``period_ns - overhead_ns``, not the budget.
+    period_ns: float = 0.0
+    overhead_ns: float = 0.0
+    #: The control's paths, clock to setup: from a strobe register through one LUT to the enables of ``n``
+    #: flip-flops (a loop's ``step``, a block's ``valid``), and from a counter of ``w`` bits with ``f`` loads,
+    #: compared with constants, through two LUTs into a strobe register (a loop's next ``step`` and ``shift``).
+    enable: Callable[[int], float] | None = None
+    count: Callable[[int, int], float] | None = None
+
+    @property
+    def limit_ns(self) -> float:
+        """The logic and nets one clock period holds after the register overheads (the budget without fill)."""
+        return self.period_ns - self.overhead_ns if self.period_ns > 0 else self.budget_ns
 
 
 @dataclass
@@ -80,6 +94,8 @@ class LoopTiming:
     body: Schedule
     n: int
     shifting: bool = False
+    #: Per corner, the slowest path of the loop's control by the model (clock to setup, ns; 0: not modelled).
+    control: tuple[float, ...] = ()
 
     @property
     def cycles(self) -> int:
@@ -118,6 +134,33 @@ class Schedule:
     #: value read in a later cycle is registered.
     multicycle: bool = False
     held: frozenset[int] = frozenset()
+    #: Per corner (as ``corners``): the clock period, and the logic and nets it holds after the overheads.
+    periods: tuple[float, ...] = ()
+    limits: tuple[float, ...] = ()
+    #: Per corner: the block's ``valid`` strobe to the enables of its held registers, clock to setup (0: none).
+    strobes: tuple[float, ...] = ()
+
+    def clock_misses(self, dp: Datapath) -> list[tuple[str, str, float, float]]:
+        """(path, corner, delay, period) of every path the model says misses one clock period, clock to setup:
+        an op's arrival (of its loop body too, by the op's name), a loop's control and the block's ``valid``
+        strobe. Empty: the block meets the clock at every corner by the model."""
+        if not self.periods:
+            return []
+        out = []
+        by_index = {o.index: o for o in dp.live()}
+        for k, (name, period, limit) in enumerate(zip(self.corners, self.periods, self.limits, strict=True)):
+            overhead = period - limit
+            for i, t in self.arrivals[k].items():
+                o = by_index.get(i)
+                if o is not None and t > limit + 1e-9 and not is_bits(o):
+                    out.append((o.name, name, t + overhead, period))
+            for lp, lt in self.loops.items():
+                out += [(p, c, t, per) for p, c, t, per in lt.body.clock_misses(lp.body) if c == name]
+                if lt.control and lt.control[k] > period + 1e-9:
+                    out.append(("the serial loop's control", name, lt.control[k], period))
+            if self.strobes and self.strobes[k] > period + 1e-9:
+                out.append(("the valid strobe", name, self.strobes[k], period))
+        return out
 
     def registered(self, o: Op) -> bool:
         """True if a read of ``o`` in a later cycle than its own comes from a register."""
@@ -166,6 +209,32 @@ def _loads_in_time(lp: Loop, body: Schedule, o: Op, corners: tuple[Corner, ...],
             if r.kind != "const" and body.cycle[r.index] == k - 1 and arr[r.index] + mux > corner.budget_ns + 1e-9:
                 return False
     return True
+
+
+def _control(lp: Loop, corners: tuple[Corner, ...]) -> tuple[float, ...]:
+    """Per corner, the slowest path of a serial loop's control (``ops.loop``): its ``step`` strobe to the
+    enables of every carried and shift register bit, and its counter ``i`` (its loads in the body, and four of
+    the control's) or its start strobe (which selects every carried register's start value) to the next
+    ``step`` and ``shift``."""
+    bits = sum(o.fmt.width for o in lp.body.outputs.values())
+    bits += sum(lp.body.outputs[f"c{c}"].fmt.width for c in lp.shifted)
+    index = next(o for o in lp.body.inputs.values() if o.attrs["port"] == "i")
+    loads = max(fanout(lp.body).get(index.index, 1) + 4, bits + 4)  # the index's, or the start strobe's
+    return tuple(max(k.enable(bits), k.count(lp.index.width, loads)) if k.enable and k.count else 0.0 for k in corners)
+
+
+def _strobes(dp: Datapath, loops: dict[Loop, LoopTiming], corners: tuple[Corner, ...]) -> tuple[float, ...]:
+    """Per corner, the block's ``valid`` strobe to the load enables of all its held registers at once (its
+    outputs, its states and its loops' start values): more loads than any one strobe of the chain has."""
+    bits = sum(o.fmt.width for o in dp.outputs.values() if o.kind != "const")
+    bits += sum(st.fmt.width for st in dp.states.values())
+    bits += sum(o.fmt.width for lp in loops for o in lp.body.outputs.values())
+    return tuple(k.enable(max(1, bits)) if k.enable else 0.0 for k in corners)
+
+
+def _clock(corners: tuple[Corner, ...]) -> dict[str, tuple[float, ...]]:
+    """The Schedule fields that say what one clock period holds at each corner."""
+    return {"periods": tuple(k.period_ns for k in corners), "limits": tuple(k.limit_ns for k in corners)}
 
 
 def _timed_args(o: Op) -> tuple[Op, ...]:
@@ -283,18 +352,20 @@ def schedule(
     budget_ns: float = 0.0,
     *,
     held: frozenset[int] = frozenset(),
+    strobe: bool = True,
 ) -> Schedule:
     """As-soon-as-possible chaining of ``dp``'s live ops into cycles: an op joins the cycle of its inputs where
     its arrival fits the budget at every corner (``delay`` and ``budget_ns`` are one corner without nets). The
     ops ``held`` (by index) are registers that hold for the whole schedule, like the inputs: read in any cycle,
-    at arrival 0 (a serial loop body's shift registers and index table)."""
+    at arrival 0 (a serial loop body's shift registers and index table). ``strobe``: the datapath is a block's,
+    loaded by its ``valid`` strobe (not a loop body's), whose path to its enables the schedule models."""
     corners = tuple(delay) if isinstance(delay, (list, tuple)) else (Corner(delay, budget_ns),)
     if not corners:
         raise ValueError("A schedule needs at least one timing corner.")
     if all(k.multicycle and k.cycle_ns > 0 for k in corners):
         found = _multicycle(dp, corners)
         if found is not None:
-            return found
+            return replace(found, strobes=_strobes(dp, found.loops, corners) if strobe else ())
     live = dp.live()
     fo = fanout(dp, live)
     uses: dict[int, int] = {}
@@ -349,14 +420,14 @@ def schedule(
                     shifts |= {id(v) for v in _index_cone(lp)}
                     held |= {v.index for v in lp.indexed}
                 body_corners = [
-                    Corner(lambda v, s=shifts, d=k.delay: 0.0 if id(v) in s else d(v), k.budget_ns, k.net, k.name)
+                    replace(k, delay=lambda v, s=shifts, d=k.delay: 0.0 if id(v) in s else d(v), multicycle=False)
                     for k in corners
                 ]
-                body = schedule(lp.body, body_corners, held=frozenset(held))
+                body = schedule(lp.body, body_corners, held=frozenset(held), strobe=False)
                 k = max(1, body.latency)
                 if not _loads_in_time(lp, body, o, corners, k):
                     k += 1  # the results and the carried registers' load multiplexer: a register in between
-                loops[lp] = LoopTiming(c, k, body, lp.n, bool(shifts))
+                loops[lp] = LoopTiming(c, k, body, lp.n, bool(shifts), _control(lp, corners))
             put(o, loops[lp].done, [0.0] * len(corners))
             continue
         t = reach(o, c)
@@ -393,6 +464,8 @@ def schedule(
         tuple(k.name for k in corners),
         tuple(k.budget_ns for k in corners),
         loops,
+        **_clock(corners),
+        strobes=_strobes(dp, loops, corners) if strobe else (),
     )
 
 
@@ -592,8 +665,8 @@ def _multicycle_pass(dp: Datapath, corners: tuple[Corner, ...], update: dict[str
                     replace(k, delay=lambda v, s=shifts, d=k.delay: 0.0 if id(v) in s else d(v), multicycle=False)
                     for k in corners
                 ]
-                body = schedule(lp.body, body_corners)
-                loops[lp] = LoopTiming(c, max(1, body.latency), body, lp.n, bool(shifts))
+                body = schedule(lp.body, body_corners, strobe=False)
+                loops[lp] = LoopTiming(c, max(1, body.latency), body, lp.n, bool(shifts), _control(lp, corners))
                 for a in timed:
                     if comb(a, c):
                         used(a, c)  # the load takes them at the end of the start cycle
@@ -669,6 +742,7 @@ def _multicycle_pass(dp: Datapath, corners: tuple[Corner, ...], update: dict[str
         loops,
         multicycle=True,
         held=frozenset(held),
+        **_clock(corners),
     )
 
 
