@@ -311,7 +311,8 @@ def test_auto_takes_the_smallest_form_that_meets_the_clock_by_the_schedules_mode
 
 
 def test_a_build_where_no_architecture_meets_the_clock_keeps_its_reports_and_exits_1(tmp_path):
-    text = SMALL.read_text().replace("clock_hz: 100_000_000", "clock_hz: 500_000_000")
+    # 1 ns: a flip-flop, one LUT and their nets take more (at 500 MHz the pipelined parallel CORDIC meets it)
+    text = SMALL.read_text().replace("clock_hz: 100_000_000", "clock_hz: 1_000_000_000")
     out = tmp_path / "fast"
     res = CliRunner().invoke(cli, ["build", str(_design(tmp_path, text)), "-t", TARGET, "--out", str(out)])
     assert res.exit_code == 1, res.output
@@ -319,7 +320,7 @@ def test_a_build_where_no_architecture_meets_the_clock_keeps_its_reports_and_exi
     assert not any(r["meets_clock"] for r in report["design_space"])
     p, t = report["timing"]["paths"][0], report["timing"]
     assert (
-        f"error: no architecture of the design meets the 500 MHz clock on {TARGET} by the estimate; the one "
+        f"error: no architecture of the design meets the 1000 MHz clock on {TARGET} by the estimate; the one "
         f"built reaches {t['fmax_mhz']:.1f} MHz. {report['guidance']['summary']} "
     ) in res.output
     assert f"The reports are in {out / TARGET}." in res.output
