@@ -319,11 +319,12 @@ def test_a_build_where_no_architecture_meets_the_clock_keeps_its_reports_and_exi
     report = json.loads((out / TARGET / "report.json").read_text())
     assert not any(r["meets_clock"] for r in report["design_space"])
     p, t = report["timing"]["paths"][0], report["timing"]
+    where = "block 'bearing'" if p["block"] == "bearing" else p["block"]  # or a gateway: 'input x'
     assert (
         f"error: no architecture of the design meets the 1000 MHz clock on {TARGET} by the estimate; the one "
-        f"built reaches {t['fmax_mhz']:.1f} MHz. {report['guidance']['summary']} "
-    ) in res.output
-    assert f"The reports are in {out / TARGET}." in res.output
+        f"built reaches {t['fmax_mhz']:.1f} MHz. {report['guidance']['summary'].rstrip('.')}; the path ends in "
+        f"{where} (line {p['line']}). The reports are in {out / TARGET}."
+    ) in " ".join(res.output.split())
     assert p["start"] in res.output and p["end"] in res.output
 
 

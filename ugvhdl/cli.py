@@ -583,11 +583,12 @@ def build(
     for name in missed:
         t = summary["targets"][name]
         p = t["worst_path"]
-        where = f"block '{p['block']}', line {p['line']}" if p["line"] else p["block"]
+        where = f"block '{p['block']}'" if p["block"] in g.blocks else p["block"]
+        where += f" (line {p['line']})" if p["line"] else ""
         click.echo(
             f"error: no architecture of the design meets the {g.clock_hz / 1e6:g} MHz clock on {name} by the "
-            f"estimate; the one built reaches {t['fmax_mhz']:.1f} MHz. {t['guidance']} ({where}.) The reports are "
-            f"in {folder / name}.",
+            f"estimate; the one built reaches {t['fmax_mhz']:.1f} MHz. {t['guidance'].rstrip('.')}; the path "
+            f"ends in {where}. The reports are in {folder / name}.",
             err=True,
         )
     if missed:
