@@ -37,13 +37,6 @@ def test_amaranth_equals_fixed_through_the_first_waypoint_switch(name):
     assert hw.summary()["bit_true_check"] == {"samples": 215, "agree": True, "first_divergence": None}
 
 
-#: Where a design misses 100 MHz by the estimate (README, "The designs"): the control of their serial loops (the
-#: shift registers' copy strobe into the carried registers' enables) is longer than the schedule assumes, about
-#: 1 ns over the period at the slowest speed grade. A design that starts to meet its clock there fails this test
-#: until the README says so.
-MISSES_THE_CLOCK = {("pure_pursuit", "xc3s1400an-4"), ("gps_dead_reckoning", "xc3s1400an-4")}
-
-
 @pytest.mark.slow(minutes=1)
 @pytest.mark.parametrize("path", sorted(Path("designs").glob("*.yaml")), ids=lambda p: p.stem)
 def test_every_design_builds_and_meets_its_clock_on_every_target(path, tmp_path):
@@ -54,7 +47,8 @@ def test_every_design_builds_and_meets_its_clock_on_every_target(path, tmp_path)
     assert [r.parent.name for r in reports] == ["xc2vp30-7", "xc3s1400an-4", "xc3s1400an-5"]
     for r in reports:
         rep = json.loads(r.read_text())
-        meets = rep["timing"]["meets_clock"] and rep["timing"]["worst_slack_ns"] >= 0
-        assert meets == ((path.stem, r.parent.name) not in MISSES_THE_CLOCK), (r.parent.name, rep["timing"])
+        # every design meets 100 MHz by default on the three targets (issue 23: the serial loops' strobes are
+        # registers; before, pure_pursuit and gps_dead_reckoning missed it at XC3S1400AN-4 by about 1 ns)
+        assert rep["timing"]["meets_clock"] and rep["timing"]["worst_slack_ns"] >= 0, (r.parent.name, rep["timing"])
         res = rep["resources"]
         assert 0 < res["luts"] <= res["capacity"]["luts"] and res["mults"] <= res["capacity"]["mults"]
