@@ -202,6 +202,7 @@ class Ecp5Family(LatticeFamily):
                 carry, lut, t.ns("Tmult") + net, lut + t.ns("Tpfumx") + t.ns("Tl6mux"), self.mult_width, is_addsub
             ),
             t.ns("Tcko") + t.ns("Tsu") + net,
+            name=f"{self.name}{speed}",  # the corner as build reports name it (ice40up5k, ecp5-6)
         )
 
     def cell_timing(self, cell: Cell, table: DelayTable) -> CellTiming:

@@ -221,6 +221,7 @@ class Ice40Family(LatticeFamily):
         return OpDelays(
             _lattice_op_delay(carry, lut, t.ns("Tmac") + net, 2 * lut, self.mult_width, is_addsub),
             t.ns("Tcko") + t.ns("Tsu") + net,
+            name=f"{self.name}{speed}",  # the corner as build reports name it (ice40up5k, ecp5-6)
         )
 
     def cell_timing(self, cell: Cell, table: DelayTable) -> CellTiming:
