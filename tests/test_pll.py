@@ -158,8 +158,12 @@ def test_board_graph_is_made_for_the_board(proposed):
     assert g.summary()["built_for"] == {"family": "ice40", "clock_hz": 12e6}
     assert g.summary()["scheduled_for"] == ["ice40up5k-sg48"]
     assert "built_for" not in default.summary()
-    g48 = board_graph(proposed, None, "icebreaker", clock_hz=48e6)
+    # the same forms at a faster clock take at least as many cycles; by default, at 48 MHz the serial CORDIC
+    # misses the clock by the iCE40 model, so auto builds it parallel (issue 23)
+    g48 = board_graph(proposed, None, "icebreaker", clock_hz=48e6, architecture="serial")
     assert g48.clock_hz == 48e6 and g.latency <= g48.latency
+    auto48 = board_graph(proposed, None, "icebreaker", clock_hz=48e6)
+    assert auto48.blocks["bearing"].architecture == "parallel" and auto48.clock_misses["bearing"][0] == "serial"
     assert board_graph(proposed, None, "ulx3s", clock_hz=50e6).blocks["speed_ctl"].kp_fmt.width == 18
     # The bit-true model follows the family: the iCE40 graph's 16-bit gains fly another truck (from sample 35).
     a = run_mission(g, "fixed", time_limit=5.0)
