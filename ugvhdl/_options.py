@@ -23,6 +23,8 @@ __all__ = [
     "MULT_WEIGHT",
     "OUT_DIR",
     "PATHS",
+    "PROVE_DEPTH",
+    "PROVE_TIMEOUT",
     "RETRIES",
     "SCHEDULER",
     "TIMEOUT",
@@ -59,6 +61,9 @@ TIME_LIMIT = Real(0, limits.MAX_TIME_LIMIT_S, min_open=True)
 TIMEOUT = Real(0, limits.MAX_TIMEOUT_S, min_open=True)
 #: Resends of one HIL frame.
 RETRIES = click.IntRange(0, limits.MAX_RETRIES)
+#: Steps of a formal check, and the time one property may take (s).
+PROVE_DEPTH = click.IntRange(1, limits.MAX_PROVE_DEPTH)
+PROVE_TIMEOUT = Real(0, limits.MAX_PROVE_TIMEOUT_S, min_open=True)
 #: Worst timing paths in a build report.
 PATHS = click.IntRange(0, 1000)
 #: Largest distance (m) of a word-length candidate's path from the float path.

@@ -21,6 +21,7 @@ from . import __version__
 from . import _options as opt
 from ._backends import BACKEND_NAMES, backend_help
 from ._progress import StatusLine, bar
+from ._properties import DEFAULT_DEPTH, PROPERTIES
 from .errors import DesignError, DesignErrors, DesignNote, DesignWarning
 from .limits import ARCHITECTURES
 
@@ -218,6 +219,7 @@ def cli() -> None:
       ugvhdl simulate designs/rc_truck.yaml --mission star --backend amaranth --vcd star.vcd
       ugvhdl compare build/sim/rc_truck-star-float build/sim/rc_truck-star-amaranth
       ugvhdl build designs/rc_truck.yaml --board xup_v2p
+      ugvhdl prove designs/rc_truck.yaml
       ugvhdl hil designs/rc_truck.yaml --mission star --port /dev/ttyUSB0
     """
 
@@ -588,6 +590,87 @@ def build(
             err=True,
         )
         raise SystemExit(1)
+
+
+@cli.command()
+@click.argument("design", type=click.Path(dir_okay=False))
+@click.option("--mission", "-m", help="Mission whose waypoints fill the planner's ROM [the design's first].")
+@click.option("--out", "-o", type=opt.OUT_DIR, help="Output folder [build/prove/DESIGN].")
+@click.option(
+    "--property",
+    "properties",
+    multiple=True,
+    type=click.Choice(tuple(PROPERTIES)),
+    help="Property to prove (repeatable) [all].",
+)
+@click.option(
+    "--depth",
+    type=opt.PROVE_DEPTH,
+    default=DEFAULT_DEPTH,
+    show_default=True,
+    help="Steps of the induction and of the bounded check from reset (cycles).",
+)
+@click.option(
+    "--timeout",
+    type=opt.PROVE_TIMEOUT,
+    default=600,
+    show_default=True,
+    help="Seconds one property may take; then its result is 'timeout'.",
+)
+@_force
+def prove(
+    design: str,
+    mission: str | None,
+    out: str | None,
+    properties: tuple[str, ...],
+    depth: int,
+    timeout: float,
+    force: bool,
+) -> None:
+    """Prove what DESIGN's core promises, for all inputs and every reachable state, on the Verilog that
+    `build` writes (SymbiYosys, smtbmc and boolector, all from pip).
+
+    \b
+    handshake  after start, done rises exactly the scheduled cycles later (the design's cycles from start
+               to done), never earlier or later, whatever the inputs
+    hold       outputs and state registers change only in a sample's cycles: from done to the next start
+               they are constant
+
+    The environment is the core's contract: start only when no sample is in flight; reset is free.
+
+    \b
+    OUT/prove.json       per property: name, kind, result (proved: k-induction; bounded: held for --depth
+                         cycles from reset, the induction inconclusive; failed; timeout), depth, seconds,
+                         and for a failed one the counterexample VCD and the assertion that failed
+    OUT/DESIGN.v         the core, as build writes it
+    OUT/PROPERTY.sv/.sby the generated check, to rerun with sby; OUT/PROPERTY.vcd the counterexample
+
+    Exits with 0 when every property asked for is proved or bounded, with 3 when one failed or timed out
+    (prove.json is written), 1 for a mistake in the design, 2 for one on the command line.
+    """
+    from .back._yowasp import ToolFailure
+    from .back.prove import ProveError
+    from .back.prove import prove as run_prove
+
+    d = _load(design)
+    g = _graph(d, mission)
+    folder = Path(out) if out else Path("build") / "prove" / d.name
+    asked = tuple(dict.fromkeys(properties)) or tuple(PROPERTIES)
+
+    def say(msg: str) -> None:
+        click.echo(f"  {msg}", err=True)
+
+    try:
+        with _output(folder, "prove", force, reads=(design, *d.files)) as tmp:
+            results = run_prove(g, tmp, asked, depth=depth, timeout=timeout, progress=say)
+    except (ProveError, ToolFailure) as exc:
+        raise click.ClickException(f"prove could not run: {exc}") from None
+    click.echo(f"wrote {folder}: prove.json")
+    for r in results:
+        extra = f", counterexample {folder / r.vcd} ({r.failed_assertion})" if r.vcd else ""
+        click.echo(f"  {r.name}: {r.result} (depth {r.depth}, {r.seconds:.1f} s){extra}")
+    if any(r.result in ("failed", "timeout") for r in results):
+        raise SystemExit(3)
 
 
 @cli.command()

@@ -15,6 +15,8 @@ __all__ = [
     "MAX_CYCLES_PER_SAMPLE",
     "MAX_FORMAT_WIDTH",
     "MAX_INPUT_BYTES",
+    "MAX_PROVE_DEPTH",
+    "MAX_PROVE_TIMEOUT_S",
     "MAX_RETRIES",
     "MAX_SAMPLE_PERIOD_S",
     "MAX_TIMEOUT_S",
@@ -39,6 +41,10 @@ MIN_BAUD = 300.0
 MAX_BAUD = 12_000_000.0
 #: Longest wait for one HIL response, and most resends of one frame.
 MAX_TIMEOUT_S = 60.0
+#: ``prove``: the most steps of an induction or a bounded check (beyond any sample of a design: 2^16 cycles),
+#: and the longest time given to one property (a day).
+MAX_PROVE_DEPTH = 65_536
+MAX_PROVE_TIMEOUT_S = 86_400.0
 MAX_RETRIES = 1000
 #: Widest fixed-point format a user may write (bits).
 MAX_FORMAT_WIDTH = 64

@@ -30,20 +30,13 @@ from collections.abc import Callable, Sequence
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
+from .._properties import DEFAULT_DEPTH, PROPERTIES
 from ..ir import Graph
 from . import _yowasp
 from .verilog import controller_ports, controller_signal_names
 
 __all__ = ["DEFAULT_DEPTH", "PROPERTIES", "PropertyResult", "ProveError", "prove"]
 
-#: The properties, in the order they run, with their kind and what they say.
-PROPERTIES: dict[str, tuple[str, str]] = {
-    "handshake": ("control", "after start, done rises exactly the scheduled cycles later and not before"),
-    "hold": ("control", "outputs and state change only in a sample's cycles: constant from done to the next start"),
-}
-#: Steps of the induction and of the bounded check from reset: the lemma makes the control properties
-#: 1-inductive, so a few steps prove them.
-DEFAULT_DEPTH = 4
 #: Idle cycles the simulated reference run leaves between its samples.
 _GAP = 2
 #: Samples of the reference run: the first after reset, the others after a finished sample.
@@ -233,17 +226,30 @@ def _wrapper(
         "    else since <= 0;",
         "  // the core's contract: no start while a sample is in flight",
         "  always @(*) if (since != 0) assume(!start);",
-        "  // lemma: the registers done depends on hold, in each cycle of a sample, what simulation gives them",
-        "  always @(*) begin",
-        f"    lemma_since: assert(since <= {n});",
-        "    case (since)",
     ]
+    # The lemma as tables indexed by since (one per value a cycle may have), so it is one assertion, not one
+    # per cycle: a sample of hundreds of cycles would otherwise give the solver hundreds of assertions a step.
     word = "{" + ", ".join(f"r{i}" for i in range(len(control))) + "}"
     total = sum(widths)
+    k = max(len(v) for v in table.values())
+    lines += [
+        "  // lemma: the registers done depends on hold, in each cycle of a sample, what simulation gives them",
+        *(f"  reg [{total - 1}:0] expect{j};" for j in range(k)),
+        "  always @(*) begin",
+        *(f"    expect{j} = 0;" for j in range(k)),
+        "    case (since)",
+    ]
     for s in sorted(table):
-        options = " || ".join(f"{word} == {total}'d{_pack(v, widths)}" for v in sorted(table[s]))
-        lines.append(f"      {s}: lemma_cycle_{s}: assert({options});")
-    lines += ["    endcase", "  end"]
+        values = sorted(table[s])
+        values += [values[-1]] * (k - len(values))
+        body = " ".join(f"expect{j} = {total}'d{_pack(v, widths)};" for j, v in enumerate(values))
+        lines.append(f"      {s}: begin {body} end")
+    matches = " || ".join(f"{word} == expect{j}" for j in range(k))
+    lines += [
+        "    endcase",
+        "  end",
+        f"  always @(*) lemma_control: assert(since <= {n} && ({matches}));",
+    ]
     if prop == "handshake":
         lines += ["  always @(*) handshake: assert(done == (since == " + f"{n}));"]
     elif prop == "hold":
@@ -296,7 +302,9 @@ def _sby_file(core: str, prop: str, depth: int, timeout: float, exposed: list[st
         f"read_verilog {core}.v\nhierarchy -top {core}\nproc\nflatten\n"
         "# the registers the wrapper watches become ports of the flattened core\n"
         + "".join(f"expose w:{name}\n" for name in exposed if name not in ports)
-        + f"read_verilog -formal {prop}.sv\nprep -flatten -top ugvhdl_prove\n\n"
+        + f"read_verilog -formal {prop}.sv\nhierarchy -top ugvhdl_prove\n"
+        # the lemma's tables stay logic: a ROM would be a memory, whose contents induction leaves free
+        "proc -norom\nprep -flatten -top ugvhdl_prove\n\n"
         f"[files]\n{core}.v\n{prop}.sv\n"
     )
 

@@ -1,0 +1,109 @@
+"""``ugvhdl prove``: the RC truck's handshake and hold proved on the Verilog that ``build`` writes, and planted
+faults in that Verilog caught with a counterexample from reset."""
+
+from __future__ import annotations
+
+import json
+import re
+from pathlib import Path
+
+import pytest
+from click.testing import CliRunner
+
+from ugvhdl.back.prove import prove
+from ugvhdl.back.verilog import controller_verilog
+from ugvhdl.cli import cli
+from ugvhdl.ir import build_graph
+from ugvhdl.spec import load_design
+
+RC_TRUCK = Path("designs/rc_truck.yaml")
+
+
+@pytest.fixture(scope="module")
+def graph():
+    return build_graph(load_design(RC_TRUCK), None)
+
+
+def _early_done(verilog: str) -> str:
+    """A broken handshake: ``done`` also rises the cycle after ``start``."""
+    broken, n = re.subn(r"    done <= (\\\$\d+) ;", r"    done <= \1  | start;", verilog)
+    assert n == 1
+    return broken
+
+
+def _vcd_vars(path: Path) -> set[str]:
+    return set(re.findall(r"\$var \S+ \d+ \S+ (\S+)", path.read_text()))
+
+
+def test_rc_truck_handshake_and_hold_are_proved(tmp_path: Path, graph) -> None:
+    out = tmp_path / "prove"
+    result = CliRunner().invoke(cli, ["prove", str(RC_TRUCK), "-o", str(out)])
+    assert result.exit_code == 0, result.output
+    report = json.loads((out / "prove.json").read_text())
+    assert report["cycles_to_done"] == graph.cycles_to_done
+    rows = {p["name"]: p for p in report["properties"]}
+    assert list(rows) == ["handshake", "hold"]
+    for row in rows.values():
+        assert (row["kind"], row["result"], row["depth"], row["vcd"]) == ("control", "proved", 4, None)
+        assert row["seconds"] > 0
+    # the very Verilog build writes, and the checks generated from the schedule, not from a number
+    assert (out / "rc_truck.v").read_text() == controller_verilog(graph)
+    assert f"assert(done == (since == {graph.cycles_to_done}));" in (out / "handshake.sv").read_text()
+    hold = (out / "hold.sv").read_text()
+    for watched in ("steering", "motor_voltage", "waypoint", "speed_ctl_acc", "speed_ctl_prev"):
+        assert f"hold_{watched}: assert(" in hold
+    assert "  handshake: proved (depth 4, " in result.output
+    assert "  hold: proved (depth 4, " in result.output
+
+
+def test_done_one_cycle_after_start_is_a_counterexample(tmp_path: Path, graph) -> None:
+    (r,) = prove(graph, tmp_path, ["handshake"], verilog=_early_done(controller_verilog(graph)))
+    assert (r.name, r.result, r.vcd) == ("handshake", "failed", "handshake.vcd")
+    assert r.failed_assertion in ("handshake", "lemma_control")
+    names = _vcd_vars(tmp_path / "handshake.vcd")
+    assert {"start", "done", "since"} <= names
+    rows = json.loads((tmp_path / "prove.json").read_text())["properties"]
+    assert rows[0]["result"] == "failed" and rows[0]["vcd"] == "handshake.vcd"
+
+
+def test_an_output_that_moves_between_samples_fails_hold(tmp_path: Path, graph) -> None:
+    """A broken hold: the steering register counts up whenever it is not loaded."""
+    text = controller_verilog(graph)
+    broken, n = re.subn(r"(\\\$\d+)  = steering;", r"\1  = steering + 32'sd1;", text)
+    assert n == 1
+    (r,) = prove(graph, tmp_path, ["hold"], verilog=broken)
+    assert (r.result, r.failed_assertion, r.vcd) == ("failed", "hold_steering", "hold.vcd")
+    assert "steering" in _vcd_vars(tmp_path / "hold.vcd")
+
+
+def test_a_failed_property_exits_with_3_and_writes_the_report(tmp_path: Path, monkeypatch, graph) -> None:
+    import ugvhdl.back.prove as module
+
+    real = module.controller_signal_names
+
+    def planted(g, name=None):
+        text, *rest = real(g, name)
+        return (_early_done(text), *rest)
+
+    monkeypatch.setattr(module, "controller_signal_names", planted)
+    out = tmp_path / "prove"
+    result = CliRunner().invoke(cli, ["prove", str(RC_TRUCK), "-o", str(out), "--property", "handshake"])
+    assert result.exit_code == 3, result.output
+    assert "  handshake: failed (depth 4, " in result.output
+    assert (out / "handshake.vcd").exists()
+    assert json.loads((out / "prove.json").read_text())["properties"][0]["result"] == "failed"
+
+
+@pytest.mark.parametrize(
+    ("args", "message"),
+    [
+        (["--property", "ranges"], "Invalid value for '--property': 'ranges' is not one of 'handshake', 'hold'."),
+        (["--depth", "0"], "Invalid value for '--depth': 0 is not in the range 1<=x<=65536."),
+        (["--timeout", "0"], "Invalid value for '--timeout': 0.0 is not in the range 0<x<=86400."),
+    ],
+)
+def test_usage_errors_exit_2(tmp_path: Path, args: list[str], message: str) -> None:
+    result = CliRunner().invoke(cli, ["prove", str(RC_TRUCK), "-o", str(tmp_path / "p"), *args])
+    assert result.exit_code == 2
+    assert message in result.output
+    assert not (tmp_path / "p").exists()

@@ -1,0 +1,18 @@
+"""The properties ``ugvhdl prove`` checks, by name: their kind and what each says.
+
+The one list of them, without Amaranth, so the command line offers them (``--property``) and prints them in
+``--help`` at startup; ``ugvhdl/back/prove.py`` generates each one's check.
+"""
+
+from __future__ import annotations
+
+__all__ = ["DEFAULT_DEPTH", "PROPERTIES"]
+
+#: name -> (kind, what it says), in the order they run.
+PROPERTIES: dict[str, tuple[str, str]] = {
+    "handshake": ("control", "after start, done rises exactly the scheduled cycles later and not before"),
+    "hold": ("control", "outputs and state change only in a sample's cycles: constant from done to the next start"),
+}
+#: Steps of the induction and of the bounded check from reset: the generated lemma makes the control
+#: properties 1-inductive, so a few steps prove them.
+DEFAULT_DEPTH = 4
