@@ -42,10 +42,11 @@ def test_rc_truck_handshake_and_hold_are_proved(tmp_path: Path, graph) -> None:
     report = json.loads((out / "prove.json").read_text())
     assert report["cycles_to_done"] == graph.cycles_to_done
     rows = {p["name"]: p for p in report["properties"]}
-    assert list(rows) == ["handshake", "hold"]
+    assert list(rows) == ["handshake", "hold", "ranges"]
     for row in rows.values():
-        assert (row["kind"], row["result"], row["depth"], row["vcd"]) == ("control", "proved", 4, None)
+        assert (row["result"], row["depth"], row["vcd"]) == ("proved", 4, None)
         assert row["seconds"] > 0
+    assert [rows[n]["kind"] for n in rows] == ["control", "control", "range"]
     # the very Verilog build writes, and the checks generated from the schedule, not from a number
     assert (out / "rc_truck.v").read_text() == controller_verilog(graph)
     assert f"assert(done == (since == {graph.cycles_to_done}));" in (out / "handshake.sv").read_text()
@@ -76,6 +77,27 @@ def test_an_output_that_moves_between_samples_fails_hold(tmp_path: Path, graph) 
     assert "steering" in _vcd_vars(tmp_path / "hold.vcd")
 
 
+def test_the_steering_limit_is_proved_and_one_lsb_more_is_not(tmp_path: Path, graph) -> None:
+    """ranges: the interval analysis bounds the steering by the P controller's clamp (30 deg in s32.16, raw
+    34315); a core whose clamp lets one LSB more through is no longer proved, and the step shows the value."""
+    limit = graph.blocks["heading_ctl"].limit
+    for sub in ("ok", "bad"):
+        (tmp_path / sub).mkdir()
+    (ok,) = prove(graph, tmp_path / "ok", ["ranges"])
+    assert ok.result == "proved"
+    assert ok.bounds == [{"output": "steering", "low": -limit / 2**16, "high": limit / 2**16, "raw": [-limit, limit]}]
+    text = controller_verilog(graph)
+    broken, n = re.subn(rf"\? 32'd{limit} :", f"? 32'd{limit + 1} :", text)
+    assert n == 1
+    (bad,) = prove(graph, tmp_path / "bad", ["ranges"], verilog=broken)
+    # the clamp's result reaches the output registers only at the end of a sample, 164 cycles from reset, far
+    # beyond the bounded check of 4: the induction step fails, from a state the lemma allows, and shows it
+    assert (bad.result, bad.vcd, bad.induction_vcd) == ("bounded", None, "ranges.induction.vcd")
+    assert bad.failed_assertion in ("range_steering", "range_heading_ctl_out")
+    vcd = (tmp_path / "bad" / "ranges.induction.vcd").read_text()
+    assert f"b{limit + 1:032b} " in vcd  # the out-of-range value, in the 32-bit register the assertion names
+
+
 def test_a_failed_property_exits_with_3_and_writes_the_report(tmp_path: Path, monkeypatch, graph) -> None:
     import ugvhdl.back.prove as module
 
@@ -97,7 +119,10 @@ def test_a_failed_property_exits_with_3_and_writes_the_report(tmp_path: Path, mo
 @pytest.mark.parametrize(
     ("args", "message"),
     [
-        (["--property", "ranges"], "Invalid value for '--property': 'ranges' is not one of 'handshake', 'hold'."),
+        (
+            ["--property", "link"],
+            "Invalid value for '--property': 'link' is not one of 'handshake', 'hold', 'ranges'.",
+        ),
         (["--depth", "0"], "Invalid value for '--depth': 0 is not in the range 1<=x<=65536."),
         (["--timeout", "0"], "Invalid value for '--timeout': 0.0 is not in the range 0<x<=86400."),
     ],

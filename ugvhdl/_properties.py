@@ -12,6 +12,7 @@ __all__ = ["DEFAULT_DEPTH", "PROPERTIES"]
 PROPERTIES: dict[str, tuple[str, str]] = {
     "handshake": ("control", "after start, done rises exactly the scheduled cycles later and not before"),
     "hold": ("control", "outputs and state change only in a sample's cycles: constant from done to the next start"),
+    "ranges": ("range", "every output the design saturates or clamps stays within its static interval bound"),
 }
 #: Steps of the induction and of the bounded check from reset: the generated lemma makes the control
 #: properties 1-inductive, so a few steps prove them.

@@ -635,6 +635,9 @@ def prove(
                to done), never earlier or later, whatever the inputs
     hold       outputs and state registers change only in a sample's cycles: from done to the next start
                they are constant
+    ranges     every output that its block saturates or clamps stays within the bound a static interval
+               analysis of the block derives (the steering within its limit), also asserted on the block's
+               output register
 
     The environment is the core's contract: start only when no sample is in flight; reset is free.
 

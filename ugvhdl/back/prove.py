@@ -18,6 +18,7 @@ in the induction.
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import os
 import re
@@ -28,6 +29,7 @@ import tempfile
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import asdict, dataclass
+from fractions import Fraction
 from pathlib import Path
 
 from .._properties import DEFAULT_DEPTH, PROPERTIES
@@ -60,9 +62,59 @@ class PropertyResult:
     vcd: str | None = None
     trace: str | None = None
     failed_assertion: str | None = None
+    #: ranges: the bound of each output it checks
+    bounds: list[dict] | None = None
+    #: bounded: the induction's failing step (from a state not shown reachable), and failed_assertion its label
+    induction_vcd: str | None = None
 
     def as_json(self) -> dict:
         return asdict(self)
+
+
+@dataclass(frozen=True)
+class Bound:
+    """An output that the design saturates or clamps: the interval analysis' bound on it (raw integers in its
+    format), and the flattened name of its block's output register, which holds the same value."""
+
+    output: str
+    register: str
+    lo: int
+    hi: int
+    frac: int
+    signed: bool
+    width: int
+
+    def as_json(self) -> dict:
+        return {
+            "output": self.output,
+            "low": self.lo / 2**self.frac,
+            "high": self.hi / 2**self.frac,
+            "raw": [self.lo, self.hi],
+        }
+
+
+def range_bounds(graph: Graph) -> list[Bound]:
+    """Every gateway output whose static bound (``ugvhdl.ops.intervals``, the block's inputs anywhere in their
+    formats) is narrower than its format: what a saturation, a clamp or a limit of its block promises."""
+    from ..ops.intervals import format_interval, output_intervals
+
+    found = []
+    for name, e in graph.output_edges().items():
+        if e.src.block is None:
+            continue
+        block = graph.blocks[e.src.block]
+        op = block.datapath.outputs[e.src.port]
+        lo, hi = output_intervals(block.datapath)[e.src.port]
+        if (lo, hi) == format_interval(op.fmt):
+            continue
+        scale = Fraction(2) ** op.fmt.frac
+        raw_lo, raw_hi = -((-lo * scale) // 1), (hi * scale) // 1
+        found.append(
+            Bound(
+                name, f"{e.src.block}.{e.src.port}", int(raw_lo), int(raw_hi), op.fmt.frac, op.fmt.signed, op.fmt.width
+            )
+        )
+    return found
 
 
 def prove(
@@ -92,16 +144,25 @@ def prove(
         table, widths = _control_table(graph, control)
         held = [".".join(names[r][1:]) for r in top.registers().values()]
         held_widths = {".".join(names[r][1:]): len(r) for r in top.registers().values()}
+        bounds = range_bounds(graph)
+        by_name = {".".join(path[1:]): sig for sig, path in names.items()}
+        for b in bounds:  # the block's output register: the one register between the clamp and the port
+            held_widths[b.register] = len(by_name[b.register])
+        extra = {"hold": held, "ranges": [b.register for b in bounds]}
         for prop in properties:
-            sv = _wrapper(graph, core, prop, control, widths, table, held, held_widths)
+            exposed = _exposed(control, extra.get(prop, []))
+            sv = _wrapper(graph, core, prop, control, widths, table, exposed, held_widths, held, bounds)
             ports = {name for name, *_ in controller_ports(graph)}
-            sby = _sby_file(core, prop, depth, timeout, _exposed(prop, control, held), ports)
+            sby = _sby_file(core, prop, depth, timeout, exposed, ports)
             for f, body in ((f"{prop}.sv", sv), (f"{prop}.sby", sby)):
                 (folder / f).write_text(body)
                 (tmp / f).write_text(body)
             if progress:
                 progress(f"{prop}: k-induction and a bounded check of {depth} cycles")
-            results.append(_run(tmp, bin_dir, prop, depth, timeout, folder))
+            r = _run(tmp, bin_dir, prop, depth, timeout, folder)
+            if prop == "ranges":
+                r = dataclasses.replace(r, bounds=[b.as_json() for b in bounds])
+            results.append(r)
             if progress:
                 r = results[-1]
                 progress(f"{prop}: {r.result} ({r.seconds:.1f} s)")
@@ -197,8 +258,10 @@ def _wrapper(
     control: list[str],
     widths: list[int],
     table: dict[int, set[tuple[int, ...]]],
-    held: list[str],
+    exposed: list[str],
     held_widths: dict[str, int],
+    held: list[str],
+    bounds: list[Bound],
 ) -> str:
     n = graph.cycles_to_done
     ports = controller_ports(graph)
@@ -207,7 +270,6 @@ def _wrapper(
     decl = ", ".join(["input clk", "input rst"] + [f"input {_vec(w, s)}{name}" for name, w, _, s in ins])
     lines = [f"// {prop}: {PROPERTIES[prop][1]}.", f"module ugvhdl_prove({decl});"]
     lines += [f"  wire {_vec(w, s)}{name};" for name, w, _, s in outs]
-    exposed = _exposed(prop, control, held)
     width_of = dict(zip(control, widths, strict=True)) | held_widths
     lines += [f"  wire {_vec(width_of[c], False)}r{i};" for i, c in enumerate(exposed)]
     conns = [".clk(clk)", ".rst(rst)"] + [f".{name}({name})" for name, *_ in ports]
@@ -266,8 +328,19 @@ def _wrapper(
                 f"  always @(posedge clk) prev{i} <= {sig};",
                 f"  always @(*) if (quiet) hold_{_label(sig, exposed, held)}: assert({sig} == prev{i});",
             ]
+    elif prop == "ranges":
+        for b in bounds:
+            for sig in (b.output, f"r{exposed.index(b.register)}"):
+                v = f"$signed({sig})" if b.signed else sig
+                lo, hi = (_literal(x, b.width, b.signed) for x in (b.lo, b.hi))
+                label = f"range_{_label(sig, exposed, held)}"
+                lines.append(f"  always @(*) {label}: assert({v} >= {lo} && {v} <= {hi});")
     lines.append("endmodule")
     return "\n".join(lines) + "\n"
+
+
+def _literal(raw: int, width: int, signed: bool) -> str:
+    return (f"-{width}'sd{-raw}" if raw < 0 else f"{width}'sd{raw}") if signed else f"{width}'d{raw}"
 
 
 def _label(sig: str, exposed: list[str], held: list[str]) -> str:
@@ -287,9 +360,9 @@ def _pack(values: tuple[int, ...], widths: list[int]) -> int:
     return word
 
 
-def _exposed(prop: str, control: list[str], held: list[str]) -> list[str]:
+def _exposed(control: list[str], extra: list[str]) -> list[str]:
     """The core's registers a property's wrapper reads, made ports of the flattened core: ``r0``, ``r1``, ..."""
-    return list(control) + ([h for h in held if h not in control] if prop == "hold" else [])
+    return list(control) + [h for h in extra if h not in control]
 
 
 def _sby_file(core: str, prop: str, depth: int, timeout: float, exposed: list[str], ports: set[str]) -> str:
@@ -334,7 +407,17 @@ def _run(tmp: Path, bin_dir: Path, prop: str, depth: int, timeout: float, folder
     if status == "TIMEOUT":
         return PropertyResult(prop, kind, "timeout", depth, seconds)
     if status == "UNKNOWN" and re.search(r"basecase: Status returned by engine for basecase: pass", log):
-        return PropertyResult(prop, kind, "bounded", depth, seconds)
+        # The induction's failing step starts from a state the lemma allows, but no run was shown to reach it:
+        # not a counterexample, yet where to look (the VCD and the assertion).
+        step = tmp / prop / "engine_0" / "trace_induct.vcd"
+        failed = re.search(r"induction: .*Assert failed in \S+: (\S+)", log)
+        vcd = None
+        if step.exists():
+            shutil.copyfile(step, folder / f"{prop}.induction.vcd")
+            vcd = f"{prop}.induction.vcd"
+        return PropertyResult(
+            prop, kind, "bounded", depth, seconds, induction_vcd=vcd, failed_assertion=failed and failed[1]
+        )
     if status == "FAIL":
         trace = tmp / prop / "engine_0" / "trace.vcd"
         failed = re.search(r"Assert failed in \S+: (\S+)", log)
