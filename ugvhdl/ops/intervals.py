@@ -42,7 +42,7 @@ def output_intervals(dp: Datapath, inputs: dict[str, Interval] | None = None) ->
             return refined[-1]
         k, a = o.kind, o.args
         if k == "input":
-            return given.get(o.attrs.get("name", o.name), format_interval(o.fmt))
+            return given.get(o.attrs["port"], format_interval(o.fmt))
         if k == "const":
             v = Fraction(o.attrs["raw"]) / Fraction(2) ** o.fmt.frac
             return v, v
@@ -66,16 +66,16 @@ def output_intervals(dp: Datapath, inputs: dict[str, Interval] | None = None) ->
             return (x0, x1) if lo <= x0 and x1 <= hi else (lo, hi)
         if k == "select":
             cond, yes, no = a
-            if_true, if_false = _refine(cond, env, bound)
-            return _join(bound(yes, if_true), bound(no, if_false))
+            branches = [bound(v, e) for v, e in zip((yes, no), _refine(cond, env, bound), strict=True) if e is not None]
+            return _join(*branches) if branches else format_interval(o.fmt)
         return format_interval(o.fmt)
 
     return {port: bound(o, ()) for port, o in dp.outputs.items()}
 
 
-def _refine(cond: Op, env, bound) -> tuple[tuple, tuple]:
-    """The environments in which ``cond`` is true and false: a comparison of a value with a constant narrows
-    that value; anything else narrows nothing."""
+def _refine(cond: Op, env, bound) -> tuple[tuple | None, tuple | None]:
+    """The environments in which ``cond`` is true and false (None: it cannot be): a comparison of a value with
+    a constant narrows that value; anything else narrows nothing."""
     if cond.kind != "compare":
         return env, env
     x, y = cond.args
@@ -86,10 +86,12 @@ def _refine(cond: Op, env, bound) -> tuple[tuple, tuple]:
         return env, env
     k = bound(y, env)[0]
     x0, x1 = bound(x, env)
-    # strict or not, the bound k itself is kept: sound, and one LSB loose at most
-    below, above = (min(x0, k), min(x1, k)), (max(x0, k), max(x1, k))
+    # strict or not, the bound k itself is kept (sound, one LSB loose at most); an outcome that no value in
+    # [x0, x1] gives is None: its branch cannot be taken
+    below = (x0, min(x1, k)) if (x0 < k if op in ("<", ">=") else x0 <= k) else None
+    above = (max(x0, k), x1) if (x1 > k if op in (">", "<=") else x1 >= k) else None
     true, false = (below, above) if op in ("<", "<=") else (above, below)
-    return (*env, (id(x), true)), (*env, (id(x), false))
+    return tuple(None if r is None else (*env, (id(x), r)) for r in (true, false))
 
 
 def _meet(a: Interval, b: Interval) -> Interval:
@@ -97,5 +99,5 @@ def _meet(a: Interval, b: Interval) -> Interval:
     return (lo, hi) if lo <= hi else a  # an empty meet means an unreachable branch: keep the looser bound
 
 
-def _join(a: Interval, b: Interval) -> Interval:
-    return min(a[0], b[0]), max(a[1], b[1])
+def _join(*bounds: Interval) -> Interval:
+    return min(b[0] for b in bounds), max(b[1] for b in bounds)
