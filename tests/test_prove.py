@@ -57,6 +57,22 @@ def test_rc_truck_handshake_and_hold_are_proved(tmp_path: Path, graph) -> None:
     assert "  hold: proved (depth 4, " in result.output
 
 
+def test_another_architecture_proves_the_verilog_build_writes_for_it(tmp_path: Path) -> None:
+    """The checks follow the schedule (the parallel CORDIC's cycles), on build's very Verilog."""
+    n = build_graph(load_design(RC_TRUCK), None, architecture="parallel").cycles_to_done
+    runner = CliRunner()
+    args = ["--architecture", "parallel"]
+    built = runner.invoke(cli, ["build", str(RC_TRUCK), "--no-synth", "-o", str(tmp_path / "b"), *args])
+    assert built.exit_code == 0, built.output
+    proved = runner.invoke(cli, ["prove", str(RC_TRUCK), "--property", "handshake", "-o", str(tmp_path / "p"), *args])
+    assert proved.exit_code == 0, proved.output
+    assert (tmp_path / "p" / "rc_truck.v").read_bytes() == (tmp_path / "b" / "rc_truck.v").read_bytes()
+    report = json.loads((tmp_path / "p" / "prove.json").read_text())
+    assert report["cycles_to_done"] == n < build_graph(load_design(RC_TRUCK), None).cycles_to_done
+    assert report["properties"][0]["result"] == "proved"
+    assert f"assert(done == (since == {n}));" in (tmp_path / "p" / "handshake.sv").read_text()
+
+
 def test_done_one_cycle_after_start_is_a_counterexample(tmp_path: Path, graph) -> None:
     (r,) = prove(graph, tmp_path, ["handshake"], verilog=_early_done(controller_verilog(graph)))
     assert (r.name, r.result, r.vcd) == ("handshake", "failed", "handshake.vcd")

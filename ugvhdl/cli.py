@@ -597,6 +597,18 @@ def build(
 @click.option("--mission", "-m", help="Mission whose waypoints fill the planner's ROM [the design's first].")
 @click.option("--out", "-o", type=opt.OUT_DIR, help="Output folder [build/prove/DESIGN].")
 @click.option(
+    "--target",
+    "-t",
+    "targets",
+    multiple=True,
+    help="Targets the core is scheduled for, as `build --target` (repeatable) [build's default targets].",
+)
+@click.option(
+    "--architecture",
+    type=click.Choice(ARCHITECTURES),
+    help="Hardware form of the blocks that have several, as `build --architecture` [the design's, else auto].",
+)
+@click.option(
     "--property",
     "properties",
     multiple=True,
@@ -622,6 +634,8 @@ def prove(
     design: str,
     mission: str | None,
     out: str | None,
+    targets: tuple[str, ...],
+    architecture: str | None,
     properties: tuple[str, ...],
     depth: int,
     timeout: float,
@@ -652,11 +666,19 @@ def prove(
     (prove.json is written), 1 for a mistake in the design, 2 for one on the command line.
     """
     from .back._yowasp import ToolFailure
+    from .back.build import TARGETS
     from .back.prove import ProveError
     from .back.prove import prove as run_prove
 
+    for t in targets:
+        if t not in TARGETS:
+            raise click.BadParameter(f"unknown target '{t}'; known: {', '.join(TARGETS)}.", param_hint="--target")
     d = _load(design)
-    g = _graph(d, mission)
+    # the graph build makes with the same options (see build), so the Verilog is the one it writes
+    g = _graph(d, mission, architecture=architecture)
+    targets = tuple(dict.fromkeys(targets))
+    if targets and targets != g.targets:
+        g = _graph(d, mission, targets=targets, architecture=architecture)
     folder = Path(out) if out else Path("build") / "prove" / d.name
     asked = tuple(dict.fromkeys(properties)) or tuple(PROPERTIES)
 
