@@ -46,6 +46,7 @@ HIL_SIM = ["hil", DESIGN, "--simulate"]
 HIL = ["hil", DESIGN, "--port", "/dev/null"]
 BUILD = ["build", DESIGN, "--no-synth"]
 WORDLENGTH = ["wordlength", DESIGN]
+PROVE = ["prove", DESIGN]
 TIME, BAUD, TIMEOUT = "0<x<=86400", "300<=x<=12000000", "0<x<=60"
 
 
@@ -78,6 +79,9 @@ OPTION_CASES = [
     (HIL, "--retries", "-1", outside("-1", "0<=x<=1000")),
     (HIL, "--retries", str(10**30), outside(str(10**30), "0<=x<=1000")),
     (BUILD, "--paths", "-1", outside("-1", "0<=x<=1000")),
+    (PROVE, "--timeout", "nan", nonfinite("nan", "0<x<=86400")),
+    (PROVE, "--timeout", "1e6", outside("1000000.0", "0<x<=86400")),
+    (PROVE, "--depth", "0", outside("0", "1<=x<=65536")),
     ([*BUILD, "--board", "xup_v2p"], "--baud", "nan", nonfinite("nan", BAUD)),
     (WORDLENGTH, "--margin", "nan", nonfinite("nan", "1<=x<=1000")),
     (WORDLENGTH, "--margin", "0.5", outside("0.5", "1<=x<=1000")),
