@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import math
 import os
 import re
 import shutil
@@ -41,8 +42,9 @@ __all__ = ["DEFAULT_DEPTH", "PROPERTIES", "PropertyResult", "ProveError", "prove
 
 #: Idle cycles the simulated reference run leaves between its samples.
 _GAP = 2
-#: Samples of the reference run: the first after reset, the others after a finished sample.
-_SAMPLES = 3
+#: Samples of the reference run beyond one period of the lower rates' sample counters: the first after reset,
+#: the others after a finished sample, in every phase of the counters.
+_SAMPLES = 2
 
 
 class ProveError(Exception):
@@ -227,7 +229,8 @@ def _control_table(graph: Graph, control: list[str]) -> tuple[dict[int, set[tupl
         raise ProveError(f"the core's control registers {', '.join(missing)} are not signals of the design.")
     signals = [by_name[c] for c in control]
     n = graph.cycles_to_done
-    starts = {_GAP + k * (n + 1 + _GAP) for k in range(_SAMPLES)}
+    period = math.lcm(*(b.rate.every for b in graph.blocks.values()))
+    starts = {_GAP + k * (n + 1 + _GAP) for k in range(period + _SAMPLES)}
     total = max(starts) + n + 1 + _GAP
     table: dict[int, set[tuple[int, ...]]] = {}
 
