@@ -42,11 +42,11 @@ def test_rc_truck_handshake_and_hold_are_proved(tmp_path: Path, graph) -> None:
     report = json.loads((out / "prove.json").read_text())
     assert report["cycles_to_done"] == graph.cycles_to_done
     rows = {p["name"]: p for p in report["properties"]}
-    assert list(rows) == ["handshake", "hold", "ranges"]
+    assert list(rows) == ["handshake", "hold", "ranges", "link"]
     for row in rows.values():
-        assert (row["result"], row["depth"], row["vcd"]) == ("proved", 4, None)
+        assert (row["result"], row["vcd"]) == ("proved", None)
         assert row["seconds"] > 0
-    assert [rows[n]["kind"] for n in rows] == ["control", "control", "range"]
+    assert [rows[n]["kind"] for n in rows] == ["control", "control", "range", "link"]
     # the very Verilog build writes, and the checks generated from the schedule, not from a number
     assert (out / "rc_truck.v").read_text() == controller_verilog(graph)
     assert f"assert(done == (since == {graph.cycles_to_done}));" in (out / "handshake.sv").read_text()
@@ -114,6 +114,25 @@ def test_the_steering_limit_is_proved_and_one_lsb_more_is_not(tmp_path: Path, gr
     assert f"b{limit + 1:032b} " in vcd  # the out-of-range value, in the 32-bit register the assertion names
 
 
+def test_the_link_accepts_exactly_the_good_frames_and_a_receiver_that_skips_the_crc_fails(
+    tmp_path: Path, graph
+) -> None:
+    for sub in ("ok", "bad"):
+        (tmp_path / sub).mkdir()
+    (ok,) = prove(graph, tmp_path / "ok", ["link"])
+    assert (ok.name, ok.kind, ok.result) == ("link", "link", "proved")
+    assert ok.depth >= 2 * 16 + 4  # a whole frame of escaped bytes fits the bounded check
+    text = (tmp_path / "ok" / "ugvhdl_link.v").read_text()
+    head, rx_crc = text.split("module \\ugvhdl_link.rx_crc ", 1)  # the receiver's checker, not the sender's
+    rx_crc, n = re.subn(r"assign match_detected = ! crc_reg;", "assign match_detected = 1'h1;", rx_crc, count=1)
+    assert n == 1
+    broken = head + "module \\ugvhdl_link.rx_crc " + rx_crc
+    (bad,) = prove(graph, tmp_path / "bad", ["link"], link_verilog=broken)
+    assert (bad.result, bad.vcd) == ("failed", "link.vcd")
+    assert bad.failed_assertion == "accepts_exactly_the_good_frames"
+    assert {"b_data", "frame_valid", "accept"} <= _vcd_vars(tmp_path / "bad" / "link.vcd")
+
+
 def test_a_failed_property_exits_with_3_and_writes_the_report(tmp_path: Path, monkeypatch, graph) -> None:
     import ugvhdl.back.prove as module
 
@@ -136,8 +155,8 @@ def test_a_failed_property_exits_with_3_and_writes_the_report(tmp_path: Path, mo
     ("args", "message"),
     [
         (
-            ["--property", "link"],
-            "Invalid value for '--property': 'link' is not one of 'handshake', 'hold', 'ranges'.",
+            ["--property", "links"],
+            "Invalid value for '--property': 'links' is not one of 'handshake', 'hold', 'ranges', 'link'.",
         ),
         (["--depth", "0"], "Invalid value for '--depth': 0 is not in the range 1<=x<=65536."),
         (["--timeout", "0"], "Invalid value for '--timeout': 0.0 is not in the range 0<x<=86400."),

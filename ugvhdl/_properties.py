@@ -13,6 +13,11 @@ PROPERTIES: dict[str, tuple[str, str]] = {
     "handshake": ("control", "after start, done rises exactly the scheduled cycles later and not before"),
     "hold": ("control", "outputs and state change only in a sample's cycles: constant from done to the next start"),
     "ranges": ("range", "every output the design saturates or clamps stays within its static interval bound"),
+    "link": (
+        "link",
+        "the frame receiver accepts exactly the frames whose CRC is right, from any state, and "
+        "drives the core only from them",
+    ),
 }
 #: Steps of the induction and of the bounded check from reset: the generated lemma makes the control
 #: properties 1-inductive, so a few steps prove them.

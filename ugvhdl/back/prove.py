@@ -128,11 +128,13 @@ def prove(
     timeout: float = 600.0,
     progress: Callable[[str], None] | None = None,
     verilog: str | None = None,
+    link_verilog: str | None = None,
 ) -> list[PropertyResult]:
     """Check ``properties`` of the core of ``graph`` and write ``folder``: ``DESIGN.v``, per property its
     wrapper (``.sv``), SBY file (``.sby``) and, when it failed, the counterexample (``.vcd``), and
-    ``prove.json``. ``verilog`` replaces the core's Verilog (a planted fault in a test); the reference run that
-    predicts the control registers is always the design's own."""
+    ``prove.json``. ``verilog`` replaces the core's Verilog and ``link_verilog`` the frame receiver's (a
+    planted fault in a test); the reference run that predicts the control registers is always the design's
+    own."""
     text, names, top, _ = controller_signal_names(graph)
     core_v = verilog if verilog is not None else text
     core = graph.design.name
@@ -152,16 +154,23 @@ def prove(
             held_widths[b.register] = len(by_name[b.register])
         extra = {"hold": held, "ranges": [b.register for b in bounds]}
         for prop in properties:
-            exposed = _exposed(control, extra.get(prop, []))
-            sv = _wrapper(graph, core, prop, control, widths, table, exposed, held_widths, held, bounds)
-            ports = {name for name, *_ in controller_ports(graph)}
-            sby = _sby_file(core, prop, depth, timeout, exposed, ports)
+            steps = depth
+            if prop == "link":
+                link_v, sv, sby, steps = _link_check(graph, depth, timeout)
+                link_v = link_verilog if link_verilog is not None else link_v
+                (folder / "ugvhdl_link.v").write_text(link_v)
+                (tmp / "ugvhdl_link.v").write_text(link_v)
+            else:
+                exposed = _exposed(control, extra.get(prop, []))
+                sv = _wrapper(graph, core, prop, control, widths, table, exposed, held_widths, held, bounds)
+                ports = {name for name, *_ in controller_ports(graph)}
+                sby = _sby_file(core, prop, depth, timeout, exposed, ports)
             for f, body in ((f"{prop}.sv", sv), (f"{prop}.sby", sby)):
                 (folder / f).write_text(body)
                 (tmp / f).write_text(body)
             if progress:
-                progress(f"{prop}: k-induction and a bounded check of {depth} cycles")
-            r = _run(tmp, bin_dir, prop, depth, timeout, folder)
+                progress(f"{prop}: k-induction and a bounded check of {steps} cycles")
+            r = _run(tmp, bin_dir, prop, steps, timeout, folder)
             if prop == "ranges":
                 r = dataclasses.replace(r, bounds=[b.as_json() for b in bounds])
             results.append(r)
@@ -431,3 +440,101 @@ def _run(tmp: Path, bin_dir: Path, prop: str, depth: int, timeout: float, folder
         return PropertyResult(prop, kind, "failed", depth, seconds, vcd=vcd, failed_assertion=failed and failed[1])
     tail = "\n".join(log.strip().splitlines()[-15:])
     raise ProveError(f"SBY could not check {prop} ({status}):\n{tail}")
+
+
+def _link_check(graph: Graph, depth: int, timeout: float) -> tuple[str, str, str, int]:
+    """The board's frame receiver (``rtl/link.py`` with the design's sensor and response frames) as Verilog,
+    its wrapper and its SBY file, and the depth (at least one whole frame, so a wrongly accepted frame is a
+    counterexample from reset).
+
+    The UART's bit receiver is cut away (``cutpoint``): its byte strobe, byte and stop-bit error are free in
+    every cycle, so the checks hold for any byte sequence at any timing. A monitor parses the frame format as
+    docs/boards.md gives it, with its own CRC: the receiver accepts exactly the frames whose CRC is right, a
+    FLAG always starts a frame afresh (so no byte sequence locks it up: from any state the next good frame is
+    taken), and the values it drives to the core change only when it accepts one. The sync assertions (the
+    monitor's frame position and CRC equal the receiver's) make it 1-inductive.
+    """
+    from amaranth.back import verilog
+    from amaranth.hdl import Shape
+
+    from ..link.frame import CRC_ALGORITHM, ESC, ESC_XOR, FLAG
+    from ..rtl.board import response_fields, sensor_fields
+    from ..rtl.link import LinkEndpoint
+
+    try:
+        link = LinkEndpoint(sensor_fields(graph), response_fields(graph), clk_hz=graph.clock_hz, baud=115_200)
+    except ValueError as exc:
+        raise ProveError(f"the link cannot be built for this design: {exc}") from None
+    text = verilog.convert(link, name="ugvhdl_link", emit_src=False)
+    body = link.rx_codec.body_len
+    rx_w, tx_w = Shape.cast(link.rx_data.shape()).width, Shape.cast(link.tx_data.shape()).width
+    cw = body.bit_length()
+    algo = CRC_ALGORITHM
+    steps = max(depth, 2 * body + 4)  # FLAG, a body of escaped bytes, the check and the accept
+    sv = f"""// link: the frame receiver accepts exactly the frames whose CRC is right, from any state, and drives
+// the core only from them.
+module ugvhdl_prove(input clk, input rst, input clear_errors, input send, input [{tx_w - 1}:0] tx_data);
+  wire frame_valid, b_valid, b_error, r_in, r_esc, r_check;
+  wire [7:0] b_data, rx_seq;
+  wire [{rx_w - 1}:0] rx_data;
+  wire [{cw - 1}:0] r_count;
+  wire [15:0] r_crc;
+  ugvhdl_link link(.clk(clk), .rst(rst), .clear_errors(clear_errors), .send(send), .tx_data(tx_data), .rx(1'b1),
+    .rx_data(rx_data), .rx_seq(rx_seq), .frame_valid(frame_valid), .valid(b_valid), .data(b_data),
+    .frame_error(b_error), .in_frame(r_in), .count(r_count), .esc(r_esc), .check(r_check), .\\rx_crc.crc_reg (r_crc));
+  function [15:0] crc_byte(input [15:0] c, input [7:0] b);
+    integer i;
+    reg [15:0] r;
+    begin
+      r = c;
+      for (i = 7; i >= 0; i = i - 1) r = (r[15] ^ b[i]) ? ((r << 1) ^ 16'h{algo.polynomial:04x}) : (r << 1);
+      crc_byte = r;
+    end
+  endfunction
+  // the frame format: FLAG {FLAG:02x} opens a frame, ESC {ESC:02x} escapes the next byte (xor {ESC_XOR:02x}),
+  // {body} bytes follow (sequence, payload, the CRC big-endian, so that the CRC over all of them is 0); a
+  // stop-bit error drops the frame
+  reg m_in = 0, m_esc = 0, m_check = 0, accept = 0;
+  reg [{cw - 1}:0] m_count = 0;
+  reg [15:0] m_crc = 16'h{algo.initial_crc:04x};
+  wire [7:0] byte_ = m_esc ? b_data ^ 8'h{ESC_XOR:02x} : b_data;
+  wire [15:0] next_crc = crc_byte(m_count == 0 ? 16'h{algo.initial_crc:04x} : m_crc, byte_);
+  always @(posedge clk) begin
+    m_check <= 0;
+    accept <= m_check && m_crc == 0;
+    if (rst) begin m_in <= 0; m_esc <= 0; m_count <= 0; accept <= 0; end
+    else if (b_error) m_in <= 0;
+    else if (b_valid && b_data == 8'h{FLAG:02x}) begin m_in <= 1; m_esc <= 0; m_count <= 0; end
+    else if (b_valid && m_in && b_data == 8'h{ESC:02x} && !m_esc) m_esc <= 1;
+    else if (b_valid && m_in) begin
+      m_esc <= 0;
+      m_count <= m_count + 1;
+      m_crc <= next_crc;
+      if (m_count == {body - 1}) begin m_in <= 0; m_check <= 1; end
+    end
+  end
+  reg [{rx_w - 1}:0] prev_data;
+  reg [7:0] prev_seq;
+  reg past = 0;  // the previous cycle was no reset (a reset clears rx_data: that is no frame)
+  always @(posedge clk) begin prev_data <= rx_data; prev_seq <= rx_seq; past <= !rst; end
+  always @(*) begin
+    sync_frame: assert(m_in == r_in && m_check == r_check);
+    if (m_in) sync_position: assert(m_count == r_count && m_esc == r_esc);
+    if ((m_in && m_count != 0) || m_check) sync_crc: assert(m_crc == r_crc);
+    accepts_exactly_the_good_frames: assert(frame_valid == accept);
+    if (past && !frame_valid) drives_only_good_frames: assert(rx_data == prev_data && rx_seq == prev_seq);
+  end
+endmodule
+"""
+    sby = (
+        f"# link: {PROPERTIES['link'][1]}.\n"
+        f"[options]\nmode prove\ndepth {steps}\ntimeout {max(1, round(timeout))}\n\n"
+        "[engines]\nsmtbmc boolector\n\n"
+        "[script]\nread_verilog ugvhdl_link.v\nhierarchy -top ugvhdl_link\nproc\n"
+        "# the UART's bit receiver cut away: its byte stream is free\n"
+        "cutpoint ugvhdl_link/uart_rx\nflatten\n"
+        "expose w:valid w:data w:frame_error w:in_frame w:count w:esc w:check w:rx_crc.crc_reg\n"
+        "read_verilog -formal link.sv\nhierarchy -top ugvhdl_prove\nproc -norom\nprep -flatten -top ugvhdl_prove\n\n"
+        "[files]\nugvhdl_link.v\nlink.sv\n"
+    )
+    return text, sv, sby, steps
