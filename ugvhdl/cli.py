@@ -652,14 +652,17 @@ def prove(
     ranges     every output that its block saturates or clamps stays within the bound a static interval
                analysis of the block derives (the steering within its limit), also asserted on the block's
                output register
+    link       the board's frame receiver (its UART cut away: any byte in any cycle) accepts exactly the
+               frames whose CRC is right, from any state, and drives the core only from them
 
     The environment is the core's contract: start only when no sample is in flight; reset is free.
+    The control properties and ranges are checked on the core, link on the frame receiver of the boards.
 
     \b
     OUT/prove.json       per property: name, kind, result (proved: k-induction; bounded: held for --depth
                          cycles from reset, the induction inconclusive; failed; timeout), depth, seconds,
                          and for a failed one the counterexample VCD and the assertion that failed
-    OUT/DESIGN.v         the core, as build writes it
+    OUT/DESIGN.v         the core, as build writes it (ugvhdl_link.v: the frame receiver, for link)
     OUT/PROPERTY.sv/.sby the generated check, to rerun with sby; OUT/PROPERTY.vcd the counterexample
 
     Exits with 0 when every property asked for is proved or bounded, with 3 when one failed or timed out
