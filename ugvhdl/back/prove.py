@@ -13,7 +13,9 @@ truck, beyond reach). So every property also asserts a *lemma*: the registers th
 each cycle of a sample, the values Amaranth's simulator gives them in that cycle of a sample. The lemma is
 checked like the property (from reset, and inductively), and with it both control properties are 1-inductive:
 nothing about the datapath enters, which is why its registers and their 32-bit products stay free (any value)
-in the induction.
+in the induction. ``ranges`` asserts the bounds of ``ugvhdl.ops.intervals`` on the outputs and their blocks'
+output registers; ``link`` checks the boards' frame receiver against a monitor of the frame format
+(:func:`_link_check`). docs/prove.md has the whole story and the figures.
 """
 
 from __future__ import annotations
@@ -38,7 +40,7 @@ from ..ir import Graph
 from . import _yowasp
 from .verilog import controller_ports, controller_signal_names
 
-__all__ = ["DEFAULT_DEPTH", "PROPERTIES", "PropertyResult", "ProveError", "prove"]
+__all__ = ["DEFAULT_DEPTH", "PROPERTIES", "Bound", "PropertyResult", "ProveError", "prove", "range_bounds"]
 
 #: Idle cycles the simulated reference run leaves between its samples.
 _GAP = 2
