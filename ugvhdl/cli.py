@@ -620,7 +620,7 @@ def build(
     type=opt.PROVE_DEPTH,
     default=DEFAULT_DEPTH,
     show_default=True,
-    help="Steps of the induction and of the bounded check from reset (cycles).",
+    help="Steps of the induction and of the bounded check from reset (cycles; link: at least one whole frame).",
 )
 @click.option(
     "--timeout",

@@ -418,7 +418,7 @@ def _run(tmp: Path, bin_dir: Path, prop: str, depth: int, timeout: float, folder
     kind = PROPERTIES[prop][0]
     if status == "PASS":
         return PropertyResult(prop, kind, "proved", depth, seconds)
-    if status == "TIMEOUT":
+    if status == "TIMEOUT" or (status == "ERROR" and "Reached TIMEOUT" in log):  # also while yosys still ran
         return PropertyResult(prop, kind, "timeout", depth, seconds)
     if status == "UNKNOWN" and re.search(r"basecase: Status returned by engine for basecase: pass", log):
         # The induction's failing step starts from a state the lemma allows, but no run was shown to reach it:
