@@ -35,7 +35,7 @@ def _vcd_vars(path: Path) -> set[str]:
     return set(re.findall(r"\$var \S+ \d+ \S+ (\S+)", path.read_text()))
 
 
-def test_rc_truck_handshake_and_hold_are_proved(tmp_path: Path, graph) -> None:
+def test_every_property_of_rc_truck_is_proved(tmp_path: Path, graph) -> None:
     out = tmp_path / "prove"
     result = CliRunner().invoke(cli, ["prove", str(RC_TRUCK), "-o", str(out)])
     assert result.exit_code == 0, result.output
@@ -55,6 +55,9 @@ def test_rc_truck_handshake_and_hold_are_proved(tmp_path: Path, graph) -> None:
         assert f"hold_{watched}: assert(" in hold
     assert "  handshake: proved (depth 4, " in result.output
     assert "  hold: proved (depth 4, " in result.output
+    assert re.search(
+        r"  ranges: proved \(depth 4, [0-9.]+ s\); steering within \[-0.523605, 0.523605\]\n", result.output
+    )
 
 
 def test_another_architecture_proves_the_verilog_build_writes_for_it(tmp_path: Path) -> None:

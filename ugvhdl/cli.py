@@ -696,6 +696,10 @@ def prove(
     click.echo(f"wrote {folder}: prove.json")
     for r in results:
         extra = f", counterexample {folder / r.vcd} ({r.failed_assertion})" if r.vcd else ""
+        if r.induction_vcd:
+            extra += f", induction step {folder / r.induction_vcd} ({r.failed_assertion})"
+        if r.bounds:
+            extra += "; " + ", ".join(f"{b['output']} within [{b['low']:.6g}, {b['high']:.6g}]" for b in r.bounds)
         click.echo(f"  {r.name}: {r.result} (depth {r.depth}, {r.seconds:.1f} s){extra}")
     if any(r.result in ("failed", "timeout") for r in results):
         raise SystemExit(3)
