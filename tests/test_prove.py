@@ -1,0 +1,172 @@
+"""``ugvhdl prove``: the RC truck's handshake and hold proved on the Verilog that ``build`` writes, and planted
+faults in that Verilog caught with a counterexample from reset."""
+
+from __future__ import annotations
+
+import json
+import re
+from pathlib import Path
+
+import pytest
+from click.testing import CliRunner
+
+from ugvhdl.back.prove import prove
+from ugvhdl.back.verilog import controller_verilog
+from ugvhdl.cli import cli
+from ugvhdl.ir import build_graph
+from ugvhdl.spec import load_design
+
+RC_TRUCK = Path("designs/rc_truck.yaml")
+
+
+@pytest.fixture(scope="module")
+def graph():
+    return build_graph(load_design(RC_TRUCK), None)
+
+
+def _early_done(verilog: str) -> str:
+    """A broken handshake: ``done`` also rises the cycle after ``start``."""
+    broken, n = re.subn(r"    done <= (\\\$\d+) ;", r"    done <= \1  | start;", verilog)
+    assert n == 1
+    return broken
+
+
+def _vcd_vars(path: Path) -> set[str]:
+    return set(re.findall(r"\$var \S+ \d+ \S+ (\S+)", path.read_text()))
+
+
+def test_every_property_of_rc_truck_is_proved(tmp_path: Path, graph) -> None:
+    out = tmp_path / "prove"
+    result = CliRunner().invoke(cli, ["prove", str(RC_TRUCK), "-o", str(out)])
+    assert result.exit_code == 0, result.output
+    report = json.loads((out / "prove.json").read_text())
+    assert report["cycles_to_done"] == graph.cycles_to_done
+    rows = {p["name"]: p for p in report["properties"]}
+    assert list(rows) == ["handshake", "hold", "ranges", "link"]
+    for row in rows.values():
+        assert (row["result"], row["vcd"]) == ("proved", None)
+        assert row["seconds"] > 0
+    assert [rows[n]["kind"] for n in rows] == ["control", "control", "range", "link"]
+    # the very Verilog build writes, and the checks generated from the schedule, not from a number
+    assert (out / "rc_truck.v").read_text() == controller_verilog(graph)
+    assert f"assert(done == (since == {graph.cycles_to_done}));" in (out / "handshake.sv").read_text()
+    hold = (out / "hold.sv").read_text()
+    for watched in ("steering", "motor_voltage", "waypoint", "speed_ctl_acc", "speed_ctl_prev"):
+        assert f"hold_{watched}: assert(" in hold
+    assert "  handshake: proved (depth 4, " in result.output
+    assert "  hold: proved (depth 4, " in result.output
+    assert re.search(
+        r"  ranges: proved \(depth 4, [0-9.]+ s\); steering within \[-0.523605, 0.523605\]\n", result.output
+    )
+
+
+def test_another_architecture_proves_the_verilog_build_writes_for_it(tmp_path: Path) -> None:
+    """The checks follow the schedule (the parallel CORDIC's cycles), on build's very Verilog."""
+    n = build_graph(load_design(RC_TRUCK), None, architecture="parallel").cycles_to_done
+    runner = CliRunner()
+    args = ["--architecture", "parallel"]
+    built = runner.invoke(cli, ["build", str(RC_TRUCK), "--no-synth", "-o", str(tmp_path / "b"), *args])
+    assert built.exit_code == 0, built.output
+    proved = runner.invoke(cli, ["prove", str(RC_TRUCK), "--property", "handshake", "-o", str(tmp_path / "p"), *args])
+    assert proved.exit_code == 0, proved.output
+    assert (tmp_path / "p" / "rc_truck.v").read_bytes() == (tmp_path / "b" / "rc_truck.v").read_bytes()
+    report = json.loads((tmp_path / "p" / "prove.json").read_text())
+    assert report["cycles_to_done"] == n < build_graph(load_design(RC_TRUCK), None).cycles_to_done
+    assert report["properties"][0]["result"] == "proved"
+    assert f"assert(done == (since == {n}));" in (tmp_path / "p" / "handshake.sv").read_text()
+
+
+def test_done_one_cycle_after_start_is_a_counterexample(tmp_path: Path, graph) -> None:
+    (r,) = prove(graph, tmp_path, ["handshake"], verilog=_early_done(controller_verilog(graph)))
+    assert (r.name, r.result, r.vcd) == ("handshake", "failed", "handshake.vcd")
+    assert r.failed_assertion in ("handshake", "lemma_control")
+    names = _vcd_vars(tmp_path / "handshake.vcd")
+    assert {"start", "done", "since"} <= names
+    rows = json.loads((tmp_path / "prove.json").read_text())["properties"]
+    assert rows[0]["result"] == "failed" and rows[0]["vcd"] == "handshake.vcd"
+
+
+def test_an_output_that_moves_between_samples_fails_hold(tmp_path: Path, graph) -> None:
+    """A broken hold: the steering register counts up whenever it is not loaded."""
+    text = controller_verilog(graph)
+    broken, n = re.subn(r"(\\\$\d+)  = steering;", r"\1  = steering + 32'sd1;", text)
+    assert n == 1
+    (r,) = prove(graph, tmp_path, ["hold"], verilog=broken)
+    assert (r.result, r.failed_assertion, r.vcd) == ("failed", "hold_steering", "hold.vcd")
+    assert "steering" in _vcd_vars(tmp_path / "hold.vcd")
+
+
+def test_the_steering_limit_is_proved_and_one_lsb_more_is_not(tmp_path: Path, graph) -> None:
+    """ranges: the interval analysis bounds the steering by the P controller's clamp (30 deg in s32.16, raw
+    34315); a core whose clamp lets one LSB more through is no longer proved, and the step shows the value."""
+    limit = graph.blocks["heading_ctl"].limit
+    for sub in ("ok", "bad"):
+        (tmp_path / sub).mkdir()
+    (ok,) = prove(graph, tmp_path / "ok", ["ranges"])
+    assert ok.result == "proved"
+    assert ok.bounds == [{"output": "steering", "low": -limit / 2**16, "high": limit / 2**16, "raw": [-limit, limit]}]
+    text = controller_verilog(graph)
+    broken, n = re.subn(rf"\? 32'd{limit} :", f"? 32'd{limit + 1} :", text)
+    assert n == 1
+    (bad,) = prove(graph, tmp_path / "bad", ["ranges"], verilog=broken)
+    # the clamp's result reaches the output registers only at the end of a sample, 164 cycles from reset, far
+    # beyond the bounded check of 4: the induction step fails, from a state the lemma allows, and shows it
+    assert (bad.result, bad.vcd, bad.induction_vcd) == ("bounded", None, "ranges.induction.vcd")
+    assert bad.failed_assertion in ("range_steering", "range_heading_ctl_out")
+    vcd = (tmp_path / "bad" / "ranges.induction.vcd").read_text()
+    assert f"b{limit + 1:032b} " in vcd  # the out-of-range value, in the 32-bit register the assertion names
+
+
+def test_the_link_accepts_exactly_the_good_frames_and_a_receiver_that_skips_the_crc_fails(
+    tmp_path: Path, graph
+) -> None:
+    for sub in ("ok", "bad"):
+        (tmp_path / sub).mkdir()
+    (ok,) = prove(graph, tmp_path / "ok", ["link"])
+    assert (ok.name, ok.kind, ok.result) == ("link", "link", "proved")
+    assert ok.depth >= 2 * 16 + 4  # a whole frame of escaped bytes fits the bounded check
+    text = (tmp_path / "ok" / "ugvhdl_link.v").read_text()
+    head, rx_crc = text.split("module \\ugvhdl_link.rx_crc ", 1)  # the receiver's checker, not the sender's
+    rx_crc, n = re.subn(r"assign match_detected = ! crc_reg;", "assign match_detected = 1'h1;", rx_crc, count=1)
+    assert n == 1
+    broken = head + "module \\ugvhdl_link.rx_crc " + rx_crc
+    (bad,) = prove(graph, tmp_path / "bad", ["link"], link_verilog=broken)
+    assert (bad.result, bad.vcd) == ("failed", "link.vcd")
+    assert bad.failed_assertion == "accepts_exactly_the_good_frames"
+    assert {"b_data", "frame_valid", "accept"} <= _vcd_vars(tmp_path / "bad" / "link.vcd")
+
+
+def test_a_failed_property_exits_with_3_and_writes_the_report(tmp_path: Path, monkeypatch, graph) -> None:
+    import ugvhdl.back.prove as module
+
+    real = module.controller_signal_names
+
+    def planted(g, name=None):
+        text, *rest = real(g, name)
+        return (_early_done(text), *rest)
+
+    monkeypatch.setattr(module, "controller_signal_names", planted)
+    out = tmp_path / "prove"
+    result = CliRunner().invoke(cli, ["prove", str(RC_TRUCK), "-o", str(out), "--property", "handshake"])
+    assert result.exit_code == 3, result.output
+    assert "  handshake: failed (depth 4, " in result.output
+    assert (out / "handshake.vcd").exists()
+    assert json.loads((out / "prove.json").read_text())["properties"][0]["result"] == "failed"
+
+
+@pytest.mark.parametrize(
+    ("args", "message"),
+    [
+        (
+            ["--property", "links"],
+            "Invalid value for '--property': 'links' is not one of 'handshake', 'hold', 'ranges', 'link'.",
+        ),
+        (["--depth", "0"], "Invalid value for '--depth': 0 is not in the range 1<=x<=65536."),
+        (["--timeout", "0"], "Invalid value for '--timeout': 0.0 is not in the range 0<x<=86400."),
+    ],
+)
+def test_usage_errors_exit_2(tmp_path: Path, args: list[str], message: str) -> None:
+    result = CliRunner().invoke(cli, ["prove", str(RC_TRUCK), "-o", str(tmp_path / "p"), *args])
+    assert result.exit_code == 2
+    assert message in result.output
+    assert not (tmp_path / "p").exists()
