@@ -115,6 +115,9 @@ class Block(ABC):
     #: What the controller top and the loop need to find: ``"planner"`` for the block whose state says which
     #: waypoint the truck is heading for (``index``, ``arrived``).
     ROLE: ClassVar[str | None] = None
+    #: The state registers that keep their value when the controller re-enters AUTO (the autopilot top); every
+    #: other state goes back to its init value (``Graph.reentrant``, ``ugvhdl.vehicle.model.reenter``).
+    REENTER_KEEPS: ClassVar[tuple[str, ...]] = ()
     #: Integer parameters that are word lengths, searched downward by ``ugvhdl wordlength``.
     WORDLENGTH_PARAMS: ClassVar[tuple[str, ...]] = ()
     #: Format parameters the design may leave out, and the parameter whose format they then follow; the
@@ -178,6 +181,9 @@ class Block(ABC):
         self.p = spec.params
         #: The hardware form, once the graph has chosen it (see :attr:`architecture`).
         self.chosen_architecture: str | None = None
+        #: Built for a controller that can be told to re-enter AUTO (``build_graph(reenter=True)``): a block
+        #: whose state means more than its registers' init values then says so (the planner's segment start).
+        self.reenter = False
         self.design = design
         self.mission = mission
         self.in_formats: dict[str, Format] = {}
@@ -462,14 +468,16 @@ class Block(ABC):
         enable: Value | None = None,
         begin: Value | None = None,
         origin: int | None = None,
+        clear: Value | None = None,
     ) -> tuple[dict[str, FixedValue], dict[str, Value]]:
         """Build the hardware; returns the outputs (``latency`` cycles after ``ins``) and the state registers.
         ``ready`` is driven high in the cycle the outputs are there; ``enable`` (a block at a lower rate) is high
         in the samples in which its state and output registers load. With ``begin`` (high in the cycle before a
         sample's first), the :attr:`registered_outputs` are loaded from their state then and hold for the sample.
         ``origin`` is the controller's sample cycle of the block's cycle 0 (for the held registers'
-        ``ugvhdl_cycle``, see ``ops.emit``)."""
-        return emit(m, self.datapath, self.schedule, ins, valid, ready, enable, begin, origin)
+        ``ugvhdl_cycle``, see ``ops.emit``). ``clear`` puts the state but :attr:`REENTER_KEEPS` back to its init."""
+        keep = frozenset(self.REENTER_KEEPS)
+        return emit(m, self.datapath, self.schedule, ins, valid, ready, enable, begin, origin, clear, keep)
 
 
 def _registered(dp: Datapath) -> dict[str, str]:

@@ -8,6 +8,12 @@ waypoint: the index is read at the start of the sample and updated at its end, s
 value (chapter 6.4) is not needed. The waypoints are a ROM, in the float model the mission's own values. The
 segment to the first waypoint starts where the plant's ``initial`` pose puts the truck (the planned start;
 a Monte Carlo run that moves the start still follows the planned segment).
+
+Built for the autopilot top (``reenter``), the planner can rejoin its mission where the truck is, as rover
+autopilots do on entering AUTO: the re-entry (:attr:`REENTER_KEEPS`) keeps the index and ``arrived`` and puts
+``fresh`` back to 1, so the first sample after it takes the truck's position (the inputs ``x``, ``y``) as the
+start of the current segment (``x_start``, ``y_start``, used while ``rejoined``) until the next waypoint is
+reached. ``fresh`` starts at 1, so the first AUTO after power-on starts where the truck is too.
 """
 
 from __future__ import annotations
@@ -27,6 +33,7 @@ class MissionPlanner(Block):
     INPUT_FORMAT_PARAM = "format"
     ROLE = "planner"
     BUDGET_ROUNDING = Rounding.ROUND  # waypoints are quantised to nearest
+    REENTER_KEEPS = ("index", "arrived")
 
     def infer(self, in_formats):
         from ..fixed import Format
@@ -91,13 +98,39 @@ class MissionPlanner(Block):
         x_from = dp.rom([sx, *self.wx[:-1]], [rx, *self.mission.x[:-1]], index, fmt, name="x_from")
         y_from = dp.rom([sy, *self.wy[:-1]], [ry, *self.mission.y[:-1]], index, fmt, name="y_from")
         dx, dy = (x_sp - ins["x"]).named("dx"), (y_sp - ins["y"]).named("dy")
+        if self.reenter:
+            x_from, y_from, rejoin = self._rejoin(dp, ins, x_from, y_from)
         d2 = ((dx * dx).named("dx2") + (dy * dy).named("dy2")).named("d2")
         thr2 = self.const(dp, "threshold²").named("threshold2")
         near = (d2 < thr2).named("near")
         last = (index == dp.const(self.n - 1, self.index_fmt)).named("last")
         one = dp.const(1, self.index_fmt)
-        dp.update("index", select(near & ~last, (index + one).resize(self.index_fmt), index).named("index_next"))
+        advance = near & ~last
+        dp.update("index", select(advance, (index + one).resize(self.index_fmt), index).named("index_next"))
+        if self.reenter:
+            rejoin(advance)
         dp.update("arrived", select(near & last, dp.const(1, bit), arrived).named("arrived_next"))
         outs = {"x_sp": x_sp, "y_sp": y_sp, "index": index, "arrived": arrived, "x_from": x_from, "y_from": y_from}
         for port, v in outs.items():
             dp.output(port, v)
+
+    def _rejoin(self, dp, ins, x_from, y_from):
+        """The segment start of a planner that can re-enter: the truck's position in the sample after a
+        re-entry, held while on that segment; the planned one (``x_from``, ``y_from``) once past it."""
+        fmt, bit = self.p["format"], self.out_formats["arrived"]
+        fresh = dp.state("fresh", bit, init=1, discrete=True)
+        rejoined = dp.state("rejoined", bit, discrete=True)
+        xs, ys = dp.state("x_start", fmt), dp.state("y_start", fmt)
+        xs_next = select(fresh, ins["x"], xs).named("x_start_next")
+        ys_next = select(fresh, ins["y"], ys).named("y_start_next")
+        on = (fresh | rejoined).named("on_start")
+        seg_x = select(on, xs_next, x_from).named("x_from_start")
+        seg_y = select(on, ys_next, y_from).named("y_from_start")
+
+        def update(advance):
+            dp.update("fresh", dp.const(0, bit))
+            dp.update("rejoined", select(advance, dp.const(0, bit), on).named("rejoined_next"))
+            dp.update("x_start", xs_next)
+            dp.update("y_start", ys_next)
+
+        return seg_x, seg_y, update

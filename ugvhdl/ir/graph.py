@@ -131,6 +131,10 @@ class Graph:
     #: The registered outputs (``block.port``, :attr:`Block.registered_outputs`): valid from cycle 0 of a
     #: sample, since the controller latches them from their state before it.
     registered: frozenset[str] = frozenset()
+    #: The ``architecture`` that ``build_graph`` was given (None: each block's and the design's own choice).
+    architecture: str | None = None
+    #: Built for a controller that re-enters AUTO (``build_graph(reenter=True)``, :meth:`reentrant`).
+    reenter: bool = False
 
     def __post_init__(self) -> None:
         if not self.clock_hz:
@@ -156,6 +160,17 @@ class Graph:
     def planner(self) -> str | None:
         """The mission planner block, whose state says which waypoint the truck is heading for."""
         return next((n for n, b in self.blocks.items() if b.ROLE == "planner"), None)
+
+    def reentrant(self) -> Graph:
+        """This graph built for a controller that can be told to re-enter AUTO (the autopilot top): the same
+        mission, family, targets, clock and forms, with the planner's segment start as state
+        (:mod:`ugvhdl.blocks.mission_planner`). Itself if it is one already."""
+        if self.reenter:
+            return self
+        return build_graph(
+            self.design, self.mission.name, family=self.family, targets=self.targets, clock_hz=self.clock_hz,
+            architecture=self.architecture, reenter=True,
+        )  # fmt: skip
 
     def edge_format(self, e: Edge) -> Format:
         return e.conn.resize.format if e.conn.resize is not None else self.formats[e.src]
@@ -440,6 +455,7 @@ def build_graph(
     targets: tuple[str, ...] | None = None,
     clock_hz: float | None = None,
     architecture: str | None = None,
+    reenter: bool = False,
     _smallest: bool = True,
 ) -> Graph:
     """Run the passes for one mission (the planner's waypoint ROM); the default is the design's first mission.
@@ -453,6 +469,7 @@ def build_graph(
     ``architecture`` (``auto``, ``parallel``, ``serial``) overrides the design's and its blocks' choice of
     hardware form (``Block.choose_architecture``: ``auto`` is the smallest form, unless the controller then
     takes more than :data:`AUTO_CYCLE_SHARE` of a sample period).
+    ``reenter`` builds the blocks for a controller that can be told to re-enter AUTO (:meth:`Graph.reentrant`).
     """
     if mission is None:
         mission = next(iter(design.missions))
@@ -483,6 +500,7 @@ def build_graph(
         }
         for b in made.values():
             b.chosen_architecture = b.choose_architecture(architecture, _smallest)
+            b.reenter = reenter
         return made
 
     def infer_formats(assumed: dict[str, Format]) -> tuple[dict[str, Block], dict[str, Format], list[DesignError]]:
@@ -620,7 +638,7 @@ def build_graph(
         targets = DEFAULT_TARGETS
     graph = Graph(
         design, ms, blocks, edges, formats, start, latency, family=family, clock_hz=clock, targets=targets,
-        registered=registered,
+        registered=registered, architecture=architecture, reenter=reenter,
     )  # fmt: skip
     need = graph.cycles_to_done
     auto = [b for b in blocks.values() if b.ARCHITECTURES and b.asked_architecture(architecture) == "auto"]
@@ -632,7 +650,7 @@ def build_graph(
         # The smallest forms take too many cycles: ``auto`` takes the fastest ones instead.
         return build_graph(
             design, mission, family=family, targets=targets, clock_hz=clock_hz, architecture=architecture,
-            _smallest=False,
+            reenter=reenter, _smallest=False,
         )  # fmt: skip
     if graph.cycles_per_sample < need:
         node = design.root.value.get("sample_period")

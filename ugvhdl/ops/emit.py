@@ -67,8 +67,11 @@ class _Emitter:
         enable: Value | None = None,
         begin: Value | None = None,
         origin: int | None = None,
+        clear: Value | None = None,
+        keep: frozenset[str] = frozenset(),
     ):
         self.m, self.dp, self.sched = m, dp, sched
+        self.clear, self.keep = clear, keep
         self.enable = enable
         self.begin = begin
         self.origin = origin
@@ -210,6 +213,11 @@ class _Emitter:
             v, enable = self.at(s.next, c), self.load_at(c)
             with m.If(enable):
                 m.d.sync += self.states[s.name].eq(v)
+        if self.clear is not None:  # last, so that it wins over an update in the same cycle
+            with m.If(self.clear):
+                for s in self.dp.states.values():
+                    if s.name not in self.keep:
+                        m.d.sync += self.states[s.name].eq(_const(s.fmt, s.init))
         outs: dict[str, FixedValue] = {}
         for port, o in self.dp.outputs.items():
             if o.kind == "const":
@@ -341,6 +349,8 @@ def emit(
     enable: Value | None = None,
     begin: Value | None = None,
     origin: int | None = None,
+    clear: Value | None = None,
+    keep: frozenset[str] = frozenset(),
 ) -> tuple[dict[str, FixedValue], dict[str, Signal]]:
     """Build ``dp`` into ``m``: the registered outputs and the state registers. ``valid`` is high in the
     cycle in which the inputs belong to a new sample; state registers load only then (delayed to their cycle).
@@ -351,8 +361,10 @@ def emit(
     then loaded from it at ``begin`` and holds for the whole sample (valid from its first cycle on, whatever
     ``valid`` does), instead of ``latency`` cycles after ``valid``.
     ``origin``, if given, is the controller's sample cycle of the block's cycle 0: the held registers then carry
-    their load cycle (``ugvhdl_cycle``) for the multicycle timing."""
-    em = _Emitter(m, dp, sched, ins, valid, enable, begin, origin)
+    their load cycle (``ugvhdl_cycle``) for the multicycle timing.
+    ``clear``, if given, puts every state register but those named in ``keep`` back to its init value in a
+    cycle where it is high (the autopilot's re-entry into AUTO, :attr:`ugvhdl.blocks.Block.REENTER_KEEPS`)."""
+    em = _Emitter(m, dp, sched, ins, valid, enable, begin, origin, clear, keep)
     outs, states = em.run()
     if ready is not None:
         m.d.comb += ready.eq(em.valid_at(sched.latency))

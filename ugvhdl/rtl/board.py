@@ -64,9 +64,10 @@ STROBES = ("frame", "timer")
 
 
 def _core_fields(graph: Graph, direction: str, strobe: str) -> list[Field]:
-    """The core's ports of one direction but its strobe, raw, in the order of its signature."""
+    """The core's ports of one direction but its strobe (and the autopilot's ``reenter``), raw, in the order
+    of its signature."""
     ports = signature_ports(controller_signature(graph))
-    return [Field(n, w, s) for n, w, d, s in ports if d == direction and n != strobe]
+    return [Field(n, w, s) for n, w, d, s in ports if d == direction and n not in (strobe, "reenter")]
 
 
 def sensor_fields(graph: Graph) -> list[Field]:

@@ -33,7 +33,7 @@ from __future__ import annotations
 
 from collections.abc import Iterator
 
-from amaranth.hdl import Elaboratable, Module, Mux, Shape, Signal, Value
+from amaranth.hdl import Elaboratable, Module, Mux, ResetInserter, Shape, Signal, Value
 from amaranth.lib import wiring
 from amaranth.lib.wiring import In, Out
 
@@ -67,6 +67,7 @@ class BlockHardware(Elaboratable):
         expose_state: bool = True,
         begin: bool = False,
         origin: int | None = None,
+        clear: bool = False,
     ) -> None:
         self.block = block
         #: The controller's sample cycle of the block's cycle 0 (None: a block on its own, no sample cycles).
@@ -80,6 +81,8 @@ class BlockHardware(Elaboratable):
         self.ready = Signal(name="ready")
         #: A block at a lower rate: high in the samples it computes in (its state and output registers load).
         self.enable = Signal(name="enable") if block.rate.multirate else None
+        #: With ``clear``: high in a cycle where the state but the block's ``REENTER_KEEPS`` goes back to its init.
+        self.clear = Signal(name="clear") if clear else None
         self.ins = {p: _port_signal(f, f"in_{p}") for p, f in in_formats.items()}
         self.outs = {p: _port_signal(f, p) for p, f in block.out_formats.items()}
         #: The state registers as ports of the block (so that the top can read them before elaboration).
@@ -92,7 +95,7 @@ class BlockHardware(Elaboratable):
     def elaborate(self, platform: object) -> Module:
         m = Module()
         outs, state = self.block.elaborate(
-            m, dict(self.ins), self.valid, self.ready, self.enable, self.begin, self.origin
+            m, dict(self.ins), self.valid, self.ready, self.enable, self.begin, self.origin, self.clear
         )
         # A block at a lower rate holds its outputs in their registers between its samples: state to report.
         state = {**state, **{f"{HELD}{p}": outs[p] for p in self.block.held_ports}}
@@ -110,7 +113,8 @@ class BlockHardware(Elaboratable):
 
 def block_hardware(graph: Graph, name: str, expose_state: bool, begin: bool = False) -> BlockHardware:
     """The hardware of block ``name``, as the controller instantiates it (``begin``: with the strobe that
-    latches its registered outputs, which the controller drives)."""
+    latches its registered outputs, which the controller drives; in a graph that re-enters, a block that keeps
+    some state gets the ``clear`` strobe)."""
     edges = {e.dst.port: e for e in graph.inputs_of(name)}
     return BlockHardware(
         graph.blocks[name],
@@ -118,10 +122,13 @@ def block_hardware(graph: Graph, name: str, expose_state: bool, begin: bool = Fa
         expose_state=expose_state,
         begin=begin,
         origin=graph.start[name] + 1,
+        clear=graph.reenter and bool(graph.blocks[name].REENTER_KEEPS),
     )
 
 
-def sample_counters(m: Module, graph: Graph, start: Value) -> tuple[dict[str, Value], dict[str, Value]]:
+def sample_counters(
+    m: Module, graph: Graph, start: Value, restart: Value | None = None
+) -> tuple[dict[str, Value], dict[str, Value]]:
     """Per block at a lower rate, high in the samples it computes in: for one at rate 1/k, phase p, the
     sample counter of k (``sample_mod<k>``, n mod k in sample n: it counts every ``start``,
     from k-1 at reset, so that it is 0 in the first sample) equals p. One counter per k and one comparator per
@@ -141,6 +148,9 @@ def sample_counters(m: Module, graph: Graph, start: Value) -> tuple[dict[str, Va
             c = counters[k] = Signal(range(k), name=f"sample_mod{k}", init=k - 1)
             with m.If(start):
                 m.d.sync += c.eq(Mux(c == k - 1, 0, c + 1))
+            if restart is not None:  # a re-entry: the block's phase as from reset
+                with m.If(restart):
+                    m.d.sync += c.eq(k - 1)
         computes[name] = counters[k] == b.rate.phase
         starts[name] = counters[k] == (b.rate.phase - 1) % k
     return computes, starts
@@ -149,7 +159,7 @@ def sample_counters(m: Module, graph: Graph, start: Value) -> tuple[dict[str, Va
 def controller_signature(graph: Graph) -> wiring.Signature:
     """The ports of the controller core, in the order of the Verilog module's ports (after ``clk``, ``rst``):
     ``start``, the gateway inputs, the gateway outputs, ``done``, and the planner's ``waypoint`` and ``arrived``
-    if the design has a planner."""
+    if the design has a planner; last, for a graph built to re-enter (:meth:`Graph.reentrant`), ``reenter``."""
     d = graph.design
     gateways = [*d.inputs, *d.outputs]
     clash = sorted(
@@ -167,6 +177,8 @@ def controller_signature(graph: Graph) -> wiring.Signature:
     if graph.planner is not None:
         members["waypoint"] = Out(graph.blocks[graph.planner].state_formats["index"].width)
         members["arrived"] = Out(1)
+    if graph.reenter:
+        members["reenter"] = In(1)
     return wiring.Signature(members)
 
 
@@ -202,8 +214,8 @@ class ControllerTop(wiring.Component):
 
     @property
     def inputs(self) -> dict[str, FixedValue]:
-        """The gateway input ports: every input of the signature but ``start``."""
-        return self._members(In, ("start",))
+        """The gateway input ports: every input of the signature but ``start`` (and ``reenter``)."""
+        return self._members(In, ("start", "reenter"))
 
     @property
     def outputs(self) -> dict[str, FixedValue]:
@@ -245,7 +257,8 @@ class ControllerTop(wiring.Component):
         for name, hw in self._hw.items():
             if hw.block.latency > 0:
                 valid.setdefault(g.start[name] + hw.block.latency, hw.ready)
-        computes, starts = sample_counters(m, g, self.start)
+        reenter = self.reenter if g.reenter else None
+        computes, starts = sample_counters(m, g, self.start, reenter)
 
         def valid_at(t: int) -> Value:
             if t not in valid:
@@ -261,7 +274,12 @@ class ControllerTop(wiring.Component):
 
         signals: dict[str, FixedValue] = dict(latched)
         for name, hw in self._hw.items():
-            m.submodules[name] = hw
+            if reenter is not None and hw.clear is None:  # all its state back to init, as the model's
+                m.submodules[name] = ResetInserter({"sync": reenter})(hw)
+            else:
+                m.submodules[name] = hw
+            if hw.clear is not None:
+                m.d.comb += hw.clear.eq(reenter)
             for port, out in hw.outs.items():
                 signals[f"{name}.{port}"] = out
         for name, hw in self._hw.items():

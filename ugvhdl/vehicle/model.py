@@ -10,9 +10,14 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, replace
+from typing import TYPE_CHECKING, Any
 
+from ..blocks import HELD
 from ..fixed import Format
 from .spec import Encoder, HBridge, PulseOutput, Receiver
+
+if TYPE_CHECKING:
+    from ..ir import Graph
 
 __all__ = [
     "AUTO",
@@ -39,6 +44,7 @@ __all__ = [
     "pulse_map",
     "pulse_ticks",
     "pulse_value",
+    "reenter",
     "select_pulse",
     "wheel_speed",
 ]
@@ -252,3 +258,22 @@ def mode_step(
     if s.mode == HOLD and until == "manual":
         return replace(s, switch=switch)
     return ModeState(AUTO, CAUSE_NONE, switch)
+
+
+def reenter(graph: Graph, states: dict[str, dict[str, Any]]) -> dict[str, dict[str, Any]]:
+    """The controller's state on entering AUTO, as the autopilot top's re-entry makes it: every block's state
+    (the bit-true model's, ``FixedBackend.states``) back to its init values, but for what a block keeps
+    (:attr:`~ugvhdl.blocks.Block.REENTER_KEEPS`: the planner's waypoint index and ``arrived``, and the outputs
+    it holds at a lower rate). ``graph`` must be built to re-enter (:meth:`~ugvhdl.ir.Graph.reentrant`): its
+    planner then starts the current segment at the truck's position in the next sample."""
+    if not graph.reenter:
+        raise ValueError("The graph is not built to re-enter AUTO; use graph.reentrant().")
+    out = {}
+    for name, block in graph.blocks.items():
+        old = states[name]
+        new = block.fixed_state(old["_n"])
+        if block.REENTER_KEEPS:
+            kept = [*block.REENTER_KEEPS, *(k for k in old if k.startswith(HELD))]
+            new.update({k: old[k] for k in kept})
+        out[name] = new
+    return out

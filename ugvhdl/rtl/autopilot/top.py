@@ -2,7 +2,11 @@
 RC takeover, a failsafe HOLD, a wheel encoder and the companion computer's sensor link.
 
 * A sample timer starts each sample, but only in AUTO: outside AUTO the controller's state is held and the
-  planner does not advance. At the strobe the core latches the newest complete sensor frame (the link holds
+  planner does not advance. Entering AUTO re-enters the core (its ``reenter`` port, the cycle the mode
+  becomes AUTO): every state register back to its init value but the planner's waypoint index and
+  ``arrived``, and the planner's current segment starts where the truck is in the first sample after it
+  (:meth:`~ugvhdl.ir.Graph.reentrant`; the model's :func:`~ugvhdl.vehicle.model.reenter`), never while a
+  sample is in flight. At the strobe the core latches the newest complete sensor frame (the link holds
   the last good one), and telemetry reports that frame's sequence number (``frame_seq``).
 * The mode logic (:class:`~.mode.ModeLogic`): MANUAL passes the receiver's pulses through, kept within each
   output's range; AUTO drives the outputs from the controller; HOLD (steering centred, throttle neutral) on a
@@ -15,8 +19,7 @@ RC takeover, a failsafe HOLD, a wheel encoder and the companion computer's senso
 * The wheel encoder supplies the design's ``wheel_speed`` and ``velocity`` inputs (its counts of the sample
   period just ended, scaled into their formats; the sensor frame's values of them are unused).
 
-Not yet here (issue 24): resetting the controller's state on entering AUTO, an H-bridge throttle, missions at
-run time, and the Xilinx boards.
+Not yet here (issue 24): an H-bridge throttle, missions at run time, and the Xilinx boards.
 """
 
 from __future__ import annotations
@@ -96,6 +99,8 @@ class AutopilotCore(wiring.Component):
     at bit 0), ``enc_a``/``enc_b``, ``servo``/``esc`` (pulse outputs), ``led`` and ``clear_errors``.
 
     ``clk_hz`` is the clock the core gets; the tick, the baud divisor and the sample timer count its cycles.
+    ``graph`` is the design's; the core runs its re-entrant form (:attr:`graph`, :meth:`Graph.reentrant`), which
+    is the bit-true model of what the core computes.
     ``vehicle``, ``cycles_per_tick`` and ``sample_period_cycles`` override the design's (for simulation).
     ValueError for a design without ``vehicle:``, a throttle this top cannot drive, a receiver channel beyond
     ``n_rc``, or a tick, baud rate or sample period the clock cannot make.
@@ -147,6 +152,7 @@ class AutopilotCore(wiring.Component):
                     f"{clk_hz / rate:.3g} cycles of the {clk_hz:g} Hz clock; the decoder needs at least "
                     f"{DECODER_CYCLES_PER_COUNT}."
                 )
+        graph = graph.reentrant()
         self.graph, self.vehicle = graph, v
         #: The speed inputs the encoder supplies instead of the sensor frame (the frame's values are unused).
         self.encoder_inputs = [n for n in ENCODER_INPUTS if n in graph.design.inputs] if enc is not None else []
@@ -195,7 +201,7 @@ class AutopilotCore(wiring.Component):
         m.submodules.link = link = LinkEndpoint(self.rx_fields, self.tx_fields, clk_hz=self.clk_hz, baud=self.baud)
         m.d.comb += [link.rx.eq(self.rx), self.tx.eq(link.tx), link.clear_errors.eq(self.clear_errors)]
         for (name,), member, port in ctrl.signature.flatten(ctrl):
-            if name in ("start", "done"):
+            if name in ("start", "done", "reenter"):
                 continue
             if member.flow is In:
                 if name not in self.encoder_inputs:  # those come from the encoder, below
@@ -220,6 +226,8 @@ class AutopilotCore(wiring.Component):
             m.d.sync += age.eq(age + 1)
 
         m.submodules.mode = mode = ModeLogic(rx, v.failsafe.until)
+        was_auto = Signal()  # the mode of the cycle before: entering AUTO re-enters the core
+        m.d.sync += was_auto.eq(mode.mode == AUTO)
         mode_valid = Signal()  # the capture's width is there a cycle after its strobe
         m.d.sync += mode_valid.eq(caps["mode"].valid)
         rc_lost = caps["steering"].lost | caps["throttle"].lost | caps["mode"].lost
@@ -246,6 +254,19 @@ class AutopilotCore(wiring.Component):
                 launch.eq(Mux(mode.mode == AUTO, self.start_delay, 0)),
             ]
         m.d.comb += ctrl.start.eq(go)
+        # The re-entry waits for a sample still in flight from before (AUTO left and entered within it): the
+        # next sample's start is a sample period after that one's, so it always comes after the re-entry.
+        busy, waiting, reenter = Signal(), Signal(), Signal()
+        with m.If(go):
+            m.d.sync += busy.eq(1)
+        with m.Elif(ctrl.done):
+            m.d.sync += busy.eq(0)
+        m.d.comb += reenter.eq((((mode.mode == AUTO) & ~was_auto) | waiting) & ~busy)
+        with m.If(reenter):
+            m.d.sync += waiting.eq(0)
+        with m.Elif((mode.mode == AUTO) & ~was_auto):
+            m.d.sync += waiting.eq(1)
+        m.d.comb += ctrl.reenter.eq(reenter)
         samples = Signal(8)
         with m.If(go):
             m.d.sync += frame_seq.eq(link.rx_seq)  # the frame whose values the core latches now
