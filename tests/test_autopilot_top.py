@@ -2,8 +2,9 @@
 PWM outputs, with periods scaled down (2 cycles a tick, a 60-tick frame) so a whole scenario takes seconds.
 
 One run: MANUAL passes the receiver through; a sensor frame, the wheel encoder (the speed input) and the switch
-to AUTO make the servo follow the controller (its outputs the bit-true model's, sample by sample); a silent
-receiver gives HOLD within
+to AUTO make the servo follow the controller (its outputs the bit-true model's, sample by sample); a human takes
+over, carries the truck elsewhere (the next sensor frame says where) and hands back, after which the outputs are
+the re-entered model's (:func:`ugvhdl.vehicle.model.reenter`); a silent receiver gives HOLD within
 ``lost_after`` plus one PWM period.
 """
 
@@ -22,7 +23,7 @@ from ugvhdl.rtl.autopilot.top import AUTOPILOT_PINS, TELEMETRY_VERSION, Autopilo
 from ugvhdl.sim.backends import FixedBackend
 from ugvhdl.spec import load_design
 from ugvhdl.vehicle import AUTO, HOLD, MANUAL, pulse_map, pulse_ticks
-from ugvhdl.vehicle.model import CAUSE_NONE, CAUSE_RC_LOST, count_scale, counts_raw, encoder_phases
+from ugvhdl.vehicle.model import CAUSE_NONE, CAUSE_RC_LOST, count_scale, counts_raw, encoder_phases, reenter
 
 EXAMPLE = "examples/rc_truck_autopilot.yaml"
 DESIGN = load_design(EXAMPLE)
@@ -81,7 +82,7 @@ def run():
     graph = build_graph(DESIGN, None, clock_hz=CLK)
     vehicle = _vehicle()
     core = AutopilotCore(graph, clk_hz=CLK, vehicle=vehicle, cycles_per_tick=TICK, sample_period_cycles=SAMPLE)
-    cycles, auto_at, take_at, back_at, off_at = 11_000, 1500, 4000, 5600, 8400
+    cycles, auto_at, take_at, back_at, off_at = 12_600, 1500, 4800, 6400, 10_000
     rc = np.zeros((4, cycles), dtype=np.uint8)
     rc[0] = _rc(cycles, 25, 10, off_at)  # steering
     rc[1] = _rc(cycles, 35, 30, off_at)  # throttle
@@ -92,16 +93,19 @@ def run():
         | _rc(cycles, 40, back_at + 50, off_at)
     )
     sensor = FrameCodec(core.rx_fields)
-    backend = FixedBackend(graph)
+    backend = FixedBackend(core.graph)  # the re-entrant graph the core runs
     real = {"x": 3.0, "y": -2.0, "heading": 0.4, "velocity": 1.5}  # the frame's velocity is not used:
+    moved = {"x": -20.0, "y": 15.0, "heading": -0.6, "velocity": 1.5}  # where the human leaves the truck
     raw_in = backend.gateway_in_one({k: np.array([v]) for k, v in real.items()})
+    raw_moved = backend.gateway_in_one({k: np.array([v]) for k, v in moved.items()})
     fmt = DESIGN.inputs["velocity"].format
     real["velocity"] = counts_raw(50, count_scale("velocity", vehicle.encoder, DESIGN.sample_period, fmt)) / 2**fmt.frac
+    moved["velocity"] = real["velocity"]
     assert core.encoder_inputs == ["velocity"] and real["velocity"] != 1.5
     line = np.ones(cycles, dtype=np.uint8)
     frame_end = _uart(line, 200, sensor.encode(7, {**raw_in, "flags": 0}))
     assert frame_end < auto_at
-    assert _uart(line, take_at + 100, sensor.encode(8, {**raw_in, "flags": 0})) < back_at  # not stale after
+    assert _uart(line, take_at + 100, sensor.encode(8, {**raw_moved, "flags": 0})) < back_at  # not stale after
     servo, esc, tx = (np.zeros(cycles, dtype=np.uint8) for _ in range(3))
     wheel = [encoder_phases(k // 8, True) for k in range(cycles)]  # a count every 8 cycles: 50 a sample
 
@@ -125,6 +129,7 @@ def run():
         "backend": backend,
         "raw_in": {k: np.array([v]) for k, v in raw_in.items()},
         "real": real,
+        "moved": moved,
         "servo": _pulses(servo),
         "esc": _pulses(esc),
         "frames": frames,
@@ -144,32 +149,62 @@ def test_manual_passes_the_receiver_through(run):
     assert manual and all(f.values["version"] == TELEMETRY_VERSION and f.values["cause"] == CAUSE_NONE for f in manual)
 
 
-def test_auto_drives_the_servo_and_esc_from_the_controller_as_the_bit_true_model(run):
-    # a frame carries the values of when it leaves: the first AUTO frame may leave before the first sample
+def _spells(run):
+    """The telemetry frames of the two AUTO spells (each frame sent after a sample: ``samples`` says which one),
+    and the samples of the first: the ones before the human took over."""
     auto = [f for f in run["frames"] if f.values["mode"] == AUTO and f.values["samples"]]
-    assert len(auto) >= 3 and len({f.values["motor_voltage"] for f in auto}) >= 3  # the PI integrates
-    backend, v, graph = run["backend"], run["vehicle"], run["graph"]
-    model = [backend.compute({k: np.array([x]) for k, x in run["real"].items()}) for _ in range(20)]
-    for f in auto:  # the same sensor frame every sample: the model steps from its state as the core does
-        res = model[f.values["samples"] - 1]  # telemetry at this baud rate skips samples; it says which it is
-        assert f.values["frame_seq"] == f.seq in (7, 8) and f.values["encoder_count"] == 50
-        assert (f.values["steering"], f.values["motor_voltage"]) == (
-            int(res.outputs_raw["steering"][0]),
-            int(res.outputs_raw["motor_voltage"][0]),
-        )
-    steer = pulse_ticks(auto[-1].values["steering"], pulse_map(v.steering, graph.design.outputs["steering"].format))
-    for end in (run["take_at"], run["off_at"]):  # the ends of both AUTO spells
-        assert [w for t, w in run["servo"] if end - 3 * PERIOD * TICK < t < end][-1] == steer * TICK
-    assert steer != 30 and steer != 25  # neither the centre nor the receiver's
-
-
-def test_a_human_takes_over_and_hands_back_with_the_controller_held_meanwhile(run):
-    take, back = run["take_at"], run["back_at"]
-    assert {w for t, w in run["servo"] if take + 3 * PERIOD * TICK < t < back} == {25 * TICK}
     held = {f.values["samples"] for f in run["frames"] if f.values["mode"] == MANUAL and f.values["samples"]}
     assert len(held) == 1  # no sample computed while the human drives
-    later = [f.values["samples"] for f in run["frames"] if f.values["mode"] == AUTO and f.values["samples"] > min(held)]
-    assert later  # AUTO goes on from the held state: the model test checks each of these samples' values
+    (n1,) = held
+    return [f for f in auto if f.values["samples"] <= n1], [f for f in auto if f.values["samples"] > n1], n1
+
+
+def _model_runs(run, n1, n2, re_enter=True):
+    """The bit-true model's outputs of each sample: ``n1`` at the first frame's position, then (re-entered, or
+    not for comparison) ``n2`` at the position the human left the truck at."""
+    backend = FixedBackend(run["backend"].graph)
+    out = []
+    for k in range(n1 + n2):
+        if k == n1 and re_enter:
+            backend.states = reenter(backend.graph, backend.states)
+        res = backend.compute({n: np.array([x]) for n, x in run["real" if k < n1 else "moved"].items()})
+        out.append((int(res.outputs_raw["steering"][0]), int(res.outputs_raw["motor_voltage"][0])))
+    return out
+
+
+def _telemetry(frames):
+    return [(f.values["samples"], (f.values["steering"], f.values["motor_voltage"])) for f in frames]
+
+
+def test_auto_drives_the_servo_and_esc_from_the_controller_as_the_bit_true_model(run):
+    # a frame carries the values of when it leaves: the first AUTO frame may leave before the first sample
+    first, second, n1 = _spells(run)
+    assert len(first) >= 3 and second and len({f.values["motor_voltage"] for f in first}) >= 3  # the PI integrates
+    v, graph = run["vehicle"], run["graph"]
+    model = _model_runs(run, n1, 0)
+    for f in first:  # the same sensor frame every sample: the model steps from its state as the core does
+        assert f.values["frame_seq"] == 7 and f.values["encoder_count"] == 50
+    # telemetry at this baud rate skips samples; each frame says which sample it is
+    got = _telemetry(first)
+    assert got == [(s, model[s - 1]) for s, _ in got]
+    for spell, end in ((first, run["take_at"]), (second, run["off_at"])):  # the servo at the end of each spell
+        fmt = graph.design.outputs["steering"].format
+        steer = pulse_ticks(spell[-1].values["steering"], pulse_map(v.steering, fmt))
+        assert [w for t, w in run["servo"] if end - 3 * PERIOD * TICK < t < end][-1] == steer * TICK
+        assert steer != 30 and steer != 25  # neither the centre nor the receiver's
+
+
+def test_a_human_takes_over_moves_the_truck_and_hands_back_to_the_re_entered_model(run):
+    take, back = run["take_at"], run["back_at"]
+    assert {w for t, w in run["servo"] if take + 3 * PERIOD * TICK < t < back} == {25 * TICK}
+    _, second, n1 = _spells(run)
+    assert len(second) >= 3 and all(f.values["frame_seq"] == 8 for f in second)
+    n2 = max(f.values["samples"] for f in second) - n1
+    model = _model_runs(run, n1, n2)
+    got = _telemetry(second)
+    assert got == [(s, model[s - 1]) for s, _ in got]  # sample by sample, from the re-entry on
+    continued = _model_runs(run, n1, n2, re_enter=False)  # the state held through MANUAL, not re-entered
+    assert got != [(s, continued[s - 1]) for s, _ in got]
 
 
 def test_a_silent_receiver_holds_within_lost_after_and_one_pwm_period(run):
