@@ -181,8 +181,8 @@ class Block(ABC):
         self.p = spec.params
         #: The hardware form, once the graph has chosen it (see :attr:`architecture`).
         self.chosen_architecture: str | None = None
-        #: Built for a controller that can be told to re-enter AUTO (``build_graph(reenter=True)``): a block
-        #: whose state means more than its registers' init values then says so (the planner's segment start).
+        #: Built for a controller that re-enters AUTO (``build_graph(reenter=True)``): the planner then holds
+        #: where its segment starts as state, so that a re-entry can start it where the truck is.
         self.reenter = False
         self.design = design
         self.mission = mission

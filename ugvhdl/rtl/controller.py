@@ -25,6 +25,10 @@ others they hold what it output last, like its other outputs, not the state it h
 is its own submodule named after the design block, so its signals keep the block's name in the Verilog, in VCD
 files and in timing paths.
 
+A graph built to re-enter AUTO (:meth:`~ugvhdl.ir.Graph.reentrant`, the autopilot top's) adds the ``reenter``
+port: high for a cycle between samples, it puts every state register back to its init value but a block's
+``REENTER_KEEPS`` (the planner's index and ``arrived``), as :func:`ugvhdl.vehicle.model.reenter` does.
+
 The core's ports are one :class:`~amaranth.lib.wiring.Signature` (:func:`controller_signature`): the Verilog
 ports, the Verilator ports and the board's wiring are all read from it, in its order.
 """
