@@ -113,3 +113,14 @@ def test_only_a_graph_built_to_re_enter_has_the_port_and_the_segment_state():
     }
     with pytest.raises(ValueError, match=r"^The graph is not built to re-enter AUTO; use graph\.reentrant\(\)\.$"):
         reenter(plain, FixedBackend(plain).states)
+
+
+@pytest.mark.parametrize("at", [4, 7])
+def test_a_re_entry_restarts_a_lower_rate_block_in_its_phase_as_the_model(at):
+    # a PI controller at rate 1/3 (its held output, its sample counter): re-entered between its samples
+    graph = build_graph(load_design("tests/data/multirate_held.yaml")).reentrant()
+    samples = BEFORE + AFTER
+    hw, model = _hardware(graph, samples, at), _model(graph, samples, at)
+    for k, ((hw_out, hw_state), (m_out, m_state)) in enumerate(zip(hw, model, strict=True)):
+        assert hw_out == m_out and hw_state == {n: m_state[n] for n in hw_state}, k
+    assert [o for o, _ in model[at:]] != [o for o, _ in _model(graph, samples, None)[at:]]
