@@ -253,13 +253,15 @@ class AutopilotCore(wiring.Component):
                 timer.eq(self.sample_period_cycles - 1),
                 launch.eq(Mux(mode.mode == AUTO, self.start_delay, 0)),
             ]
+        with m.If(mode.mode != AUTO):  # a sample not yet started when AUTO ends is not started
+            m.d.sync += launch.eq(0)
         m.d.comb += ctrl.start.eq(go)
         # The re-entry waits for a sample still in flight from before (AUTO left and entered within it): the
         # next sample's start is a sample period after that one's, so it always comes after the re-entry.
         busy, waiting, reenter = Signal(), Signal(), Signal()
         with m.If(go):
             m.d.sync += busy.eq(1)
-        with m.Elif(ctrl.done):
+        with m.Elif(ctrl.done | restart):  # a restart resets the core mid-sample: no done follows
             m.d.sync += busy.eq(0)
         m.d.comb += reenter.eq((((mode.mode == AUTO) & ~was_auto) | waiting) & ~busy)
         with m.If(reenter):
