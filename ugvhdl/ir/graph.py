@@ -134,6 +134,10 @@ class Graph:
     #: The blocks ``auto`` gave a larger form than their smallest because the smaller one misses the clock by
     #: the schedule's model: block -> (the form it did not get, its slowest path, corner, delay ns, period ns).
     clock_misses: dict[str, tuple[str, str, str, float, float]] = field(default_factory=dict)
+    #: The ``architecture`` that ``build_graph`` was given (None: each block's and the design's own choice).
+    architecture: str | None = None
+    #: Built for a controller that re-enters AUTO (``build_graph(reenter=True)``, :meth:`reentrant`).
+    reenter: bool = False
 
     def __post_init__(self) -> None:
         if not self.clock_hz:
@@ -159,6 +163,17 @@ class Graph:
     def planner(self) -> str | None:
         """The mission planner block, whose state says which waypoint the truck is heading for."""
         return next((n for n, b in self.blocks.items() if b.ROLE == "planner"), None)
+
+    def reentrant(self) -> Graph:
+        """This graph built for a controller that can be told to re-enter AUTO (the autopilot top): the same
+        mission, family, targets, clock and forms, with the planner's segment start as state
+        (:mod:`ugvhdl.blocks.mission_planner`). Itself if it is one already."""
+        if self.reenter:
+            return self
+        return build_graph(
+            self.design, self.mission.name, family=self.family, targets=self.targets, clock_hz=self.clock_hz,
+            architecture=self.architecture, reenter=True,
+        )  # fmt: skip
 
     def edge_format(self, e: Edge) -> Format:
         return e.conn.resize.format if e.conn.resize is not None else self.formats[e.src]
@@ -450,6 +465,7 @@ def build_graph(
     targets: tuple[str, ...] | None = None,
     clock_hz: float | None = None,
     architecture: str | None = None,
+    reenter: bool = False,
     _smallest: bool = True,
     _forms: dict[str, tuple[str, tuple[str, str, float, float]]] | None = None,
 ) -> Graph:
@@ -467,6 +483,9 @@ def build_graph(
     controller then takes more than :data:`AUTO_CYCLE_SHARE` of a sample period: then every such block gets
     its fastest form. ``_forms``: the blocks whose smaller forms missed the clock, with their next form and
     the slowest path of the form they did not get.
+    hardware form (``Block.choose_architecture``: ``auto`` is the smallest form, unless the controller then
+    takes more than :data:`AUTO_CYCLE_SHARE` of a sample period).
+    ``reenter`` builds the blocks for a controller that can be told to re-enter AUTO (:meth:`Graph.reentrant`).
     """
     forced = _forms or {}
     if mission is None:
@@ -500,6 +519,7 @@ def build_graph(
             b.chosen_architecture = (
                 forced[b.name][0] if b.name in forced and _smallest else b.choose_architecture(architecture, _smallest)
             )
+            b.reenter = reenter
         return made
 
     def infer_formats(assumed: dict[str, Format]) -> tuple[dict[str, Block], dict[str, Format], list[DesignError]]:
@@ -637,7 +657,7 @@ def build_graph(
         targets = DEFAULT_TARGETS
     graph = Graph(
         design, ms, blocks, edges, formats, start, latency, family=family, clock_hz=clock, targets=targets,
-        registered=registered,
+        registered=registered, architecture=architecture, reenter=reenter,
     )  # fmt: skip
     auto = [b for b in blocks.values() if b.ARCHITECTURES and b.asked_architecture(architecture) == "auto"]
     if _smallest:
@@ -649,7 +669,7 @@ def build_graph(
         if slow:  # a form that misses the clock: the block's next larger one (its schedule is its own)
             return build_graph(
                 design, mission, family=family, targets=targets, clock_hz=clock_hz, architecture=architecture,
-                _forms={**forced, **slow},
+                reenter=reenter, _forms={**forced, **slow},
             )  # fmt: skip
         graph.clock_misses = {
             n: (b.ARCHITECTURES[b.ARCHITECTURES.index(forced[n][0]) - 1], *forced[n][1])
@@ -665,7 +685,7 @@ def build_graph(
         # The smallest forms take too many cycles: ``auto`` takes the fastest ones instead.
         return build_graph(
             design, mission, family=family, targets=targets, clock_hz=clock_hz, architecture=architecture,
-            _smallest=False,
+            reenter=reenter, _smallest=False,
         )  # fmt: skip
     if graph.cycles_per_sample < need:
         node = design.root.value.get("sample_period")
