@@ -107,6 +107,11 @@ class Plant(ABC):
         """Only the sensed signals ``names`` will be asked for: a model may skip what the others need."""
         return None
 
+    def wheel_angle(self, state: Any) -> np.ndarray:
+        """The angle (rad) each vehicle's encoder wheel has turned through since the start: what a wheel encoder
+        counts (:mod:`ugvhdl.vehicle.model`). A model without a wheel has none."""
+        raise NotImplementedError(f"The plant '{self.MODEL}' has no wheel for an encoder to count.")
+
     @abstractmethod
     def trace(self, state: Any, j: int = 0) -> dict[str, float]:
         """Vehicle ``j``'s state as the :attr:`TRACE` columns."""
@@ -226,6 +231,10 @@ class RCTruckPlant(Plant):
 
     def use(self, names: Sequence[str]) -> None:
         self._needs = frozenset(names)
+
+    def wheel_angle(self, state: TruckState) -> np.ndarray:
+        """The travelled distance over the tyre radius: the wheels roll without slip."""
+        return state.dist * self._inv_r
 
     def trace(self, state: TruckState, j: int = 0) -> dict[str, float]:
         return {c: float(getattr(state, c)[j]) for c in self.TRACE}

@@ -35,6 +35,7 @@ __all__ = [
     "encoder_phases",
     "encoder_position",
     "hbridge_duty",
+    "hbridge_value",
     "mode_step",
     "pulse_map",
     "pulse_ticks",
@@ -144,6 +145,13 @@ def hbridge_duty(raw: int, m: DutyMap) -> tuple[int, int]:
     c = max(-m.limit, min(m.limit, raw))
     duty = min(m.steps, (abs(c) * m.k + (1 << (m.shift - 1))) >> m.shift)
     return duty, int((c < 0) != m.reversed)
+
+
+def hbridge_value(duty: int, pin: int, out: HBridge) -> float:
+    """The motor voltage (V) an H-bridge applies at ``duty`` steps with its direction ``pin``: the wiring that
+    ``reversed`` describes turns the pin's polarity back into the command's sign."""
+    value = out.limit * duty / out.steps
+    return -value if pin != out.reversed else value
 
 
 # --- the wheel encoder ---------------------------------------------------------------------------------
