@@ -29,6 +29,7 @@ from ..spec.sensing import validity_of
 from .backends import Arrays, Backend, SampleResult, get_backend
 from .path import path_errors
 from .sensors import SensorBank
+from .vehicle_io import VehicleIO
 
 __all__ = ["MissionRun", "run_mission", "wrap_pi"]
 
@@ -147,6 +148,8 @@ def run_mission(
     plant.use(sensed_names)
     angles = [s.name for s in model.SENSED if s.angle]
     sensors = SensorBank(design.sensors, seed, range(n) if runs is None else runs, angles) if design.sensors else None
+    # the truck's I/O (a design with 'vehicle:'): pulses and encoder counts for the bit-true backends
+    vio = VehicleIO(design, plant, n) if design.vehicle is not None and ctrl.bit_true else None
     planner = graph.planner
     run = MissionRun(ctrl.name, graph.mission.name, graph)
     waypoint = np.zeros(n, dtype=np.int64)
@@ -166,6 +169,8 @@ def run_mission(
         sensed = plant.sense(state, sensed_names)
         if sensors is not None:
             sensed = sensors.apply(k, sensed)
+        if vio is not None:
+            vio.sense(state, sensed)
         lost = _lost_readings(sensed, sensed_names, n)
         if lost is not None:  # a reading out of float64 (a sensor error near 1e308): no gateway can take it
             diverge(lost, k * dt)
@@ -184,6 +189,8 @@ def run_mission(
     def apply(res: SampleResult) -> None:
         nonlocal state, k, waypoint, arrived
         held = {s.name: res.outputs[s.name] for s in driven}
+        if vio is not None:
+            held = vio.drive(res.outputs_raw)
         was_dead = dead.copy() if dead.any() else None
         if not all(np.isfinite(v).all() for v in held.values()):
             # the controller overflowed: there is nothing to hold for these trucks
@@ -206,8 +213,10 @@ def run_mission(
             for name, v in res.state.items():
                 row[f"state_{name}"] = cast(v[0])
             row["waypoint"] = int(waypoint[0])
+            if vio is not None:
+                row.update(vio.trace())
             for s in driven:
-                row[s.trace] = float(res.outputs[s.name][0])
+                row[s.trace] = float(held[s.name][0])
             run.rows.append(row)
         before, at = state, waypoint
         state = plant.step(state, held)

@@ -25,7 +25,7 @@ __all__ = ["Run", "RunError", "RunErrors", "design_fingerprint", "load_run", "wr
 
 #: The backends whose trace holds raw integers (``hil`` is the hardware on a board).
 BIT_TRUE_BACKENDS = ("fixed", "amaranth", "verilator", "hil")
-RAW_PREFIXES = ("in_", "out_", "state_")
+RAW_PREFIXES = ("in_", "out_", "state_", "io_")
 #: The columns every trace has and ``compare`` needs; the rest depend on the design and the backend.
 REQUIRED_COLUMNS = ("sample", "time", "x", "y", "waypoint")
 
