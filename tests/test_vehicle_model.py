@@ -7,6 +7,7 @@ import math
 import random
 from dataclasses import replace
 
+import numpy as np
 import pytest
 
 from ugvhdl.fixed import Format
@@ -251,3 +252,77 @@ def test_counts_become_the_speed_inputs_in_their_formats():
     w = count_scale("wheel_speed", enc, 0.1, Format.user(True, 12, 4))
     assert counts_raw(102, w) == round(102 * 2 * math.pi / 6.4 * 16) == 1602
     assert counts_raw(10_000, w) == 2047 and counts_raw(-10_000, w) == -2048  # saturated in s12.4
+
+
+def test_the_counter_wraps_counts_as_the_hardware_does():
+    from ugvhdl.vehicle.model import wrap_counts
+
+    assert [wrap_counts(c, ENC) for c in (32767, 32768, -32768, -32769, 65536 + 5)] == [32767, -32768, -32768, 32767, 5]
+    single = replace(ENC, quadrature=False, counter_bits=8)
+    assert [wrap_counts(c, single) for c in (255, 256, 300)] == [255, 0, 44]
+    # a wheel too fast for the counter: 40000 counts in a sample read as 40000 - 65536
+    assert encoder_counts(0.0, 40000 * 2 * math.pi / 64, ENC) == 40000 - 65536
+
+
+# --- the batch forms equal the scalar ones truck by truck ----------------------------------------------------
+
+
+@pytest.mark.parametrize("reversed_", [False, True])
+def test_the_batch_pulses_and_values_equal_the_scalar_ones(reversed_):
+    from ugvhdl.vehicle.model import pulse_ticks_batch, pulse_value_batch
+
+    out = replace(VEHICLE.steering, reversed=reversed_)
+    rng = random.Random(7)
+    m = pulse_map(out, STEERING_FORMAT)
+    raws = [rng.randint(-(2**31), 2**31 - 1) for _ in range(500)] + [rng.randint(-m.limit, m.limit) for _ in range(500)]
+    raws += [-m.limit - 1, -m.limit, -1, 0, 1, m.limit, m.limit + 1]
+    ticks = pulse_ticks_batch(np.array(raws, dtype=np.int64), m)
+    assert ticks.tolist() == [pulse_ticks(r, m) for r in raws]
+    assert pulse_ticks_batch(np.array(raws, dtype=object), m).tolist() == ticks.tolist()  # a wide format's raws
+    unsigned = [r for r in raws if r >= 0]
+    assert pulse_ticks_batch(np.array(unsigned, dtype=np.uint64), m).tolist() == [pulse_ticks(r, m) for r in unsigned]
+    all_ticks = list(range(out.low - 5, out.high + 6))
+    assert pulse_value_batch(np.array(all_ticks), out).tolist() == [pulse_value(t, out) for t in all_ticks]
+    # a limit whose products leave int64 takes the exact per-truck path
+    wide = pulse_map(out, Format.user(True, 64, 50))
+    big = [rng.randint(-(2**63), 2**63 - 1) for _ in range(50)] + [0, wide.limit, -wide.limit]
+    assert pulse_ticks_batch(np.array(big, dtype=object), wide).tolist() == [pulse_ticks(r, wide) for r in big]
+
+
+@pytest.mark.parametrize("reversed_", [False, True])
+def test_the_batch_h_bridge_equals_the_scalar_one(reversed_):
+    from ugvhdl.vehicle.model import hbridge_duty_batch, hbridge_value, hbridge_value_batch
+
+    hb = HBridge(20_000.0, 256, 20, reversed_, 1.0)
+    fmt = Format.user(True, 16, 12)
+    m = duty_map(hb, fmt)
+    raws = list(range(fmt.min_raw, fmt.max_raw + 1, 7))
+    duty, pin = hbridge_duty_batch(np.array(raws), m)
+    assert list(zip(duty.tolist(), pin.tolist(), strict=True)) == [hbridge_duty(r, m) for r in raws]
+    assert hbridge_value_batch(duty, pin, hb).tolist() == [
+        hbridge_value(d, p, hb) for d, p in zip(duty.tolist(), pin.tolist(), strict=True)
+    ]
+    assert hbridge_value(128, 1, hb) == (0.5 if reversed_ else -0.5)
+
+
+@pytest.mark.parametrize("quadrature", [True, False])
+def test_the_batch_encoder_and_scaling_equal_the_scalar_ones(quadrature):
+    from ugvhdl.vehicle.model import count_scale, counts_raw, counts_raw_batch, encoder_counts_batch
+
+    enc = replace(ENC, quadrature=quadrature, counter_bits=10)  # small: the counts wrap now and then
+    rng = random.Random(3)
+    before = np.array([rng.uniform(-500.0, 500.0) for _ in range(400)])
+    after = before + np.array([rng.uniform(-150.0, 150.0) for _ in range(400)])
+    counts = encoder_counts_batch(before, after, enc)
+    assert counts.tolist() == [encoder_counts(float(b), float(a), enc) for b, a in zip(before, after, strict=True)]
+    assert len(set(counts.tolist())) > 100
+    huge = np.array([1e300, -1e300, 0.0])  # beyond 2^53 counts: the exact per-truck path
+    assert encoder_counts_batch(huge, huge[::-1], enc).tolist() == [
+        encoder_counts(float(b), float(a), enc) for b, a in zip(huge, huge[::-1], strict=True)
+    ]
+    for name, fmt in (("velocity", DESIGN.inputs["velocity"].format), ("wheel_speed", Format.user(True, 12, 4))):
+        s = count_scale(name, enc, 0.1, fmt)
+        small = [rng.randint(-5000, 5000) for _ in range(200)] + [-1, 0, 1]  # int64
+        large = [rng.randint(-(2**31), 2**31) for _ in range(200)]  # products beyond int64: per truck
+        for cs in (small, large):
+            assert counts_raw_batch(np.array(cs), s).tolist() == [counts_raw(c, s) for c in cs]

@@ -149,7 +149,7 @@ def run_mission(
     angles = [s.name for s in model.SENSED if s.angle]
     sensors = SensorBank(design.sensors, seed, range(n) if runs is None else runs, angles) if design.sensors else None
     # the truck's I/O (a design with 'vehicle:'): pulses and encoder counts for the bit-true backends
-    vio = VehicleIO(design, plant, n) if design.vehicle is not None and ctrl.bit_true else None
+    vio = VehicleIO(design, plant) if design.vehicle is not None and ctrl.bit_true else None
     planner = graph.planner
     run = MissionRun(ctrl.name, graph.mission.name, graph)
     waypoint = np.zeros(n, dtype=np.int64)

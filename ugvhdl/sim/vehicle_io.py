@@ -7,12 +7,13 @@ The encoder's counts of the sample period just ended (from the wheel angle the p
 strobe and the previous one; 0 at the first) replace the ideal ``velocity``/``wheel_speed``: scaled into the
 input's format as the autopilot top scales them, and handed to the backend as the exact real value of that raw
 integer, so every backend's gateway takes the same integer. The loop calls it for the bit-true backends only:
-the float backend is the ideal reference (docs/design-format.md, *Vehicle*).
+the float backend is the ideal reference (docs/design-format.md, *Vehicle*). A batch of trucks takes the
+``_batch`` forms of the models, which equal the scalar ones truck by truck; one truck takes the scalar ones,
+which are much faster on one value (the loop around a fast simulator must stay cheap).
 """
 
 from __future__ import annotations
 
-from collections.abc import Callable
 from typing import Any
 
 import numpy as np
@@ -22,90 +23,93 @@ from ..vehicle.model import (
     ENCODER_INPUTS,
     count_scale,
     counts_raw,
+    counts_raw_batch,
     duty_map,
     encoder_counts,
+    encoder_counts_batch,
     hbridge_duty,
+    hbridge_duty_batch,
     hbridge_value,
+    hbridge_value_batch,
     pulse_map,
     pulse_ticks,
+    pulse_ticks_batch,
     pulse_value,
+    pulse_value_batch,
 )
-from ..vehicle.spec import HBridge, PulseOutput
+from ..vehicle.spec import HBridge
 
 __all__ = ["VehicleIO"]
 
 
-def _pulse(out: PulseOutput, fmt: Any) -> Callable[[int], tuple[float, tuple[int, ...]]]:
-    m = pulse_map(out, fmt)
-
-    def drive(raw: int) -> tuple[float, tuple[int, ...]]:
-        ticks = pulse_ticks(raw, m)
-        return pulse_value(ticks, out), (ticks,)
-
-    return drive
-
-
-def _bridge(out: HBridge, fmt: Any) -> Callable[[int], tuple[float, tuple[int, ...]]]:
-    m = duty_map(out, fmt)
-
-    def drive(raw: int) -> tuple[float, tuple[int, ...]]:
-        duty, pin = hbridge_duty(raw, m)
-        return hbridge_value(duty, pin, out), (duty, pin)
-
-    return drive
-
-
 class VehicleIO:
-    """The servo, the throttle and the encoder of a batch of ``n`` trucks, sample by sample."""
+    """The servo, the throttle and the encoder of a batch of trucks, sample by sample."""
 
-    def __init__(self, design: Any, plant: Plant, n: int) -> None:
+    def __init__(self, design: Any, plant: Plant) -> None:
         v, outs = design.vehicle, design.outputs
-        self.plant = plant
-        throttle = v.throttle
-        self._drives = {
-            "steering": (_pulse(v.steering, outs["steering"].format), ("io_steering_ticks",)),
-            "motor_voltage": (
-                _bridge(throttle, outs["motor_voltage"].format)
-                if isinstance(throttle, HBridge)
-                else _pulse(throttle, outs["motor_voltage"].format),
-                ("io_throttle_duty", "io_throttle_dir") if isinstance(throttle, HBridge) else ("io_throttle_ticks",),
-            ),
-        }
+        self.plant, self.vehicle = plant, v
+        self._steer = pulse_map(v.steering, outs["steering"].format)
+        fmt = outs["motor_voltage"].format
+        self._bridge = isinstance(v.throttle, HBridge)
+        self._throttle = duty_map(v.throttle, fmt) if self._bridge else pulse_map(v.throttle, fmt)
         self.encoder = v.encoder
         self._scales = []
         if self.encoder is not None:
             for name in ENCODER_INPUTS:
                 if name in design.inputs:
-                    fmt = design.inputs[name].format
-                    scale = count_scale(name, self.encoder, design.sample_period, fmt)
-                    self._scales.append((name, scale, 2.0**-fmt.frac))
+                    f = design.inputs[name].format
+                    self._scales.append((name, count_scale(name, self.encoder, design.sample_period, f), 2.0**-f.frac))
         self._theta: np.ndarray | None = None  # the wheel angle at the previous strobe
-        self._counts = [0] * n
         self._trace: dict[str, int] = {}
 
     def sense(self, state: Any, sensed: dict[str, np.ndarray]) -> None:
         """Put the encoder's inputs of this sample into ``sensed`` (in place), from the plant's wheel angle."""
-        if self.encoder is None:
+        enc = self.encoder
+        if enc is None:
             return
         theta = np.asarray(self.plant.wheel_angle(state), dtype=float)
         before = theta if self._theta is None else self._theta
         self._theta = theta
-        self._counts = [encoder_counts(float(a), float(b), self.encoder) for a, b in zip(before, theta, strict=True)]
-        for name, scale, lsb in self._scales:
-            # exact: the raw value times a power of two, which the gateway rounds back to the same integer
-            sensed[name] = np.array([counts_raw(c, scale) * lsb for c in self._counts])
-        self._trace["io_encoder_counts"] = self._counts[0]
+        if len(theta) == 1:
+            c = encoder_counts(float(before[0]), float(theta[0]), enc)
+            for name, scale, lsb in self._scales:
+                sensed[name] = np.array([counts_raw(c, scale) * lsb])
+        else:
+            counts = encoder_counts_batch(before, theta, enc)
+            c = int(counts[0])
+            for name, scale, lsb in self._scales:
+                # exact: the raw value times a power of two, which the gateway rounds back to the same integer
+                sensed[name] = np.asarray(counts_raw_batch(counts, scale) * lsb, dtype=float)
+        self._trace["io_encoder_counts"] = c
 
     def drive(self, outputs_raw: Any) -> dict[str, np.ndarray]:
         """The plant's driven values from the controller's raw outputs: what the servo and the ESC make of the
         pulses (or the H-bridge of its duty and pin)."""
-        held = {}
-        for name, (drive, columns) in self._drives.items():
-            got = [drive(int(r)) for r in outputs_raw[name]]
-            held[name] = np.array([value for value, _ in got])
-            for col, x in zip(columns, got[0][1], strict=True):
-                self._trace[col] = x
-        return held
+        v, t = self.vehicle, self._trace
+        steer_raw, raw = outputs_raw["steering"], outputs_raw["motor_voltage"]
+        if len(steer_raw) == 1:
+            steer = pulse_ticks(int(steer_raw[0]), self._steer)
+            t["io_steering_ticks"] = steer
+            if self._bridge:
+                duty, pin = hbridge_duty(int(raw[0]), self._throttle)
+                t["io_throttle_duty"], t["io_throttle_dir"] = duty, pin
+                volts = hbridge_value(duty, pin, v.throttle)
+            else:
+                ticks = pulse_ticks(int(raw[0]), self._throttle)
+                t["io_throttle_ticks"] = ticks
+                volts = pulse_value(ticks, v.throttle)
+            return {"steering": np.array([pulse_value(steer, v.steering)]), "motor_voltage": np.array([volts])}
+        steers = pulse_ticks_batch(np.asarray(steer_raw), self._steer)
+        t["io_steering_ticks"] = int(steers[0])
+        if self._bridge:
+            duties, pins = hbridge_duty_batch(np.asarray(raw), self._throttle)
+            t["io_throttle_duty"], t["io_throttle_dir"] = int(duties[0]), int(pins[0])
+            volts_b = hbridge_value_batch(duties, pins, v.throttle)
+        else:
+            ticks_b = pulse_ticks_batch(np.asarray(raw), self._throttle)
+            t["io_throttle_ticks"] = int(ticks_b[0])
+            volts_b = pulse_value_batch(ticks_b, v.throttle)
+        return {"steering": pulse_value_batch(steers, v.steering), "motor_voltage": volts_b}
 
     def trace(self) -> dict[str, int]:
         """Truck 0's I/O columns of the sample just driven."""

@@ -10,6 +10,9 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, replace
+from typing import Any
+
+import numpy as np
 
 from ..fixed import Format
 from .spec import Encoder, HBridge, PulseOutput, Receiver
@@ -30,18 +33,25 @@ __all__ = [
     "PulseMap",
     "count_scale",
     "counts_raw",
+    "counts_raw_batch",
     "duty_map",
     "encoder_counts",
+    "encoder_counts_batch",
     "encoder_phases",
     "encoder_position",
     "hbridge_duty",
+    "hbridge_duty_batch",
     "hbridge_value",
+    "hbridge_value_batch",
     "mode_step",
     "pulse_map",
     "pulse_ticks",
+    "pulse_ticks_batch",
     "pulse_value",
+    "pulse_value_batch",
     "select_pulse",
     "wheel_speed",
+    "wrap_counts",
 ]
 
 #: Fractional bits of the scale factors beyond the limit's own width: the ends of the range land on
@@ -102,11 +112,34 @@ def pulse_ticks(raw: int, m: PulseMap) -> int:
     return max(m.low, min(m.high, p))
 
 
+def pulse_ticks_batch(raw: np.ndarray, m: PulseMap) -> np.ndarray:
+    """:func:`pulse_ticks` of every truck of a batch, in int64 where its products fit (else per truck)."""
+    r = np.asarray(raw)
+    if r.dtype.kind not in "iu" or m.limit * max(m.k_pos, m.k_neg) >= 2**62:
+        return np.array([pulse_ticks(int(x), m) for x in r], dtype=np.int64)
+    c = (np.minimum(r, m.limit) if r.dtype.kind == "u" else np.maximum(np.minimum(r, m.limit), -m.limit)).astype(
+        np.int64
+    )
+    if m.reversed:
+        c = -c
+    half = 1 << (m.shift - 1)
+    pos = m.centre + ((c * m.k_pos + half) >> m.shift)
+    neg = m.centre - ((-c * m.k_neg + half) >> m.shift)
+    return np.maximum(np.minimum(np.where(c >= 0, pos, neg), m.high), m.low)
+
+
 def pulse_value(ticks: int, out: PulseOutput) -> float:
     """What a servo or ESC makes of a pulse of ``ticks``: the angle (rad) or voltage (V), linear on either side
     of ``centre`` and saturated at ±``limit`` (the inverse of :func:`pulse_ticks` up to its rounding)."""
     t = max(out.low, min(out.high, ticks)) - out.centre
     value = out.limit * (t / (out.high - out.centre) if t >= 0 else t / (out.centre - out.low))
+    return -value if out.reversed else value
+
+
+def pulse_value_batch(ticks: np.ndarray, out: PulseOutput) -> np.ndarray:
+    """:func:`pulse_value` of every truck of a batch (the same float operations, so the same values)."""
+    t = np.maximum(np.minimum(np.asarray(ticks, dtype=np.int64), out.high), out.low) - out.centre
+    value = out.limit * np.where(t >= 0, t / (out.high - out.centre), t / (out.centre - out.low))
     return -value if out.reversed else value
 
 
@@ -147,11 +180,28 @@ def hbridge_duty(raw: int, m: DutyMap) -> tuple[int, int]:
     return duty, int((c < 0) != m.reversed)
 
 
+def hbridge_duty_batch(raw: np.ndarray, m: DutyMap) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`hbridge_duty` of every truck of a batch, in int64 where its products fit (else per truck)."""
+    r = np.asarray(raw)
+    if r.dtype.kind not in "iu" or m.limit * m.k >= 2**62:
+        got = [hbridge_duty(int(x), m) for x in r]
+        return np.array([d for d, _ in got], dtype=np.int64), np.array([p for _, p in got], dtype=np.int64)
+    c = (np.minimum(r, m.limit) if r.dtype.kind == "u" else np.clip(r, -m.limit, m.limit)).astype(np.int64)
+    duty = np.minimum(m.steps, (np.abs(c) * m.k + (1 << (m.shift - 1))) >> m.shift)
+    return duty, ((c < 0) != m.reversed).astype(np.int64)
+
+
 def hbridge_value(duty: int, pin: int, out: HBridge) -> float:
     """The motor voltage (V) an H-bridge applies at ``duty`` steps with its direction ``pin``: the wiring that
     ``reversed`` describes turns the pin's polarity back into the command's sign."""
     value = out.limit * duty / out.steps
     return -value if pin != out.reversed else value
+
+
+def hbridge_value_batch(duty: np.ndarray, pin: np.ndarray, out: HBridge) -> np.ndarray:
+    """:func:`hbridge_value` of every truck of a batch."""
+    value = out.limit * np.asarray(duty, dtype=np.int64) / out.steps
+    return np.where(np.asarray(pin) != out.reversed, -value, value)
 
 
 # --- the wheel encoder ---------------------------------------------------------------------------------
@@ -171,11 +221,33 @@ def encoder_phases(position: int, quadrature: bool) -> tuple[int, int]:
     return _GRAY[position % 4] if quadrature else (position % 2, 0)
 
 
+def wrap_counts(counts: Any, enc: Encoder) -> Any:
+    """Counts (an int, or an int64 array) as the decoder's ``counter_bits`` hold them: signed (quadrature) or
+    unsigned, wrapped as the hardware's counter wraps when the wheel is faster than ``max_wheel_speed``."""
+    size = 1 << enc.counter_bits
+    if enc.quadrature:
+        return (counts + size // 2) % size - size // 2
+    return counts % size
+
+
 def encoder_counts(theta_before: float, theta_after: float, enc: Encoder) -> int:
     """Counts of one sample, from the wheel's angle at the two strobes: signed for a quadrature encoder,
-    the number of edges for a single-channel one (which assumes the wheel does not turn back within a sample)."""
+    the number of edges for a single-channel one (which assumes the wheel does not turn back within a sample),
+    wrapped into the counter (:func:`wrap_counts`)."""
     d = encoder_position(theta_after, enc.counts_per_rev) - encoder_position(theta_before, enc.counts_per_rev)
-    return d if enc.quadrature else abs(d)
+    return wrap_counts(d if enc.quadrature else abs(d), enc)
+
+
+def encoder_counts_batch(theta_before: np.ndarray, theta_after: np.ndarray, enc: Encoder) -> np.ndarray:
+    """:func:`encoder_counts` of every truck of a batch: the same float operations, in int64 where the
+    positions are below 2^53 (else per truck)."""
+    pb = np.floor(theta_before * enc.counts_per_rev / (2 * math.pi))
+    pa = np.floor(theta_after * enc.counts_per_rev / (2 * math.pi))
+    if not (np.abs(pb) < 2**53).all() or not (np.abs(pa) < 2**53).all():
+        pairs = zip(theta_before, theta_after, strict=True)
+        return np.array([encoder_counts(float(b), float(a), enc) for b, a in pairs], dtype=np.int64)
+    d = pa.astype(np.int64) - pb.astype(np.int64)
+    return wrap_counts(d if enc.quadrature else np.abs(d), enc)
 
 
 def wheel_speed(counts: int, enc: Encoder, sample_period: float) -> float:
@@ -210,6 +282,16 @@ def counts_raw(counts: int, s: CountScale) -> int:
     r = (abs(counts) * s.k + half) >> s.shift
     r = -r if counts < 0 else r
     return max(s.fmt.min_raw, min(s.fmt.max_raw, r))
+
+
+def counts_raw_batch(counts: np.ndarray, s: CountScale) -> np.ndarray:
+    """:func:`counts_raw` of every truck of a batch, in int64 where the products fit (else per truck)."""
+    c = np.asarray(counts, dtype=np.int64)
+    if (int(np.abs(c).max(initial=0)) + 1) * s.k >= 2**62:
+        return np.array([counts_raw(int(x), s) for x in c], dtype=object)
+    half = (1 << (s.shift - 1)) if s.shift else 0
+    r = (np.abs(c) * s.k + half) >> s.shift
+    return np.clip(np.where(c < 0, -r, r), max(s.fmt.min_raw, -(2**63)), min(s.fmt.max_raw, 2**63 - 1))
 
 
 # --- modes -----------------------------------------------------------------------------------------------
