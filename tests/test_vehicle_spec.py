@@ -81,6 +81,14 @@ CASES = [
         ],
     ),
     (
+        "a-sensor-of-what-the-encoder-supplies",
+        [("\nplant:\n  model: rc_truck", "\nsensors:\n  §velocity: {noise: 0.05}\n\nplant:\n  model: rc_truck")],
+        [
+            "{0}: error: 'sensors.velocity' describes a sensor of 'velocity', but the wheel encoder "
+            "('vehicle.encoder') supplies 'velocity' from its counts; remove one of them."
+        ],
+    ),
+    (
         "mode-threshold-outside-pulse-range",
         [("    auto_above: 1.7 ms", "    auto_above: §2.5 ms")],
         [

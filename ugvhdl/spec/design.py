@@ -900,6 +900,15 @@ def parse_design(root: Node, path: str, text: str = "") -> Design:
         from ..vehicle.spec import check_vehicle
 
         vehicle = check_vehicle(vehicle_node, ctx, top.get("clock_hz"), period, plant)
+        if vehicle is not None and vehicle.encoder is not None:
+            from ..vehicle.model import ENCODER_INPUTS
+
+            for name in (n for n in ENCODER_INPUTS if n in sensors):
+                ctx.error(
+                    f"'sensors.{name}' describes a sensor of '{name}', but the wheel encoder ('vehicle.encoder') "
+                    f"supplies '{name}' from its counts; remove one of them.",
+                    sensors[name].loc,
+                )
     ctx.errors = [e for e in ctx.errors if e.loc not in expansion.repeated] + expansion.errors
     if ctx.errors:
         raise DesignErrors(ctx.errors)
