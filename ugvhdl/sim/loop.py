@@ -3,6 +3,8 @@
 Each sample the plant senses the signals the design reads (by name, :mod:`ugvhdl.plant.model`: for the rc_truck
 the heading is wrapped to (-π, π], as a compass gives it), the design's sensors act on them, the controller
 computes, and its outputs are held over the sample period while the plant advances exactly (zero-order hold).
+With a ``vehicle:`` section a bit-true backend's outputs reach the plant as pulses, and its speed inputs come
+from the wheel encoder's counts (:mod:`.vehicle_io`); the float backend keeps ideal I/O.
 The loop stops when every truck has reached its last waypoint or diverged, or when the time limit has passed.
 A truck *diverges* when an unstable loop runs its state or its controller's outputs out of float64, or a sensed
 reading is no finite number (a sensor error near float64's limit, which the design checker refuses): that truck
