@@ -5,11 +5,15 @@ from __future__ import annotations
 import functools
 import itertools
 import math
+from dataclasses import replace
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from ugvhdl.ir import build_graph
+from ugvhdl.plant.params import TruckParams
+from ugvhdl.plant.uncertainty import TruckSample
 from ugvhdl.sim import run_mission, write_run
 from ugvhdl.sim.compare import compare_runs
 from ugvhdl.spec import load_design, parse_design_text
@@ -139,3 +143,26 @@ def test_the_hardware_backends_equal_fixed_through_the_io_on_every_sample(backen
     assert _raw(hw.rows, keys) == _raw(ref.rows, keys)
     assert [(r["x"], r["y"], r["v"]) for r in hw.rows] == [(r["x"], r["y"], r["v"]) for r in ref.rows]
     assert hw.summary()["bit_true_check"]["agree"]
+
+
+def test_each_truck_of_a_batch_counts_its_own_wheel():
+    """The encoder counts the true wheel (its truck's tyre radius), scaled with the radius the design gives."""
+    d = graph().design
+    enc, fmt = d.vehicle.encoder, d.inputs["velocity"].format
+    scale = count_scale("velocity", enc, d.sample_period, fmt)
+    nominal = TruckParams.from_mapping(d.plant.params)
+    radii = [0.05, 0.045, 0.055]
+    pose = {k: np.full(3, float(v)) for k, v in d.plant.initial.items()}
+    trucks = TruckSample([replace(nominal, r=r) for r in radii], pose, {})
+    seen = []
+
+    def monitor(k, state, sensed, res, waypoint, arrived, dead):
+        seen.append((state.dist.copy(), np.asarray(sensed["velocity"]).copy()))
+
+    run_mission(graph(), "fixed", trucks=trucks, time_limit=10.0, record=False, monitor=monitor)
+    for (dist0, _), (dist1, v1) in itertools.pairwise(seen):
+        for j, r in enumerate(radii):
+            c = encoder_position(dist1[j] / r, 64) - encoder_position(dist0[j] / r, 64)
+            assert v1[j] * 2**fmt.frac == counts_raw(c, scale)
+    # a smaller tyre turns faster: more counts for the same set point, so the truck runs slower
+    assert seen[-1][0][1] < seen[-1][0][0] < seen[-1][0][2]

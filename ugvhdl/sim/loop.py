@@ -190,9 +190,7 @@ def run_mission(
 
     def apply(res: SampleResult) -> None:
         nonlocal state, k, waypoint, arrived
-        held = {s.name: res.outputs[s.name] for s in driven}
-        if vio is not None:
-            held = vio.drive(res.outputs_raw)
+        held = vio.drive(res.outputs_raw) if vio is not None else {s.name: res.outputs[s.name] for s in driven}
         was_dead = dead.copy() if dead.any() else None
         if not all(np.isfinite(v).all() for v in held.values()):
             # the controller overflowed: there is nothing to hold for these trucks
