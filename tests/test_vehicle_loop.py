@@ -17,7 +17,15 @@ from ugvhdl.plant.uncertainty import TruckSample
 from ugvhdl.sim import run_mission, write_run
 from ugvhdl.sim.compare import compare_runs
 from ugvhdl.spec import load_design, parse_design_text
-from ugvhdl.vehicle.model import count_scale, counts_raw, encoder_position, pulse_map, pulse_ticks, pulse_value
+from ugvhdl.vehicle.model import (
+    count_scale,
+    counts_raw,
+    encoder_position,
+    pulse_map,
+    pulse_ticks,
+    pulse_ticks_real,
+    pulse_value,
+)
 
 EXAMPLE = Path("examples/rc_truck_autopilot.yaml")
 IO = ("io_encoder_counts", "io_steering_ticks", "io_throttle_ticks")
@@ -83,12 +91,29 @@ def test_the_truck_is_driven_by_what_the_servo_and_the_esc_read_from_the_ticks()
     assert all(x == int(x) for x in volts) and len(volts) > 10
 
 
-def test_the_float_reference_flies_with_ideal_io():
-    run = run_mission(graph(), "float", time_limit=5.0)
-    row = run.rows[20]
-    assert not set(IO) & set(row)
-    assert row["in_velocity"] == row["v"]  # the truck's speed itself, not counts
-    assert row["steering_rad"] == row["out_steering"]
+def test_the_float_reference_flies_through_the_same_ticks_and_counts():
+    d = graph().design
+    v, enc = d.vehicle, d.vehicle.encoder
+    per_count = 2 * math.pi * enc.radius / (enc.counts_per_rev * d.sample_period)
+    run = run_mission(graph(), "float", time_limit=20.0)
+    ref = fixed_run(20.0)
+    assert list(run.rows[0]) == list(ref.rows[0])  # the same columns, real values
+    for row in run.rows:
+        assert row["in_velocity"] == row["io_encoder_counts"] * per_count  # counts, not the truck's speed
+        assert row["io_steering_ticks"] == pulse_ticks_real(np.array([row["out_steering"]]), v.steering)[0]
+        assert row["steering_rad"] == pulse_value(row["io_steering_ticks"], v.steering)
+        assert row["motor_voltage_v"] == pulse_value(row["io_throttle_ticks"], v.throttle)
+    assert [r["io_encoder_counts"] for r in run.rows[:3]] == [0, 27, 72]
+
+
+def test_the_float_twin_differs_from_fixed_by_the_formats_alone():
+    """Through the same ticks and counts the float and fixed paths stay close (within wordlength's default
+    0.5 m tolerance); a float run with ideal I/O strays 1.36 m from the fixed one on this mission."""
+    fl = run_mission(graph(), "float")
+    fx = fixed_run()
+    assert fl.summary()["completed"] and fl.samples == fx.samples
+    dev = max(math.hypot(a["x"] - b["x"], a["y"] - b["y"]) for a, b in zip(fl.rows, fx.rows, strict=True))
+    assert dev < 0.2
 
 
 def test_an_h_bridge_drives_the_motor_with_its_duty_and_direction():

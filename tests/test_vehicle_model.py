@@ -326,3 +326,34 @@ def test_the_batch_encoder_and_scaling_equal_the_scalar_ones(quadrature):
         large = [rng.randint(-(2**31), 2**31) for _ in range(200)]  # products beyond int64: per truck
         for cs in (small, large):
             assert counts_raw_batch(np.array(cs), s).tolist() == [counts_raw(c, s) for c in cs]
+
+
+@pytest.mark.parametrize("reversed_", [False, True])
+def test_the_real_pulse_map_is_the_integer_one_without_its_factors(reversed_):
+    """The float reference's map of real commands: within [min, max] for any command, and the integer map's
+    tick for the same value but next to a tick's rounding boundary: the integer map reaches its ends at the
+    limit's raw value (34315, 6e-6 rad beyond 30 deg), so its boundaries lie up to 0.006 of a tick away."""
+    from ugvhdl.vehicle.model import pulse_ticks_real
+
+    out = replace(VEHICLE.steering, reversed=reversed_)
+    m = pulse_map(out, STEERING_FORMAT)
+    raws = np.arange(-m.limit - 300, m.limit + 301)
+    real = pulse_ticks_real(raws / 2**16, out)
+    exact = [pulse_ticks(int(r), m) for r in raws]
+    assert (np.abs(real - np.array(exact)) <= 1).all() and np.mean(real == np.array(exact)) > 0.99
+    assert pulse_ticks_real(np.array([-np.inf, -1e300, 0.0, 1e300, np.inf]), out).tolist() == (
+        [2000, 2000, 1500, 1000, 1000] if reversed_ else [1000, 1000, 1500, 2000, 2000]
+    )
+    assert pulse_ticks_real(np.array([out.limit / 500 * 0.5, -out.limit / 500 * 0.5]), out).tolist() == (
+        [1499, 1501] if reversed_ else [1501, 1499]
+    )  # half a tick rounds away from the centre
+
+
+def test_the_real_h_bridge_duty():
+    from ugvhdl.vehicle.model import hbridge_duty_real, hbridge_value
+
+    hb = HBridge(20_000.0, 256, 20, False, 1.0)
+    duty, pin = hbridge_duty_real(np.array([-2.0, -0.5, -1 / 512, 0.0, 1 / 512 - 1e-12, 0.25, 1.0]), hb)
+    assert duty.tolist() == [256, 128, 1, 0, 0, 64, 256] and pin.tolist() == [1, 1, 1, 0, 0, 0, 0]
+    assert [hbridge_value(d, p, hb) for d, p in zip(duty.tolist(), pin.tolist(), strict=True)][:2] == [-1.0, -0.5]
+    assert hbridge_duty_real(np.array([-0.5]), replace(hb, reversed=True))[1].tolist() == [0]

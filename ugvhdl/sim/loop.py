@@ -3,8 +3,8 @@
 Each sample the plant senses the signals the design reads (by name, :mod:`ugvhdl.plant.model`: for the rc_truck
 the heading is wrapped to (-π, π], as a compass gives it), the design's sensors act on them, the controller
 computes, and its outputs are held over the sample period while the plant advances exactly (zero-order hold).
-With a ``vehicle:`` section a bit-true backend's outputs reach the plant as pulses, and its speed inputs come
-from the wheel encoder's counts (:mod:`.vehicle_io`); the float backend keeps ideal I/O.
+With a ``vehicle:`` section the outputs reach the plant as pulses in whole ticks, and the speed inputs come from
+the wheel encoder's counts (:mod:`.vehicle_io`), on every backend.
 The loop stops when every truck has reached its last waypoint or diverged, or when the time limit has passed.
 A truck *diverges* when an unstable loop runs its state or its controller's outputs out of float64, or a sensed
 reading is no finite number (a sensor error near float64's limit, which the design checker refuses): that truck
@@ -150,8 +150,8 @@ def run_mission(
     plant.use(sensed_names)
     angles = [s.name for s in model.SENSED if s.angle]
     sensors = SensorBank(design.sensors, seed, range(n) if runs is None else runs, angles) if design.sensors else None
-    # the truck's I/O (a design with 'vehicle:'): pulses and encoder counts for the bit-true backends
-    vio = VehicleIO(design, plant) if design.vehicle is not None and ctrl.bit_true else None
+    # the truck's I/O (a design with 'vehicle:'): pulses in ticks out, the encoder's counts in
+    vio = VehicleIO(design, plant, ctrl.bit_true) if design.vehicle is not None else None
     planner = graph.planner
     run = MissionRun(ctrl.name, graph.mission.name, graph)
     waypoint = np.zeros(n, dtype=np.int64)
@@ -190,13 +190,15 @@ def run_mission(
 
     def apply(res: SampleResult) -> None:
         nonlocal state, k, waypoint, arrived
-        held = vio.drive(res.outputs_raw) if vio is not None else {s.name: res.outputs[s.name] for s in driven}
+        held = {s.name: res.outputs[s.name] for s in driven}
         was_dead = dead.copy() if dead.any() else None
         if not all(np.isfinite(v).all() for v in held.values()):
             # the controller overflowed: there is nothing to hold for these trucks
             diverge(~np.logical_and.reduce([np.isfinite(v) for v in held.values()]), k * dt)
             if dead.all():
                 return
+        if vio is not None:  # the servo's and the ESC's reading of the pulses (a frozen truck's are replaced)
+            held = vio.drive(res)
         if dead.any():  # the frozen trucks are stepped with zero outputs, then put back where they were
             held = {name: np.where(dead, 0.0, v) for name, v in held.items()}
         if record and not dead[0]:

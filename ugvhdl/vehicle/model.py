@@ -41,12 +41,14 @@ __all__ = [
     "encoder_position",
     "hbridge_duty",
     "hbridge_duty_batch",
+    "hbridge_duty_real",
     "hbridge_value",
     "hbridge_value_batch",
     "mode_step",
     "pulse_map",
     "pulse_ticks",
     "pulse_ticks_batch",
+    "pulse_ticks_real",
     "pulse_value",
     "pulse_value_batch",
     "select_pulse",
@@ -128,6 +130,16 @@ def pulse_ticks_batch(raw: np.ndarray, m: PulseMap) -> np.ndarray:
     return np.maximum(np.minimum(np.where(c >= 0, pos, neg), m.high), m.low)
 
 
+def pulse_ticks_real(value: np.ndarray, out: PulseOutput) -> np.ndarray:
+    """The pulse widths (ticks) of real commands, for the float reference: the line of :func:`pulse_ticks`
+    through ``centre`` and ±``limit`` without its fixed-point factors, rounded half away from centre."""
+    c = np.clip(np.asarray(value, dtype=float), -out.limit, out.limit)
+    if out.reversed:
+        c = -c
+    t = np.floor(np.abs(c) * np.where(c >= 0, out.high - out.centre, out.centre - out.low) / out.limit + 0.5)
+    return np.clip(out.centre + np.where(c >= 0, t, -t), out.low, out.high).astype(np.int64)
+
+
 def pulse_value(ticks: int, out: PulseOutput) -> float:
     """What a servo or ESC makes of a pulse of ``ticks``: the angle (rad) or voltage (V), linear on either side
     of ``centre`` and saturated at ±``limit`` (the inverse of :func:`pulse_ticks` up to its rounding)."""
@@ -189,6 +201,14 @@ def hbridge_duty_batch(raw: np.ndarray, m: DutyMap) -> tuple[np.ndarray, np.ndar
     c = (np.minimum(r, m.limit) if r.dtype.kind == "u" else np.clip(r, -m.limit, m.limit)).astype(np.int64)
     duty = np.minimum(m.steps, (np.abs(c) * m.k + (1 << (m.shift - 1))) >> m.shift)
     return duty, ((c < 0) != m.reversed).astype(np.int64)
+
+
+def hbridge_duty_real(value: np.ndarray, out: HBridge) -> tuple[np.ndarray, np.ndarray]:
+    """(duty steps, direction pin) of real commands, for the float reference: |command|/``limit`` of the
+    steps, rounded half up, and the pin as :func:`hbridge_duty` sets it."""
+    c = np.clip(np.asarray(value, dtype=float), -out.limit, out.limit)
+    duty = np.minimum(out.steps, np.floor(np.abs(c) * out.steps / out.limit + 0.5)).astype(np.int64)
+    return duty, ((c < 0) != out.reversed).astype(np.int64)
 
 
 def hbridge_value(duty: int, pin: int, out: HBridge) -> float:
