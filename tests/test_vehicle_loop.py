@@ -191,3 +191,15 @@ def test_each_truck_of_a_batch_counts_its_own_wheel():
             assert v1[j] * 2**fmt.frac == counts_raw(c, scale)
     # a smaller tyre turns faster: more counts for the same set point, so the truck runs slower
     assert seen[-1][0][1] < seen[-1][0][0] < seen[-1][0][2]
+
+
+def test_the_error_budget_measures_a_vehicle_design_through_its_io():
+    """wordlength's budget flies float trucks in a batch (its backend keeps a dict named bit_true): the truck
+    that quantises nothing retraces the float reference through the same ticks and counts."""
+    from ugvhdl.wordlength.budget import BudgetPoint, error_budget
+
+    ref = run_mission(graph(), "float", time_limit=20.0)
+    xy = np.array([(r["x"], r["y"]) for r in ref.rows])
+    points = [BudgetPoint("velocity", ("velocity",)), BudgetPoint("control", ("speed_error.out", "speed_ctl.out"))]
+    e = {x.name: x.error_m["star"] for x in error_budget({"star": graph()}, {"star": xy}, points)}
+    assert 0.0 <= e["velocity"] < 0.05 and 0.0 < e["control"] < 0.5

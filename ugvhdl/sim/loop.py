@@ -151,7 +151,8 @@ def run_mission(
     angles = [s.name for s in model.SENSED if s.angle]
     sensors = SensorBank(design.sensors, seed, range(n) if runs is None else runs, angles) if design.sensors else None
     # the truck's I/O (a design with 'vehicle:'): pulses in ticks out, the encoder's counts in
-    vio = VehicleIO(design, plant, ctrl.bit_true) if design.vehicle is not None else None
+    # (bit_true is a ClassVar: read from the class, which a subclass's instance attribute cannot shadow)
+    vio = VehicleIO(design, plant, type(ctrl).bit_true) if design.vehicle is not None else None
     planner = graph.planner
     run = MissionRun(ctrl.name, graph.mission.name, graph)
     waypoint = np.zeros(n, dtype=np.int64)
