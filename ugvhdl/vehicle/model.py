@@ -133,11 +133,11 @@ def pulse_ticks_batch(raw: np.ndarray, m: PulseMap) -> np.ndarray:
 def pulse_ticks_real(value: np.ndarray, out: PulseOutput) -> np.ndarray:
     """The pulse widths (ticks) of real commands, for the float reference: the line of :func:`pulse_ticks`
     through ``centre`` and ±``limit`` without its fixed-point factors, rounded half away from centre."""
-    c = np.clip(np.asarray(value, dtype=float), -out.limit, out.limit)
+    c = np.maximum(np.minimum(np.asarray(value, dtype=float), out.limit), -out.limit)
     if out.reversed:
         c = -c
     t = np.floor(np.abs(c) * np.where(c >= 0, out.high - out.centre, out.centre - out.low) / out.limit + 0.5)
-    return np.clip(out.centre + np.where(c >= 0, t, -t), out.low, out.high).astype(np.int64)
+    return np.maximum(np.minimum(out.centre + np.where(c >= 0, t, -t), out.high), out.low).astype(np.int64)
 
 
 def pulse_value(ticks: int, out: PulseOutput) -> float:
@@ -206,7 +206,7 @@ def hbridge_duty_batch(raw: np.ndarray, m: DutyMap) -> tuple[np.ndarray, np.ndar
 def hbridge_duty_real(value: np.ndarray, out: HBridge) -> tuple[np.ndarray, np.ndarray]:
     """(duty steps, direction pin) of real commands, for the float reference: |command|/``limit`` of the
     steps, rounded half up, and the pin as :func:`hbridge_duty` sets it."""
-    c = np.clip(np.asarray(value, dtype=float), -out.limit, out.limit)
+    c = np.maximum(np.minimum(np.asarray(value, dtype=float), out.limit), -out.limit)
     duty = np.minimum(out.steps, np.floor(np.abs(c) * out.steps / out.limit + 0.5)).astype(np.int64)
     return duty, ((c < 0) != out.reversed).astype(np.int64)
 
