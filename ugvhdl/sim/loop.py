@@ -3,6 +3,8 @@
 Each sample the plant senses the signals the design reads (by name, :mod:`ugvhdl.plant.model`: for the rc_truck
 the heading is wrapped to (-π, π], as a compass gives it), the design's sensors act on them, the controller
 computes, and its outputs are held over the sample period while the plant advances exactly (zero-order hold).
+With a ``vehicle:`` section the outputs reach the plant as pulses in whole ticks, and the speed inputs come from
+the wheel encoder's counts (:mod:`.vehicle_io`), on every backend.
 The loop stops when every truck has reached its last waypoint or diverged, or when the time limit has passed.
 A truck *diverges* when an unstable loop runs its state or its controller's outputs out of float64, or a sensed
 reading is no finite number (a sensor error near float64's limit, which the design checker refuses): that truck
@@ -29,6 +31,7 @@ from ..spec.sensing import validity_of
 from .backends import Arrays, Backend, SampleResult, get_backend
 from .path import path_errors
 from .sensors import SensorBank
+from .vehicle_io import VehicleIO
 
 __all__ = ["MissionRun", "run_mission", "wrap_pi"]
 
@@ -147,6 +150,9 @@ def run_mission(
     plant.use(sensed_names)
     angles = [s.name for s in model.SENSED if s.angle]
     sensors = SensorBank(design.sensors, seed, range(n) if runs is None else runs, angles) if design.sensors else None
+    # the truck's I/O (a design with 'vehicle:'): pulses in ticks out, the encoder's counts in
+    # (bit_true is a ClassVar: read from the class, which a subclass's instance attribute cannot shadow)
+    vio = VehicleIO(design, plant, type(ctrl).bit_true) if design.vehicle is not None else None
     planner = graph.planner
     run = MissionRun(ctrl.name, graph.mission.name, graph)
     waypoint = np.zeros(n, dtype=np.int64)
@@ -166,6 +172,8 @@ def run_mission(
         sensed = plant.sense(state, sensed_names)
         if sensors is not None:
             sensed = sensors.apply(k, sensed)
+        if vio is not None:
+            vio.sense(state, sensed)
         lost = _lost_readings(sensed, sensed_names, n)
         if lost is not None:  # a reading out of float64 (a sensor error near 1e308): no gateway can take it
             diverge(lost, k * dt)
@@ -190,6 +198,8 @@ def run_mission(
             diverge(~np.logical_and.reduce([np.isfinite(v) for v in held.values()]), k * dt)
             if dead.all():
                 return
+        if vio is not None:  # the servo's and the ESC's reading of the pulses (a frozen truck's are replaced)
+            held = vio.drive(res)
         if dead.any():  # the frozen trucks are stepped with zero outputs, then put back where they were
             held = {name: np.where(dead, 0.0, v) for name, v in held.items()}
         if record and not dead[0]:
@@ -206,8 +216,10 @@ def run_mission(
             for name, v in res.state.items():
                 row[f"state_{name}"] = cast(v[0])
             row["waypoint"] = int(waypoint[0])
+            if vio is not None:
+                row.update(vio.trace())
             for s in driven:
-                row[s.trace] = float(res.outputs[s.name][0])
+                row[s.trace] = float(held[s.name][0])
             run.rows.append(row)
         before, at = state, waypoint
         state = plant.step(state, held)
