@@ -319,10 +319,13 @@ def test_a_real_nextpnr_run_that_misses_the_clock_keeps_its_reports(tmp_path):
     routed = json.loads((out / "icebreaker" / "nextpnr.json").read_text())["fmax"]["board.clk"]
     assert t["fmax_mhz"] <= routed["achieved"] + 0.01  # nextpnr's, or lower through an untimed SB_MAC16
     assert routed["achieved"] < routed["constraint"]  # nextpnr's own verdict: short of the clock
-    assert res.stderr == (
+    # the core's estimate misses 100 MHz on the iCE40 too (issue 23's verdict, said first), then the routed top
+    estimate, routed_error = res.stderr.splitlines()
+    assert estimate.startswith("error: no architecture of the design meets the 100.5 MHz clock on ice40up5k-sg48")
+    assert routed_error == (
         f"error: the routed board top reaches {t['fmax_mhz']:.1f} MHz, short of its 100.5 MHz core clock: the "
         "bitstream would not work reliably. Ask for a slower clock (--clock-hz) or a smaller design; the reports "
-        f"are in {out / 'icebreaker'}.\n"
+        f"are in {out / 'icebreaker'}."
     )
     assert f"board top on ice40up5k-sg48, routed: Fmax {t['fmax_mhz']:.1f} MHz (FAILS 100.5 MHz" in res.stdout
     assert "FAIL at 100.56 MHz" in (out / "icebreaker" / "nextpnr.log").read_text()

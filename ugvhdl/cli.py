@@ -630,9 +630,8 @@ def build(
             f"ends in {where}. The reports are in {folder / name}.",
             err=True,
         )
-    if missed:
-        raise SystemExit(1)
-    if board is not None and bsum.get("routed") and "bitstream" in bsum and not bsum["meets_clock"]:
+    routed_short = board is not None and bsum.get("routed") and "bitstream" in bsum and not bsum["meets_clock"]
+    if routed_short:  # said beside the estimate's verdict: the routed top is what goes on the board
         click.echo(
             f"error: the routed board top reaches {bsum['fmax_mhz']:.1f} MHz, short of its "
             f"{bsum['core_clock_hz'] / 1e6:.6g} MHz core clock: the bitstream would not work reliably. Ask for a "
@@ -640,6 +639,7 @@ def build(
             f"{folder / bsum['folder']}.",
             err=True,
         )
+    if missed or routed_short:
         raise SystemExit(1)
 
 
