@@ -8,6 +8,7 @@ from amaranth.lib.cdc import FFSynchronizer
 from amaranth.lib.wiring import In, Out
 
 from ...vehicle.model import CountScale
+from ._shift_add import shift_add
 
 __all__ = ["PIN_LATENCY", "CountScaler", "EncoderDecoder"]
 
@@ -76,30 +77,14 @@ class CountScaler(wiring.Component):
     def elaborate(self, platform) -> Module:
         m = Module()
         s, fmt = self.scale, self.scale.fmt
-        mag = Signal(unsigned(self.counter_bits + 1))
-        k = Signal(unsigned(s.k.bit_length() + self.counter_bits + 1))
-        acc = Signal(unsigned(len(k) + 1))
-        negative, busy = Signal(), Signal()
-        counts = self.counts
-        m.d.comb += self.ready.eq(~busy)
-        with m.If(self.start):
-            m.d.sync += [
-                mag.eq(Mux(counts < 0, -counts, counts)),
-                negative.eq(counts < 0),
-                k.eq(s.k),
-                acc.eq((1 << (s.shift - 1)) if s.shift else 0),
-                busy.eq(1),
-            ]
-        with m.Elif(busy & (mag != 0)):
-            with m.If(mag[0]):
-                m.d.sync += acc.eq(acc + k)
-            m.d.sync += [mag.eq(mag >> 1), k.eq(k << 1)]
-        with m.Elif(busy):
-            r = acc >> s.shift
-            value = Signal(signed(len(acc) + 1))
-            m.d.comb += value.eq(Mux(negative, -r, r))
-            m.d.sync += [
-                self.raw.eq(Mux(value > fmt.max_raw, fmt.max_raw, Mux(value < fmt.min_raw, fmt.min_raw, value))),
-                busy.eq(0),
-            ]
+        mul = shift_add(
+            m, self.start, self.counts, s.k, (1 << (s.shift - 1)) if s.shift else 0, self.counter_bits + 1,
+            s.k.bit_length(),
+        )  # fmt: skip
+        m.d.comb += self.ready.eq(~mul.busy)
+        with m.If(mul.finished):
+            r = mul.acc >> s.shift
+            value = Signal(signed(len(mul.acc) + 1))
+            m.d.comb += value.eq(Mux(mul.negative, -r, r))
+            m.d.sync += self.raw.eq(Mux(value > fmt.max_raw, fmt.max_raw, Mux(value < fmt.min_raw, fmt.min_raw, value)))
         return m

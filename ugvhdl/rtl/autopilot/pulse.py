@@ -3,12 +3,13 @@ of a controller output onto a pulse width. Each counts whole ticks, as :mod:`ugv
 
 from __future__ import annotations
 
-from amaranth.hdl import Module, Mux, Signal, signed, unsigned
+from amaranth.hdl import Module, Mux, Signal, signed
 from amaranth.lib import wiring
 from amaranth.lib.cdc import FFSynchronizer
 from amaranth.lib.wiring import In, Out
 
 from ...vehicle.model import PulseMap
+from ._shift_add import shift_add
 
 __all__ = ["PulseCapture", "PulseGenerator", "PulseMapper", "TickGenerator"]
 
@@ -128,27 +129,12 @@ class PulseMapper(wiring.Component):
         clamped = Mux(raw > p.limit, p.limit, Mux(raw < -p.limit, -p.limit, raw))
         m.d.comb += c.eq(-clamped if p.reversed else clamped)
         k_bits = max(p.k_pos, p.k_neg).bit_length()
-        mag = Signal(unsigned(lim_bits))
-        k = Signal(unsigned(k_bits + lim_bits))
-        acc = Signal(unsigned(k_bits + lim_bits + 1))
-        negative = Signal()
-        busy = Signal()
-        m.d.comb += self.ready.eq(~busy)
-        with m.If(self.start):
-            m.d.sync += [
-                mag.eq(Mux(c < 0, -c, c)),
-                negative.eq(c < 0),
-                k.eq(Mux(c < 0, p.k_neg, p.k_pos)),
-                acc.eq(1 << (p.shift - 1)),  # the half that rounds
-                busy.eq(1),
-            ]
-        with m.Elif(busy & (mag != 0)):
-            with m.If(mag[0]):
-                m.d.sync += acc.eq(acc + k)
-            m.d.sync += [mag.eq(mag >> 1), k.eq(k << 1)]
-        with m.Elif(busy):
-            step = acc >> p.shift
+        k = Mux(c < 0, p.k_neg, p.k_pos)
+        mul = shift_add(m, self.start, c, k, 1 << (p.shift - 1), lim_bits, k_bits)  # with the half that rounds
+        m.d.comb += self.ready.eq(~mul.busy)
+        with m.If(mul.finished):
+            step = mul.acc >> p.shift
             value = Signal(signed(p.high.bit_length() + 3))
-            m.d.comb += value.eq(Mux(negative, p.centre - step, p.centre + step))
-            m.d.sync += [self.ticks.eq(Mux(value < p.low, p.low, Mux(value > p.high, p.high, value))), busy.eq(0)]
+            m.d.comb += value.eq(Mux(mul.negative, p.centre - step, p.centre + step))
+            m.d.sync += self.ticks.eq(Mux(value < p.low, p.low, Mux(value > p.high, p.high, value)))
         return m
