@@ -29,7 +29,7 @@ MARK = "§"
 HEADING_ERROR_LINE = BASE.splitlines().index("  - name: heading_error") + 1
 
 
-def edit(*changes: tuple[str, str], base: str = BASE) -> tuple[str, list[str]]:
+def edit(*changes: tuple[str, str], base: str = BASE, file: str = FILE) -> tuple[str, list[str]]:
     """Apply (old, new) replacements (each ``old`` must occur exactly once); returns the text and the
     ``file:line:col`` of each ``§`` mark, in file order."""
     text = base
@@ -42,7 +42,7 @@ def edit(*changes: tuple[str, str], base: str = BASE) -> tuple[str, list[str]]:
         text = text[:i] + text[i + 1 :]
         line = text.count("\n", 0, i) + 1
         col = i - (text.rfind("\n", 0, i) + 1) + 1
-        locs.append(f"{FILE}:{line}:{col}")
+        locs.append(f"{file}:{line}:{col}")
     return text, locs
 
 

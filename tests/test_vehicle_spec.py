@@ -11,6 +11,7 @@ from pathlib import Path
 
 import pytest
 from click.testing import CliRunner
+from test_spec import edit as spec_edit
 
 from ugvhdl.cli import cli
 from ugvhdl.errors import DesignErrors
@@ -20,24 +21,12 @@ from ugvhdl.vehicle import HBridge, PulseOutput
 EXAMPLE = Path("examples/rc_truck_autopilot.yaml")
 BASE = EXAMPLE.read_text(encoding="utf-8")
 FILE = "truck.yaml"
-MARK = "§"
 #: The pulse keys of the example's ESC, comments and all.
 ESC = BASE[BASE.index("    type: esc\n") : BASE.index("    # The plant's motor voltage")]
 
 
 def edit(*changes: tuple[str, str]) -> tuple[str, list[str]]:
-    text = BASE
-    for old, new in changes:
-        assert text.count(old) == 1, f"{old!r} occurs {text.count(old)} times"
-        text = text.replace(old, new)
-    locs = []
-    while MARK in text:
-        i = text.index(MARK)
-        text = text[:i] + text[i + 1 :]
-        line = text.count("\n", 0, i) + 1
-        col = i - (text.rfind("\n", 0, i) + 1) + 1
-        locs.append(f"{FILE}:{line}:{col}")
-    return text, locs
+    return spec_edit(*changes, base=BASE, file=FILE)
 
 
 def errors(text: str) -> list[str]:
