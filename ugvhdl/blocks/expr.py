@@ -397,11 +397,19 @@ class _States(Field):
 
 
 class _Code(Field):
-    """``do:``: the assignments, as a literal block (``|``) or one line; a Python syntax error is located."""
+    """``do:``: the assignments, as a literal block (``|``) or one line; a Python syntax error is located.
+
+    With ``result`` (a design file's assertion), the text is one expression, read as the assignment of its value
+    to ``result``: the same translation then types it, and every column stays the file's."""
+
+    def __init__(self, *, result: str | None = None, **kw: Any) -> None:
+        super().__init__(**kw)
+        self.result = result
 
     def check(self, node: Node, ctx: Context, what: str) -> Any:
         if not isinstance(node.value, str):
-            return ctx.error(f"{what} must be the assignments as text ('do: |'), not {describe(node)}.", node.loc)
+            expected = "an expression as text" if self.result else "the assignments as text ('do: |')"
+            return ctx.error(f"{what} must be {expected}, not {describe(node)}.", node.loc)
         if node.line_starts is None:
             return ctx.error(
                 f"{what} must be a literal block ('do: |', one assignment per line) or a single line, so that "
@@ -413,7 +421,7 @@ class _Code(Field):
         source = _FORMAT_LITERAL.sub(lambda m: f"{m.group(1)}{_MARK}{m.group(2)}", node.value)
         lines = source.split("\n")
         try:
-            tree = ast.parse(source, mode="exec")
+            tree = ast.parse(source, mode="exec") if self.result is None else _as_assignment(source, self.result)
         except SyntaxError as exc:
             line = exc.lineno or 1
             col = max(0, (exc.offset or 1) - 1)
@@ -449,6 +457,16 @@ class _Code(Field):
                         prog.loc(n),
                     )
         return INVALID if bad else prog
+
+
+def _as_assignment(source: str, result: str) -> ast.Module:
+    """``result = EXPRESSION`` for the one expression ``source``, at the expression's own lines and columns."""
+    value = ast.parse(source, mode="eval").body
+    target = ast.Name(result, ast.Store())
+    stmt = ast.Assign([target], value)
+    for n in (target, stmt):
+        ast.copy_location(n, value)
+    return ast.Module([stmt], [])
 
 
 #: The arithmetic that a flat chain (``a + b - c + ...``, left-nested in ``ast``) is made of: the translation
@@ -532,7 +550,7 @@ class _Translate:
 
     @property
     def of(self) -> str:
-        return f"block '{self.b.name}'"
+        return self.b.label
 
     # statements ----------------------------------------------------------------------------------------------
 
@@ -655,7 +673,7 @@ class _Translate:
             self.err(n, f"'{name}' is a rounding or overflow mode; only resize() takes one.")
             return None
         hint = did_you_mean(name, sorted(self.env))
-        self.err(n, f"'{name}' is not an input, parameter, state or earlier result of {self.of}{hint}")
+        self.err(n, f"'{name}' is not {self.b.NAME_KINDS} of {self.of}{hint}")
         return None
 
     def e_Constant(self, n: ast.Constant, negative: bool = False) -> Val | None:
@@ -1004,6 +1022,21 @@ class ExprBlock(Block):
         self.OUTPUTS = tuple(self.outputs)  # type: ignore[misc]
         self.state_inits: dict[str, int] = {}
 
+    #: What the block's inputs are called in its messages (an assertion's are its signals).
+    INPUT_NOUN = "input"
+    #: What a name in the expressions may be.
+    NAME_KINDS = "an input, parameter, state or earlier result"
+
+    @property
+    def label(self) -> str:
+        """The block as messages name it."""
+        return f"block '{self.name}'"
+
+    @property
+    def subject(self) -> str:
+        """The block as the head of a warning."""
+        return f"block '{self.name}' (expr)"
+
     def infer(self, in_formats):
         self.in_formats = dict(in_formats)
         errors: list[DesignError] = []
@@ -1018,7 +1051,7 @@ class ExprBlock(Block):
                 q = self.constants[name][1]
                 self.remarks.append(
                     DesignNote(
-                        f"block '{self.name}' (expr): its {name} is {p.derived}, quantised to {q:.6g} in {fmt}.",
+                        f"{self.subject}: its {name} is {p.derived}, quantised to {q:.6g} in {fmt}.",
                         self.loc(f"params.{name}"),
                     )
                 )
@@ -1039,7 +1072,7 @@ class ExprBlock(Block):
                 if name in self.in_formats:
                     loc = self.spec.inputs[name].loc if name in self.spec.inputs else self.loc()
                     self.remarks.append(
-                        DesignWarning(f"block '{self.name}' (expr): its input '{name}' is never used.", loc)
+                        DesignWarning(f"{self.subject}: its {self.INPUT_NOUN} '{name}' is never used.", loc)
                     )
                 else:
                     self.warn(f"its parameter '{name}' is never used.", f"params.{name}")

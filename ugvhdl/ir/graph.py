@@ -138,6 +138,8 @@ class Graph:
     architecture: str | None = None
     #: Built for a controller that re-enters AUTO (``build_graph(reenter=True)``, :meth:`reentrant`).
     reenter: bool = False
+    #: The design's ``assert:`` claims, typed (``ugvhdl.ir.assertions``).
+    assertions: list[Any] = field(default_factory=list)
 
     def __post_init__(self) -> None:
         if not self.clock_hz:
@@ -709,4 +711,7 @@ def build_graph(
         key=lambda r: (r.loc or Location("", 0, 0), r.message),
     )
     graph.remarks = remarks
+    from .assertions import build_assertions
+
+    graph.assertions = build_assertions(graph)
     return graph

@@ -59,6 +59,7 @@ __all__ = [
     "INPUT_PORTS",
     "OUTPUT_PORTS",
     "SCHEMA_VERSION",
+    "AssertSpec",
     "BlockSpec",
     "Connection",
     "Design",
@@ -162,6 +163,19 @@ class PlantSpec:
 
 
 @dataclass
+class AssertSpec:
+    """A named claim of the design file (``assert:``): an expression of the expr grammar over ``signals`` (its
+    name -> a signal of the design, as written) and ``params``; checked by ``ir.assertions`` once the graph
+    gives the signals' formats."""
+
+    name: str
+    expr: Any  # blocks.expr.Program: the expression as the assignment of its value to ``holds``
+    signals: dict[str, Connection]
+    params: dict[str, Any]  # name -> blocks.expr.ExprParam
+    loc: Location
+
+
+@dataclass
 class Design:
     path: str
     name: str
@@ -187,6 +201,8 @@ class Design:
     files: tuple[str, ...] = ()
     #: ``vehicle:``, the truck's actuators, receiver and encoder (``ugvhdl.vehicle.Vehicle``), or None.
     vehicle: Any = None
+    #: ``assert:``, the design's named claims, in file order.
+    asserts: dict[str, AssertSpec] = field(default_factory=dict)
 
     @property
     def cycles_per_sample(self) -> int:
@@ -384,6 +400,49 @@ def _check_name_length(name: str, loc: Location, what: str, becomes: str, ctx: C
         loc,
     )
     return False
+
+
+def _check_asserts(node: Node, ctx: Context) -> dict[str, AssertSpec]:
+    """``assert:``: name -> {expr, signals, params}. The expression is read by the expr block's reader (its
+    names and formats are checked with the graph, ``ugvhdl.ir.assertions``)."""
+    from ..blocks.expr import _Code, _entries, _Params
+
+    if not isinstance(node.value, dict):
+        ctx.error(
+            f"'assert' must be a mapping of assertion names to {{expr, signals, params}}, not {describe(node)}.",
+            node.loc,
+        )
+        return {}
+    fields: dict[str, Field] = {"expr": _Code(result="holds"), "signals": _Pass(), "params": _Params(default={})}
+    record = Record(fields, expected="a mapping with its 'expr', 'signals' and 'params'")
+    out: dict[str, AssertSpec] = {}
+    for name, sub in node.value.items():
+        if not _check_name(name, node.key_locs[name], "assertion", ctx):
+            continue
+        what = f"assertion '{name}'"
+        checked = record.check(sub, ctx, what)
+        if checked is INVALID:
+            continue
+        signals: dict[str, Connection] = {}
+        snode = checked["signals"]
+        entries = _entries(
+            snode, ctx, f"the signals of {what}", "a mapping of names to signals (such as {s: steering})"
+        )
+        if entries is None:
+            continue
+        bad = False
+        for local, ref in entries.items():
+            src = SignalRef().check(ref, ctx, f"signal '{local}' of {what}")
+            if src is INVALID:
+                bad = True
+            elif local in checked["params"]:
+                bad = True
+                ctx.error(f"'{local}' is both a signal and a parameter of {what}; give them two names.", ref.loc)
+            else:
+                signals[local] = Connection(src, ref.loc)
+        if not bad:
+            out[name] = AssertSpec(name, checked["expr"], signals, checked["params"], node.key_locs[name])
+    return out
 
 
 def _check_name(name: str, loc: Location, noun: str, ctx: Context) -> bool:
@@ -857,6 +916,7 @@ def parse_design(root: Node, path: str, text: str = "") -> Design:
         "sensors": _Pass(default=None),
         "uncertainty": _Pass(default=None),
         "vehicle": _Pass(default=None),
+        "assert": _Pass(default=None),
     }
     top, _ = Record(fields).check_entries(root, ctx, "the design", fields)
     if isinstance(top.get("name"), str):
@@ -909,6 +969,8 @@ def parse_design(root: Node, path: str, text: str = "") -> Design:
                     f"supplies '{name}' from its counts; remove one of them.",
                     sensors[name].loc,
                 )
+    assert_node = section("assert")
+    asserts = _check_asserts(assert_node, ctx) if assert_node is not None else {}
     ctx.errors = [e for e in ctx.errors if e.loc not in expansion.repeated] + expansion.errors
     if ctx.errors:
         raise DesignErrors(ctx.errors)
@@ -949,6 +1011,7 @@ def parse_design(root: Node, path: str, text: str = "") -> Design:
         architecture=top["architecture"],
         files=tuple(expansion.files),
         vehicle=vehicle if vehicle_node is not None else None,
+        asserts=asserts,
     )
 
 
