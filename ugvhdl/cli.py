@@ -366,7 +366,9 @@ def simulate(
         f"wrote {folder}"
     )
     _bit_true_verdict(s, f"the {backend} hardware", "this is a bug in ugvhdl")
-    if not s["completed"]:
+    for failure in run.assertion_failures:  # a claim of the design that the run refutes: a result, not a crash
+        click.echo(failure.message(), err=True)
+    if not s["completed"] or run.assertion_failures:
         raise SystemExit(3)
 
 

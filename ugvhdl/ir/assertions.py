@@ -176,13 +176,18 @@ def build_assertions(graph: Graph) -> list[Assertion]:
 def check_assertions(
     assertions: list[Assertion],
     failures: dict[str, AssertionFailure],
-    sample: int,
-    time_s: float,
+    first_sample: int,
+    trucks: int,
+    sample_period: float,
     signals: Mapping[str, Any],
     states: Mapping[str, Mapping[str, Any]],
-    n: int,
 ) -> None:
-    """Record in ``failures`` the first sample each assertion fails on (any truck: the first one's values)."""
+    """Record in ``failures`` the first sample each assertion fails on. The values hold ``trucks`` entries per
+    sample for one or more samples from ``first_sample`` on (sample-major, as ``BitTrueCheck`` batches them);
+    on a failure, the values of the first truck that failed."""
+    if not assertions:
+        return
+    n = max([np.size(v) for v in signals.values()] + [np.size(v) for st in states.values() for v in st.values()] + [1])
     for a in assertions:
         if a.name in failures:
             continue
@@ -192,6 +197,7 @@ def check_assertions(
             values = {}
             for local, (src, state, fmt) in a.signals.items():
                 block, _, reg = src.rpartition(".")
-                raw = states[block][reg] if state else signals[src]
-                values[local] = int(np.asarray(raw).reshape(-1)[j if np.size(raw) > 1 else 0]) / 2**fmt.frac
-            failures[a.name] = AssertionFailure(a.name, a.loc, sample, time_s, values)
+                raw = np.asarray(states[block][reg] if state else signals[src]).reshape(-1)
+                values[local] = int(raw[j if raw.size > 1 else 0]) / 2**fmt.frac
+            sample = first_sample + j // trucks
+            failures[a.name] = AssertionFailure(a.name, a.loc, sample, round(sample * sample_period, 9), values)

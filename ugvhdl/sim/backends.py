@@ -20,6 +20,7 @@ from .._backends import BACKEND_NAMES, BACKENDS
 from ..blocks import Events
 from ..fixed import Format, overflows, quantize, quantize_float, raw_array, resize, to_real
 from ..ir import Graph, Ref
+from ..ir.assertions import AssertionFailure, check_assertions
 
 __all__ = [
     "BACKENDS",
@@ -59,6 +60,10 @@ class Backend(ABC):
         self.n = n
         self.events = Events()
         self.check: BitTrueCheck | None = BitTrueCheck(graph, self.events, n=n) if self.hardware else None
+        #: The design's assertions that failed, with the first sample each failed on: checked on the bit-true
+        #: values (the fixed backend's own, a hardware backend's through its bit-true check).
+        self.assertion_failures: dict[str, AssertionFailure] = self.check.failures if self.check is not None else {}
+        self._sample = 0
         if vcd is not None and not self.supports_vcd:
             raise ValueError(f"the '{self.name}' backend simulates no hardware, so it cannot write a VCD file.")
         self.vcd = vcd
@@ -207,6 +212,11 @@ class FixedBackend(Backend):
     def compute(self, inputs: Arrays) -> SampleResult:
         raw_in = self.gateway_in(inputs)
         signals, self.states = evaluate_fixed(self.graph, raw_in, self.states, self.events)
+        g = self.graph
+        check_assertions(
+            g.assertions, self.assertion_failures, self._sample, self.n, g.design.sample_period, signals, self.states
+        )
+        self._sample += 1
         raw_out = {n: np.asarray(signals[p.source.source]) for n, p in self.graph.design.outputs.items()}
         return SampleResult(
             self.gateway_out(raw_out), raw_in, raw_out, _flat_state(self.states), self.graph.cycles_to_done
@@ -246,6 +256,8 @@ class BitTrueCheck:
         }
         self._chunk = chunk
         self._pending: list[SampleResult] = []
+        #: The design's assertions that failed on the model's values (``ugvhdl.ir.assertions``).
+        self.failures: dict[str, AssertionFailure] = {}
 
     def add(self, res: SampleResult) -> None:
         """One sample of the hardware (raw inputs, outputs and state); evaluated when the chunk is full."""
@@ -275,6 +287,7 @@ class BitTrueCheck:
                 st[k] = np.concatenate(before)
             states[b] = st
         signals, new = evaluate_fixed(g, raw_in, states, self.events)
+        check_assertions(g.assertions, self.failures, self.samples, n, g.design.sample_period, signals, new)
         columns = [
             (f"out_{name}", signals[p.source.source], [r.outputs_raw[name] for r in pending], p.format)
             for name, p in g.design.outputs.items()

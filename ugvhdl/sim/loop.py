@@ -60,6 +60,8 @@ class MissionRun:
     diverged: np.ndarray | None = None  # per truck: when it diverged (s), NaN if it did not
     #: Simulated hardware only: the bit-true model's check of every sample (:class:`.backends.BitTrueCheck`).
     model_check: dict[str, Any] | None = None
+    #: The design's assertions that failed (``ugvhdl.ir.assertions.AssertionFailure``), in the design's order.
+    assertion_failures: list[Any] = field(default_factory=list)
 
     @property
     def waypoints_total(self) -> int:
@@ -97,6 +99,7 @@ class MissionRun:
             "overflow_events": dict(sorted(self.events.items())),
             "diverged_at_s": self.diverged_s,
             **({"bit_true_check": self.model_check} if self.model_check is not None else {}),
+            **({"assertions_failed": [f.to_json() for f in self.assertion_failures]} if g.assertions else {}),
             "wall_s": round(self.wall_s, 3),
         }
 
@@ -254,6 +257,8 @@ def run_mission(
     run.events = dict(ctrl.events.counts)
     run.model_check = ctrl.check.report() if ctrl.check is not None else None
     run.ranges = dict(getattr(ctrl, "ranges", {}))
+    failed = ctrl.assertion_failures
+    run.assertion_failures = [failed[a.name] for a in graph.assertions if a.name in failed]
     if progress is not None:
         progress(int(run.waypoints_reached[0]), run.waypoints_total, k * dt)
     return run
