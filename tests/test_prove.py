@@ -159,7 +159,7 @@ def test_a_failed_property_exits_with_3_and_writes_the_report(tmp_path: Path, mo
     [
         (
             ["--property", "links"],
-            "Invalid value for '--property': 'links' is not one of 'handshake', 'hold', 'ranges', 'link'.",
+            "Invalid value for '--property': 'links' is not one of 'handshake', 'hold', 'ranges', 'assert', 'link'.",
         ),
         (["--depth", "0"], "Invalid value for '--depth': 0 is not in the range 1<=x<=65536."),
         (["--timeout", "0"], "Invalid value for '--timeout': 0.0 is not in the range 0<x<=86400."),

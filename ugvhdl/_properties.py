@@ -13,6 +13,7 @@ PROPERTIES: dict[str, tuple[str, str]] = {
     "handshake": ("control", "after start, done rises exactly the scheduled cycles later and not before"),
     "hold": ("control", "outputs and state change only in a sample's cycles: constant from done to the next start"),
     "ranges": ("range", "every output the design saturates or clamps stays within its static interval bound"),
+    "assert": ("assert", "each assertion of the design file ('assert:') holds whenever a sample is done"),
     "link": (
         "link",
         "the frame receiver accepts exactly the frames whose CRC is right, from any state, and "

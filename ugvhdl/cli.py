@@ -13,6 +13,7 @@ import signal
 import sys
 from collections.abc import Iterator
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import click
 from click.core import ParameterSource
@@ -24,6 +25,9 @@ from ._progress import StatusLine, bar
 from ._properties import DEFAULT_DEPTH, PROPERTIES
 from .errors import DesignError, DesignErrors, DesignNote, DesignWarning
 from .limits import ARCHITECTURES
+
+if TYPE_CHECKING:
+    from .ir import Graph
 
 
 def _fail(errors: DesignErrors) -> None:
@@ -292,6 +296,11 @@ def check(design: str) -> None:
 )
 @click.option("--time-limit", type=opt.TIME_LIMIT, help="Give up after this much simulated time (s) [from the design].")
 @click.option("--no-plots", is_flag=True, help="Skip the PNG plots.")
+@click.option(
+    "--replay",
+    type=click.Path(dir_okay=False),
+    help="Play this replay file open loop (no truck): the core's inputs per sample, as prove writes them.",
+)
 @_force
 def simulate(
     design: str,
@@ -301,6 +310,7 @@ def simulate(
     vcd: str | None,
     time_limit: float | None,
     no_plots: bool,
+    replay: str | None,
     force: bool,
 ) -> None:
     """Fly a mission in closed loop: the truck model against the controller on one backend.
@@ -308,6 +318,13 @@ def simulate(
     Writes OUT/trace.csv (one row per sample: plant state, controller inputs, outputs and state registers, raw
     integers for the bit-true backends), OUT/summary.json and plots of the path and the speed. A --vcd path inside
     OUT is written into the new OUT.
+
+    With --replay FILE the inputs of each sample come from FILE (docs/prove.md: a counterexample of prove), with
+    no truck and no plots, into OUT [build/sim/DESIGN-replay-BACKEND].
+
+    The design's assertions ('assert:') are checked on every sample of the bit-true backends; one that fails
+    is reported at its line with its sample. Exits with 3 when the mission is not completed or an assertion
+    failed, 1 for a mistake in the design or the replay file.
     """
     from ._files import MANIFEST, OutputError, check_file_target, write_atomic
     from .sim import get_backend, run_mission, write_run
@@ -319,6 +336,8 @@ def simulate(
         raise click.BadParameter(
             f"the '{backend}' backend simulates no clock cycles; use amaranth.", param_hint="--vcd"
         )
+    if replay is not None:
+        return _replay(g, replay, backend, out, vcd, force)
     folder = Path(out) if out else Path("build") / "sim" / f"{d.name}-{g.mission.name}-{backend}"
     vcd_in = None  # the VCD's place inside the output folder, if it is there
     if vcd is not None:
@@ -369,6 +388,43 @@ def simulate(
     for failure in run.assertion_failures:  # a claim of the design that the run refutes: a result, not a crash
         click.echo(failure.message(), err=True)
     if not s["completed"] or run.assertion_failures:
+        raise SystemExit(3)
+
+
+def _replay(g: Graph, replay: str, backend: str, out: str | None, vcd: str | None, force: bool) -> None:
+    """``simulate --replay``: the samples of a replay file, open loop, on one backend."""
+    import json
+
+    from ._files import write_atomic
+    from .sim.output import trace_csv
+    from .sim.replay import read_replay, replay_summary, run_replay
+    from .sim.verilator import VerilatorError
+
+    try:
+        samples = read_replay(replay, g)
+    except DesignErrors as exc:
+        _fail(exc)
+    folder = Path(out) if out else Path("build") / "sim" / f"{g.design.name}-replay-{backend}"
+    with _output(folder, "simulate", force, reads=(replay,)) as tmp:
+        tmp_vcd = None if vcd is None else tmp / ".ugvhdl-wave.vcd"
+        try:
+            run = run_replay(g, backend, samples, vcd=tmp_vcd)
+        except VerilatorError as exc:
+            raise click.ClickException(f"the Verilog could not be compiled or run: {exc}") from None
+        (tmp / "trace.csv").write_text(trace_csv(run))
+        (tmp / "summary.json").write_text(json.dumps(replay_summary(run, Path(replay).name), indent=2) + "\n")
+        if tmp_vcd is not None:
+            write_atomic(Path(vcd), tmp_vcd.read_bytes())
+            tmp_vcd.unlink()
+    s = replay_summary(run, replay)
+    click.echo(
+        f"replay [{backend}]: {run.samples} sample{'s' if run.samples != 1 else ''} ({run.cycles} cycles) of {replay}; "
+        f"wrote {folder}"
+    )
+    _bit_true_verdict(s, f"the {backend} hardware", "this is a bug in ugvhdl")
+    for failure in run.assertion_failures:
+        click.echo(failure.message(), err=True)
+    if run.assertion_failures:
         raise SystemExit(3)
 
 
@@ -713,6 +769,8 @@ def prove(
     ranges     every output that its block saturates or clamps stays within the bound a static interval
                analysis of the block derives (the steering within its limit), also asserted on the block's
                output register
+    assert     each assertion of the design file ('assert:') holds whenever a sample is done, checked on
+               what the core holds then (prove.json: one row 'assert.NAME' each; none without the section)
     link       the board's frame receiver (its UART cut away: any byte in any cycle) accepts exactly the
                frames whose CRC is right, from any state, and drives the core only from them
 
@@ -725,6 +783,7 @@ def prove(
                          and for a failed one the counterexample VCD and the assertion that failed
     OUT/DESIGN.v         the core, as build writes it (ugvhdl_link.v: the frame receiver, for link)
     OUT/PROPERTY.sv/.sby the generated check, to rerun with sby; OUT/PROPERTY.vcd the counterexample
+    OUT/PROPERTY.replay.csv  a counterexample's inputs per sample, for `simulate DESIGN --replay FILE`
 
     Exits with 0 when every property asked for is proved or bounded, with 3 when one failed or timed out
     (prove.json is written), 1 for a mistake in the design, 2 for one on the command line.
@@ -745,6 +804,8 @@ def prove(
         g = _graph(d, mission, targets=targets, architecture=architecture)
     folder = Path(out) if out else Path("build") / "prove" / d.name
     asked = tuple(dict.fromkeys(properties)) or tuple(PROPERTIES)
+    if "assert" in properties and not g.assertions:
+        raise click.BadParameter(f"{design} has no assertions ('assert:') to prove.", param_hint="--property")
 
     def say(msg: str) -> None:
         click.echo(f"  {msg}", err=True)
@@ -754,9 +815,13 @@ def prove(
             results = run_prove(g, tmp, asked, depth=depth, timeout=timeout, progress=say)
     except (ProveError, ToolFailure) as exc:
         raise click.ClickException(f"prove could not run: {exc}") from None
+    except DesignErrors as exc:  # an assertion that reads what the core's Verilog does not hold
+        _fail(exc)
     click.echo(f"wrote {folder}: prove.json")
     for r in results:
         extra = f", counterexample {folder / r.vcd} ({r.failed_assertion})" if r.vcd else ""
+        if r.trace:
+            extra += f", replay {folder / r.trace}"
         if r.induction_vcd:
             extra += f", induction step {folder / r.induction_vcd} ({r.failed_assertion})"
         if r.bounds:

@@ -64,6 +64,8 @@ class Assertion:
     signals: dict[str, tuple[str, bool, Format]]
     datapath: Datapath
     text: str
+    #: name in the expression -> where its signal is named in the file
+    locs: dict[str, Location]
 
     def __post_init__(self) -> None:
         self._model = FixedModel(self.datapath)
@@ -167,7 +169,7 @@ def build_assertions(graph: Graph) -> list[Assertion]:
             continue
         dp = Datapath(name)
         block.build(dp, {p: dp.input(p, f) for p, f in block.in_formats.items()})
-        out.append(Assertion(name, a.loc, bound, dp, text))
+        out.append(Assertion(name, a.loc, bound, dp, text, {k: c.loc for k, c in a.signals.items()}))
     if errors:
         raise DesignErrors(errors)
     return out

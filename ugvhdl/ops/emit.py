@@ -33,7 +33,7 @@ from ..fixed.hdl import add_or_sub, negate_if
 from .graph import BIT, Datapath, Op
 from .schedule import Schedule, is_addsub, is_bits, negated_arm
 
-__all__ = ["CYCLE_ATTR", "emit"]
+__all__ = ["CYCLE_ATTR", "combinational", "emit"]
 
 #: The wire attribute of a held register: the controller's sample cycle at whose end it loads (cycle 0 is the
 #: ``start`` cycle, see ``rtl.controller``); ``back.synth`` carries it to the timing estimate.
@@ -267,37 +267,6 @@ class _Emitter:
     def apply(self, o: Op, args: list[FixedValue]) -> FixedValue:
         """The expression of ``o`` on the values of its arguments."""
         k = o.kind
-        if k == "add":
-            return args[0] + args[1]
-        if k == "sub":
-            return args[0] - args[1]
-        if k == "mul":
-            return args[0] * args[1]
-        if k == "neg":
-            return -args[0]
-        if k == "shift":
-            return args[0].shift(o.attrs["n"])
-        if k in ("ideal",):
-            return args[0]
-        if k == "vshift":  # a barrel shifter; >> of a signed value shifts arithmetically (floor)
-            return FixedValue(o.fmt, args[0].raw >> args[1].raw)
-        if k == "resize":
-            return args[0].resize(o.fmt, o.attrs["rounding"], o.attrs["overflow"])
-        if k == "compare":
-            b = o.args[1]
-            if o.is_wiring:
-                return _sign_test(args[0], o.attrs["op"])
-            if b.kind == "const" and b.attrs["raw"] == 0 and o.attrs["op"] in ("==", "!="):
-                # Not "x == 0": Verilator lints the "!x" it becomes.
-                nonzero = args[0].raw.any()
-                return FixedValue(BIT, ~nonzero if o.attrs["op"] == "==" else nonzero)
-            return FixedValue(BIT, args[0]._compare(args[1], o.attrs["op"]))
-        if k == "and":
-            return FixedValue(BIT, args[0].raw & args[1].raw)
-        if k == "or":
-            return FixedValue(BIT, args[0].raw | args[1].raw)
-        if k == "not":
-            return FixedValue(BIT, ~args[0].raw)
         if k == "select":
             fused = self._one_chain(o, args)
             return select(args[0].raw, args[1], args[2]) if fused is None else fused
@@ -310,7 +279,7 @@ class _Emitter:
             word = Signal(Fixed(o.fmt), name=o.name)
             self.m.d.comb += word.as_value().eq(Array(Const(v, shape) for v in table)[index.raw])
             return word
-        raise ValueError(f"The hardware has no rule for the op kind '{k}'.")
+        return _apply(o, args)
 
     def _one_chain(self, o: Op, args: list[FixedValue]) -> FixedValue | None:
         """A select of a sum and a difference of the same operands as one adder-subtractor, a select of a
@@ -337,6 +306,62 @@ class _Emitter:
         if arm is not None and all(self.sched.cycle[x.index] == c for x in (o.args[arm], o.args[arm].args[0])):
             return negate_if(args[3 - arm], mode(arm))
         return None
+
+
+def _apply(o: Op, args: list[FixedValue]) -> FixedValue:
+    """The expression of ``o`` on the values of its arguments, but a select's and a ROM's (the emitter's)."""
+    k = o.kind
+    if k == "add":
+        return args[0] + args[1]
+    if k == "sub":
+        return args[0] - args[1]
+    if k == "mul":
+        return args[0] * args[1]
+    if k == "neg":
+        return -args[0]
+    if k == "shift":
+        return args[0].shift(o.attrs["n"])
+    if k in ("ideal",):
+        return args[0]
+    if k == "vshift":  # a barrel shifter; >> of a signed value shifts arithmetically (floor)
+        return FixedValue(o.fmt, args[0].raw >> args[1].raw)
+    if k == "resize":
+        return args[0].resize(o.fmt, o.attrs["rounding"], o.attrs["overflow"])
+    if k == "compare":
+        b = o.args[1]
+        if o.is_wiring:
+            return _sign_test(args[0], o.attrs["op"])
+        if b.kind == "const" and b.attrs["raw"] == 0 and o.attrs["op"] in ("==", "!="):
+            # Not "x == 0": Verilator lints the "!x" it becomes.
+            nonzero = args[0].raw.any()
+            return FixedValue(BIT, ~nonzero if o.attrs["op"] == "==" else nonzero)
+        return FixedValue(BIT, args[0]._compare(args[1], o.attrs["op"]))
+    if k == "and":
+        return FixedValue(BIT, args[0].raw & args[1].raw)
+    if k == "or":
+        return FixedValue(BIT, args[0].raw | args[1].raw)
+    if k == "not":
+        return FixedValue(BIT, ~args[0].raw)
+    raise ValueError(f"The hardware has no rule for the op kind '{k}'.")
+
+
+def combinational(dp: Datapath, ins: Mapping[str, FixedValue]) -> dict[str, FixedValue]:
+    """The outputs of ``dp`` (no state, no loop, no ROM) as logic of ``ins`` without a register: a monitor that
+    a formal check reads in any cycle (a design's assertion, ``ugvhdl.ir.assertions``)."""
+    vals: dict[int, FixedValue] = {}
+    for o in dp.ops:
+        if o.kind == "input":
+            v = ins[o.attrs["port"]]
+        elif o.kind == "const":
+            v = _const(o.fmt, o.attrs["raw"])
+        elif o.kind == "select":
+            v = select(vals[o.args[0].index].raw, vals[o.args[1].index], vals[o.args[2].index])
+        elif o.kind in ("state", "loop", "rom"):
+            raise ValueError(f"a combinational datapath has no '{o.kind}' op ({o.name}).")
+        else:
+            v = _apply(o, [vals[x.index] for x in (o.args[:1] if o.kind == "ideal" else o.args)])
+        vals[o.index] = v
+    return {name: vals[o.index] for name, o in dp.outputs.items()}
 
 
 def emit(
