@@ -3,6 +3,7 @@ faults in that Verilog caught with a counterexample from reset."""
 
 from __future__ import annotations
 
+import csv
 import json
 import re
 from pathlib import Path
@@ -14,6 +15,7 @@ from ugvhdl.back.prove import prove
 from ugvhdl.back.verilog import controller_verilog
 from ugvhdl.cli import cli
 from ugvhdl.ir import build_graph
+from ugvhdl.sim.replay import read_replay
 from ugvhdl.spec import load_design
 
 RC_TRUCK = Path("designs/rc_truck.yaml")
@@ -84,6 +86,10 @@ def test_done_one_cycle_after_start_is_a_counterexample(tmp_path: Path, graph) -
     assert {"start", "done", "since"} <= names
     rows = json.loads((tmp_path / "prove.json").read_text())["properties"]
     assert rows[0]["result"] == "failed" and rows[0]["vcd"] == "handshake.vcd"
+    # from reset: the inputs of the sample it started, as simulate --replay reads them
+    assert rows[0]["trace"] == r.trace == "handshake.replay.csv"
+    samples = read_replay(tmp_path / r.trace, graph)
+    assert len(samples) >= 1 and set(samples[0]) == set(graph.design.inputs)
 
 
 def test_an_output_that_moves_between_samples_fails_hold(tmp_path: Path, graph) -> None:
@@ -170,3 +176,65 @@ def test_usage_errors_exit_2(tmp_path: Path, args: list[str], message: str) -> N
     assert result.exit_code == 2
     assert message in result.output
     assert not (tmp_path / "p").exists()
+
+
+#: The true steering limit as the design states it (30 deg in s32.16: raw 34315), an assertion of the design file.
+_STEERING_ASSERT = """
+assert:
+  steering_limit:
+    expr: abs(s) <= limit
+    signals: {s: steering}
+    params: {limit: {value: 30 deg, format: angle}}
+"""
+
+
+def test_a_limit_one_lsb_too_far_fails_its_assertion_and_the_replay_shows_it(tmp_path: Path) -> None:
+    # the planted fault: the heading controller saturates at 34316 / 2**16, one LSB beyond 30 deg (34315);
+    # parallel: 23 cycles from start to done, so the bounded check from reset reaches the first done
+    text = RC_TRUCK.read_text(encoding="utf-8")
+    assert text.count("    limit: 30 deg\n") == 1
+    fault = tmp_path / "fault.yaml"
+    fault.write_text(text.replace("    limit: 30 deg\n", "    limit: 0.52362060546875\n") + _STEERING_ASSERT)
+    out = tmp_path / "prove"
+    args = ["prove", str(fault), "-o", str(out), "--architecture", "parallel", "--property", "assert"]
+    result = CliRunner().invoke(cli, args)
+    assert result.exit_code == 3, result.output
+    (row,) = json.loads((out / "prove.json").read_text())["properties"]
+    assert (row["name"], row["kind"], row["result"], row["depth"]) == ("assert.steering_limit", "assert", "failed", 26)
+    assert row["failed_assertion"] == "assert_steering_limit"
+    assert row["vcd"] == "assert_steering_limit.vcd" and row["trace"] == "assert_steering_limit.replay.csv"
+    assert {"start", "since", "done", "holds", "heading_reg"} <= _vcd_vars(out / row["vcd"])
+    assert (
+        "always @(*) if (done) assert_steering_limit: assert(holds);" in (out / "assert_steering_limit.sv").read_text()
+    )
+    replay = out / row["trace"]
+    assert replay.read_text().splitlines()[:3] == [
+        "# ugvhdl replay 1",
+        "sample,x,y,heading,velocity",
+        "format,s12.4,s12.4,s32.16,s32.16",
+    ]
+    # played open loop, the bit-true model and the hardware show the value beyond the limit, bit for bit
+    traces = {}
+    for backend in ("fixed", "amaranth"):
+        sim = tmp_path / backend
+        result = CliRunner().invoke(
+            cli, ["simulate", str(fault), "--replay", str(replay), "-b", backend, "-o", str(sim)]
+        )
+        assert result.exit_code == 3, result.output
+        assert re.search(
+            rf"^{re.escape(str(fault))}:\d+:3: assertion failed: 'steering_limit' \(line \d+\) does not hold on sample "
+            r"\d+ \(t = [0-9.]+ s\): s = -?0\.523621\.$",
+            result.stderr,
+            re.MULTILINE,
+        ), result.stderr
+        traces[backend] = list(csv.DictReader((sim / "trace.csv").open()))
+    raw = [c for c in traces["fixed"][0] if c.startswith(("in_", "out_", "state_"))]
+    assert [[r[c] for c in raw] for r in traces["fixed"]] == [[r[c] for c in raw] for r in traces["amaranth"]]
+    assert abs(int(traces["fixed"][-1]["out_steering"])) == 34316
+    # the same assertion on the design as it is: proved
+    good = tmp_path / "good.yaml"
+    good.write_text(text + _STEERING_ASSERT)
+    args = ["prove", str(good), "-o", str(tmp_path / "good"), "--architecture", "parallel", "--property", "assert"]
+    result = CliRunner().invoke(cli, args)
+    assert result.exit_code == 0, result.output
+    assert "  assert.steering_limit: proved (depth 4, " in result.output

@@ -168,8 +168,6 @@ def prove(
             stem, name = prop, prop
             if assertion is not None:
                 stem, name = f"assert_{assertion.name}", f"assert.{assertion.name}"
-                # from reset to the first done, and two cycles on: a failure there is a counterexample
-                steps = max(depth, graph.cycles_to_done + 3)
                 regs = reads[assertion.name]
                 port_names = {n for n, *_ in controller_ports(graph)}
                 exposed = _exposed(control, [r for r in regs.values() if r not in port_names])
@@ -181,6 +179,10 @@ def prove(
                     assertion=(assertion, regs, f"{stem}_monitor"),
                 )  # fmt: skip
                 sby = _sby_file(core, stem, steps, timeout, exposed, port_names, extra=[f"{stem}_monitor.v"])
+                # where the induction does not go through, a bounded check from reset to the first done and two
+                # cycles on (a sample's value shows only at its done): a failure there is a counterexample
+                reach = graph.cycles_to_done + 3
+                bmc = _sby_file(core, stem, reach, timeout, exposed, port_names, [f"{stem}_monitor.v"], "bmc")
             elif prop == "link":
                 link_v, sv, sby, steps = _link_check(graph, depth, timeout)
                 link_v = link_verilog if link_verilog is not None else link_v
@@ -197,6 +199,20 @@ def prove(
             if progress:
                 progress(f"{name}: k-induction and a bounded check of {steps} cycles")
             r = _run(tmp, bin_dir, stem, steps, timeout, folder, PROPERTIES[prop][0])
+            if assertion is not None and r.result == "bounded" and reach > steps:
+                if progress:
+                    progress(f"{name}: the induction did not go through; a bounded check of {reach} cycles")
+                (folder / f"{stem}.bmc.sby").write_text(bmc)
+                (tmp / f"{stem}_bmc.sby").write_text(bmc)
+                deeper = _run(tmp, bin_dir, f"{stem}_bmc", reach, timeout, folder, "assert")
+                seconds = round(r.seconds + deeper.seconds, 1)
+                if deeper.result == "failed" and deeper.vcd is not None:
+                    os.replace(folder / deeper.vcd, folder / f"{stem}.vcd")
+                    r = dataclasses.replace(deeper, vcd=f"{stem}.vcd", seconds=seconds, induction_vcd=r.induction_vcd)
+                elif deeper.result == "proved":  # held for every cycle of the deeper check from reset
+                    r = dataclasses.replace(r, depth=reach, seconds=seconds)
+                else:
+                    r = dataclasses.replace(r, result=deeper.result, seconds=seconds)
             r = dataclasses.replace(r, name=name)
             if prop == "ranges":
                 r = dataclasses.replace(r, bounds=[b.as_json() for b in bounds])
@@ -475,12 +491,19 @@ def _exposed(control: list[str], extra: list[str]) -> list[str]:
 
 
 def _sby_file(
-    core: str, prop: str, depth: int, timeout: float, exposed: list[str], ports: set[str], extra: Sequence[str] = ()
+    core: str,
+    prop: str,
+    depth: int,
+    timeout: float,
+    exposed: list[str],
+    ports: set[str],
+    extra: Sequence[str] = (),
+    mode: str = "prove",
 ) -> str:
     says = PROPERTIES["assert" if prop.startswith("assert_") else prop][1]
     return (
         f"# {prop}: {says}.\n"
-        "[options]\nmode prove\n"
+        f"[options]\nmode {mode}\n"
         f"depth {depth}\ntimeout {max(1, round(timeout))}\n\n"
         "[engines]\nsmtbmc boolector\n\n"
         "[script]\n"
