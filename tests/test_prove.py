@@ -165,7 +165,8 @@ def test_a_failed_property_exits_with_3_and_writes_the_report(tmp_path: Path, mo
     [
         (
             ["--property", "links"],
-            "Invalid value for '--property': 'links' is not one of 'handshake', 'hold', 'ranges', 'assert', 'link'.",
+            "Invalid value for '--property': 'links' is not one of 'handshake', 'hold', 'ranges', 'assert', 'pulses', "
+            "'link'.",
         ),
         (["--depth", "0"], "Invalid value for '--depth': 0 is not in the range 1<=x<=65536."),
         (["--timeout", "0"], "Invalid value for '--timeout': 0.0 is not in the range 0<x<=86400."),
@@ -238,3 +239,29 @@ def test_a_limit_one_lsb_too_far_fails_its_assertion_and_the_replay_shows_it(tmp
     result = CliRunner().invoke(cli, args)
     assert result.exit_code == 0, result.output
     assert "  assert.steering_limit: proved (depth 4, " in result.output
+
+
+AUTOPILOT = Path("examples/rc_truck_autopilot.yaml")
+
+
+def test_the_autopilot_pulses_are_proved_and_a_clamp_one_tick_wide_is_not(tmp_path: Path) -> None:
+    g = build_graph(load_design(AUTOPILOT), None)
+    for folder in ("good", "bad"):
+        (tmp_path / folder).mkdir()
+    (r,) = prove(g, tmp_path / "good", ["pulses"])
+    assert (r.name, r.kind, r.result) == ("pulses", "autopilot", "proved")
+    sv = (tmp_path / "good" / "pulses.sv").read_text()
+    for label in ("steering_command", "steering_pulse", "throttle_command", "throttle_pulse"):
+        assert f"{label}: assert(" in sv
+    assert "cutpoint ugvhdl_autopilot/controller" in (tmp_path / "good" / "pulses.sby").read_text()
+    # the planted fault: MANUAL keeps the receiver's steering pulse within 1000..2001 ticks, one too many
+    text = (tmp_path / "good" / "ugvhdl_autopilot.v").read_text()
+    head, sep, rest = text.partition("module \\ugvhdl_autopilot.steering_select")
+    body, end, tail = rest.partition("endmodule")
+    assert body.count("11'h7d0") == 1 and body.count("12'h7d0") == 1
+    broken = head + sep + body.replace("11'h7d0", "11'h7d1").replace("12'h7d0", "12'h7d1") + end + tail
+    (r,) = prove(g, tmp_path / "bad", ["pulses"], autopilot_verilog=broken)
+    # the receiver's pulse of 2001 ticks takes 2001 ticks of 100 cycles to capture, far beyond the bounded
+    # check from reset: the induction fails on the steering pulse, from a state not shown reachable
+    assert (r.result, r.failed_assertion) == ("bounded", "steering_pulse")
+    assert (tmp_path / "bad" / "pulses.induction.vcd").exists()

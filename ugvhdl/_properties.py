@@ -14,6 +14,10 @@ PROPERTIES: dict[str, tuple[str, str]] = {
     "hold": ("control", "outputs and state change only in a sample's cycles: constant from done to the next start"),
     "ranges": ("range", "every output the design saturates or clamps stays within its static interval bound"),
     "assert": ("assert", "each assertion of the design file ('assert:') holds whenever a sample is done"),
+    "pulses": (
+        "autopilot",
+        "the autopilot top's servo and ESC pulses stay within their configured widths for any controller output",
+    ),
     "link": (
         "link",
         "the frame receiver accepts exactly the frames whose CRC is right, from any state, and "

@@ -771,6 +771,8 @@ def prove(
                output register
     assert     each assertion of the design file ('assert:') holds whenever a sample is done, checked on
                what the core holds then (prove.json: one row 'assert.NAME' each; none without the section)
+    pulses     the autopilot top's servo and ESC pulses (a design with 'vehicle:'): with the core cut away, for
+               any controller output, in any mode, each pulse is within its low..high ticks
     link       the board's frame receiver (its UART cut away: any byte in any cycle) accepts exactly the
                frames whose CRC is right, from any state, and drives the core only from them
 
@@ -806,6 +808,11 @@ def prove(
     asked = tuple(dict.fromkeys(properties)) or tuple(PROPERTIES)
     if "assert" in properties and not g.assertions:
         raise click.BadParameter(f"{design} has no assertions ('assert:') to prove.", param_hint="--property")
+    if "pulses" in properties and d.vehicle is None:
+        raise click.BadParameter(
+            f"{design} has no 'vehicle:' section, so no autopilot top whose pulses could be proved.",
+            param_hint="--property",
+        )
 
     def say(msg: str) -> None:
         click.echo(f"  {msg}", err=True)

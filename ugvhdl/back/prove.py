@@ -132,12 +132,13 @@ def prove(
     progress: Callable[[str], None] | None = None,
     verilog: str | None = None,
     link_verilog: str | None = None,
+    autopilot_verilog: str | None = None,
 ) -> list[PropertyResult]:
     """Check ``properties`` of the core of ``graph`` and write ``folder``: ``DESIGN.v``, per property its
     wrapper (``.sv``), SBY file (``.sby``) and, when it failed, the counterexample (``.vcd``), and
-    ``prove.json``. ``verilog`` replaces the core's Verilog and ``link_verilog`` the frame receiver's (a
-    planted fault in a test); the reference run that predicts the control registers is always the design's
-    own."""
+    ``prove.json``. ``verilog`` replaces the core's Verilog, ``link_verilog`` the frame receiver's and
+    ``autopilot_verilog`` the autopilot top's (a planted fault in a test); the reference run that predicts the
+    control registers is always the design's own."""
     text, names, top, _ = controller_signal_names(graph)
     core_v = verilog if verilog is not None else text
     core = graph.design.name
@@ -159,7 +160,8 @@ def prove(
         reads = assertion_registers(graph, set(by_name)) if "assert" in properties else {}
         for a in graph.assertions if "assert" in properties else []:
             held_widths.update({r: len(by_name[r]) for r in reads[a.name].values() if r in by_name})
-        runs = [(p, None) for p in properties if p != "assert"]
+        # pulses: only a design with 'vehicle:' has an autopilot top
+        runs = [(p, None) for p in properties if p != "assert" and (p != "pulses" or graph.design.vehicle is not None)]
         if "assert" in properties:  # in the order of PROPERTIES: before link
             at = next((i for i, (p, _) in enumerate(runs) if p == "link"), len(runs))
             runs[at:at] = [("assert", a) for a in graph.assertions]
@@ -183,6 +185,11 @@ def prove(
                 # cycles on (a sample's value shows only at its done): a failure there is a counterexample
                 reach = graph.cycles_to_done + 3
                 bmc = _sby_file(core, stem, reach, timeout, exposed, port_names, [f"{stem}_monitor.v"], "bmc")
+            elif prop == "pulses":
+                pulse_v, sv, sby = _pulses_check(graph, depth, timeout)
+                pulse_v = autopilot_verilog if autopilot_verilog is not None else pulse_v
+                (folder / "ugvhdl_autopilot.v").write_text(pulse_v)
+                (tmp / "ugvhdl_autopilot.v").write_text(pulse_v)
             elif prop == "link":
                 link_v, sv, sby, steps = _link_check(graph, depth, timeout)
                 link_v = link_verilog if link_verilog is not None else link_v
@@ -216,7 +223,7 @@ def prove(
             r = dataclasses.replace(r, name=name)
             if prop == "ranges":
                 r = dataclasses.replace(r, bounds=[b.as_json() for b in bounds])
-            if r.result == "failed" and r.vcd is not None and prop != "link":
+            if r.result == "failed" and r.vcd is not None and prop not in ("link", "pulses"):  # not the core's inputs
                 trace = f"{stem}.replay.csv"
                 if write_trace(graph, folder / r.vcd, folder / trace):
                     r = dataclasses.replace(r, trace=trace)
@@ -563,6 +570,55 @@ def _run(tmp: Path, bin_dir: Path, prop: str, depth: int, timeout: float, folder
         return PropertyResult(prop, kind, "failed", depth, seconds, vcd=vcd, failed_assertion=failed and failed[1])
     tail = "\n".join(log.strip().splitlines()[-15:])
     raise ProveError(f"SBY could not check {prop} ({status}):\n{tail}")
+
+
+def _pulses_check(graph: Graph, depth: int, timeout: float) -> tuple[str, str, str]:
+    """The autopilot top (``rtl/autopilot``, for the design's ``vehicle:``) as Verilog, the wrapper and the SBY
+    file of ``pulses``: with the controller core cut away (``cutpoint``: its outputs and ``done`` free in every
+    cycle, so for any controller output), the width each pulse generator latches for a period, and the mapper's
+    result it takes in AUTO, stay within the output's ``low``..``high`` ticks in every state. A generator's pin is
+    high for exactly its latched width of each period, so that is the pulse's width; its mode (MANUAL, AUTO,
+    HOLD), the receiver's pulses and the sensor link are free too. 1-inductive: each register is loaded only
+    from a clamp or the centre."""
+    from amaranth.back import verilog
+    from amaranth.hdl import Shape
+    from amaranth.lib.wiring import In
+
+    from ..rtl.autopilot.top import AutopilotCore
+
+    try:
+        top = AutopilotCore(graph, clk_hz=graph.clock_hz)
+    except ValueError as exc:
+        raise ProveError(f"the autopilot top cannot be built for this design: {exc}") from None
+    text = verilog.convert(top, name="ugvhdl_autopilot", emit_src=False)
+    v = top.vehicle
+    ports = [(name, Shape.cast(m.shape).width, m.flow == In) for name, m in top.signature.members.items()]
+    decl = ", ".join(["input clk", "input rst"] + [f"input {_vec(w, False)}{n}" for n, w, i in ports if i])
+    lines = [f"// pulses: {PROPERTIES['pulses'][1]}.", f"module ugvhdl_prove({decl});"]
+    lines += [f"  wire {_vec(w, False)}{n};" for n, w, i in ports if not i]
+    regs = []
+    for role in ("steering", "throttle"):
+        out = getattr(v, role)
+        w = out.high.bit_length()
+        for reg, label in ((f"{role}_map.ticks", f"{role}_command"), (f"{role}_pwm.latched", f"{role}_pulse")):
+            regs.append((reg, f"p{len(regs)}", w, label, out.low, out.high))
+    lines += [f"  wire {_vec(w, False)}{wire};" for _, wire, w, *_ in regs]
+    conns = [".clk(clk)", ".rst(rst)"] + [f".{n}({n})" for n, *_ in ports] + [f".{_ident(r)}({w})" for r, w, *_ in regs]
+    lines.append(f"  ugvhdl_autopilot autopilot({', '.join(conns)});")
+    lines += [f"  always @(*) {label}: assert({wire} >= {lo} && {wire} <= {hi});" for _, wire, _, label, lo, hi in regs]
+    lines.append("endmodule")
+    sby = (
+        f"# pulses: {PROPERTIES['pulses'][1]}.\n"
+        f"[options]\nmode prove\ndepth {depth}\ntimeout {max(1, round(timeout))}\n\n"
+        "[engines]\nsmtbmc boolector\n\n"
+        "[script]\nread_verilog ugvhdl_autopilot.v\nhierarchy -top ugvhdl_autopilot\nproc\n"
+        "# the controller core cut away: its outputs are free\n"
+        "cutpoint ugvhdl_autopilot/controller\nflatten\n"
+        f"expose {' '.join(f'w:{r}' for r, *_ in regs)}\n"
+        "read_verilog -formal pulses.sv\nhierarchy -top ugvhdl_prove\nproc -norom\nprep -flatten -top ugvhdl_prove\n\n"
+        "[files]\nugvhdl_autopilot.v\npulses.sv\n"
+    )
+    return text, "\n".join(lines) + "\n", sby
 
 
 def _link_check(graph: Graph, depth: int, timeout: float) -> tuple[str, str, str, int]:
