@@ -13,7 +13,7 @@ import signal
 import sys
 from collections.abc import Iterator
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import click
 from click.core import ParameterSource
@@ -326,8 +326,12 @@ def simulate(
     is reported at its line with its sample. Exits with 3 when the mission is not completed or an assertion
     failed, 1 for a mistake in the design or the replay file.
     """
+    import json
+
     from ._files import MANIFEST, OutputError, check_file_target, write_atomic
     from .sim import get_backend, run_mission, write_run
+    from .sim.output import trace_csv
+    from .sim.replay import replay_summary, run_replay
     from .sim.verilator import VerilatorError
 
     d = _load(design)
@@ -336,9 +340,9 @@ def simulate(
         raise click.BadParameter(
             f"the '{backend}' backend simulates no clock cycles; use amaranth.", param_hint="--vcd"
         )
-    if replay is not None:
-        return _replay(g, replay, backend, out, vcd, force)
-    folder = Path(out) if out else Path("build") / "sim" / f"{d.name}-{g.mission.name}-{backend}"
+    samples = _replay_samples(g, replay) if replay is not None else None
+    name = g.mission.name if replay is None else "replay"
+    folder = Path(out) if out else Path("build") / "sim" / f"{d.name}-{name}-{backend}"
     vcd_in = None  # the VCD's place inside the output folder, if it is there
     if vcd is not None:
         real_vcd, real_folder = Path(os.path.realpath(vcd)), Path(os.path.realpath(folder))
@@ -356,15 +360,22 @@ def simulate(
             except OutputError as exc:
                 raise click.BadParameter(str(exc), param_hint="--vcd") from None
     progress = _Progress(f"{g.mission.name} [{backend}]")
-    with _output(folder, "simulate", force) as tmp:
+    with _output(folder, "simulate", force, reads=(replay,)) as tmp:
         tmp_vcd = None if vcd is None else tmp / ".ugvhdl-wave.vcd"  # moved into place after the run's files
         try:
-            run = run_mission(g, backend, time_limit=time_limit, vcd=tmp_vcd, progress=progress)
+            if samples is None:
+                run = run_mission(g, backend, time_limit=time_limit, vcd=tmp_vcd, progress=progress)
+            else:
+                run = run_replay(g, backend, samples, vcd=tmp_vcd)
         except VerilatorError as exc:
             raise click.ClickException(f"the Verilog could not be compiled or run: {exc}") from None
         finally:
             progress.close()
-        write_run(run, tmp, plots=not no_plots)
+        if samples is None:
+            write_run(run, tmp, plots=not no_plots)
+        else:
+            (tmp / "trace.csv").write_text(trace_csv(run))
+            (tmp / "summary.json").write_text(json.dumps(replay_summary(run, Path(replay).name), indent=2) + "\n")
         if tmp_vcd is not None and vcd_in is None:
             write_atomic(Path(vcd), tmp_vcd.read_bytes())
             tmp_vcd.unlink()
@@ -375,6 +386,8 @@ def simulate(
                 )
             (tmp / vcd_in).parent.mkdir(parents=True, exist_ok=True)
             os.replace(tmp_vcd, tmp / vcd_in)
+    if replay is not None:
+        return _replay_verdict(run, replay, backend, folder)
     s = run.summary()
     status = "completed" if s["completed"] else "NOT completed"
     if s["diverged_at_s"] is not None:
@@ -391,37 +404,26 @@ def simulate(
         raise SystemExit(3)
 
 
-def _replay(g: Graph, replay: str, backend: str, out: str | None, vcd: str | None, force: bool) -> None:
-    """``simulate --replay``: the samples of a replay file, open loop, on one backend."""
-    import json
-
-    from ._files import write_atomic
-    from .sim.output import trace_csv
-    from .sim.replay import read_replay, replay_summary, run_replay
-    from .sim.verilator import VerilatorError
+def _replay_samples(g: Graph, replay: str) -> list[dict[str, int]]:
+    """The samples of ``simulate --replay FILE``, or every mistake of the file (exit 1)."""
+    from .sim.replay import read_replay
 
     try:
-        samples = read_replay(replay, g)
+        return read_replay(replay, g)
     except DesignErrors as exc:
         _fail(exc)
-    folder = Path(out) if out else Path("build") / "sim" / f"{g.design.name}-replay-{backend}"
-    with _output(folder, "simulate", force, reads=(replay,)) as tmp:
-        tmp_vcd = None if vcd is None else tmp / ".ugvhdl-wave.vcd"
-        try:
-            run = run_replay(g, backend, samples, vcd=tmp_vcd)
-        except VerilatorError as exc:
-            raise click.ClickException(f"the Verilog could not be compiled or run: {exc}") from None
-        (tmp / "trace.csv").write_text(trace_csv(run))
-        (tmp / "summary.json").write_text(json.dumps(replay_summary(run, Path(replay).name), indent=2) + "\n")
-        if tmp_vcd is not None:
-            write_atomic(Path(vcd), tmp_vcd.read_bytes())
-            tmp_vcd.unlink()
-    s = replay_summary(run, replay)
+        raise  # not reached: _fail exits
+
+
+def _replay_verdict(run: Any, replay: str, backend: str, folder: Path) -> None:
+    """What a replay showed: the hardware against the model, the assertions that failed (exit 3)."""
+    from .sim.replay import replay_summary
+
+    n = run.samples
     click.echo(
-        f"replay [{backend}]: {run.samples} sample{'s' if run.samples != 1 else ''} ({run.cycles} cycles) of {replay}; "
-        f"wrote {folder}"
+        f"replay [{backend}]: {n} sample{'s' if n != 1 else ''} ({run.cycles} cycles) of {replay}; wrote {folder}"
     )
-    _bit_true_verdict(s, f"the {backend} hardware", "this is a bug in ugvhdl")
+    _bit_true_verdict(replay_summary(run, replay), f"the {backend} hardware", "this is a bug in ugvhdl")
     for failure in run.assertion_failures:
         click.echo(failure.message(), err=True)
     if run.assertion_failures:
