@@ -166,7 +166,7 @@ def test_a_failed_property_exits_with_3_and_writes_the_report(tmp_path: Path, mo
         (
             ["--property", "links"],
             "Invalid value for '--property': 'links' is not one of 'handshake', 'hold', 'ranges', 'assert', 'pulses', "
-            "'link'.",
+            "'failsafe', 'link'.",
         ),
         (["--depth", "0"], "Invalid value for '--depth': 0 is not in the range 1<=x<=65536."),
         (["--timeout", "0"], "Invalid value for '--timeout': 0.0 is not in the range 0<x<=86400."),
@@ -244,12 +244,19 @@ def test_a_limit_one_lsb_too_far_fails_its_assertion_and_the_replay_shows_it(tmp
 AUTOPILOT = Path("examples/rc_truck_autopilot.yaml")
 
 
-def test_the_autopilot_pulses_are_proved_and_a_clamp_one_tick_wide_is_not(tmp_path: Path) -> None:
+def test_the_autopilot_pulses_and_failsafe_are_proved_and_planted_faults_are_not(tmp_path: Path) -> None:
     g = build_graph(load_design(AUTOPILOT), None)
-    for folder in ("good", "bad"):
+    for folder in ("good", "bad", "blind"):
         (tmp_path / folder).mkdir()
-    (r,) = prove(g, tmp_path / "good", ["pulses"])
-    assert (r.name, r.kind, r.result) == ("pulses", "autopilot", "proved")
+    pulses, failsafe = prove(g, tmp_path / "good", ["pulses", "failsafe"])
+    assert (pulses.name, pulses.kind, pulses.result) == ("pulses", "autopilot", "proved")
+    assert (failsafe.name, failsafe.kind, failsafe.result) == ("failsafe", "autopilot", "proved")
+    lost = g.design.vehicle.receiver.lost_after
+    assert (
+        "always @(*) if (was_lost) hold_when_lost: assert(mode == 2);"
+        in (tmp_path / "good" / "failsafe.sv").read_text()
+    )
+    assert f"since0 != {lost}) since0 <= since0 + 1;" in (tmp_path / "good" / "failsafe.sv").read_text()
     sv = (tmp_path / "good" / "pulses.sv").read_text()
     for label in ("steering_command", "steering_pulse", "throttle_command", "throttle_pulse"):
         assert f"{label}: assert(" in sv
@@ -265,3 +272,8 @@ def test_the_autopilot_pulses_are_proved_and_a_clamp_one_tick_wide_is_not(tmp_pa
     # check from reset: the induction fails on the steering pulse, from a state not shown reachable
     assert (r.result, r.failed_assertion) == ("bounded", "steering_pulse")
     assert (tmp_path / "bad" / "pulses.induction.vcd").exists()
+    # a capture that never reports its channel lost: from reset, the receiver is silent and the mode leaves HOLD
+    silent = f"assign lost = silence == 17'h{lost:x};"
+    assert text.count(silent) == 3
+    (r,) = prove(g, tmp_path / "blind", ["failsafe"], autopilot_verilog=text.replace(silent, "assign lost = 1'h0;"))
+    assert (r.result, r.failed_assertion, r.vcd, r.trace) == ("failed", "hold_when_lost", "failsafe.vcd", None)

@@ -18,6 +18,10 @@ PROPERTIES: dict[str, tuple[str, str]] = {
         "autopilot",
         "the autopilot top's servo and ESC pulses stay within their configured widths for any controller output",
     ),
+    "failsafe": (
+        "autopilot",
+        "the autopilot top holds (HOLD) the cycle after its receiver has been lost for the configured time",
+    ),
     "link": (
         "link",
         "the frame receiver accepts exactly the frames whose CRC is right, from any state, and "

@@ -775,6 +775,8 @@ def prove(
                what the core holds then (prove.json: one row 'assert.NAME' each; none without the section)
     pulses     the autopilot top's servo and ESC pulses (a design with 'vehicle:'): with the core cut away, for
                any controller output, in any mode, each pulse is within its low..high ticks
+    failsafe   the autopilot top is in HOLD the cycle after a receiver channel has had no valid pulse for
+               its lost_after ticks
     link       the board's frame receiver (its UART cut away: any byte in any cycle) accepts exactly the
                frames whose CRC is right, from any state, and drives the core only from them
 
@@ -810,9 +812,9 @@ def prove(
     asked = tuple(dict.fromkeys(properties)) or tuple(PROPERTIES)
     if "assert" in properties and not g.assertions:
         raise click.BadParameter(f"{design} has no assertions ('assert:') to prove.", param_hint="--property")
-    if "pulses" in properties and d.vehicle is None:
+    if any(PROPERTIES[p][0] == "autopilot" for p in properties) and d.vehicle is None:
         raise click.BadParameter(
-            f"{design} has no 'vehicle:' section, so no autopilot top whose pulses could be proved.",
+            f"{design} has no 'vehicle:' section, so no autopilot top to prove pulses or failsafe of.",
             param_hint="--property",
         )
 

@@ -160,8 +160,9 @@ def prove(
         reads = assertion_registers(graph, set(by_name)) if "assert" in properties else {}
         for a in graph.assertions if "assert" in properties else []:
             held_widths.update({r: len(by_name[r]) for r in reads[a.name].values() if r in by_name})
-        # pulses: only a design with 'vehicle:' has an autopilot top
-        runs = [(p, None) for p in properties if p != "assert" and (p != "pulses" or graph.design.vehicle is not None)]
+        # pulses, failsafe: only a design with 'vehicle:' has an autopilot top
+        autopilot = graph.design.vehicle is not None
+        runs = [(p, None) for p in properties if p != "assert" and (PROPERTIES[p][0] != "autopilot" or autopilot)]
         if "assert" in properties:  # in the order of PROPERTIES: before link
             at = next((i for i, (p, _) in enumerate(runs) if p == "link"), len(runs))
             runs[at:at] = [("assert", a) for a in graph.assertions]
@@ -185,8 +186,8 @@ def prove(
                 # cycles on (a sample's value shows only at its done): a failure there is a counterexample
                 reach = graph.cycles_to_done + 3
                 bmc = _sby_file(core, stem, reach, timeout, exposed, port_names, [f"{stem}_monitor.v"], "bmc")
-            elif prop == "pulses":
-                pulse_v, sv, sby = _pulses_check(graph, depth, timeout)
+            elif prop in ("pulses", "failsafe"):
+                pulse_v, sv, sby = _autopilot_check(graph, prop, depth, timeout)
                 pulse_v = autopilot_verilog if autopilot_verilog is not None else pulse_v
                 (folder / "ugvhdl_autopilot.v").write_text(pulse_v)
                 (tmp / "ugvhdl_autopilot.v").write_text(pulse_v)
@@ -223,7 +224,7 @@ def prove(
             r = dataclasses.replace(r, name=name)
             if prop == "ranges":
                 r = dataclasses.replace(r, bounds=[b.as_json() for b in bounds])
-            if r.result == "failed" and r.vcd is not None and prop not in ("link", "pulses"):  # not the core's inputs
+            if r.result == "failed" and r.vcd is not None and PROPERTIES[prop][0] not in ("link", "autopilot"):
                 trace = f"{stem}.replay.csv"
                 if write_trace(graph, folder / r.vcd, folder / trace):
                     r = dataclasses.replace(r, trace=trace)
@@ -572,19 +573,25 @@ def _run(tmp: Path, bin_dir: Path, prop: str, depth: int, timeout: float, folder
     raise ProveError(f"SBY could not check {prop} ({status}):\n{tail}")
 
 
-def _pulses_check(graph: Graph, depth: int, timeout: float) -> tuple[str, str, str]:
-    """The autopilot top (``rtl/autopilot``, for the design's ``vehicle:``) as Verilog, the wrapper and the SBY
-    file of ``pulses``: with the controller core cut away (``cutpoint``: its outputs and ``done`` free in every
-    cycle, so for any controller output), the width each pulse generator latches for a period, and the mapper's
-    result it takes in AUTO, stay within the output's ``low``..``high`` ticks in every state. A generator's pin is
-    high for exactly its latched width of each period, so that is the pulse's width; its mode (MANUAL, AUTO,
-    HOLD), the receiver's pulses and the sensor link are free too. 1-inductive: each register is loaded only
-    from a clamp or the centre."""
+def _autopilot_check(graph: Graph, prop: str, depth: int, timeout: float) -> tuple[str, str, str]:
+    """The autopilot top (``rtl/autopilot``, for the design's ``vehicle:``) as Verilog, and the wrapper and SBY
+    file of ``pulses`` or ``failsafe``, with the controller core cut away (``cutpoint``: its outputs and ``done``
+    free in every cycle, so for any controller output); the receiver's pins and the sensor link are free inputs.
+
+    ``pulses``: the width each pulse generator latches for a period (its pin is high for exactly that many ticks
+    of the period), and the mapper's command it takes in AUTO, stay within the output's ``low``..``high`` ticks
+    in every state, in any mode; 1-inductive, each register being loaded only from a clamp or the centre.
+
+    ``failsafe``: a monitor counts, per receiver channel (steering, throttle, mode), the ticks since its last
+    valid pulse, saturating at ``lost_after`` (where it starts: lost from power-on); the cycle after any channel
+    reaches it, the mode is HOLD. So HOLD follows a lost receiver within ``lost_after`` ticks and one cycle. A
+    sync assertion (the monitor's count equals the capture's) makes it 1-inductive."""
     from amaranth.back import verilog
     from amaranth.hdl import Shape
     from amaranth.lib.wiring import In
 
     from ..rtl.autopilot.top import AutopilotCore
+    from ..vehicle.model import HOLD
 
     try:
         top = AutopilotCore(graph, clk_hz=graph.clock_hz)
@@ -594,29 +601,57 @@ def _pulses_check(graph: Graph, depth: int, timeout: float) -> tuple[str, str, s
     v = top.vehicle
     ports = [(name, Shape.cast(m.shape).width, m.flow == In) for name, m in top.signature.members.items()]
     decl = ", ".join(["input clk", "input rst"] + [f"input {_vec(w, False)}{n}" for n, w, i in ports if i])
-    lines = [f"// pulses: {PROPERTIES['pulses'][1]}.", f"module ugvhdl_prove({decl});"]
+    lines = [f"// {prop}: {PROPERTIES[prop][1]}.", f"module ugvhdl_prove({decl});"]
     lines += [f"  wire {_vec(w, False)}{n};" for n, w, i in ports if not i]
-    regs = []
-    for role in ("steering", "throttle"):
-        out = getattr(v, role)
-        w = out.high.bit_length()
-        for reg, label in ((f"{role}_map.ticks", f"{role}_command"), (f"{role}_pwm.latched", f"{role}_pulse")):
-            regs.append((reg, f"p{len(regs)}", w, label, out.low, out.high))
-    lines += [f"  wire {_vec(w, False)}{wire};" for _, wire, w, *_ in regs]
-    conns = [".clk(clk)", ".rst(rst)"] + [f".{n}({n})" for n, *_ in ports] + [f".{_ident(r)}({w})" for r, w, *_ in regs]
+    regs: list[tuple[str, str, int]] = []  # the top's signal, the wrapper's wire, its width
+    checks: list[str] = []
+    if prop == "pulses":
+        for role in ("steering", "throttle"):
+            out = getattr(v, role)
+            w = out.high.bit_length()
+            for reg, label in ((f"{role}_map.ticks", f"{role}_command"), (f"{role}_pwm.latched", f"{role}_pulse")):
+                wire = f"p{len(regs)}"
+                regs.append((reg, wire, w))
+                checks.append(f"  always @(*) {label}: assert({wire} >= {out.low} && {wire} <= {out.high});")
+    else:
+        # the mode logic's instance: Amaranth may have given it a suffix ('mode$102') beside a signal 'mode'
+        found = re.search(r"^  \\ugvhdl_autopilot\.(mode(?:\$\d+)?) ", text, re.MULTILINE)
+        if found is None:
+            raise ProveError("the autopilot top's Verilog has no mode logic to check.")
+        lost = v.receiver.lost_after
+        w = lost.bit_length()
+        regs.append((f"{found[1]}.mode", "mode", 2))
+        lost_any = []
+        for k, role in enumerate(("steering", "throttle", "mode")):
+            regs += [(f"rc_{role}.valid", f"valid{k}", 1), (f"rc_{role}.tick", f"tick{k}", 1)]
+            regs.append((f"rc_{role}.silence", f"silence{k}", w))
+            checks += [
+                f"  // ticks since the last valid {role} pulse, saturating at lost_after ({lost}): lost from power-on",
+                f"  reg [{w - 1}:0] since{k} = {lost};",
+                f"  always @(posedge clk) if (rst) since{k} <= {lost}; else if (valid{k}) since{k} <= 0;",
+                f"    else if (tick{k} && since{k} != {lost}) since{k} <= since{k} + 1;",
+                f"  always @(*) sync_{role}: assert(since{k} == silence{k});",
+            ]
+            lost_any.append(f"since{k} == {lost}")
+        checks += [
+            "  reg was_lost = 1;  // the receiver was lost in the cycle before",
+            f"  always @(posedge clk) was_lost <= {' || '.join(lost_any)};",
+            f"  always @(*) if (was_lost) hold_when_lost: assert(mode == {HOLD});",
+        ]
+    lines += [f"  wire {_vec(w, False)}{wire};" for _, wire, w in regs]
+    conns = [".clk(clk)", ".rst(rst)"] + [f".{n}({n})" for n, *_ in ports] + [f".{_ident(r)}({w})" for r, w, _ in regs]
     lines.append(f"  ugvhdl_autopilot autopilot({', '.join(conns)});")
-    lines += [f"  always @(*) {label}: assert({wire} >= {lo} && {wire} <= {hi});" for _, wire, _, label, lo, hi in regs]
-    lines.append("endmodule")
+    lines += [*checks, "endmodule"]
     sby = (
-        f"# pulses: {PROPERTIES['pulses'][1]}.\n"
+        f"# {prop}: {PROPERTIES[prop][1]}.\n"
         f"[options]\nmode prove\ndepth {depth}\ntimeout {max(1, round(timeout))}\n\n"
         "[engines]\nsmtbmc boolector\n\n"
         "[script]\nread_verilog ugvhdl_autopilot.v\nhierarchy -top ugvhdl_autopilot\nproc\n"
         "# the controller core cut away: its outputs are free\n"
         "cutpoint ugvhdl_autopilot/controller\nflatten\n"
         f"expose {' '.join(f'w:{r}' for r, *_ in regs)}\n"
-        "read_verilog -formal pulses.sv\nhierarchy -top ugvhdl_prove\nproc -norom\nprep -flatten -top ugvhdl_prove\n\n"
-        "[files]\nugvhdl_autopilot.v\npulses.sv\n"
+        f"read_verilog -formal {prop}.sv\nhierarchy -top ugvhdl_prove\nproc -norom\nprep -flatten -top ugvhdl_prove\n\n"
+        f"[files]\nugvhdl_autopilot.v\n{prop}.sv\n"
     )
     return text, "\n".join(lines) + "\n", sby
 
