@@ -15,7 +15,10 @@ checked like the property (from reset, and inductively), and with it both contro
 nothing about the datapath enters, which is why its registers and their 32-bit products stay free (any value)
 in the induction. ``ranges`` asserts the bounds of ``ugvhdl.ops.intervals`` on the outputs and their blocks'
 output registers; ``link`` checks the boards' frame receiver against a monitor of the frame format
-(:func:`_link_check`). docs/prove.md has the whole story and the figures.
+(:func:`_link_check`); ``assert.NAME`` the design file's assertions at every ``done`` (their datapath as a
+monitor, :func:`_assert_monitor`), ``pulses`` and ``failsafe`` the autopilot top with the core cut away
+(:func:`_autopilot_check`). A counterexample from reset of a core property also becomes a replay file
+(:func:`write_trace`, ``ugvhdl.sim.replay``). docs/prove.md has the whole story and the figures.
 """
 
 from __future__ import annotations
@@ -41,7 +44,17 @@ from ..ir import Graph
 from . import _yowasp
 from .verilog import controller_ports, controller_signal_names
 
-__all__ = ["DEFAULT_DEPTH", "PROPERTIES", "Bound", "PropertyResult", "ProveError", "prove", "range_bounds"]
+__all__ = [
+    "DEFAULT_DEPTH",
+    "PROPERTIES",
+    "Bound",
+    "PropertyResult",
+    "ProveError",
+    "assertion_registers",
+    "prove",
+    "range_bounds",
+    "write_trace",
+]
 
 #: Idle cycles the simulated reference run leaves between its samples.
 _GAP = 2
