@@ -341,7 +341,7 @@ class BoardLevel:
             drive = [self._ticks(w) for n in ("servo", "esc") for t, w in self.pulses[n] if s + F <= t < s + 2 * F]
             if len(drive) != 2:
                 raise RuntimeError(f"Not one servo and one ESC pulse at the pins in frame 1 of sample period {j}.")
-            rec.drive = servo, esc = drive
+            servo, esc = rec.drive = tuple(drive)
             v = self.vehicle
             held = {
                 "steering": np.array([pulse_value(servo, v.steering)]),
