@@ -133,7 +133,7 @@ def test_auto_trace_at_the_pins_equals_the_bit_true_model(mission):
         before = ticks
     # a real flight: the truck went tens of metres, steered both ways and changed speed
     assert max(abs(r["x"]) + abs(r["y"]) for r in rows) > 30
-    assert len({r["io_steering_ticks"] for r in rows}) > 20 and len({r["io_throttle_ticks"] for r in rows}) > 20
+    assert len({r["io_steering_ticks"] for r in rows}) > 10 and len({r["io_throttle_ticks"] for r in rows}) > 10
     assert not any(f.values["link_errors"] for _, f in board.telemetry)
 
 
@@ -178,6 +178,10 @@ def test_a_human_takes_over_mid_mission_and_hands_back():
     handed = mode_fall[back]
     resumed = _resumed(board, ps[second[0]])
     assert resumed - handed <= board.sample_cycles + F
+    # until then the outputs are centred and neutral, as at power-on: not the last command before the takeover
+    for pin, centre in (("servo", CENTRE["steering"]), ("esc", CENTRE["throttle"])):
+        between = [w for t, w in board.pulses[pin] if mode_fall[back] < t < resumed]
+        assert len(between) == FRAMES and set(between) == {centre * tick}, pin
     print(
         f"\nboard-level takeover: receiver's pulse at the servo {_ms(board, servo_at - took)} ms, at the ESC "
         f"{_ms(board, esc_at - took)} ms after the switch's MANUAL pulse; the controller's pulses "

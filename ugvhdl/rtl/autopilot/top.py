@@ -317,8 +317,10 @@ class AutopilotCore(wiring.Component):
             mapper = PulseMapper(pulse_map(out, fmt), fmt.width)
             select = PulseSelect(out, rx.pulse_max)
             gen = PulseGenerator(out.period, out.high.bit_length(), init=out.centre)
+            # re-entering AUTO centres the map's result until the first sample, as at power-on (not the command
+            # of before the takeover)
             m.submodules[f"{role}_map"], m.submodules[f"{role}_select"], m.submodules[f"{role}_pwm"] = (
-                mapper,
+                ResetInserter({"sync": reenter})(mapper),
                 select,
                 gen,
             )
