@@ -7,8 +7,8 @@ change of the output pins), never one call per cycle. Per sample period (strobe 
 sample timer's; P the sample period in cycles):
 
 * **receiver**: ``receiver(f)`` gives the widths in ticks (``steering``, ``throttle``, ``mode``) of receiver frame
-  ``f`` (one every ``steering.period``), or None for silence; channel pulses follow each other as a receiver sends
-  them, each rising on a tick of the core's tick counter (so a width of w ticks reads as w);
+  ``f`` (one every ``steering.period``), or None for silence; the channels' pulses follow each other 2.5 ms apart
+  as a receiver sends them, each a whole number of ticks long (which the capture reads exactly at any phase);
 * **truck**: the truck model (:mod:`ugvhdl.plant`) is stepped once a period, with what a servo and an ESC make of
   the pulses of the period's second PWM frame (the first one after the sample's outputs; the period's first frame
   still carries the previous sample's), as ``simulate`` holds a sample's outputs (zero-order hold);
@@ -254,8 +254,8 @@ class BoardLevel:
             self._rise[name] = None
 
     def receiver_frame(self, start: int, widths: dict[str, int] | None) -> None:
-        """One frame of the receiver from cycle ``start`` (a tick of the core): each channel's pulse in turn,
-        ``widths`` in ticks by role, 2.5 ms apart (None: silence)."""
+        """One frame of the receiver from cycle ``start``: each channel's pulse in turn, ``widths`` in ticks by
+        role, 2.5 ms apart (None: silence)."""
         if widths is None:
             return
         rx, tick = self.vehicle.receiver, self.cycles_per_tick
@@ -327,7 +327,7 @@ class BoardLevel:
         the link within :meth:`free_line`: the hook for uploads at run time)."""
         P, F = self.sample_cycles, self.frame_cycles
         per = P // F
-        phase = 2 * self.cycles_per_tick  # the receiver's frames start just after the PWM's, on a tick
+        phase = 2 * self.cycles_per_tick  # the receiver's frames start just after the PWM's
         for _ in range(periods):
             j = len(self.periods)
             s = j * P
