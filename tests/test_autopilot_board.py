@@ -14,6 +14,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from ugvhdl.link.frame import FrameCodec
 from ugvhdl.sim.backends import FixedBackend
 from ugvhdl.sim.board_level import FRAME_GUARD, BoardLevel, Period
 from ugvhdl.sim.loop import run_mission
@@ -269,3 +270,27 @@ def test_the_companions_frames_stop_then_resume():
         f"{_ms(board, esc_at - last_frame)} ms after the last good frame (bound {_ms(board, bound)} ms); "
         f"after MANUAL and back to AUTO the controller's pulses {_ms(board, resumed - handed)} ms after the AUTO pulse"
     )
+
+
+@pytest.mark.slow(minutes=1)
+def test_a_damaged_frame_sent_through_the_hook_is_counted_and_the_sample_keeps_the_good_one():
+    # the hook a scenario of its own (a mission upload) drives the link through: any bytes, within free_line
+    board = BoardLevel(DESIGN, "star")
+    codec = FrameCodec(board.core.rx_fields)
+    sent = []
+
+    def damage(b, j):
+        if j == 4:
+            start, end = b.free_line(j)
+            data = bytearray(codec.encode(99, {**{f.name: 0 for f in codec.fields}, "flags": 1}))  # a restart
+            data[-1] ^= 0x10  # its CRC broken: dropped, so no restart either
+            sent.append((b.send_bytes(end, bytes(data)), start))
+
+    board.fly(8, _pilot((0, MANUAL, *CENTRE.values()), (AUTO_FROM, AUTO, *CENTRE.values())), on_period=damage)
+    ((at, start),) = sent
+    assert at >= start
+    ps = board.periods
+    errors = [_auto(p)["link_errors"] for p in ps[FIRST:]]
+    assert errors == [0, 0, 0, 1, 1, 1]  # counted from the sample after it
+    assert [_auto(p)["samples"] for p in ps[FIRST:]] == [1, 2, 3, 4, 5, 6]  # no restart
+    _check_auto_samples(board, ps, _model(board, ps))
