@@ -11,6 +11,8 @@ for them drives its frames through ``BoardLevel.fly``'s ``on_period`` hook and `
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 
@@ -50,10 +52,10 @@ def _auto(p: Period):
 
 
 def _ticks(board, raw):
-    fmts = board.graph.design.outputs
+    fmts, v = board.graph.design.outputs, board.vehicle
     return (
-        pulse_ticks(raw[0], pulse_map(V.steering, fmts["steering"].format)),
-        pulse_ticks(raw[1], pulse_map(V.throttle, fmts["motor_voltage"].format)),
+        pulse_ticks(raw[0], pulse_map(v.steering, fmts["steering"].format)),
+        pulse_ticks(raw[1], pulse_map(v.throttle, fmts["motor_voltage"].format)),
     )
 
 
@@ -74,7 +76,7 @@ def _model(board, periods, re_enter=True):
         real = {}
         for name, inp in graph.design.inputs.items():
             fmt = inp.format
-            raw = counts_raw(p.counts, count_scale(name, V.encoder, DESIGN.sample_period, fmt))
+            raw = counts_raw(p.counts, count_scale(name, board.vehicle.encoder, DESIGN.sample_period, fmt))
             real[name] = np.array([(raw if name in board.core.encoder_inputs else last[name]) * 2.0**-fmt.frac])
         res = backend.compute(real)
         out[p.j] = (int(res.outputs_raw["steering"][0]), int(res.outputs_raw["motor_voltage"][0]))
@@ -293,4 +295,25 @@ def test_a_damaged_frame_sent_through_the_hook_is_counted_and_the_sample_keeps_t
     errors = [_auto(p)["link_errors"] for p in ps[FIRST:]]
     assert errors == [0, 0, 0, 1, 1, 1]  # counted from the sample after it
     assert [_auto(p)["samples"] for p in ps[FIRST:]] == [1, 2, 3, 4, 5, 6]  # no restart
+    _check_auto_samples(board, ps, _model(board, ps))
+
+
+@pytest.mark.slow(minutes=1)
+def test_a_single_channel_encoder_and_a_hold_that_ends_when_the_frames_are_back():
+    # the vehicle section's other choices: every edge of phase A counts; failsafe.until 'recovered'
+    vehicle = replace(V, encoder=replace(V.encoder, quadrature=False), failsafe=replace(V.failsafe, until="recovered"))
+    board = BoardLevel(replace(DESIGN, vehicle=vehicle), "star")
+    stop, resume, end = 8, 14, 22
+    board.fly(
+        end,
+        _pilot((0, MANUAL, *CENTRE.values()), (AUTO_FROM, AUTO, *CENTRE.values())),
+        companion=lambda j: not stop <= j < resume,
+    )
+    ps = board.periods
+    auto = [p.j for p in ps if _auto(p) is not None]
+    assert auto[: stop + 2 - FIRST] == list(range(FIRST, stop + 2))  # on from the last good frame, then stale
+    held = [f.values for p in ps[stop + 2 : resume] for _, f in p.telemetry]
+    assert held and {(v["mode"], v["cause"]) for v in held} == {(HOLD, CAUSE_STALE)}
+    assert auto[stop + 2 - FIRST :] == list(range(resume, end))  # the frames back: AUTO again by itself
+    assert all(p.counts >= 0 for p in ps) and max(p.counts for p in ps) > 50  # unsigned: the edges of A
     _check_auto_samples(board, ps, _model(board, ps))
