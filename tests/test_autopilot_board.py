@@ -317,3 +317,31 @@ def test_a_single_channel_encoder_and_a_hold_that_ends_when_the_frames_are_back(
     assert auto[stop + 2 - FIRST :] == list(range(resume, end))  # the frames back: AUTO again by itself
     assert all(p.counts >= 0 for p in ps) and max(p.counts for p in ps) > 50  # unsigned: the edges of A
     _check_auto_samples(board, ps, _model(board, ps))
+
+
+@pytest.mark.slow(minutes=1)
+def test_a_frame_complete_just_after_the_strobe_waits_for_the_next_sample():
+    # the core starts start_delay cycles after the strobe; a frame that completes in between is not the sample's
+    board = BoardLevel(DESIGN, "star")
+    codec = FrameCodec(board.core.rx_fields)
+    # stop bits ending 52-60 cycles after the strobe: the link takes a frame at its stop bit's middle, half a bit
+    # (52 cycles) before its end, so these become valid just after the strobe and before the core starts
+    late = {4: 52, 6: 56, 8: 60}
+    assert max(late.values()) - board.divisor // 2 < board.core.start_delay
+
+    def send_late(b, j):
+        if j + 1 in late:
+            b.send_bytes(
+                (j + 1) * b.sample_cycles + late[j + 1], codec.encode(100 + j, {f.name: 0 for f in codec.fields})
+            )
+
+    board.fly(
+        10,
+        _pilot((0, MANUAL, *CENTRE.values()), (AUTO_FROM, AUTO, *CENTRE.values())),
+        lambda j: j not in late,
+        send_late,
+    )
+    ps = board.periods
+    assert [_auto(ps[j])["frame_seq"] for j in late] == [j - 1 for j in late]  # the frame before, not the late one
+    assert [_auto(ps[j + 1])["frame_seq"] for j in late] == [j + 1 for j in late]
+    _check_auto_samples(board, ps, _model(board, ps))

@@ -200,12 +200,16 @@ class AutopilotCore(wiring.Component):
         m.submodules.controller = ResetInserter({"sync": restart})(ctrl)
         m.submodules.link = link = LinkEndpoint(self.rx_fields, self.tx_fields, clk_hz=self.clk_hz, baud=self.baud)
         m.d.comb += [link.rx.eq(self.rx), self.tx.eq(link.tx), link.clear_errors.eq(self.clear_errors)]
+        latched = []  # (register, the link's value): the sensor frame's values, latched at the strobe (below)
         for (name,), member, port in ctrl.signature.flatten(ctrl):
             if name in ("start", "done", "reenter"):
                 continue
             if member.flow is In:
                 if name not in self.encoder_inputs:  # those come from the encoder, below
-                    m.d.comb += Value.cast(port).eq(link.rx_data[name])
+                    value = Value.cast(link.rx_data[name])
+                    held = Signal(value.shape(), name=f"sensed_{name}")
+                    m.d.comb += Value.cast(port).eq(held)
+                    latched.append((held, value))
             else:
                 m.d.comb += link.tx_data[name].eq(Value.cast(port))
         m.d.comb += link.tx_data["link_errors"].eq(link.error_count)
@@ -269,9 +273,15 @@ class AutopilotCore(wiring.Component):
         with m.Elif((mode.mode == AUTO) & ~was_auto):
             m.d.sync += waiting.eq(1)
         m.d.comb += ctrl.reenter.eq(reenter)
+        # The newest complete frame at the strobe, not at the start: a frame that completes in between waits for
+        # the next sample, so which frame a sample uses is defined by the strobe alone.
+        seq_at_strobe = Signal(8)
+        with m.If(strobe):
+            m.d.sync += [held.eq(value) for held, value in latched]
+            m.d.sync += seq_at_strobe.eq(link.rx_seq)
         samples = Signal(8)
         with m.If(go):
-            m.d.sync += frame_seq.eq(link.rx_seq)  # the frame whose values the core latches now
+            m.d.sync += frame_seq.eq(seq_at_strobe)  # the frame whose values the core computes from
         with m.If(ctrl.done):
             m.d.sync += samples.eq(samples + 1)
         with m.If(restart):
