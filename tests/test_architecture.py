@@ -77,5 +77,6 @@ def test_a_wrong_architecture_is_located():
     with pytest.raises(DesignErrors) as exc:
         parse_design_text(text, "rc.yaml")
     assert [str(e) for e in exc.value.errors] == [
-        f"rc.yaml:{line}:15: error: 'architecture' must be 'auto', 'parallel' or 'serial', not the text 'fast'."
+        f"rc.yaml:{line}:15: error: 'architecture' must be 'auto', 'parallel', 'serial' or 'shared', not the text "
+        "'fast'."
     ]

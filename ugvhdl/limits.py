@@ -85,5 +85,6 @@ MAX_SENSOR_ERROR_SPAN = 1.0
 MAX_TABLE_SEGMENTS = 4096
 
 #: The values of ``architecture:`` (a design's, a block's, ``build --architecture``): the hardware form of
-#: blocks that have several. Here, beside the limits, because the CLI checks it without loading a design.
-ARCHITECTURES = ("auto", "parallel", "serial")
+#: blocks that have several; ``shared`` (the design's only) joins the controller into one datapath on shared
+#: units (``ops.share``). Here, beside the limits, because the CLI checks it without loading a design.
+ARCHITECTURES = ("auto", "parallel", "serial", "shared")

@@ -209,10 +209,13 @@ class Block(ABC):
     def choose_architecture(self, override: str | None = None, smallest: bool = True) -> str | None:
         """The hardware form for what is asked (None for a type with one form): ``auto`` is the type's
         smallest form (the first of its ``ARCHITECTURES``), or its fastest (the last) when ``smallest`` is
-        false; the graph decides that from the cycles the controller would take."""
+        false; the graph decides that from the cycles the controller would take. In a ``shared`` controller
+        a block is its smallest form."""
         if not self.ARCHITECTURES:
             return None
         asked = self.asked_architecture(override)
+        if asked == "shared":
+            return self.ARCHITECTURES[0]
         if asked == "auto":
             return self.ARCHITECTURES[0 if smallest else -1]
         return asked if asked in self.ARCHITECTURES else self.ARCHITECTURES[-1]

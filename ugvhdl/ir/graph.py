@@ -138,6 +138,9 @@ class Graph:
     architecture: str | None = None
     #: Built for a controller that re-enters AUTO (``build_graph(reenter=True)``, :meth:`reentrant`).
     reenter: bool = False
+    #: ``architecture: shared``: the joined controller scheduled on shared units (``ops.share``), whose latency
+    #: is the graph's; None: every block its own hardware.
+    shared: Any = None
 
     def __post_init__(self) -> None:
         if not self.clock_hz:
@@ -626,6 +629,15 @@ def build_graph(
                     p.source.loc,
                 )
             )
+    errors += [
+        DesignError(
+            f"block '{b.name}' ({b.type}): architecture: shared is a form of the whole controller, not of one "
+            "block; write it at the design's top level (or build with --architecture shared).",
+            b.param_locs.get("architecture", b.loc),
+        )
+        for b in design.blocks
+        if b.params.get("architecture") == "shared"
+    ]
     if errors:
         raise DesignErrors(errors)
     from .rates import check_rates
@@ -659,6 +671,11 @@ def build_graph(
         design, ms, blocks, edges, formats, start, latency, family=family, clock_hz=clock, targets=targets,
         registered=registered, architecture=architecture, reenter=reenter,
     )  # fmt: skip
+    if (architecture or design.architecture) == "shared":
+        from ..ops.share import plan
+
+        graph.shared = plan(graph)
+        graph.latency = graph.shared.latency
     auto = [b for b in blocks.values() if b.ARCHITECTURES and b.asked_architecture(architecture) == "auto"]
     if _smallest:
         slow = {

@@ -26,7 +26,7 @@ from __future__ import annotations
 
 from collections.abc import Mapping
 
-from amaranth.hdl import Array, Const, Module, Signal, Value, signed, unsigned
+from amaranth.hdl import Array, Cat, Const, Module, Mux, Signal, Value, signed, unsigned
 
 from ..fixed import Fixed, FixedValue, Format, select
 from ..fixed.hdl import add_or_sub, negate_if
@@ -45,6 +45,11 @@ _WIRES = frozenset({"input", "const", "state", "shift", "ideal", "rom"})
 
 def _const(fmt: Format, raw: int) -> FixedValue:
     return FixedValue(fmt, Const(raw, signed(fmt.width) if fmt.signed else unsigned(fmt.width)))
+
+
+def _signed_width(fmt: Format) -> int:
+    """Bits of a signed operand that holds every raw value of ``fmt``."""
+    return fmt.width if fmt.signed else fmt.width + 1
 
 
 def _sign_test(x: FixedValue, op: str) -> FixedValue:
@@ -81,9 +86,9 @@ class _Emitter:
         self.states = {
             s.name: Signal(
                 Fixed(s.fmt),
-                name=s.name,
+                name=s.name.replace(".", "__"),  # a joined controller's "block.register"
                 init=s.init,
-                attrs=self.owner("state", s.name, sched.update.get(s.name)),
+                attrs=self.owner("state", s.name, sched.update.get(s.name), s.read.attrs.get("block")),
             )
             for s in dp.states.values()
         }
@@ -97,13 +102,17 @@ class _Emitter:
             self.loop_finished[lp] = done
             self.valid.setdefault(t.done, done)
         self.rewired: dict[tuple[int, int], FixedValue] = {}
+        #: A shared unit (``Schedule.shared``) -> its product, whose operand registers are connected last.
+        self.units: dict[tuple[str, int], Signal] = {}
+        self._operands: dict[tuple[str, int], tuple[Signal, Signal, list[Op]]] = {}
         self._state_of_next = {s.next.index: s.name for s in dp.states.values() if s.next is not None}
 
-    def owner(self, role: str, op: str, cycle: int | None = None) -> dict[str, str]:
+    def owner(self, role: str, op: str, cycle: int | None = None, block: str | None = None) -> dict[str, str]:
         """The attributes that name a register's owner in the netlist: block, role and op (or port); and for a
         held register (loaded once per sample at the end of its block's cycle ``cycle``) the sample cycle of
-        that load, ``ugvhdl_cycle``, counted from the controller's ``start`` cycle (where ``origin`` is known)."""
-        attrs = {"ugvhdl_block": self.dp.owner, "ugvhdl_role": role, "ugvhdl_op": op}
+        that load, ``ugvhdl_cycle``, counted from the controller's ``start`` cycle (where ``origin`` is known).
+        ``block``: the op's own block in a joined controller (``ops.join``), else the datapath's owner."""
+        attrs = {"ugvhdl_block": block or self.dp.owner, "ugvhdl_role": role, "ugvhdl_op": op}
         if cycle is not None and self.origin is not None:
             attrs[CYCLE_ATTR] = str(self.origin + cycle)
         return attrs
@@ -150,7 +159,7 @@ class _Emitter:
             return self.states[name]  # the state register holds the next value
         if o.index not in self.held:
             load = self.sched.cycle[o.index]
-            reg = Signal(Fixed(o.fmt), name=o.name, attrs=self.owner("pipeline", o.name, load))
+            reg = Signal(Fixed(o.fmt), name=o.name, attrs=self.owner("pipeline", o.name, load, o.attrs.get("block")))
             with self.m.If(self.valid_at(self.sched.cycle[o.index])):
                 self.m.d.sync += reg.eq(self.now[o.index])
             self.held[o.index] = reg
@@ -204,6 +213,7 @@ class _Emitter:
                 self.m.d.comb += w.eq(v)
                 v = w
             self.now[o.index] = v
+        self.connect_units()
         m, sched = self.m, self.sched
         for s in self.dp.states.values():
             if s.next is None:
@@ -262,7 +272,41 @@ class _Emitter:
             from .loop import loop_value
 
             return loop_value(self, o)
+        if o.index in self.sched.shared:
+            p = self.unit(self.sched.shared[o.index])
+            return FixedValue(o.fmt, p[: o.fmt.width])
         return self.apply(o, [self.at(a, c) for a in (o.args[:1] if k == "ideal" else o.args)])
+
+    def unit(self, key: tuple[str, int]) -> Signal:
+        """The product of shared multiplier ``key``: its operand registers times each other, as wide as the
+        widest product bound to it (its operands connected by :meth:`connect_units`)."""
+        if key not in self.units:
+            ops = [self.dp.ops[i] for i, k in self.sched.shared.items() if k == key]
+            wa, wb = (max(_signed_width(o.args[j].fmt) for o in ops) for j in (0, 1))
+            name = f"{key[0]}{key[1]}"
+            a = Signal(signed(wa), name=f"{name}_a", attrs=self.owner("unit", f"{name}_a"))
+            b = Signal(signed(wb), name=f"{name}_b", attrs=self.owner("unit", f"{name}_b"))
+            p = Signal(signed(wa + wb), name=f"{name}_p")
+            self.m.d.comb += p.eq(a * b)
+            self.units[key] = p
+            self._operands[key] = (a, b, ops)
+        return self.units[key]
+
+    def connect_units(self) -> None:
+        """Each shared unit's operand registers: in the cycle before each of its ops, that op's arguments (from
+        their registers), an AND-OR multiplexer of the strobes, which are one-hot within a sample."""
+        for a, b, ops in self._operands.values():
+            for reg, j in ((a, 0), (b, 1)):
+                terms = []
+                for o in ops:
+                    c = self.sched.cycle[o.index] - 1
+                    x = self.at(o.args[j], c)
+                    raw = x.raw if x.format.signed else Cat(x.raw, Const(0, 1)).as_signed()
+                    terms.append(Mux(self.valid_at(c), raw, 0))
+                v = terms[0]
+                for t in terms[1:]:
+                    v = v | t
+                self.m.d.sync += reg.eq(v)
 
     def apply(self, o: Op, args: list[FixedValue]) -> FixedValue:
         """The expression of ``o`` on the values of its arguments."""

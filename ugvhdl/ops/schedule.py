@@ -30,10 +30,11 @@ cycles) is a schedule with a coarser binding, for the same emitter.
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field, replace
 
 from .graph import SOURCES, Datapath, Loop, Op
+from .lower import is_shift_product
 
 __all__ = [
     "Corner",
@@ -41,6 +42,7 @@ __all__ = [
     "Schedule",
     "arrivals",
     "fanout",
+    "in_register",
     "is_addsub",
     "is_bits",
     "negated_arm",
@@ -139,6 +141,9 @@ class Schedule:
     limits: tuple[float, ...] = ()
     #: Per corner: the block's ``valid`` strobe to the enables of its held registers, clock to setup (0: none).
     strobes: tuple[float, ...] = ()
+    #: Ops bound to a shared unit (``architecture: shared``): op -> (unit kind, unit number). The unit's operand
+    #: registers load in the cycle before the op's (from registers: see :func:`schedule`'s ``units``).
+    shared: dict[int, tuple[str, int]] = field(default_factory=dict)
 
     def clock_misses(self, dp: Datapath) -> list[tuple[str, str, float, float]]:
         """(path, corner, delay, period) of every path the model says misses one clock period, clock to setup:
@@ -179,8 +184,11 @@ class Schedule:
         return out
 
     def read_cycle(self, o: Op) -> int:
-        """The cycle in which ``o`` reads its arguments: a loop reads its carried values' start when it starts."""
-        return self.loops[o.attrs["loop"]].start if o.kind == "loop" else self.cycle[o.index]
+        """The cycle in which ``o`` reads its arguments: a loop reads its carried values' start when it starts, an
+        op on a shared unit in the cycle before its own (into the unit's operand registers)."""
+        if o.kind == "loop":
+            return self.loops[o.attrs["loop"]].start
+        return self.cycle[o.index] - (o.index in self.shared)
 
     @property
     def update_delay(self) -> int:
@@ -353,16 +361,23 @@ def schedule(
     *,
     held: frozenset[int] = frozenset(),
     strobe: bool = True,
+    units: Mapping[str, int] | None = None,
 ) -> Schedule:
     """As-soon-as-possible chaining of ``dp``'s live ops into cycles: an op joins the cycle of its inputs where
     its arrival fits the budget at every corner (``delay`` and ``budget_ns`` are one corner without nets). The
     ops ``held`` (by index) are registers that hold for the whole schedule, like the inputs: read in any cycle,
     at arrival 0 (a serial loop body's shift registers and index table). ``strobe``: the datapath is a block's,
-    loaded by its ``valid`` strobe (not a loop body's), whose path to its enables the schedule models."""
+    loaded by its ``valid`` strobe (not a loop body's), whose path to its enables the schedule models.
+
+    ``units`` (``{"mult": n}``) is a budget of shared units: list scheduling in op order binds every hard
+    product (not a product by a power of two) to one of ``n`` multipliers, at most one product per unit and
+    cycle. The unit's operand registers load from a multiplexer in the cycle before the product's, so its
+    arguments must be in registers by then; the schedule is then the pipelined one (a shared unit's result
+    changes from cycle to cycle, so a later reader needs its register)."""
     corners = tuple(delay) if isinstance(delay, (list, tuple)) else (Corner(delay, budget_ns),)
     if not corners:
         raise ValueError("A schedule needs at least one timing corner.")
-    if all(k.multicycle and k.cycle_ns > 0 for k in corners):
+    if units is None and all(k.multicycle and k.cycle_ns > 0 for k in corners):
         found = _multicycle(dp, corners)
         if found is not None:
             return replace(found, strobes=_strobes(dp, found.loops, corners) if strobe else ())
@@ -377,6 +392,9 @@ def schedule(
     ds = [{o.index: _arg_delays(o, k.delay) for o in live} for k in corners]
     launch = [_launch(live, fo, k) for k in corners]
     loops: dict[Loop, LoopTiming] = {}
+    mults = (units or {}).get("mult", 0)
+    shared: dict[int, tuple[str, int]] = {}
+    busy: dict[int, int] = {}  # cycle -> products on the shared multipliers in it
 
     def reach(o: Op, c: int) -> list[float]:
         """When ``o``'s result is ready at each corner if it is computed in cycle ``c``: its latest argument
@@ -430,6 +448,15 @@ def schedule(
                 loops[lp] = LoopTiming(c, k, body, lp.n, bool(shifts), _control(lp, corners))
             put(o, loops[lp].done, [0.0] * len(corners))
             continue
+        if mults and o.kind == "mul" and not is_shift_product(o):
+            # The operand registers load in cycle c - 1 from registers; the first cycle with a free unit.
+            c = max(1, *(in_register(a, cycle, held) + 1 for a in timed))
+            while busy.get(c, 0) >= mults:
+                c += 1
+            shared[o.index] = ("mult", busy.get(c, 0))
+            busy[c] = busy.get(c, 0) + 1
+            put(o, c)
+            continue
         t = reach(o, c)
         late = any(arrival[k][a.index] > 0 for a in timed if cycle[a.index] == c for k in range(len(corners)))
         if not fits(t) and late and max(max(d[o.index], default=0.0) for d in ds) > 0:
@@ -450,6 +477,7 @@ def schedule(
     timed_outputs = [o for o in dp.outputs.values() if o.kind != "const"]
     latency = max((cycle[o.index] + 1 for o in timed_outputs), default=0)
     starts = {o.index: loops[o.attrs["loop"]].start for o in live if o.kind == "loop"}
+    starts |= {i: cycle[i] - 1 for i in shared}
     _wiring_to_readers(dp, live, cycle, latency, lambda o: put(o, cycle[o.index]), starts)
     update = {s.name: cycle[s.next.index] for s in dp.states.values() if s.next is not None}
     tight = min(range(len(corners)), key=lambda k: corners[k].budget_ns)
@@ -466,7 +494,20 @@ def schedule(
         loops,
         **_clock(corners),
         strobes=_strobes(dp, loops, corners) if strobe else (),
+        shared=shared,
     )
+
+
+def in_register(a: Op, cycle: Mapping[int, int], held: frozenset[int] = frozenset()) -> int:
+    """The first cycle in which ``a``'s value can be read from a register: 0 for a source (and a ``held``
+    op), the cycle after its own for a computed value; bits of a value (an ``ideal`` op: of its first
+    argument) are that value's wires, in its register as soon as it is."""
+    if a.kind in SOURCES or a.index in held:
+        return 0
+    if a.is_wiring:
+        args = a.args[: 2 if a.kind == "compare" else 1]
+        return max((in_register(x, cycle, held) for x in args if x.kind != "const"), default=0)
+    return cycle[a.index] + 1
 
 
 def arrivals(dp: Datapath, cycle: dict[int, int], corner: Corner, sched: Schedule | None = None) -> dict[int, float]:

@@ -44,7 +44,7 @@ from amaranth.lib.wiring import In, Out
 from ..blocks import HELD, Block
 from ..fixed import Fixed, FixedValue, Format
 from ..ir import Graph
-from ..ops.emit import CYCLE_ATTR
+from ..ops.emit import CYCLE_ATTR, emit
 from ..spec.design import CORE_PORTS
 
 __all__ = [
@@ -207,10 +207,21 @@ class ControllerTop(wiring.Component):
         """``expose_state=False`` leaves out the state ports that only simulation reads (for Verilog)."""
         self._graph = graph
         super().__init__(controller_signature(graph))
-        self._hw: dict[str, BlockHardware] = {
-            name: block_hardware(graph, name, expose_state or name == graph.planner, begin=True)
-            for name in graph.blocks
+        self._hw: dict[str, BlockHardware] = (
+            {}
+            if graph.shared is not None
+            else {
+                name: block_hardware(graph, name, expose_state or name == graph.planner, begin=True)
+                for name in graph.blocks
+            }
+        )
+        #: ``architecture: shared``: the state as wires of the joined datapath's registers, and the registers.
+        self._shared_state = {
+            f"{n}.{k}": Signal(Fixed(f), name=f"state_{n}.{k}")
+            for n, b in graph.blocks.items()
+            for k, f in b.state_formats.items()
         }
+        self._shared_registers: dict[str, Signal] = {}
 
     def _members(self, flow: wiring.Flow, exclude: tuple[str, ...]) -> dict[str, Value]:
         """The signature's members of one flow but ``exclude``, by name, in the signature's order."""
@@ -239,10 +250,14 @@ class ControllerTop(wiring.Component):
 
     def state_signals(self) -> dict[str, Value]:
         """``block.state`` -> the raw value of that state register."""
+        if self._graph.shared is not None:
+            return {k: v.as_value() for k, v in self._shared_state.items()}
         return {f"{n}.{k}": v.as_value() for n, hw in self._hw.items() for k, v in hw.state.items()}
 
     def registers(self) -> dict[str, Signal]:
         """``block.state`` -> the block's own state register, once elaborated (exposed as a port or not)."""
+        if self._graph.shared is not None:
+            return dict(self._shared_registers)
         return {f"{n}.{k}": reg for n, hw in self._hw.items() for k, reg in hw.registers.items()}
 
     def elaborate(self, platform: object) -> Module:
@@ -254,6 +269,9 @@ class ControllerTop(wiring.Component):
             with m.If(self.start):
                 m.d.sync += reg.eq(port)
             latched[name] = reg
+        if g.shared is not None:
+            self._elaborate_shared(m, latched)
+            return m
         # The strobe of each cycle of the sample: the latched start in cycle 0, and each block's ``ready`` in
         # the cycle its outputs are there (where the blocks behind it start); registers only between those.
         valid: dict[int, Value] = {0: Signal(name="valid0")}
@@ -308,3 +326,32 @@ class ControllerTop(wiring.Component):
             with m.If(valid_at(g.latency)):
                 m.d.sync += self.outputs[name].eq(signals[e.src])
         return m
+
+    def _elaborate_shared(self, m: Module, latched: dict[str, FixedValue]) -> None:
+        """``architecture: shared``: the joined datapath in one module (``shared``), scheduled on shared units;
+        the outputs load from its output registers at ``valid[L]`` and ``done`` follows, as for the blocks."""
+        g = self._graph
+        plan = g.shared
+        dp = plan.joined.dp
+        core = Module()
+        valid0 = Signal(name="valid0")
+        m.d.sync += valid0.eq(self.start)
+        keep = frozenset(f"{n}.{k}" for n, b in g.blocks.items() for k in b.REENTER_KEEPS)
+        reenter = self.reenter if g.reenter else None
+        done_at = Signal(name=f"valid{g.latency}")
+        outs, states = emit(core, dp, plan.schedule, latched, valid0, done_at, None, self.start, 1, reenter, keep)
+        m.submodules.shared = core
+        m.d.sync += self.done.eq(done_at)
+        for k, sig in self._shared_state.items():
+            reg = states[k]
+            self._shared_registers[k] = reg
+            m.d.comb += sig.as_value().eq(reg)
+        if g.planner is not None:
+            m.d.comb += [
+                self.waypoint.eq(states[f"{g.planner}.index"]),
+                self.arrived.eq(states[f"{g.planner}.arrived"]),
+            ]
+        for name, v in outs.items():
+            self.outputs[name].as_value().attrs[CYCLE_ATTR] = str(1 + g.latency)
+            with m.If(done_at):
+                m.d.sync += self.outputs[name].eq(v)
