@@ -69,6 +69,22 @@ def test_violations_see_a_unit_used_twice_and_an_argument_read_too_early() -> No
     assert any(v.startswith(f"{o.name} loads {late.name} into its unit") for v in violations(p))
 
 
+def test_violations_see_a_unit_result_read_later_without_its_register() -> None:
+    p = plan(_graph("rc_truck.yaml"))
+    s = p.schedule
+    assert s.multicycle  # the default targets' sign-off takes multicycle paths
+    later = [
+        (o, a)
+        for o in p.joined.dp.live()
+        for a in o.args
+        if a.index in s.shared and s.cycle[o.index] > s.cycle[a.index]
+    ]
+    assert later
+    o, a = later[0]
+    s.held = s.held - {a.index}
+    assert f"{o.name} reads {a.name} in cycle {s.read_cycle(o)} without its register." in violations(p)
+
+
 def test_dump_shows_cycles_and_units() -> None:
     p = plan(_graph("rc_truck_proposed.yaml"))
     text = p.dump()

@@ -31,6 +31,7 @@ from amaranth.hdl import Array, Cat, Const, Module, Mux, Signal, Value, signed, 
 from ..fixed import Fixed, FixedValue, Format, select
 from ..fixed.hdl import add_or_sub, negate_if
 from .graph import BIT, Datapath, Op
+from .join import CONTROLLER
 from .schedule import Schedule, is_addsub, is_bits, negated_arm
 
 __all__ = ["CYCLE_ATTR", "emit"]
@@ -112,7 +113,10 @@ class _Emitter:
         held register (loaded once per sample at the end of its block's cycle ``cycle``) the sample cycle of
         that load, ``ugvhdl_cycle``, counted from the controller's ``start`` cycle (where ``origin`` is known).
         ``block``: the op's own block in a joined controller (``ops.join``), else the datapath's owner."""
-        attrs = {"ugvhdl_block": block or self.dp.owner, "ugvhdl_role": role, "ugvhdl_op": op}
+        block = block or self.dp.owner
+        # The joined controller's own registers (its units, strobes, sample counters) belong to no block.
+        attrs = {"ugvhdl_block": block} if block and block != CONTROLLER else {}
+        attrs |= {"ugvhdl_role": role, "ugvhdl_op": op}
         if cycle is not None and self.origin is not None:
             attrs[CYCLE_ATTR] = str(self.origin + cycle)
         return attrs

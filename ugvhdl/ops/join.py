@@ -30,7 +30,7 @@ from .interpret import FixedModel
 if TYPE_CHECKING:
     from ..ir import Graph
 
-__all__ = ["Joined", "dump", "join"]
+__all__ = ["CONTROLLER", "Joined", "dump", "join"]
 
 #: The block attribute of the ops that belong to no block: the sample counters of the lower rates.
 CONTROLLER = "_controller"
@@ -62,7 +62,7 @@ def _tag(v: Val, block: str, loc: Any) -> Val:
 
 def join(graph: Graph) -> Joined:
     """Join the blocks of ``graph`` into one datapath (see the module's text)."""
-    dp = Datapath("controller")
+    dp = Datapath(CONTROLLER)
     signals: dict[str, Val] = {}
     for name, p in graph.design.inputs.items():
         signals[name] = _tag(dp.input(name, p.format), CONTROLLER, p.loc)

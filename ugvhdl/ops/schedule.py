@@ -372,13 +372,13 @@ def schedule(
     ``units`` (``{"mult": n}``) is a budget of shared units: list scheduling in op order binds every hard
     product (not a product by a power of two) to one of ``n`` multipliers, at most one product per unit and
     cycle. The unit's operand registers load from a multiplexer in the cycle before the product's, so its
-    arguments must be in registers by then; the schedule is then the pipelined one (a shared unit's result
-    changes from cycle to cycle, so a later reader needs its register)."""
+    arguments must be in registers by then; a unit's result changes from cycle to cycle, so whatever a later
+    cycle reads of it comes from a register (in multicycle mode: it is valid in the product's cycle only)."""
     corners = tuple(delay) if isinstance(delay, (list, tuple)) else (Corner(delay, budget_ns),)
     if not corners:
         raise ValueError("A schedule needs at least one timing corner.")
-    if units is None and all(k.multicycle and k.cycle_ns > 0 for k in corners):
-        found = _multicycle(dp, corners)
+    if all(k.multicycle and k.cycle_ns > 0 for k in corners):
+        found = _multicycle(dp, corners, (units or {}).get("mult", 0))
         if found is not None:
             return replace(found, strobes=_strobes(dp, found.loops, corners) if strobe else ())
     live = dp.live()
@@ -566,7 +566,7 @@ _NEVER = 1 << 30  # a value whose sources never change within the sample
 _PASSES = 12
 
 
-def _multicycle(dp: Datapath, corners: tuple[Corner, ...]) -> Schedule | None:
+def _multicycle(dp: Datapath, corners: tuple[Corner, ...], mults: int = 0) -> Schedule | None:
     """The schedule of multicycle mode: absolute time instead of per-cycle registers (None: it did not settle).
 
     Every register a block has is loaded once per sample and then holds, so a value computed from held sources
@@ -590,14 +590,14 @@ def _multicycle(dp: Datapath, corners: tuple[Corner, ...]) -> Schedule | None:
     """
     assumed: dict[str, int] = {}
     for _ in range(_PASSES):
-        found = _multicycle_pass(dp, corners, assumed)
+        found = _multicycle_pass(dp, corners, assumed, mults)
         if found.update == assumed:
             return found
         assumed = found.update
     return None
 
 
-def _multicycle_pass(dp: Datapath, corners: tuple[Corner, ...], update: dict[str, int]) -> Schedule:
+def _multicycle_pass(dp: Datapath, corners: tuple[Corner, ...], update: dict[str, int], mults: int = 0) -> Schedule:
     live = dp.live()
     fo = fanout(dp, live)
     n = range(len(corners))
@@ -612,6 +612,8 @@ def _multicycle_pass(dp: Datapath, corners: tuple[Corner, ...], update: dict[str
     valid: dict[int, int] = {}  # the last cycle in whose end the value is still this sample's
     held: set[int] = set()
     loops: dict[Loop, LoopTiming] = {}
+    shared: dict[int, tuple[str, int]] = {}
+    busy: dict[int, int] = {}
     by_index = {o.index: o for o in live}
     deps: dict[int, frozenset[str]] = {}  # the states whose old value the op's result depends on
     last: dict[str, int] = {}  # the last cycle in whose end a value depending on a state's old value is used
@@ -719,6 +721,20 @@ def _multicycle_pass(dp: Datapath, corners: tuple[Corner, ...], update: dict[str
             valid[o.index] = _NEVER  # the carried registers hold from the loop's end to the next sample's load
             deps[o.index] = frozenset()
             continue
+        if mults and o.kind == "mul" and not is_shift_product(o):
+            # A shared multiplier (see ``schedule``): its arguments held, loaded into the operand registers
+            # (which have no load cycle: one period from the held registers) in the cycle before, a free unit.
+            for a in timed:
+                hold(a)
+            c = max(1, *(in_register(a, cycle) + 1 for a in timed))
+            while busy.get(c, 0) >= mults:
+                c += 1
+            shared[o.index] = ("mult", busy.get(c, 0))
+            busy[c] = busy.get(c, 0) + 1
+            d = [max(ds[k][o.index], default=0.0) for k in n]
+            put(o, c, [c * period[k] + d[k] for k in n], [-math.inf for _ in n], d)
+            valid[o.index] = c  # the unit computes another product in the next cycle
+            continue
         while True:
             c = lo
             while True:
@@ -784,6 +800,7 @@ def _multicycle_pass(dp: Datapath, corners: tuple[Corner, ...], update: dict[str
         multicycle=True,
         held=frozenset(held),
         **_clock(corners),
+        shared=shared,
     )
 
 

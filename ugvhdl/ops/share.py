@@ -4,8 +4,10 @@ The whole controller is one datapath, and its products are list-scheduled onto a
 (:func:`~ugvhdl.ops.schedule.schedule`'s ``units``): one product per unit and cycle, the unit's operand
 registers loaded from a multiplexer in the cycle before, so the unit's area barely grows with the number of
 products. Every other op keeps its own logic, and each serial CORDIC its own loop. The schedule is the
-pipelined one at the build's corners (one register per value read in a later cycle, held for the sample),
-and the latency is fixed by the schedule, so it does not depend on the data.
+block's kind at the build's corners (multicycle on the Xilinx families: a value read later is read
+combinationally from held sources, but a unit's result and what is computed from it is valid in the unit's
+cycle only, so a later reader takes its held register). The latency is the schedule's: it does not depend
+on the data.
 
 :func:`violations` checks what the hardware relies on, for the tests: every op's arguments are computed
 before it reads them (in registers for a shared unit), and no unit is used twice in one cycle.
@@ -13,7 +15,7 @@ before it reads them (in registers for a shared unit), and no unit is used twice
 
 from __future__ import annotations
 
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
 from .graph import SOURCES
@@ -58,10 +60,7 @@ def plan(graph: Graph, units: dict[str, int] | None = None) -> SharedPlan:
 
     units = dict(DEFAULT_UNITS if units is None else units)
     period = 1e9 / graph.clock_hz
-    ks = [
-        replace(family(fam).op_delays(speed).corner(period, False), multicycle=False)
-        for fam, speed in corners(graph.targets)
-    ]
+    ks = [family(fam).op_delays(speed).corner(period, family(fam).multicycle) for fam, speed in corners(graph.targets)]
     joined = join(graph)
     s = schedule(joined.dp, ks, units=units)
     # The outputs load when every state holds its next value, so ``done`` means both (as for the blocks).
@@ -72,7 +71,8 @@ def plan(graph: Graph, units: dict[str, int] | None = None) -> SharedPlan:
 def violations(p: SharedPlan) -> list[str]:
     """What breaks the hardware's assumptions, one sentence each (empty: none): an op that reads an argument
     before the argument's cycle, an op on a shared unit whose arguments are not in registers in the cycle
-    before its own, and a unit that two ops use in one cycle."""
+    before its own, a later read of a unit's result without a register, and a unit that two ops use in one
+    cycle."""
     s, dp = p.schedule, p.joined.dp
     out: list[str] = []
     live = dp.live()
@@ -88,6 +88,17 @@ def violations(p: SharedPlan) -> list[str]:
                 out.append(f"{o.name} reads {a.name} in cycle {read}, before its cycle {s.cycle[a.index]}.")
             if o.index in s.shared and in_register(a, s.cycle) > read:
                 out.append(f"{o.name} loads {a.name} into its unit in cycle {read}, before it is in a register.")
+    # A unit's result (and what is computed from it without a register) is valid in the unit's cycle only.
+    volatile: set[int] = set()
+    for o in live:
+        if o.index in s.shared or any(
+            a.index in volatile and not (s.registered(a) and s.cycle[o.index] > s.cycle[a.index]) for a in o.args
+        ):
+            volatile.add(o.index)
+    for o in live:
+        for a in o.args:
+            if a.index in volatile and s.read_cycle(o) > s.cycle[a.index] and not s.registered(a):
+                out.append(f"{o.name} reads {a.name} in cycle {s.read_cycle(o)} without its register.")
     used: dict[tuple[str, int, int], str] = {}
     for i, (kind, u) in s.shared.items():
         key = (kind, u, s.cycle[i])
