@@ -95,7 +95,7 @@ def _pick(row: dict) -> dict:
 
 def test_table_lists_both_candidates_consistent_with_their_own_builds(builds):
     auto, par = _rows(builds["auto"]), _rows(builds["parallel"])
-    assert list(auto) == ["parallel", "serial"] == list(par)
+    assert list(auto) == ["parallel", "serial", "shared"] == list(par)
     # each row is what that architecture's own build reports as its main figures
     assert _pick(auto["serial"]) == _main(builds["auto"])
     assert _pick(auto["parallel"]) == _main(builds["parallel"])
@@ -103,8 +103,10 @@ def test_table_lists_both_candidates_consistent_with_their_own_builds(builds):
     # and the two are really different controllers
     assert auto["parallel"]["cycles_to_done"] < auto["serial"]["cycles_to_done"]
     assert auto["parallel"]["luts"] != auto["serial"]["luts"]
+    # shared: the whole controller one datapath on one multiplier, its CORDIC serial
+    assert auto["shared"]["mults"] <= 1 and auto["shared"]["cycles_to_done"] >= auto["parallel"]["cycles_to_done"]
     for r in auto.values():
-        assert r["blocks"] == {"bearing": r["architecture"]}
+        assert r["blocks"] == {"bearing": "serial" if r["architecture"] == "shared" else r["architecture"]}
         assert r["sample_share"] == r["cycles_to_done"] / r["cycles_per_sample"]
         assert r["mult_unit"] == "MULT18X18" and r["packed_unit"] == "slices" and r["error"] is None
 
@@ -137,12 +139,13 @@ def test_chosen_row_and_reason(builds):
     # the parallel build says what the table shows: serial is the smaller one
     serial = _rows(builds["parallel"])["serial"]
     assert serial["area"] == serial["luts"] + serial["ffs"] + 324 * serial["mults"]  # no block RAM
-    assert f"  On this target, serial is smaller (area {serial['area']} against {par['parallel']['area']})." in ptext
+    assert f"  On this target, serial is smaller (area {serial['area']} against {par['parallel']['area']})" in ptext
     # the summary line names the alternative briefly
-    p = auto["parallel"]
+    p, sh = auto["parallel"], auto["shared"]
     line = next(x for x in STDOUT[builds["base"] / "auto"].splitlines() if x.startswith(f"  {TARGET}:"))
     assert line.endswith(
-        f" [serial; parallel: {p['luts']} LUTs, {p['cycles_to_done']} cycles, {p['fmax_mhz']:.1f} MHz]"
+        f" [serial; parallel: {p['luts']} LUTs, {p['cycles_to_done']} cycles, {p['fmax_mhz']:.1f} MHz"
+        f"; shared: {sh['luts']} LUTs, {sh['cycles_to_done']} cycles, {sh['fmax_mhz']:.1f} MHz]"
     )
     # only the chosen design's Verilog is written
     files = sorted(p.name for p in (builds["base"] / "auto").iterdir())
@@ -199,9 +202,10 @@ def test_mixed_choice_is_a_third_candidate(tmp_path):
     text = SMALL.read_text() + SECOND
     g = build_graph(load_design(_design(tmp_path, text)), targets=(TARGET,))
     cands = ds.candidates(g)
-    assert [c.label for c in cands] == ["parallel", "serial", "mixed"]
-    assert [c.chosen for c in cands] == [False, False, True]
-    assert cands[2].forms == {"bearing": "serial", "again": "parallel"}
+    assert [c.label for c in cands] == ["parallel", "serial", "shared", "mixed"]
+    assert [c.chosen for c in cands] == [False, False, False, True]
+    assert cands[3].forms == {"bearing": "serial", "again": "parallel"}
+    assert cands[2].forms == {"bearing": "serial", "again": "serial"} and cands[2].graph.shared is not None
     assert all(c.graph is not None for c in cands)
     line = next(i for i, t in enumerate(text.splitlines(), 1) if "architecture: parallel" in t)
     auto = auto_reason(g.cycles_to_done)
@@ -211,7 +215,11 @@ def test_mixed_choice_is_a_third_candidate(tmp_path):
     assert [c.label for c in ds.candidates(g, explore=False)] == ["mixed"]
     # the override makes every block parallel: the parallel candidate is the chosen one, and no third
     gp = build_graph(load_design(_design(tmp_path, text)), targets=(TARGET,), architecture="parallel")
-    assert [(c.label, c.chosen) for c in ds.candidates(gp)] == [("parallel", True), ("serial", False)]
+    assert [(c.label, c.chosen) for c in ds.candidates(gp)] == [
+        ("parallel", True),
+        ("serial", False),
+        ("shared", False),
+    ]
 
 
 def test_design_key_and_fastest_form_reasons(tmp_path):
@@ -224,7 +232,7 @@ def test_design_key_and_fastest_form_reasons(tmp_path):
     slow = SMALL.read_text().replace("clock_hz: 100_000_000", "clock_hz: 2_000")
     g = build_graph(load_design(_design(tmp_path, slow)))
     cands = ds.candidates(g)
-    assert [(c.label, c.chosen) for c in cands] == [("parallel", True), ("serial", False)]
+    assert [(c.label, c.chosen) for c in cands] == [("parallel", True), ("serial", False), ("shared", False)]
     assert ds.choice_reason(g, None, cands) == (
         "With 'architecture: auto', 'bearing' gets its fastest form (parallel): its smallest would make the "
         "controller take more than the 1 % (2 cycles) of the sample period that auto allows "
@@ -249,8 +257,8 @@ def test_a_candidate_that_does_not_fit_the_sample_is_listed_with_its_error(tmp_p
     # 10 cycles per sample: the serial CORDIC does not fit, auto takes the parallel one (3 cycles at 1 kHz)
     text = SMALL.read_text().replace("clock_hz: 100_000_000", "clock_hz: 1_000")
     g = build_graph(load_design(_design(tmp_path, text.replace("sample_period: 0.1", "sample_period: 0.01"))))
-    par, ser = ds.candidates(g)
-    assert par.chosen and par.graph is g and ser.graph is None
+    par, ser, shared = ds.candidates(g)
+    assert par.chosen and par.graph is g and ser.graph is None and shared.graph is None
     need = ser_cycles(text, tmp_path)
     assert need > 10
     assert ser.error == (
@@ -347,7 +355,7 @@ def test_the_schedules_model_is_never_more_optimistic_than_the_estimate(design):
     areas, meets = {}, {}
     for c in ds.candidates(g):
         assert c.graph is not None, c.error
-        misses = {m[1] for b in c.graph.blocks.values() for m in b.schedule.clock_misses(b.datapath)}
+        misses = {m[1] for m in c.graph.schedule_misses()}
         verilog = controller_verilog(c.graph, g.design.name)
         nets = {}
         for name in DEFAULT_TARGETS:
@@ -367,5 +375,6 @@ def test_the_schedules_model_is_never_more_optimistic_than_the_estimate(design):
             areas[c.label] = ds.area(resources(nets[t.family], device(t.device)))
     chosen = next(c.label for c in ds.candidates(g, explore=False))
     assert all(meets[(chosen, name)] for name in DEFAULT_TARGETS)
-    good = [label for label in areas if all(meets[(label, n)] for n in DEFAULT_TARGETS)]
+    # auto chooses among the blocks' forms; shared is a row of the table, not (yet) auto's choice
+    good = [label for label in areas if label != "shared" and all(meets[(label, n)] for n in DEFAULT_TARGETS)]
     assert areas[chosen] == min(areas[label] for label in good), areas

@@ -34,8 +34,9 @@ __all__ = [
     "target_note",
 ]
 
-#: The forms every block is asked for in turn, in the order of the table (the chosen one, if different, last).
-EXPLORED = ("parallel", "serial")
+#: The forms every block is asked for in turn, in the order of the table (the chosen one, if different, last);
+#: ``shared`` is the whole controller as one datapath on shared multipliers (``ops.share``).
+EXPLORED = ("parallel", "serial", "shared")
 
 #: What "smallest" means for a candidate: one area figure, in LUTs, with these fixed weights per resource of
 #: the synthesised netlist. A flip-flop counts as a LUT (a logic element has one of each); LUT RAM and shift
@@ -63,7 +64,9 @@ def forms_of(graph: Graph) -> dict[str, str]:
     return {n: b.architecture for n, b in graph.blocks.items() if b.ARCHITECTURES and b.architecture is not None}
 
 
-def _label(forms: dict[str, str]) -> str:
+def _label(forms: dict[str, str], shared: bool = False) -> str:
+    if shared:
+        return "shared"
     kinds = sorted(set(forms.values()))
     if not kinds:
         return "single"
@@ -88,17 +91,18 @@ def candidates(graph: Graph, explore: bool = True) -> list[Candidate]:
     ``serial``, and the chosen forms if they are neither; just the chosen one without ``explore`` or when no
     block has a choice. A candidate the schedule cannot fit into a sample period is listed with its error."""
     chosen_forms = forms_of(graph)
-    chosen = Candidate(_label(chosen_forms), chosen_forms, True, graph)
-    if not explore or not chosen_forms:
+    chosen = Candidate(_label(chosen_forms, graph.shared is not None), chosen_forms, True, graph)
+    if not explore or (not chosen_forms and graph.shared is None):
         return [chosen]
     out: list[Candidate] = []
 
     def add(c: Candidate) -> None:
-        if c.error is not None or not any(o.forms == c.forms for o in out):
+        if c.error is not None or not any(o.forms == c.forms and o.label == c.label for o in out):
             out.append(c)
 
     for arch in EXPLORED:
-        if all(f == arch for f in chosen_forms.values()):
+        shared = graph.shared is not None
+        if (arch == "shared" and shared) or (not shared and all(f == arch for f in chosen_forms.values())):
             add(chosen)
             continue
         try:
@@ -117,7 +121,8 @@ def candidates(graph: Graph, explore: bool = True) -> list[Candidate]:
             out.append(Candidate(arch, dict.fromkeys(chosen_forms, arch), False, error=exc.message))
             continue
         forms = forms_of(g)  # a block without the asked form gets its fastest: two asks may give one controller
-        add(chosen if forms == chosen_forms else Candidate(_label(forms), forms, False, g))
+        same = forms == chosen_forms and (g.shared is None) == (graph.shared is None)
+        add(chosen if same else Candidate(_label(forms, g.shared is not None), forms, False, g))
     if not any(c is chosen for c in out):
         out.append(chosen)
     return out
@@ -138,6 +143,18 @@ def choice_reason(graph: Graph, architecture: str | None, cands: list[Candidate]
     """Why ``graph`` has the forms it has: ``--architecture`` (``architecture``, the override it was built
     with), the design's or a block's ``architecture:``, or the rule of ``auto``. Target-independent."""
     forms = forms_of(graph)
+    if graph.shared is not None:
+        units = graph.shared.units.get("mult", 0)
+        products = len(graph.shared.schedule.shared)
+        what = (
+            f"one datapath for the whole controller, its {products} products on {units} shared "
+            f"multiplier{'s' if units != 1 else ''}, every block in its smallest form"
+        )
+        if architecture == "shared":
+            return f"--architecture shared asks for {what}, over what the design asks for."
+        node = graph.design.root.value.get("architecture")
+        line = f", line {node.loc.line}" if node is not None and node.loc is not None else ""
+        return f"The design asks for {what} ('architecture: shared'{line})."
     if not forms:
         return "No block of the design has a choice of hardware form, so there is one candidate."
     blocks = ", ".join(f"'{n}'" for n in forms)

@@ -194,6 +194,13 @@ class Graph:
             return 0
         return self.start[ref.block] + self.blocks[ref.block].latency
 
+    def schedule_misses(self) -> list[tuple[str, str, float, float]]:
+        """(path, corner, delay ns, period ns) of every path the schedules' timing model says misses the clock:
+        the shared datapath's, else every block's (``Schedule.clock_misses``)."""
+        if self.shared is not None:
+            return self.shared.schedule.clock_misses(self.shared.joined.dp)
+        return [m for b in self.blocks.values() for m in b.schedule.clock_misses(b.datapath)]
+
     def state_formats(self) -> dict[str, Format]:
         return {f"{b.name}.{k}": f for b in self.blocks.values() for k, f in b.state_formats.items()}
 
@@ -209,6 +216,11 @@ class Graph:
             "latency_cycles": self.latency,
             "min_sample_interval_cycles": self.min_interval,
             "scheduled_for": list(self.targets),
+            **(
+                {"shared": {"units": dict(self.shared.units), "products": len(self.shared.schedule.shared)}}
+                if self.shared is not None
+                else {}
+            ),
             "blocks": {
                 name: {
                     "type": b.TYPE,
