@@ -135,3 +135,15 @@ def test_amaranth_equals_fixed_on_every_sample() -> None:
     assert s["bit_true_check"]["agree"] and s["bit_true_check"]["samples"] == s["samples"] == 60
     assert s["cycles"] == 60 * g.cycles_to_done
     json.dumps(s)
+
+
+@pytest.mark.slow
+def test_the_shared_core_keeps_the_cores_promises(tmp_path: Path) -> None:
+    """handshake (done exactly cycles_to_done after start), hold and ranges, proved on the shared core's Verilog
+    (the steering's bound checked on the joined datapath's output register)."""
+    from ugvhdl.back.prove import prove
+
+    g = _graph("rc_truck_proposed.yaml", "shared")
+    results = prove(g, tmp_path, ["handshake", "hold", "ranges"])
+    assert [(r.name, r.result) for r in results] == [("handshake", "proved"), ("hold", "proved"), ("ranges", "proved")]
+    assert [b["output"] for b in results[2].bounds] == ["steering"]

@@ -113,11 +113,9 @@ def range_bounds(graph: Graph) -> list[Bound]:
             continue
         scale = Fraction(2) ** op.fmt.frac
         raw_lo, raw_hi = -((-lo * scale) // 1), (hi * scale) // 1
-        found.append(
-            Bound(
-                name, f"{e.src.block}.{e.src.port}", int(raw_lo), int(raw_hi), op.fmt.frac, op.fmt.signed, op.fmt.width
-            )
-        )
+        # the output register behind the clamp: the block's, or in a shared controller the joined datapath's
+        register = f"shared.{name}" if graph.shared is not None else f"{e.src.block}.{e.src.port}"
+        found.append(Bound(name, register, int(raw_lo), int(raw_hi), op.fmt.frac, op.fmt.signed, op.fmt.width))
     return found
 
 
