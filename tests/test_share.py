@@ -147,3 +147,20 @@ def test_the_shared_core_keeps_the_cores_promises(tmp_path: Path) -> None:
     results = prove(g, tmp_path, ["handshake", "hold", "ranges"])
     assert [(r.name, r.result) for r in results] == [("handshake", "proved"), ("hold", "proved"), ("ranges", "proved")]
     assert [b["output"] for b in results[2].bounds] == ["steering"]
+
+
+@pytest.mark.slow
+def test_hil_on_a_simulated_board_equals_the_model(tmp_path: Path) -> None:
+    from click.testing import CliRunner
+
+    from ugvhdl.cli import cli
+
+    design = tmp_path / "rc_truck_proposed.yaml"
+    design.write_text(_shared_text("rc_truck_proposed.yaml"))
+    out = tmp_path / "hil"
+    res = CliRunner().invoke(cli, ["hil", str(design), "--simulate", "--time-limit", "5", "--no-plots", "-o", str(out)])
+    assert res.exit_code == 3, res.output  # the mission is not over in 5 s
+    s = json.loads((out / "summary.json").read_text())
+    g = build_graph(parse_design_text(design.read_text(), str(design)))
+    assert s["bit_true_check"] == {"samples": 50, "agree": True, "first_divergence": None}
+    assert s["cycles"] == 50 * g.cycles_to_done
