@@ -164,3 +164,13 @@ def test_hil_on_a_simulated_board_equals_the_model(tmp_path: Path) -> None:
     g = build_graph(parse_design_text(design.read_text(), str(design)))
     assert s["bit_true_check"] == {"samples": 50, "agree": True, "first_divergence": None}
     assert s["cycles"] == 50 * g.cycles_to_done
+
+
+@pytest.mark.slow
+def test_slower_blocks_in_the_shared_core_equal_fixed() -> None:
+    """Rates 1/2 and 1/3 (sample counters, held outputs and states as ops of the joined graph) in hardware."""
+    g = build_graph(load_design(str(ROOT / "tests" / "data" / "multirate.yaml")), architecture="shared")
+    assert {"_sample_mod2", "_sample_mod3"} <= set(g.shared.joined.dp.states)
+    s = run_mission(g, "verilator").summary()
+    assert s["completed"] and s["bit_true_check"]["agree"], s["bit_true_check"]
+    assert s["bit_true_check"]["samples"] == s["samples"] > 100
