@@ -22,13 +22,16 @@ from __future__ import annotations
 import functools
 from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from ..blocks import BLOCK_TYPES, Block
 from ..errors import DesignError, DesignErrors, DesignWarning, Location
 from ..fixed import Format, Overflow
 from ..spec.design import Connection, Design, MissionSpec
 from .method import method_warnings
+
+if TYPE_CHECKING:
+    from ..ops.share import SharedPlan
 
 __all__ = ["Edge", "Graph", "Ref", "Sink", "build_graph"]
 
@@ -140,7 +143,7 @@ class Graph:
     reenter: bool = False
     #: ``architecture: shared``: the joined controller scheduled on shared units (``ops.share``), whose latency
     #: is the graph's; None: every block its own hardware.
-    shared: Any = None
+    shared: SharedPlan | None = None
 
     def __post_init__(self) -> None:
         if not self.clock_hz:
