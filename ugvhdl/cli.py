@@ -499,8 +499,8 @@ def compare(run_a: str, run_b: str, design_path: str | None, out: str | None, fo
     "--architecture",
     type=click.Choice(ARCHITECTURES),
     help="Hardware form of the blocks that have several (the CORDIC): serial (one stage reused), parallel "
-    "(unrolled, pipelined) or auto (the smallest that finishes within 1 % of a sample period) [the design's "
-    "'architecture:', auto by default].",
+    "(unrolled, pipelined), auto (the smallest that finishes within 1 % of a sample period) or shared (the "
+    "whole controller one datapath on one multiplier) [the design's 'architecture:', auto by default].",
 )
 @click.option(
     "--no-explore",
