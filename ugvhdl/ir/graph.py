@@ -22,13 +22,16 @@ from __future__ import annotations
 import functools
 from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from ..blocks import BLOCK_TYPES, Block
 from ..errors import DesignError, DesignErrors, DesignWarning, Location
 from ..fixed import Format, Overflow
 from ..spec.design import Connection, Design, MissionSpec
 from .method import method_warnings
+
+if TYPE_CHECKING:
+    from ..ops.share import SharedPlan
 
 __all__ = ["Edge", "Graph", "Ref", "Sink", "build_graph"]
 
@@ -140,6 +143,9 @@ class Graph:
     reenter: bool = False
     #: The design's ``assert:`` claims, typed (``ugvhdl.ir.assertions``).
     assertions: list[Any] = field(default_factory=list)
+    #: ``architecture: shared``: the joined controller scheduled on shared units (``ops.share``), whose latency
+    #: is the graph's; None: every block its own hardware.
+    shared: SharedPlan | None = None
 
     def __post_init__(self) -> None:
         if not self.clock_hz:
@@ -193,6 +199,13 @@ class Graph:
             return 0
         return self.start[ref.block] + self.blocks[ref.block].latency
 
+    def schedule_misses(self) -> list[tuple[str, str, float, float]]:
+        """(path, corner, delay ns, period ns) of every path the schedules' timing model says misses the clock:
+        the shared datapath's, else every block's (``Schedule.clock_misses``)."""
+        if self.shared is not None:
+            return self.shared.schedule.clock_misses(self.shared.joined.dp)
+        return [m for b in self.blocks.values() for m in b.schedule.clock_misses(b.datapath)]
+
     def state_formats(self) -> dict[str, Format]:
         return {f"{b.name}.{k}": f for b in self.blocks.values() for k, f in b.state_formats.items()}
 
@@ -208,6 +221,11 @@ class Graph:
             "latency_cycles": self.latency,
             "min_sample_interval_cycles": self.min_interval,
             "scheduled_for": list(self.targets),
+            **(
+                {"shared": {"units": dict(self.shared.units), "products": len(self.shared.schedule.shared)}}
+                if self.shared is not None
+                else {}
+            ),
             "blocks": {
                 name: {
                     "type": b.TYPE,
@@ -628,6 +646,15 @@ def build_graph(
                     p.source.loc,
                 )
             )
+    errors += [
+        DesignError(
+            f"block '{b.name}' ({b.type}): architecture: shared is a form of the whole controller, not of one "
+            "block; write it at the design's top level (or build with --architecture shared).",
+            b.param_locs.get("architecture", b.loc),
+        )
+        for b in design.blocks
+        if b.params.get("architecture") == "shared"
+    ]
     if errors:
         raise DesignErrors(errors)
     from .rates import check_rates
@@ -661,6 +688,11 @@ def build_graph(
         design, ms, blocks, edges, formats, start, latency, family=family, clock_hz=clock, targets=targets,
         registered=registered, architecture=architecture, reenter=reenter,
     )  # fmt: skip
+    if (architecture or design.architecture) == "shared":
+        from ..ops.share import plan
+
+        graph.shared = plan(graph)
+        graph.latency = graph.shared.latency
     auto = [b for b in blocks.values() if b.ARCHITECTURES and b.asked_architecture(architecture) == "auto"]
     if _smallest:
         slow = {
