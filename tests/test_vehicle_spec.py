@@ -209,7 +209,7 @@ CASES = [
         [(ESC, "    type: h_bridge\n    frequency: 20 kHz\n    §period: 20 ms\n")],
         [
             "{0}: error: unknown key 'period' in 'vehicle.throttle'; the keys are 'type', 'frequency', 'steps', "
-            "'full_scale' and 'reversed'."
+            "'full_scale', 'reversed', 'min', 'neutral' and 'max'."
         ],
     ),
     (

@@ -48,6 +48,8 @@ __all__ = [
     "hbridge_duty_real",
     "hbridge_value",
     "hbridge_value_batch",
+    "manual_duty",
+    "manual_duty_maps",
     "mode_step",
     "pulse_map",
     "pulse_ticks",
@@ -56,6 +58,7 @@ __all__ = [
     "pulse_value",
     "pulse_value_batch",
     "reenter",
+    "select_duty",
     "select_pulse",
     "wheel_speed",
     "wrap_counts",
@@ -184,10 +187,35 @@ class DutyMap:
     reversed: bool
 
 
+def _duty(steps: int, limit: int, shift: int, reversed: bool) -> DutyMap:
+    return DutyMap(steps, limit, _ratio(steps << shift, limit), shift, reversed)
+
+
 def duty_map(out: HBridge, fmt: Format) -> DutyMap:
+    """The map of the controller's ``motor_voltage`` in ``fmt`` onto the H-bridge's duty and direction."""
     limit = _limit_raw(out.limit, fmt)
-    shift = limit.bit_length() + GUARD_BITS
-    return DutyMap(out.steps, limit, _ratio(out.steps << shift, limit), shift, out.reversed)
+    return _duty(out.steps, limit, limit.bit_length() + GUARD_BITS, out.reversed)
+
+
+def manual_duty_maps(out: HBridge) -> tuple[DutyMap, DutyMap]:
+    """The maps of the receiver's throttle pulse (ticks from ``neutral``) onto the duty in MANUAL: above
+    ``neutral`` (``max`` is full forward) and below it (``min`` full reverse), with one shift for both."""
+    low, neutral, high = out.manual
+    shift = max(high - neutral, neutral - low).bit_length() + GUARD_BITS
+    return _duty(out.steps, high - neutral, shift, out.reversed), _duty(out.steps, neutral - low, shift, out.reversed)
+
+
+def manual_duty(ticks: int, out: HBridge) -> tuple[int, int]:
+    """(duty steps, direction pin) the pilot's throttle pulse of ``ticks`` asks for in MANUAL."""
+    above, below = manual_duty_maps(out)
+    c = ticks - out.manual[1]
+    return hbridge_duty(c, above if c >= 0 else below)
+
+
+def select_duty(mode: int, rc: tuple[int, int], auto: tuple[int, int]) -> tuple[int, int]:
+    """The H-bridge's (duty, pin) in ``mode``: the pilot's in MANUAL, the controller's in AUTO, stopped (0, 0)
+    in HOLD."""
+    return rc if mode == MANUAL else auto if mode == AUTO else (0, 0)
 
 
 def hbridge_duty(raw: int, m: DutyMap) -> tuple[int, int]:

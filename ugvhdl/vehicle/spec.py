@@ -33,6 +33,7 @@ from ..spec.schema import (
 __all__ = [
     "DECODER_CYCLES_PER_COUNT",
     "MAX_PULSE_TICKS",
+    "PWM_TOLERANCE",
     "RC_CHANNELS",
     "Encoder",
     "Failsafe",
@@ -43,6 +44,7 @@ __all__ = [
     "Receiver",
     "Vehicle",
     "check_vehicle",
+    "pwm_cycles_per_step",
 ]
 
 #: The longest pulse period, in ticks: the pulse counters have at most 20 bits (1.05 s at 1 µs).
@@ -52,6 +54,9 @@ MAX_PULSE_TICKS = 2**20
 DECODER_CYCLES_PER_COUNT = 4
 #: The receiver inputs of the autopilot top, numbered from 1.
 RC_CHANNELS = 8
+#: How far an H-bridge's PWM frequency may be from the one asked for, once a step is whole clock cycles: a
+#: motor driver cares little about 5 %, but 20 kHz made as 23 kHz or 16 kHz (audible) is not what was meant.
+PWM_TOLERANCE = 0.05
 
 # --- values with units ----------------------------------------------------------------------------------
 
@@ -169,7 +174,10 @@ class PulseOutput:
 @dataclass(frozen=True)
 class HBridge:
     """An H-bridge: a PWM of ``steps`` steps at ``frequency`` (each step ``cycles_per_step`` clock cycles), the
-    duty |V|/``limit`` and a direction pin (1 for a negative voltage, unless ``reversed``)."""
+    duty |V|/``limit`` and a direction pin (1 for a negative voltage, unless ``reversed``).
+
+    ``manual`` is the receiver's throttle pulse (ticks) for full reverse, stop and full forward: in MANUAL the
+    pilot's stick drives the duty and the pin through it, as the controller's voltage does in AUTO."""
 
     frequency: float
     steps: int
@@ -177,6 +185,27 @@ class HBridge:
     reversed: bool
     limit: float
     loc: Location | None = None
+    manual: tuple[int, int, int] = (1000, 1500, 2000)
+
+
+def pwm_cycles_per_step(clock_hz: float, frequency: float, steps: int) -> int:
+    """The clock cycles of one PWM step: ``clock_hz / (frequency · steps)`` rounded; ValueError where that is
+    under one cycle, or makes a frequency more than :data:`PWM_TOLERANCE` off ``frequency``."""
+    exact = clock_hz / (frequency * steps)
+    f, clk = show(frequency, "frequency"), show(clock_hz, "frequency")
+    if exact < 1:
+        raise ValueError(
+            f"{steps} steps a period need {show(frequency * steps, 'frequency')}, faster than the clock of {clk}."
+        )
+    n = round(exact)
+    made = clock_hz / (n * steps)
+    if abs(made / frequency - 1) > PWM_TOLERANCE:
+        raise ValueError(
+            f"{steps} steps of {n} cycle{'s' if n != 1 else ''} of the {clk} clock make {show(made, 'frequency')}, "
+            f"{100 * abs(made / frequency - 1):.1f} % off {f} (at most {100 * PWM_TOLERANCE:g} %; a step would need "
+            f"{exact:.3g} cycles): give fewer 'steps' or another 'frequency'."
+        )
+    return n
 
 
 @dataclass(frozen=True)
@@ -310,6 +339,7 @@ _H_BRIDGE = {
     "steps": Integer(minimum=2, maximum=65536, default=256),
     "full_scale": Quantity("voltage"),
     "reversed": _Flag(default=False),
+    **{k: f for k, f in _pulse_fields("neutral", period=False).items() if k != "reversed"},
 }
 _RECEIVER = {
     "steering": Integer(minimum=1, maximum=RC_CHANNELS, default=1),
@@ -426,8 +456,16 @@ class _Checker:
                 ok = False
         if not ok:
             return None
+        t = self.ordered(v, node, what, names)
+        if t is None:
+            return None
+        return PulseOutput(self.ticks(period), t[0], t[1], t[2], v["reversed"], limit, node.where)
+
+    def ordered(self, v: dict[str, Any], node: Node, what: str, names: tuple[str, ...]) -> list[int] | None:
+        """The widths of ``names`` in ticks, or None after an error where they are not rising (also in ticks)."""
+        assert self.tick is not None
         t = [self.ticks(v[n]) for n in names]
-        for i in range(2):
+        for i in range(len(names) - 1):
             (a, ta), (b, tb) = (names[i], t[i]), (names[i + 1], t[i + 1])
             if ta >= tb:
                 if v[a] >= v[b]:
@@ -436,7 +474,7 @@ class _Checker:
                     why = f"both are {ta} ticks of {show(self.tick, 'time')}"
                 self.ctx.error(f"'{what}.{a}' must be shorter than '{what}.{b}', but {why}.", self.loc(node, a))
                 return None
-        return PulseOutput(self.ticks(period), t[0], t[1], t[2], v["reversed"], limit, node.where)
+        return t
 
     def steering(self, node: Node | None) -> PulseOutput | None:
         v, node, ok = self.record(node, _STEERING, "'vehicle.steering'")
@@ -459,18 +497,26 @@ class _Checker:
             return None
         if v["type"] == "esc":
             return self.pulses(v, node, "vehicle.throttle", "neutral", v["full_scale"])
-        if self.clock is None:
+        if self.clock is None or self.tick is None:
             return None
-        cycles = self.clock / (v["frequency"] * v["steps"])
-        if cycles < 1:
-            self.ctx.error(
-                f"'vehicle.throttle.frequency' is {self.text(node, 'frequency', v['frequency'], 'frequency')}, but "
-                f"{v['steps']} steps a period need {show(v['frequency'] * v['steps'], 'frequency')}, faster than "
-                f"the clock of {show(self.clock, 'frequency')}.",
-                self.loc(node, "frequency"),
-            )
+        manual = self.ordered(v, node, "vehicle.throttle", ("min", "neutral", "max"))
+        try:
+            cycles = pwm_cycles_per_step(self.clock, v["frequency"], v["steps"])
+        except ValueError as exc:
+            said = self.text(node, "frequency", v["frequency"], "frequency")
+            self.ctx.error(f"'vehicle.throttle.frequency' is {said}, but {exc}", self.loc(node, "frequency"))
             return None
-        return HBridge(v["frequency"], v["steps"], round(cycles), v["reversed"], v["full_scale"], node.where)
+        if manual is None:
+            return None
+        return HBridge(
+            v["frequency"],
+            v["steps"],
+            cycles,
+            v["reversed"],
+            v["full_scale"],
+            node.where,
+            (manual[0], manual[1], manual[2]),
+        )
 
     def receiver(self, node: Node | None) -> Receiver | None:
         v, node, ok = self.record(node, _RECEIVER, "'vehicle.receiver'")

@@ -19,7 +19,10 @@ RC takeover, a failsafe HOLD, a wheel encoder and the companion computer's senso
 * The wheel encoder supplies the design's ``wheel_speed`` and ``velocity`` inputs (its counts of the sample
   period just ended, scaled into their formats; the sensor frame's values of them are unused).
 
-Not yet here (issue 24): an H-bridge throttle, missions at run time, and the Xilinx boards.
+* The throttle is an ESC's pulse like the servo's, or an H-bridge's PWM and direction pin
+  (:class:`~.hbridge.HBridgeOutput`, on the ``esc`` and ``direction`` pins).
+
+Not yet here (issue 24): missions at run time.
 """
 
 from __future__ import annotations
@@ -35,16 +38,17 @@ from amaranth.lib.wiring import In, Out
 from ...ir import Graph
 from ...link.frame import Field
 from ...vehicle.model import AUTO, ENCODER_INPUTS, HOLD, count_scale, pulse_map
-from ...vehicle.spec import DECODER_CYCLES_PER_COUNT, HBridge, Vehicle
+from ...vehicle.spec import DECODER_CYCLES_PER_COUNT, HBridge, Vehicle, pwm_cycles_per_step
 from ..board import _count, _pll_domain, response_fields, sample_cycles, sensor_fields
 from ..controller import ControllerTop
 from ..link import LinkEndpoint
 from ..uart import baud_divisor
 from .encoder import CountScaler, EncoderDecoder
+from .hbridge import HBridgeOutput
 from .mode import ModeLogic, PulseSelect
 from .pulse import PulseCapture, PulseGenerator, PulseMapper, TickGenerator
 
-__all__ = ["AUTOPILOT_PINS", "TELEMETRY_VERSION", "AutopilotCore", "AutopilotTop", "telemetry_fields"]
+__all__ = ["AUTOPILOT_PINS", "TELEMETRY_VERSION", "AutopilotCore", "AutopilotTop", "autopilot_pins", "telemetry_fields"]
 
 #: The layout version of the telemetry frame, its first field after the link's.
 TELEMETRY_VERSION = 1
@@ -60,6 +64,7 @@ AUTOPILOT_PINS: dict[str, dict[str, object]] = {
         "conn_out": ("pmod", 1),  # PMOD1B
         "servo": "1",
         "esc": "2",
+        "direction": "3",  # an H-bridge's direction pin; its PWM is on "esc"
         "attrs": {"IO_STANDARD": "SB_LVCMOS"},
         "pull_up": {"PULLUP": 1},
     },
@@ -71,6 +76,7 @@ AUTOPILOT_PINS: dict[str, dict[str, object]] = {
         "conn_out": ("gpio", 0),
         "servo": "0-",
         "esc": "1-",
+        "direction": "2-",
         "attrs": {"IO_TYPE": "LVCMOS33"},
         "pull_up": {"PULLMODE": "UP"},
     },
@@ -127,8 +133,12 @@ class AutopilotCore(wiring.Component):
                 f"The design '{graph.design.name}' has no 'vehicle:' section; the autopilot top needs its servo, "
                 "throttle and receiver (docs/design-format.md, Vehicle)."
             )
-        if isinstance(v.throttle, HBridge):
-            raise ValueError("The autopilot top drives an ESC; an H-bridge throttle is not built yet.")
+        #: An H-bridge's PWM step in cycles of this clock (its check is the spec's, at this clock).
+        self.cycles_per_step = (
+            pwm_cycles_per_step(clk_hz, v.throttle.frequency, v.throttle.steps)
+            if isinstance(v.throttle, HBridge)
+            else None
+        )
         rx = v.receiver
         for role in ("steering", "throttle", "mode"):
             if getattr(rx, role) > n_rc:
@@ -187,6 +197,7 @@ class AutopilotCore(wiring.Component):
                 "enc_b": In(1),
                 "servo": Out(1),
                 "esc": Out(1),
+                "throttle_dir": Out(1),
                 "led": Out(max(n_leds, 1)),
                 "clear_errors": In(1),
             }
@@ -314,6 +325,20 @@ class AutopilotCore(wiring.Component):
         for role, port, name in (("steering", self.servo, "steering"), ("throttle", self.esc, "motor_voltage")):
             out = getattr(v, role)
             fmt = outputs[name].format
+            if isinstance(out, HBridge):
+                rc_valid = Signal()  # the capture's width is there a cycle after its strobe
+                m.d.sync += rc_valid.eq(caps[role].valid)
+                m.submodules.throttle_bridge = bridge = HBridgeOutput(out, fmt, rx.pulse_max, self.cycles_per_step)
+                m.d.comb += [
+                    bridge.raw.eq(Value.cast(getattr(ctrl, name))),
+                    bridge.start.eq(ctrl.done),
+                    bridge.mode.eq(mode.mode),
+                    bridge.rc.eq(caps[role].width),
+                    bridge.rc_valid.eq(rc_valid),
+                    port.eq(bridge.pwm),
+                    self.throttle_dir.eq(bridge.dir),
+                ]
+                continue
             mapper = PulseMapper(pulse_map(out, fmt), fmt.width)
             select = PulseSelect(out, rx.pulse_max)
             gen = PulseGenerator(out.period, out.high.bit_length(), init=out.centre)
@@ -340,22 +365,46 @@ class AutopilotCore(wiring.Component):
         return m
 
 
-class AutopilotTop(Elaboratable):
-    """:class:`AutopilotCore` on a board of :data:`AUTOPILOT_PINS`: its default clock (or ``pll``'s), ``uart``
-    0 to the companion, the PMOD pins of the table, its LEDs, and button 0 to clear the link error."""
+def autopilot_pins(board: str, platform=None) -> dict[str, object]:
+    """The autopilot's pins on ``board``: its row of :data:`AUTOPILOT_PINS`, else the ``autopilot:`` group of
+    the platform's pin file (``platform.autopilot_pins``; the Xilinx boards). ValueError for a board without."""
+    if board in AUTOPILOT_PINS:
+        return AUTOPILOT_PINS[board]
+    given = getattr(platform, "autopilot_pins", None)
+    if given is not None:
+        return given.table()
+    if getattr(platform, "takes_autopilot_pins", False):
+        where = getattr(platform, "pin_source", None)
+        raise ValueError(
+            (f"The pin file {where} has no 'autopilot:' group" if where else f"The {board} board has no autopilot pins")
+            + "; the autopilot top takes the receiver, encoder, servo and throttle pins from it (--pins, format in "
+            "docs/boards.md)."
+        )
+    raise ValueError(
+        f"The {board} board has no autopilot pin table; the autopilot top is built for "
+        f"{', '.join(sorted(AUTOPILOT_PINS))}, and for xup_v2p and ugv_autopilot with their pins in a pin file."
+    )
 
-    def __init__(self, graph: Graph, board: str, *, clk_hz: float, n_leds: int = 0, pll=None) -> None:
+
+class AutopilotTop(Elaboratable):
+    """:class:`AutopilotCore` on a board with autopilot pins (:func:`autopilot_pins`): its default clock (or
+    ``pll``'s), ``uart`` 0 to the companion, the pins of the table, its LEDs, and button 0 to clear the link
+    error. ``pins`` overrides the board's table."""
+
+    def __init__(
+        self, graph: Graph, board: str, *, clk_hz: float, n_leds: int = 0, pll=None, pins: dict | None = None
+    ) -> None:
         self._MustUse__silence = True  # as AutopilotCore: only a top that was made counts as unused
-        if board not in AUTOPILOT_PINS:
-            raise ValueError(
-                f"The {board} board has no autopilot pin table yet; the autopilot top is built for "
-                f"{', '.join(sorted(AUTOPILOT_PINS))}."
-            )
-        self.graph, self.board, self.pll = graph, board, pll
-        pins = AUTOPILOT_PINS[board]
+        pins = pins if pins is not None else autopilot_pins(board)
+        self.graph, self.board, self.pll, self.pins = graph, board, pll, pins
         self.core = AutopilotCore(
             graph, clk_hz=clk_hz, n_rc=len(pins["rc"]), n_leds=min(n_leds, len(_LEDS)), exact_sample_period=pll is None
         )
+        self.bridge = isinstance(self.core.vehicle.throttle, HBridge)
+        if self.bridge and not pins.get("direction"):
+            raise ValueError(
+                f"The throttle is an H-bridge, but the {board} board's autopilot pins have no 'direction' pin."
+            )
         self._MustUse__silence = False
 
     @classmethod
@@ -366,11 +415,13 @@ class AutopilotTop(Elaboratable):
             clk_hz=platform.default_clk_frequency if pll is None else pll.f_out_hz,
             n_leds=_count(platform, "led"),
             pll=pll,
+            pins=autopilot_pins(board, platform),
         )
 
     def resources(self) -> list[Resource]:
-        """The autopilot's pins as platform resources (``rc`` 0.., ``encoder_a``/``_b``, ``servo``, ``esc``)."""
-        p = AUTOPILOT_PINS[self.board]
+        """The autopilot's pins as platform resources (``rc`` 0.., ``encoder_a``/``_b``, ``servo``, ``esc``, and
+        an H-bridge's ``direction``)."""
+        p = self.pins
         attrs, pull = p["attrs"], {**p["attrs"], **p["pull_up"]}
         conn_in, conn_out = p["conn_in"], p["conn_out"]
         out = [Resource("rc", i, Pins(pin, dir="i", conn=conn_in), Attrs(**attrs)) for i, pin in enumerate(p["rc"])]
@@ -380,6 +431,8 @@ class AutopilotTop(Elaboratable):
             Resource("servo", 0, Pins(p["servo"], dir="o", conn=conn_out), Attrs(**attrs)),
             Resource("esc", 0, Pins(p["esc"], dir="o", conn=conn_out), Attrs(**attrs)),
         ]
+        if self.bridge:
+            out.append(Resource("direction", 0, Pins(p["direction"], dir="o", conn=conn_out), Attrs(**attrs)))
         return out
 
     def elaborate(self, platform) -> Module:
@@ -400,7 +453,8 @@ class AutopilotTop(Elaboratable):
         for name, port in (("encoder_a", core.enc_a), ("encoder_b", core.enc_b)):
             m.submodules[name] = buf = io.Buffer("i", platform.request(name, 0, dir="-"))
             m.d.comb += port.eq(buf.i)
-        for name, port in (("servo", core.servo), ("esc", core.esc)):
+        outs = [("servo", core.servo), ("esc", core.esc)] + ([("direction", core.throttle_dir)] if self.bridge else [])
+        for name, port in outs:
             m.submodules[name] = buf = io.Buffer("o", platform.request(name, 0, dir="-"))
             m.d.comb += buf.o.eq(port)
         for i in range(core.n_leds):
