@@ -14,8 +14,12 @@ discontinued) and speed grade -4; a pin file can set ``package`` and ``speed``. 
     uart: {tx: A3, rx: B3}
     reset: {pin: D7, active_low: true}        # optional
     leds: {pins: [E1, E2], active_low: false} # optional; likewise switches, buttons
+    autopilot: {rc: [H1, H2, H3, H4], encoder_a: J1, encoder_b: J2, servo: K1, esc: K2, direction: K3}
 
-Every group may also have its own ``iostandard``.
+Every group may also have its own ``iostandard``. ``autopilot`` (optional) holds the pins of the autopilot top
+(``--top autopilot``): receiver channels from 1, the encoder's phases, the servo, the ESC (or an H-bridge's
+PWM) and, for an H-bridge, its direction pin. The XUP board takes the same group from a pin file of its own
+(:func:`load_autopilot_pins`), its expansion header's pins not being public here.
 """
 
 from __future__ import annotations
@@ -34,7 +38,14 @@ from ugvhdl.errors import DesignError, DesignErrors, Location
 
 from ._common import BoardError, UgvhdlXilinxPlatform
 
-__all__ = ["PIN_FILE_ENV", "AutopilotPins", "UgvAutopilotPlatform", "load_pin_file"]
+__all__ = [
+    "PIN_FILE_ENV",
+    "AutopilotIO",
+    "AutopilotPins",
+    "UgvAutopilotPlatform",
+    "load_autopilot_pins",
+    "load_pin_file",
+]
 
 #: Environment variable naming the pin file when none is passed to the constructor.
 PIN_FILE_ENV = "UGVHDL_AUTOPILOT_PINS"
@@ -56,6 +67,35 @@ class PinGroup:
 
 
 @dataclass(frozen=True)
+class AutopilotIO:
+    """The autopilot top's pins from a pin file's ``autopilot:`` group (BGA balls)."""
+
+    rc: tuple[str, ...]
+    encoder_a: str
+    encoder_b: str
+    servo: str
+    esc: str
+    direction: str | None
+    iostandard: str
+
+    def table(self) -> dict[str, object]:
+        """The pins in the form of ``ugvhdl.rtl.autopilot.top.AUTOPILOT_PINS`` (balls, no connector); the encoder
+        inputs get the FPGA's pull-up, as on the Lattice boards."""
+        return {
+            "conn_in": None,
+            "rc": self.rc,
+            "enc_a": self.encoder_a,
+            "enc_b": self.encoder_b,
+            "conn_out": None,
+            "servo": self.servo,
+            "esc": self.esc,
+            "direction": self.direction,
+            "attrs": {"IOSTANDARD": self.iostandard},
+            "pull_up": {"PULLUP": "TRUE"},
+        }
+
+
+@dataclass(frozen=True)
 class AutopilotPins:
     """The contents of a checked pin file."""
 
@@ -70,6 +110,7 @@ class AutopilotPins:
     uart_iostandard: str
     reset: PinGroup | None = None
     groups: dict[str, PinGroup] = field(default_factory=dict)
+    autopilot: AutopilotIO | None = None
 
     def resources(self) -> list[Resource]:
         res = [
@@ -100,10 +141,10 @@ class AutopilotPins:
 class _Checker:
     """Walks the composed YAML tree, collecting every mistake with its location."""
 
-    def __init__(self, source: str) -> None:
+    def __init__(self, source: str, taken: dict[str, str] | None = None) -> None:
         self.source = source
         self.errors: list[DesignError] = []
-        self.pins_seen: dict[str, str] = {}
+        self.pins_seen: dict[str, str] = dict(taken or {})
 
     def error(self, node: yaml.Node | None, message: str) -> None:
         loc = None
@@ -168,6 +209,24 @@ class _Checker:
             self.pins_seen[pin] = what
         return pin
 
+    def autopilot(self, node: yaml.Node, default_std: str) -> AutopilotIO | None:
+        """The ``autopilot:`` group: ``rc`` (1 to 8 pins, channel 1 first), the encoder, servo and ESC pins, an
+        optional ``direction`` and ``iostandard``."""
+        keys = ("rc", "encoder_a", "encoder_b", "servo", "esc", "direction", "iostandard")
+        g = self.mapping(node, "autopilot", keys)
+        if g is None:
+            return None
+        rc_node = g.get("rc")
+        if not isinstance(rc_node, yaml.SequenceNode) or not 1 <= len(rc_node.value) <= 8:
+            self.error(rc_node or node, "autopilot.rc must be a list of 1 to 8 pins, receiver channel 1 first.")
+            rc: tuple[str, ...] = ()
+        else:
+            rc = tuple(self.pin(p, f"autopilot.rc[{i}]", rc_node) for i, p in enumerate(rc_node.value))
+        one = {k: self.pin(g.get(k), f"autopilot.{k}", node) for k in ("encoder_a", "encoder_b", "servo", "esc")}
+        direction = self.pin(g["direction"], "autopilot.direction", node) if "direction" in g else None
+        std = self.choice(g.get("iostandard"), "autopilot.iostandard", _IOSTANDARDS, default_std)
+        return AutopilotIO(rc, one["encoder_a"], one["encoder_b"], one["servo"], one["esc"], direction, std)
+
     def frequency(self, node: yaml.Node | None) -> float:
         if node is None:
             return 100e6
@@ -182,8 +241,7 @@ class _Checker:
         return hz
 
 
-def _parse(text: str, source: str) -> AutopilotPins:
-    c = _Checker(source)
+def _compose(text: str, source: str, empty: str) -> yaml.Node:
     try:
         root = yaml.compose(text, Loader=yaml.SafeLoader)
     except yaml.YAMLError as exc:
@@ -191,13 +249,17 @@ def _parse(text: str, source: str) -> AutopilotPins:
         loc = Location(source, mark.line + 1, mark.column + 1) if mark is not None else None
         raise DesignErrors([DesignError(f"The pin file is not valid YAML: {exc}", loc)]) from None
     if root is None:
-        raise DesignErrors(
-            [DesignError("The pin file is empty; it needs at least 'clock' and 'uart'.", Location(source, 1, 1))]
-        )
+        raise DesignErrors([DesignError(f"The pin file is empty; it needs {empty}.", Location(source, 1, 1))])
+    return root
+
+
+def _parse(text: str, source: str) -> AutopilotPins:
+    c = _Checker(source)
+    root = _compose(text, source, "at least 'clock' and 'uart'")
     top = c.mapping(
         root,
         "the pin file",
-        ("package", "speed", "iostandard", "clock", "uart", "reset", "leds", "switches", "buttons"),
+        ("package", "speed", "iostandard", "clock", "uart", "reset", "leds", "switches", "buttons", "autopilot"),
     )
     if top is None:
         raise DesignErrors(c.errors)
@@ -247,23 +309,51 @@ def _parse(text: str, source: str) -> AutopilotPins:
         pins = tuple(c.pin(p, f"{key}.pins[{i}]", pins_node) for i, p in enumerate(pins_node.value))
         groups[key] = PinGroup(pins, c.boolean(g.get("active_low"), f"{key}.active_low", False), std(g, key))
 
+    autopilot = c.autopilot(top["autopilot"], default_std) if "autopilot" in top else None
     if c.errors:
         raise DesignErrors(c.errors)
-    return AutopilotPins(source, package, speed, clock_pin, clock_hz, clock_std, tx, rx, uart_std, reset, groups)
+    return AutopilotPins(
+        source, package, speed, clock_pin, clock_hz, clock_std, tx, rx, uart_std, reset, groups, autopilot
+    )
 
 
-def load_pin_file(path: str | os.PathLike) -> AutopilotPins:
-    """Read and check a pin file; every mistake is reported at once as :class:`DesignErrors`."""
+def _read(path: str | os.PathLike, what: str) -> str:
     p = Path(path)
     try:
-        data = read_input_file(p, "ugv_autopilot pin file")  # a regular file of at most 10 MB
-        text = data.decode("utf-8")
+        data = read_input_file(p, what)  # a regular file of at most 10 MB
+        return data.decode("utf-8")
     except InputFileError as exc:
         msg = str(exc)
         raise BoardError(msg[0].upper() + msg[1:]) from None
     except UnicodeDecodeError:
-        raise BoardError(f"The ugv_autopilot pin file {str(p)!r} is not UTF-8 text.") from None
-    return _parse(text, str(path))
+        raise BoardError(f"The {what} {str(p)!r} is not UTF-8 text.") from None
+
+
+def load_autopilot_pins(path: str | os.PathLike, taken: dict[str, str] | None = None) -> AutopilotIO:
+    """The ``autopilot:`` group of a pin file for a board whose other pins are built in (the XUP board): the file
+    holds only ``iostandard`` (optional) and ``autopilot``; ``taken`` maps the board's own pins to their use, so
+    that a pin used twice is reported. Every mistake at once, as :class:`DesignErrors`."""
+    source = str(path)
+    text = _read(path, "autopilot pin file")
+    c = _Checker(source, taken)
+    root = _compose(text, source, "an 'autopilot' group")
+    top = c.mapping(root, "the pin file", ("iostandard", "autopilot"))
+    if top is None:
+        raise DesignErrors(c.errors)
+    default_std = c.choice(top.get("iostandard"), "iostandard", _IOSTANDARDS, "LVCMOS33")
+    autopilot = None
+    if "autopilot" not in top:
+        c.error(root, "The pin file needs an 'autopilot' group with the autopilot top's pins.")
+    else:
+        autopilot = c.autopilot(top["autopilot"], default_std)
+    if c.errors or autopilot is None:
+        raise DesignErrors(c.errors)
+    return autopilot
+
+
+def load_pin_file(path: str | os.PathLike) -> AutopilotPins:
+    """Read and check a pin file; every mistake is reported at once as :class:`DesignErrors`."""
+    return _parse(_read(path, "ugv_autopilot pin file"), str(path))
 
 
 class UgvAutopilotPlatform(UgvhdlXilinxPlatform):
@@ -276,6 +366,7 @@ class UgvAutopilotPlatform(UgvhdlXilinxPlatform):
     default_clk = "clk100"
     yosys_family = "xc3sa"
     needs_pin_file = True
+    takes_autopilot_pins = True
     # DS557 (Spartan-3AN data sheet), XC3S1400AN: 11,264 slices (2 LUT4 + 2 FF each), 32 18x18
     # multipliers, 32 18 Kb block RAMs (the thesis: 11,264 slices, 32 multipliers, 576K block RAM).
     resources = []
@@ -290,6 +381,9 @@ class UgvAutopilotPlatform(UgvhdlXilinxPlatform):
                 f"or in the environment variable {PIN_FILE_ENV}."
             )
         self.pins = load_pin_file(path)
+        #: The autopilot top's pins (the file's ``autopilot:`` group), and where they were to come from.
+        self.autopilot_pins = self.pins.autopilot
+        self.pin_source = Path(path).name
         self.package = self.pins.package
         self.speed = self.pins.speed
         self.resources = self.pins.resources()

@@ -21,18 +21,32 @@ confirmed).
 
 from __future__ import annotations
 
+import os
+from pathlib import Path
+
 from amaranth.build import Attrs, Clock, Pins, PinsN, Resource
 from amaranth_boards.resources import ButtonResources, LEDResources, SwitchResources, UARTResource
 
 from ._common import UgvhdlXilinxPlatform
+from .ugv_autopilot import load_autopilot_pins
 
 __all__ = ["XupV2PPlatform"]
+
+
+def _balls(io) -> list[str]:
+    """The balls of a resource or subsignal, however nested."""
+    names = getattr(io, "names", None)
+    return list(names) if names is not None else [b for sub in io.ios for b in _balls(sub)]
 
 
 class XupV2PPlatform(UgvhdlXilinxPlatform):
     """XUP Virtex-II Pro: ``clk100``, ``rst`` (active low), ``uart``, ``led`` 0-3, ``switch`` 0-3,
     ``button`` 0-4 (enter, up, down, left, right). LEDs, switches and buttons are active low on the
-    board; the resources invert them, so 1 means lit / on / pressed."""
+    board; the resources invert them, so 1 means lit / on / pressed.
+
+    ``pin_file`` gives the autopilot top's pins (an ``autopilot:`` group, docs/boards.md): the expansion
+    header's FPGA pins are in the XUP user guide (UG069), which could not be read here, so ugvhdl does not
+    guess them."""
 
     device = "xc2vp30"
     package = "ff896"
@@ -52,3 +66,11 @@ class XupV2PPlatform(UgvhdlXilinxPlatform):
         *ButtonResources(pins="AG5 AH4 AG3 AH1 AH2", invert=True, attrs=Attrs(IOSTANDARD="LVTTL")),
     ]
     connectors = []
+    takes_autopilot_pins = True
+
+    def __init__(self, pin_file: str | os.PathLike | None = None, *, toolchain: str = "ISE") -> None:
+        super().__init__(toolchain=toolchain)
+        taken = {pin: f"the board's {res.name}" for res in self.resources.values() for pin in _balls(res)}
+        #: The autopilot top's pins, from ``pin_file`` (None without one).
+        self.autopilot_pins = None if pin_file is None else load_autopilot_pins(pin_file, taken)
+        self.pin_source = None if pin_file is None else Path(pin_file).name

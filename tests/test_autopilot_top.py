@@ -19,7 +19,7 @@ from amaranth.sim import Simulator
 from ugvhdl.ir import build_graph
 from ugvhdl.link.frame import FrameCodec
 from ugvhdl.rtl.autopilot import AutopilotCore
-from ugvhdl.rtl.autopilot.top import AUTOPILOT_PINS, TELEMETRY_VERSION, AutopilotTop
+from ugvhdl.rtl.autopilot.top import TELEMETRY_VERSION, AutopilotTop
 from ugvhdl.sim.backends import FixedBackend
 from ugvhdl.spec import load_design
 from ugvhdl.vehicle import AUTO, HOLD, MANUAL, pulse_map, pulse_ticks
@@ -248,17 +248,6 @@ def test_the_top_takes_its_pins_from_the_board_table(board, clk, pins):
     assert got == dict(zip(names, pins, strict=True))
 
 
-@pytest.mark.filterwarnings("ignore::amaranth.hdl.UnusedElaboratable")
-def test_the_xilinx_boards_have_no_pin_table_yet():
-    graph = build_graph(DESIGN, None, clock_hz=100e6)
-    with pytest.raises(
-        ValueError,
-        match=r"The xup_v2p board has no autopilot pin table yet; the autopilot top is built for icebreaker, ulx3s\.",
-    ):
-        AutopilotTop(graph, "xup_v2p", clk_hz=100e6)
-    assert AUTOPILOT_PINS.keys() == {"icebreaker", "ulx3s"}
-
-
 NAMES = ("rc", "encoder_a", "encoder_b", "servo", "esc")
 
 
@@ -314,11 +303,15 @@ def test_build_top_autopilot_writes_the_icebreaker_project_with_its_pins(tmp_pat
 @pytest.mark.parametrize(
     "args,message",
     [
-        (["--top", "autopilot"], "Error: --top autopilot is a board top; it needs --board icebreaker or ulx3s."),
+        (
+            ["--top", "autopilot"],
+            "Error: --top autopilot is a board top; it needs --board icebreaker or ulx3s (or xup_v2p, ugv_autopilot "
+            "with --pins).",
+        ),
         (
             ["--board", "s3an_starter", "--top", "autopilot"],
-            "Error: Invalid value for --top: The s3an_starter board has no autopilot pin table yet; the autopilot top "
-            "is built for icebreaker, ulx3s.",
+            "Error: Invalid value for --top: The s3an_starter board has no autopilot pin table; the autopilot top is "
+            "built for icebreaker, ulx3s, and for xup_v2p and ugv_autopilot with their pins in a pin file.",
         ),
     ],
 )

@@ -18,6 +18,7 @@ from click.testing import CliRunner
 
 from ugvhdl.back.board_build import board_build, check_board
 from ugvhdl.cli import cli
+from ugvhdl.errors import DesignErrors
 from ugvhdl.hil import SimulatedBoard
 from ugvhdl.ir import build_graph
 from ugvhdl.link import FLAG, FrameCodec
@@ -298,8 +299,12 @@ def test_board_options_are_checked(graph, pin_file):
     assert check_board(graph, "ugv_autopilot", pins=pin_file) == "xc3s1400an-4"
     with pytest.raises(BoardError, match="pin file"):
         check_board(graph, "ugv_autopilot")
-    with pytest.raises(BoardError, match="only for ugv_autopilot"):
-        check_board(graph, "xup_v2p", pins=pin_file)
+    with pytest.raises(BoardError, match="only for ugv_autopilot, and for the autopilot top's pins on xup_v2p"):
+        check_board(graph, "s3an_starter", pins=pin_file)
+    with pytest.raises(
+        DesignErrors, match="Unknown key 'clock' in the pin file; expected one of: iostandard, autopilot"
+    ):
+        check_board(graph, "xup_v2p", pins=pin_file)  # the XUP board reads only the autopilot top's pins from one
     with pytest.raises(BoardError, match="Unknown board"):
         check_board(graph, "basys3")
     with pytest.raises(ValueError, match="% off"):

@@ -466,7 +466,11 @@ def compare(run_a: str, run_b: str, design_path: str | None, out: str | None, fo
     help="Also build a board: the ISE project of xup_v2p, s3an_starter, ugv_autopilot; the routed bitstream of "
     "icebreaker, ulx3s.",
 )
-@click.option("--pins", type=click.Path(dir_okay=False), help="Pin file of the board (ugv_autopilot only).")
+@click.option(
+    "--pins",
+    type=click.Path(dir_okay=False),
+    help="Pin file of the board (ugv_autopilot), or of the autopilot top's pins on xup_v2p (docs/boards.md).",
+)
 @click.option(
     "--baud",
     type=opt.BAUD,
@@ -493,7 +497,8 @@ def compare(run_a: str, run_b: str, design_path: str | None, out: str | None, fo
     default="link",
     show_default=True,
     help="The board top: link (the core behind the serial link) or autopilot (the core driving the truck's servo "
-    "and ESC from the design's vehicle: section, its link at vehicle.link.baud, not --baud; icebreaker, ulx3s).",
+    "and ESC from the design's vehicle: section, its link at vehicle.link.baud, not --baud; icebreaker, ulx3s, and "
+    "xup_v2p, ugv_autopilot with the pins in --pins).",
 )
 @click.option(
     "--architecture",
@@ -551,11 +556,16 @@ def build(
         if t not in TARGETS:
             raise click.BadParameter(f"unknown target '{t}'; known: {', '.join(TARGETS)}.", param_hint="--target")
     if pins is not None and board is None:
-        raise click.UsageError("--pins needs --board ugv_autopilot.")
+        raise click.UsageError("--pins needs --board ugv_autopilot (or xup_v2p with --top autopilot).")
     if clock_hz is not None and board is None:
         raise click.UsageError("--clock-hz is the core clock of a board build; it needs --board.")
+    if pins is not None and board == "xup_v2p" and top != "autopilot":
+        raise click.UsageError("--pins on xup_v2p gives the autopilot top's pins; it needs --top autopilot.")
     if top != "link" and board is None:
-        raise click.UsageError("--top autopilot is a board top; it needs --board icebreaker or ulx3s.")
+        raise click.UsageError(
+            "--top autopilot is a board top; it needs --board icebreaker or ulx3s (or xup_v2p, ugv_autopilot with "
+            "--pins)."
+        )
     d = _load(design)
     g = _graph(d, mission, board, pins, clock_hz, architecture=architecture)
     targets = tuple(dict.fromkeys(targets)) or DEFAULT_TARGETS

@@ -66,12 +66,16 @@ def _make_top(graph: Graph, board: str, platform, *, baud: float, strobe: str, p
 
 
 def board_platform(board: str, pins: str | os.PathLike | None = None):
-    """The platform instance of ``board``; ``pins`` is the pin file of a board that needs one."""
+    """The platform instance of ``board``; ``pins`` is the pin file of a board that needs one, or of the
+    autopilot top's pins on a board whose own pins are built in (xup_v2p)."""
     cls = get_board(board)
-    if cls.needs_pin_file:
+    if cls.needs_pin_file or (pins is not None and getattr(cls, "takes_autopilot_pins", False)):
         return cls(pins)
     if pins is not None:
-        raise BoardError(f"The {board} board has its pins built in; a pin file is only for ugv_autopilot.")
+        raise BoardError(
+            f"The {board} board has its pins built in; a pin file is only for ugv_autopilot, and for the autopilot "
+            "top's pins on xup_v2p."
+        )
     return cls()
 
 
@@ -282,12 +286,25 @@ def _readme(graph: Graph, facts: dict[str, Any], pins: str | None) -> str:
         "  sh build_top.sh        xst -> ngdbuild -> map -> par -> trce (top.twr: post-route timing) -> bitgen",
         "  then program top.bit with iMPACT over JTAG.",
         "",
-        "Hardware in the loop, with the board on a serial port:",
-        f"  ugvhdl hil {design} --mission {graph.mission.name} --board {facts['board']}{pin_opt}{clock} "
-        f"--port /dev/ttyUSB0 --baud {facts['baud']:g}",
-        "",
-        f"(this build: ugvhdl build {design} --mission {graph.mission.name} --board {facts['board']}{pin_opt}{clock} "
-        f"--baud {facts['baud']:g})",
+        *(
+            [
+                "The autopilot top: wire the receiver, encoder, servo and ESC to the pins of the pin file, as",
+                "docs/boards.md shows; the companion computer sends sensor frames and reads telemetry on the",
+                "serial port.",
+                "",
+                f"(this build: ugvhdl build {design} --mission {graph.mission.name} --board {facts['board']}{pin_opt}"
+                f"{clock} --top autopilot)",
+            ]
+            if facts["top"] == "autopilot"
+            else [
+                "Hardware in the loop, with the board on a serial port:",
+                f"  ugvhdl hil {design} --mission {graph.mission.name} --board {facts['board']}{pin_opt}{clock} "
+                f"--port /dev/ttyUSB0 --baud {facts['baud']:g}",
+                "",
+                f"(this build: ugvhdl build {design} --mission {graph.mission.name} --board {facts['board']}{pin_opt}"
+                f"{clock} --baud {facts['baud']:g})",
+            ]
+        ),
     ]
     return "\n".join(lines) + "\n"
 

@@ -375,10 +375,15 @@ def autopilot_pins(board: str, platform=None) -> dict[str, object]:
         return given.table()
     if getattr(platform, "takes_autopilot_pins", False):
         where = getattr(platform, "pin_source", None)
+        if where:
+            raise ValueError(
+                f"The pin file {where} has no 'autopilot:' group; the autopilot top takes its receiver, encoder, "
+                "servo and throttle pins from there (docs/boards.md, 'Autopilot pins')."
+            )
         raise ValueError(
-            (f"The pin file {where} has no 'autopilot:' group" if where else f"The {board} board has no autopilot pins")
-            + "; the autopilot top takes the receiver, encoder, servo and throttle pins from it (--pins, format in "
-            "docs/boards.md)."
+            f"ugvhdl does not know the {board} board's expansion-header pins; give the autopilot top's receiver, "
+            "encoder, servo and throttle pins in a pin file (--pins, its 'autopilot:' group; docs/boards.md, "
+            "'Autopilot pins')."
         )
     raise ValueError(
         f"The {board} board has no autopilot pin table; the autopilot top is built for "
@@ -402,6 +407,7 @@ class AutopilotTop(Elaboratable):
         )
         self.bridge = isinstance(self.core.vehicle.throttle, HBridge)
         if self.bridge and not pins.get("direction"):
+            self.core._MustUse__silence = True  # refused, not unused
             raise ValueError(
                 f"The throttle is an H-bridge, but the {board} board's autopilot pins have no 'direction' pin."
             )
