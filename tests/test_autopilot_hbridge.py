@@ -272,3 +272,29 @@ def test_the_core_passes_the_pilots_stick_to_the_bridge_in_manual_and_stops_it_i
     assert per[0] == (0, 0)  # HOLD from power-on: the receiver has not been heard
     assert per[1000 // 24] == manual_duty(35, hb) == (4, 0)  # 5 ticks of 10 above neutral: half of 8 steps
     assert per[-1] == manual_duty(24, hb) == (5, 1)  # 6 ticks of 10 below: 4.8 -> 5 steps, reversing
+
+
+def test_an_unsigned_command_with_its_top_bit_set_drives_forward():
+    fmt = Format.user(False, 8, 6)  # 0 .. 3.98 V: raw 200 has its top bit set
+    hb = HBridge(20000.0, 16, 2, False, 4.0, None, (1000, 1500, 2000))
+    dut = HBridgeOutput(hb, fmt, 2200, 2)
+    seen = []
+
+    async def bench(ctx):
+        ctx.set(dut.mode, AUTO)
+        for raw in (200, 255, 64):
+            ctx.set(dut.raw, raw)
+            ctx.set(dut.start, 1)
+            await ctx.tick()
+            ctx.set(dut.start, 0)
+            for _ in range(64):
+                await ctx.tick()
+            high = 0
+            for _ in range(32):
+                high += ctx.get(dut.pwm)
+                await ctx.tick()
+            seen.append((high // 2, ctx.get(dut.dir)))
+
+    run(dut, bench)
+    m = duty_map(hb, fmt)
+    assert seen == [hbridge_duty(r, m) for r in (200, 255, 64)] == [(13, 0), (16, 0), (4, 0)]

@@ -87,9 +87,10 @@ class HBridgeOutput(wiring.Component):
 
     def __init__(self, out: HBridge, fmt: Format, rc_max: int, cycles_per_step: int) -> None:
         self.out, self.fmt, self.cycles_per_step = out, fmt, cycles_per_step
+        self.raw_width = fmt.width + (0 if fmt.signed else 1)  # an unsigned command gets a sign bit of 0
         super().__init__(
             {
-                "raw": In(signed(fmt.width)),
+                "raw": In(signed(self.raw_width)),
                 "start": In(1),
                 "mode": In(2),
                 "rc": In(range(rc_max + 1)),
@@ -103,7 +104,7 @@ class HBridgeOutput(wiring.Component):
         m = Module()
         o = self.out
         auto_map = duty_map(o, self.fmt)
-        m.submodules.auto = auto = DutyMapper(auto_map, auto_map, self.fmt.width)
+        m.submodules.auto = auto = DutyMapper(auto_map, auto_map, self.raw_width)
         m.d.comb += [auto.raw.eq(self.raw), auto.start.eq(self.start)]
         above, below = manual_duty_maps(o)
         m.submodules.manual = manual = DutyMapper(above, below, len(self.rc) + 2)

@@ -329,8 +329,9 @@ class AutopilotCore(wiring.Component):
                 rc_valid = Signal()  # the capture's width is there a cycle after its strobe
                 m.d.sync += rc_valid.eq(caps[role].valid)
                 m.submodules.throttle_bridge = bridge = HBridgeOutput(out, fmt, rx.pulse_max, self.cycles_per_step)
+                raw = Value.cast(getattr(ctrl, name))
                 m.d.comb += [
-                    bridge.raw.eq(Value.cast(getattr(ctrl, name))),
+                    bridge.raw.eq(raw.as_signed() if fmt.signed else raw),
                     bridge.start.eq(ctrl.done),
                     bridge.mode.eq(mode.mode),
                     bridge.rc.eq(caps[role].width),
