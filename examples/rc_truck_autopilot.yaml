@@ -50,6 +50,14 @@ vehicle:                       # the truck's I/O (docs/design-format.md, "Vehicl
     # cruises at 5 m/s with 0.76 V. With full scale at 1 V the cruise uses 76 % of the forward range; on a real
     # truck this is re-identified against its 7.4 V (2S LiPo) motor.
     full_scale: 1.0 V
+    # A brushed motor on an H-bridge driver instead of the ESC (docs/boards.md, "The autopilot top"), in place of
+    # the ESC's keys above; full_scale stays as it is (the plant's effective motor voltage at full duty):
+    #   type: h_bridge
+    #   frequency: 20 kHz        # above hearing; the usual PWM rate of small DC motor drivers
+    #   steps: 64                # 64 steps of 9 cycles at the iCEBreaker's 12 MHz: 20.8 kHz (256 steps are 17 % off)
+    #   min: 1.0 ms              # the pilot's stick in MANUAL: full reverse / stop / full forward, the RC convention
+    #   neutral: 1.5 ms
+    #   max: 2.0 ms
   receiver:                    # a 3-channel 2.4 GHz car receiver
     steering: 1                # the car radios' convention: channel 1 steering, channel 2 throttle
     throttle: 2

@@ -298,3 +298,13 @@ def test_an_unsigned_command_with_its_top_bit_set_drives_forward():
     run(dut, bench)
     m = duty_map(hb, fmt)
     assert seen == [hbridge_duty(r, m) for r in (200, 255, 64)] == [(13, 0), (16, 0), (4, 0)]
+
+
+def test_the_examples_h_bridge_alternative_checks_and_fits_the_icebreaker():
+    """The H-bridge the example offers in its comments, uncommented in place of its ESC."""
+    lines = BASE[BASE.index("    # A brushed motor") :].splitlines()[1:]
+    block = "".join(line.replace("    #   ", "    ", 1) + "\n" for line in lines if line.startswith("    #   "))
+    text, _ = edit((ESC, block))
+    t = parse_design_text(text, FILE).vehicle.throttle
+    assert t == HBridge(20000.0, 64, 78, False, 1.0, t.loc, (1000, 1500, 2000))
+    assert pwm_cycles_per_step(12e6, t.frequency, t.steps) == 9
