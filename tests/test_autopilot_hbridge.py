@@ -308,3 +308,60 @@ def test_the_examples_h_bridge_alternative_checks_and_fits_the_icebreaker():
     t = parse_design_text(text, FILE).vehicle.throttle
     assert t == HBridge(20000.0, 64, 78, False, 1.0, t.loc, (1000, 1500, 2000))
     assert pwm_cycles_per_step(12e6, t.frequency, t.steps) == 9
+
+
+@pytest.mark.filterwarnings("ignore::amaranth.hdl.UnusedElaboratable")
+def test_in_auto_the_bridge_follows_the_bit_true_models_motor_voltage_sample_by_sample():
+    """The core at its pins as tests/test_autopilot_top.py drives it (a sensor frame, then the switch to AUTO, the
+    wheel still): the duties and directions the PWM shows, period by period, are hbridge_duty of the bit-true
+    model's motor voltage, sample after sample (each held for the periods of its sample)."""
+    import numpy as np
+    from test_autopilot_top import CLK, SAMPLE, TICK, _rc, _uart
+
+    from ugvhdl.ir import build_graph
+    from ugvhdl.link.frame import FrameCodec
+    from ugvhdl.sim.backends import FixedBackend
+
+    design = bridge_design()
+    v = design.vehicle
+    rx = replace(v.receiver, pulse_min=15, pulse_max=45, manual_below=26, auto_above=34, lost_after=150)
+    hb = replace(v.throttle, frequency=CLK / 32, steps=32, manual=(20, 30, 40))  # a step a cycle
+    vehicle = replace(v, steering=replace(v.steering, period=60, low=20, centre=30, high=40), throttle=hb, receiver=rx)
+    graph = build_graph(design, None, clock_hz=CLK)
+    core = AutopilotCore(graph, clk_hz=CLK, vehicle=vehicle, cycles_per_tick=TICK, sample_period_cycles=SAMPLE)
+    step = 32 * core.cycles_per_step  # cycles of a PWM period
+    cycles, auto_at = 6000, 1500
+    rc = [_rc(cycles, 25, 10, cycles), _rc(cycles, 35, 30, cycles), _rc(cycles, 20, 50, auto_at)]
+    rc[2] |= _rc(cycles, 40, auto_at + 50, cycles)
+    backend = FixedBackend(core.graph)
+    real = {"x": 3.0, "y": -2.0, "heading": 0.4, "velocity": 0.0}  # the wheel stands: 0 counts, 0 m/s
+    raw_in = backend.gateway_in_one({k: np.array([x]) for k, x in real.items()})
+    line = np.ones(cycles, dtype=np.uint8)
+    assert _uart(line, 200, FrameCodec(core.rx_fields).encode(7, {**raw_in, "flags": 0})) < auto_at
+    pwm, direction = np.zeros(cycles, dtype=np.uint8), np.zeros(cycles, dtype=np.uint8)
+
+    async def bench(ctx):
+        for k in range(cycles):
+            ctx.set(core.rc, int(rc[0][k] | rc[1][k] << 1 | rc[2][k] << 2))
+            ctx.set(core.rx, int(line[k]))
+            pwm[k], direction[k] = ctx.get(core.esc), ctx.get(core.throttle_dir)
+            await ctx.tick()
+
+    sim = Simulator(core)
+    sim.add_clock(1 / CLK)
+    sim.add_testbench(bench)
+    sim.run()
+    start = auto_at - auto_at % step
+    shown = [
+        (int(pwm[t : t + step].sum()) // core.cycles_per_step, int(direction[t])) for t in range(start, 5800, step)
+    ]
+    runs = [d for i, d in enumerate(shown) if i == 0 or d != shown[i - 1]]
+    m = duty_map(hb, design.outputs["motor_voltage"].format)
+    model = []
+    for _ in range(len(runs) + 5):
+        out = backend.compute({n: np.array([x]) for n, x in real.items()}).outputs_raw["motor_voltage"][0]
+        model.append(hbridge_duty(int(out), m))
+    expect = [d for i, d in enumerate(model) if i == 0 or d != model[i - 1]]
+    assert len(expect) >= 4  # the PI integrates: the duty rises sample by sample
+    # MANUAL's stick (35 of 20/30/40: half forward), stopped in AUTO until the first sample's result, then the model
+    assert runs == [manual_duty(35, hb), (0, 0), *expect] and manual_duty(35, hb) == (16, 0)
