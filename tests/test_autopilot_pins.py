@@ -123,3 +123,13 @@ def test_a_pin_file_on_the_xup_board_is_for_the_autopilot_top(tmp_path):
     r = build(str(EXAMPLE), "--board", "xup_v2p", "--pins", pins, "--no-synth", "-o", str(tmp_path / "b"))
     assert r.exit_code == 2
     assert "Error: --pins on xup_v2p gives the autopilot top's pins; it needs --top autopilot." in one_line(r.output)
+
+
+def test_hil_refuses_the_xup_boards_autopilot_pins(tmp_path):
+    pins = write(tmp_path, "pins.yaml", AUTOPILOT)
+    r = CliRunner().invoke(cli, ["hil", str(EXAMPLE), "--board", "xup_v2p", "--pins", pins, "--simulate"])
+    assert r.exit_code == 2
+    assert (
+        "Error: --pins on xup_v2p gives the autopilot top's pins; hil flies the link top, which has none."
+        in one_line(r.output)
+    )

@@ -282,7 +282,9 @@ def test_an_h_bridge_counts_its_steps_in_clock_cycles():
     )
     t = parse_design_text(text, FILE).vehicle.throttle
     assert t == HBridge(20000.0, 256, 20, True, 1.0, t.loc)  # 100 MHz / (20 kHz x 256) = 19.5 -> 20
-    assert parse_design_text(text, FILE).vehicle.summary()[1] == "  throttle: H-bridge 20 kHz, 256 steps for 0..1 V"
+    assert parse_design_text(text, FILE).vehicle.summary()[1] == (
+        "  throttle: H-bridge 20 kHz, 256 steps of 20 cycles for 0..1 V; MANUAL 1000/1500/2000 ticks (reversed)"
+    )
 
 
 def test_the_sub_sections_but_throttle_have_defaults():

@@ -849,6 +849,10 @@ def hil(
         raise click.UsageError("give the board's serial port with --port, or --simulate to fly without a board.")
     if (pins is not None or clock_hz is not None) and board is None:
         raise click.UsageError("--pins and --clock-hz describe a board build; they need --board.")
+    if pins is not None and board == "xup_v2p":
+        raise click.UsageError(
+            "--pins on xup_v2p gives the autopilot top's pins; hil flies the link top, which has none."
+        )
     d = _load(design)
     g = _graph(d, mission, board, pins, clock_hz)
     board_kw = {}

@@ -280,7 +280,11 @@ class Vehicle:
             f"-{lim}/0/+{lim}, a frame of {s.period}" + (" (reversed)" if s.reversed else ""),
         ]
         if isinstance(t, HBridge):
-            lines.append(f"  throttle: H-bridge {show(t.frequency, 'frequency')}, {t.steps} steps for 0..{t.limit:g} V")
+            lines.append(
+                f"  throttle: H-bridge {show(t.frequency, 'frequency')}, {t.steps} steps of {t.cycles_per_step} cycles "
+                f"for 0..{t.limit:g} V; MANUAL {'/'.join(map(str, t.manual))} ticks"
+                + (" (reversed)" if t.reversed else "")
+            )
         else:
             lines.append(
                 f"  throttle: ESC {t.low}/{t.centre}/{t.high} ticks for -{t.limit:g}/0/+{t.limit:g} V, "
