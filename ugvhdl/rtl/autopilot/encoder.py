@@ -8,7 +8,7 @@ from amaranth.lib.cdc import FFSynchronizer
 from amaranth.lib.wiring import In, Out
 
 from ...vehicle.model import CountScale
-from ._shift_add import shift_add
+from ._shift_add import clamped_magnitude, offset_saturated, shift_add
 
 __all__ = ["PIN_LATENCY", "CountScaler", "EncoderDecoder"]
 
@@ -77,14 +77,13 @@ class CountScaler(wiring.Component):
     def elaborate(self, platform) -> Module:
         m = Module()
         s, fmt = self.scale, self.scale.fmt
-        mul = shift_add(
-            m, self.start, self.counts, s.k, (1 << (s.shift - 1)) if s.shift else 0, self.counter_bits + 1,
-            s.k.bit_length(),
-        )  # fmt: skip
+        n = self.counter_bits
+        counts = self.counts
+        negative = counts < 0 if counts.shape().signed else 0
+        mag = clamped_magnitude(counts, None, None, n) if counts.shape().signed else counts
+        mul = shift_add(m, self.start, mag, negative, s.k, (1 << (s.shift - 1)) if s.shift else 0, n, s.k.bit_length())
         m.d.comb += self.ready.eq(~mul.busy)
         with m.If(mul.finished):
             r = mul.acc >> s.shift
-            value = Signal(signed(len(mul.acc) + 1))
-            m.d.comb += value.eq(Mux(mul.negative, -r, r))
-            m.d.sync += self.raw.eq(Mux(value > fmt.max_raw, fmt.max_raw, Mux(value < fmt.min_raw, fmt.min_raw, value)))
+            m.d.sync += self.raw.eq(offset_saturated(0, r, mul.negative, fmt.min_raw, fmt.max_raw, fmt.width))
         return m

@@ -11,7 +11,7 @@ from amaranth.lib.wiring import In, Out
 from ...fixed import Format
 from ...vehicle.model import AUTO, MANUAL, DutyMap, duty_map, manual_duty_maps
 from ...vehicle.spec import HBridge
-from ._shift_add import shift_add
+from ._shift_add import clamped_magnitude, shift_add
 
 __all__ = ["DutyMapper", "HBridgeOutput", "HBridgePwm"]
 
@@ -67,10 +67,11 @@ class DutyMapper(wiring.Component):
         m = Module()
         up, down = self.above, self.below
         lim_bits = max(up.limit, down.limit).bit_length() + 1
-        c = Signal(signed(lim_bits + 1))
-        m.d.comb += c.eq(Mux(self.raw > up.limit, up.limit, Mux(self.raw < -down.limit, -down.limit, self.raw)))
+        mag = clamped_magnitude(self.raw, down.limit, up.limit, lim_bits)
+        negative = self.raw < 0
         k_bits = max(up.k, down.k).bit_length()
-        mul = shift_add(m, self.start, c, Mux(c < 0, down.k, up.k), 1 << (up.shift - 1), lim_bits, k_bits)
+        k = Mux(negative, down.k, up.k)
+        mul = shift_add(m, self.start, mag, negative, k, 1 << (up.shift - 1), lim_bits, k_bits)
         with m.If(mul.finished):
             step = mul.acc >> up.shift
             m.d.sync += [

@@ -9,7 +9,7 @@ from amaranth.lib.cdc import FFSynchronizer
 from amaranth.lib.wiring import In, Out
 
 from ...vehicle.model import PulseMap
-from ._shift_add import shift_add
+from ._shift_add import clamped_magnitude, offset_saturated, shift_add
 
 __all__ = ["PulseCapture", "PulseGenerator", "PulseMapper", "TickGenerator"]
 
@@ -125,16 +125,13 @@ class PulseMapper(wiring.Component):
         p = self.map
         lim_bits = p.limit.bit_length() + 1
         raw = self.raw
-        c = Signal(signed(lim_bits + 1))
-        clamped = Mux(raw > p.limit, p.limit, Mux(raw < -p.limit, -p.limit, raw))
-        m.d.comb += c.eq(-clamped if p.reversed else clamped)
+        mag = clamped_magnitude(raw, p.limit, p.limit, lim_bits)
+        negative = (raw > 0) if p.reversed else (raw < 0)  # the sign of the clamped command, reversed or not
         k_bits = max(p.k_pos, p.k_neg).bit_length()
-        k = Mux(c < 0, p.k_neg, p.k_pos)
-        mul = shift_add(m, self.start, c, k, 1 << (p.shift - 1), lim_bits, k_bits)  # with the half that rounds
+        k = Mux(negative, p.k_neg, p.k_pos)
+        mul = shift_add(m, self.start, mag, negative, k, 1 << (p.shift - 1), lim_bits, k_bits)  # half rounds
         m.d.comb += self.ready.eq(~mul.busy)
         with m.If(mul.finished):
             step = mul.acc >> p.shift
-            value = Signal(signed(p.high.bit_length() + 3))
-            m.d.comb += value.eq(Mux(mul.negative, p.centre - step, p.centre + step))
-            m.d.sync += self.ticks.eq(Mux(value < p.low, p.low, Mux(value > p.high, p.high, value)))
+            m.d.sync += self.ticks.eq(offset_saturated(p.centre, step, mul.negative, p.low, p.high, len(self.ticks)))
         return m
