@@ -98,6 +98,10 @@ class LinkEndpoint(wiring.Component):
         check = Signal()
         bad = Signal()
         byte = Mux(esc, urx.data ^ ESC_XOR, urx.data)
+        # The byte is there a whole stop bit before ``valid`` (MIN_DIVISOR cycles at least): compared a cycle early,
+        # so the frame logic's enables are not behind an 8-bit compare (the autopilot top at 100 MHz).
+        is_flag, is_esc = Signal(), Signal()
+        m.d.sync += [is_flag.eq(urx.data == FLAG), is_esc.eq(urx.data == ESC)]
 
         m.d.sync += [check.eq(0), self.frame_valid.eq(0)]
         with m.If(check):
@@ -114,13 +118,13 @@ class LinkEndpoint(wiring.Component):
                 m.d.comb += bad.eq(1)
                 m.d.sync += in_frame.eq(0)
         with m.Elif(urx.valid):
-            with m.If(urx.data == FLAG):
+            with m.If(is_flag):
                 with m.If(in_frame & ((count != 0) | esc)):
                     m.d.comb += bad.eq(1)
                 m.d.sync += [in_frame.eq(1), esc.eq(0), count.eq(0)]
             with m.Elif(~in_frame):
                 pass  # outside a frame: wait for the next FLAG
-            with m.Elif((urx.data == ESC) & ~esc):
+            with m.Elif(is_esc & ~esc):
                 m.d.sync += esc.eq(1)
             with m.Else():
                 m.d.comb += [crc.data.eq(byte), crc.valid.eq(1), crc.start.eq(count == 0)]
@@ -153,7 +157,10 @@ class LinkEndpoint(wiring.Component):
         index = Signal(range(n_kept + 2))
         cur = Signal(8)
         m.d.comb += cur.eq(Mux(index < n_kept, buf[:8], Mux(index == n_kept, crc.crc[8:], crc.crc[:8])))
-        escape = (cur == FLAG) | (cur == ESC)
+        # cur changes only as a byte is taken, and the UART is busy for ten bits after that: registered, escape is
+        # its own by the time it is read, and the enables of buf and index are not behind its compares.
+        escape = Signal()
+        m.d.sync += escape.eq((cur == FLAG) | (cur == ESC))
 
         def advance() -> None:
             m.d.sync += [buf.eq(buf >> 8), index.eq(index + 1)]
