@@ -1,10 +1,39 @@
 import os
+import shutil
 import sys
+import tempfile
 from pathlib import Path
+
+import pytest
+
+from ugvhdl.back.synth import SYNTH_CACHE_ENV
 
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 os.chdir(ROOT)  # design paths in the tests are relative to the repository
+
+
+def pytest_configure(config):
+    """One synthesis cache for the whole session (``UGVHDL_SYNTH_CACHE``, unless the caller set one): the same
+    Verilog synthesised by several tests (the designs' builds, the design-space candidates, the word-length
+    figures) runs yosys once. Made by the main process before the xdist workers start, which inherit it."""
+    if hasattr(config, "workerinput") or os.environ.get(SYNTH_CACHE_ENV):
+        return
+    config._ugvhdl_synth_cache = tempfile.mkdtemp(prefix="ugvhdl-test-synth-cache-")
+    os.environ[SYNTH_CACHE_ENV] = config._ugvhdl_synth_cache
+
+
+def pytest_unconfigure(config):
+    folder = getattr(config, "_ugvhdl_synth_cache", None)
+    if folder is not None:
+        os.environ.pop(SYNTH_CACHE_ENV, None)
+        shutil.rmtree(folder, ignore_errors=True)
+
+
+@pytest.fixture
+def uncached_synthesis(monkeypatch):
+    """For the tests of determinism: every synthesis of the test runs yosys, whatever the cache holds."""
+    monkeypatch.delenv(SYNTH_CACHE_ENV, raising=False)
 
 
 def pytest_collection_modifyitems(config, items):

@@ -87,7 +87,7 @@ def test_paths_point_at_the_design_lines_of_their_blocks(built):
             assert lines[p["line"] - 1].split("#")[0].strip() == f"- name: {p['block']}"
 
 
-def test_two_builds_are_byte_identical(built, tmp_path):
+def test_two_builds_are_byte_identical(built, tmp_path, uncached_synthesis):
     again = tmp_path / "again"
     _build(again)
     files = sorted(p.relative_to(built) for p in built.rglob("*") if p.is_file())

@@ -149,7 +149,7 @@ def test_chosen_row_and_reason(builds):
     assert files == [".ugvhdl-output.json", "bearing_only.v", "design.json", TARGET]
 
 
-def test_build_is_deterministic(builds, tmp_path):
+def test_build_is_deterministic(builds, tmp_path, uncached_synthesis):
     _build(tmp_path / "again")
     for name in ("report.json", "report.txt", "timing_histogram.png"):
         assert (tmp_path / "again" / TARGET / name).read_bytes() == (

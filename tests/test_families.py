@@ -15,7 +15,7 @@ from test_synth import ADDER_WIDTHS, REGISTER_BITS, VERILOG, synthesized
 from ugvhdl.back import delay_table, device, resources, synthesize
 from ugvhdl.back.family import family, family_names
 from ugvhdl.back.pnr import PlaceRouteError, Tool, nextpnr, routed_timing, routed_utilization
-from ugvhdl.back.synth import Cell, Netlist
+from ugvhdl.back.synth import SYNTH_CACHE_ENV, Cell, Netlist
 from ugvhdl.back.timing import advise, analyze, histogram_text
 from ugvhdl.cli import cli
 from ugvhdl.ir import build_graph
@@ -308,7 +308,7 @@ def _board(design: str, board: str, out: Path, *extra: str):
 
 
 @pytest.mark.slow(minutes=7)
-def test_bitstreams_of_both_open_boards(tmp_path):
+def test_bitstreams_of_both_open_boards(tmp_path, monkeypatch):
     # The thesis design on the ULX3S: placed, routed, packed.
     result = _board("designs/rc_truck.yaml", "ulx3s", tmp_path / "ulx3s")
     assert result.exit_code == 0, result.output
@@ -349,6 +349,7 @@ def test_bitstreams_of_both_open_boards(tmp_path):
     assert abs(err["lcs_est_error_percent"]) < 10
     assert (folder / "program.sh").read_text().endswith("exec iceprog top.bin\n")
     # Placement, routing, the bitstream and the logs are deterministic.
+    monkeypatch.delenv(SYNTH_CACHE_ENV, raising=False)  # yosys runs again too
     result = _board("designs/rc_truck_proposed.yaml", "icebreaker", tmp_path / "again", *pll)
     assert result.exit_code == 0, result.output
     again = tmp_path / "again" / "icebreaker"

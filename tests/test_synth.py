@@ -167,7 +167,7 @@ def test_resources_reject_a_device_of_another_family(v2p):
         resources(v2p, "xc3s700an")
 
 
-def test_synthesis_is_deterministic_and_free_of_machine_paths(v2p, tmp_path):
+def test_synthesis_is_deterministic_and_free_of_machine_paths(v2p, tmp_path, uncached_synthesis):
     again = synthesize(VERILOG, "top", "xc2vp", workdir=tmp_path / "keep")
     assert json.dumps(again.to_json(), sort_keys=True) == json.dumps(v2p.to_json(), sort_keys=True)
     assert resources(again, "xc2vp30") == resources(v2p, "xc2vp30")
@@ -188,6 +188,65 @@ def test_bad_arguments_and_bad_verilog():
         synthesize("  \n", "top", "xc2vp")
     with pytest.raises(SynthesisError, match="yosys failed"):
         synthesize("module top(input a, output b); assign b = ; endmodule\n", "top", "xc3sa")
+
+
+# --- the synthesis cache (UGVHDL_SYNTH_CACHE) ------------------------------------------------------------------
+
+TINY = "module top(input clk, input [3:0] a, output reg [3:0] q);\n  always @(posedge clk) q <= a + 4'd1;\nendmodule\n"
+
+
+def _entries(cache: Path) -> list[str]:
+    return sorted(p.name for p in cache.iterdir() if not p.name.startswith("."))
+
+
+def test_the_synthesis_cache_runs_yosys_once_per_text_and_family(monkeypatch, tmp_path):
+    cache = tmp_path / "cache"
+    monkeypatch.setenv(synth.SYNTH_CACHE_ENV, str(cache))
+    first = synthesize(TINY, "top", "xc2vp")
+    assert len(_entries(cache)) == 1
+    runs = []
+    real_run = synth._run_yosys
+    monkeypatch.setattr(synth, "_run_yosys", lambda *a: runs.append(a) or real_run(*a))
+    hit = synthesize(TINY, "top", "xc2vp", workdir=tmp_path / "keep")
+    assert runs == []  # read from the cache, yosys' files copied where they were asked for
+    assert hit.to_json() == first.to_json() and (hit.log, hit.stat) == (first.log, first.stat)
+    assert {"design.v", "synth.ys", "yosys.log", "stat.txt", "pre.json", "netlist.json"} <= {
+        p.name for p in (tmp_path / "keep").iterdir()
+    }
+    synthesize(TINY, "top", "ice40")  # another family: another script
+    synthesize(TINY.replace("4'd1", "4'd3"), "top", "xc2vp")  # another text
+    assert len(runs) == 2 and len(_entries(cache)) == 3
+    assert not [p for p in cache.iterdir() if p.name.startswith(".tmp-")]
+    monkeypatch.delenv(synth.SYNTH_CACHE_ENV)  # the cached netlist is the one yosys gives
+    real = synthesize(TINY, "top", "xc2vp")
+    assert len(runs) == 3 and real.to_json() == first.to_json() and real.log == first.log
+
+
+def test_a_failed_synthesis_is_not_cached(monkeypatch, tmp_path):
+    cache = tmp_path / "cache"
+    monkeypatch.setenv(synth.SYNTH_CACHE_ENV, str(cache))
+    for _ in range(2):
+        with pytest.raises(SynthesisError, match="yosys failed"):
+            synthesize("module top(input a, output b); assign b = ; endmodule\n", "top", "xc3sa")
+    assert _entries(cache) == [] and not [p for p in cache.iterdir() if p.name.startswith(".tmp-")]
+
+
+def test_an_unusable_synthesis_cache_is_named_and_ends_the_build_with_1(monkeypatch, tmp_path):
+    from click.testing import CliRunner
+
+    from ugvhdl.cli import cli
+
+    (tmp_path / "file").write_text("")
+    cache = tmp_path / "file" / "cache"
+    monkeypatch.setenv(synth.SYNTH_CACHE_ENV, str(cache))
+    with pytest.raises(SynthesisError) as err:
+        synthesize(TINY, "top", "xc2vp")
+    assert str(err.value) == f"the synthesis cache folder {cache} (UGVHDL_SYNTH_CACHE) cannot be used: Not a directory."
+    args = ["build", "designs/rc_truck.yaml", "--no-explore", "-t", "xc2vp30-7", "--out", str(tmp_path / "b")]
+    result = CliRunner().invoke(cli, args)
+    assert result.exit_code == 1 and "Traceback" not in result.output
+    assert f"Error: synthesis failed: {err.value}" in " ".join(result.output.split())
+    assert not (tmp_path / "b").exists()
 
 
 def test_devices_and_delay_tables_carry_sources():

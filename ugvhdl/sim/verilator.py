@@ -18,7 +18,6 @@ wheel); its ``--build`` make flow is not used, the harness drives ``g++`` itself
 from __future__ import annotations
 
 import ctypes
-import fcntl
 import functools
 import hashlib
 import importlib.resources
@@ -30,14 +29,14 @@ import re
 import shutil
 import subprocess
 import sys
-import tempfile
 import time
-from collections.abc import Callable, Iterator, Sequence
+from collections.abc import Callable, Sequence
 from concurrent.futures import ThreadPoolExecutor
-from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Literal
+
+from .._cache import cached_entry as _cached
 
 __all__ = ["Port", "VerilatorError", "VerilatorModel", "compile_model", "verilator_command"]
 
@@ -191,43 +190,6 @@ def _run_parallel(jobs: Sequence[tuple[list[str], str]], cwd: Path, width: int =
     failures = [str(f.exception()) for f in futures if f.exception() is not None]
     if failures:
         raise VerilatorError("\n".join(failures))
-
-
-@contextmanager
-def _locked(path: Path) -> Iterator[None]:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    with open(path, "a") as fh:
-        fcntl.flock(fh, fcntl.LOCK_EX)
-        try:
-            yield
-        finally:
-            fcntl.flock(fh, fcntl.LOCK_UN)
-
-
-def _cached(cache_dir: Path, name: str, marker: str, build: Callable[[Path], None]) -> tuple[Path, bool]:
-    """Return cache_dir/name, building it first if needed; True if it was built now.
-
-    `marker` is the file whose presence says the entry is complete (it is written last by `build`).
-    """
-    entry = cache_dir / name
-    if (entry / marker).is_file():
-        return entry, False
-    with _locked(cache_dir / f".{name}.lock"):
-        if (entry / marker).is_file():  # another process built it while we waited
-            return entry, False
-        for stale in cache_dir.glob(f".tmp-{name}-*"):  # left by a killed build; only lock holders make them
-            shutil.rmtree(stale, ignore_errors=True)
-        tmp = Path(tempfile.mkdtemp(dir=cache_dir, prefix=f".tmp-{name}-"))
-        try:
-            build(tmp)
-            tmp.chmod(0o755)  # mkdtemp makes it private; a cache entry is for everyone to read
-            if entry.exists():  # an incomplete leftover; it has no marker
-                shutil.rmtree(entry)
-            os.rename(tmp, entry)
-        except BaseException:
-            shutil.rmtree(tmp, ignore_errors=True)
-            raise
-    return entry, True
 
 
 def _runtime(cache_dir: Path, trace: bool, progress: Callable[[str], None]) -> list[Path]:
