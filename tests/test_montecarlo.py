@@ -694,16 +694,19 @@ def _peak_rss_mb(runs: int, out: Path) -> float:
     return int(r.stdout.split()[-1]) / 1024  # ru_maxrss is in kB on Linux
 
 
-@pytest.mark.slow(minutes=2)  # measured: 10^6 one-sample runs in 90 s on a loaded 2-core machine
+@pytest.mark.slow(minutes=1)  # measured: 3 * 10^5 one-sample runs in 8 s of CPU
 def test_montecarlo_memory_stays_flat_for_any_run_count(tmp_path):
-    """The rows stream to disk and the summary is read back a column at a time: 10^6 runs take no more memory
-    than 10^4 (each run took 0.7 kB more: 930 MB after 482 000 runs), and every row is written."""
+    """The rows stream to disk and the summary is read back a column at a time: the peak memory grows by less
+    than 50 MB per 10^6 runs from 10^4 to 3 * 10^5 runs (each run took 0.7 kB more: 930 MB after 482 000 runs;
+    reading one column of floats back takes 8 bytes a run: 10^6 runs measured 22 MB above 10^4), and every row
+    is written. The bound per run is the one 10^6 runs were held to with 50 MB, at a third of the CPU."""
+    runs = 300_000
     small = _peak_rss_mb(10_000, tmp_path / "small")
-    large = _peak_rss_mb(1_000_000, tmp_path / "large")
-    assert abs(large - small) < 50, (small, large)
+    large = _peak_rss_mb(runs, tmp_path / "large")
+    assert abs(large - small) < 50 * (runs - 10_000) / 1e6, (small, large)
     with (tmp_path / "large" / "runs.csv").open() as f:
-        assert sum(1 for _ in f) == 1_000_001
-    assert json.loads((tmp_path / "large" / "summary.json").read_text())["runs"] == 1_000_000
+        assert sum(1 for _ in f) == runs + 1
+    assert json.loads((tmp_path / "large" / "summary.json").read_text())["runs"] == runs
 
 
 def test_run_table_keeps_each_run_once_in_run_order_and_leaves_no_file(tmp_path):
