@@ -349,7 +349,16 @@ def test_bitstreams_of_both_open_boards(tmp_path, monkeypatch):
     assert abs(err["lcs_est_error_percent"]) < 10
     assert (folder / "program.sh").read_text().endswith("exec iceprog top.bin\n")
     # Placement, routing, the bitstream and the logs are deterministic.
-    monkeypatch.delenv(SYNTH_CACHE_ENV, raising=False)  # yosys runs again too
+    # yosys runs again on the board top (its netlist is routed here), not on the core's xc2vp30-7 estimate,
+    # which is not compared.
+    import ugvhdl.back.board_build as bb
+
+    def uncached(*args, **kw):
+        with monkeypatch.context() as m:
+            m.delenv(SYNTH_CACHE_ENV, raising=False)
+            return synthesize(*args, **kw)
+
+    monkeypatch.setattr(bb, "synthesize", uncached)
     result = _board("designs/rc_truck_proposed.yaml", "icebreaker", tmp_path / "again", *pll)
     assert result.exit_code == 0, result.output
     again = tmp_path / "again" / "icebreaker"
