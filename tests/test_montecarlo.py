@@ -694,12 +694,12 @@ def _peak_rss_mb(runs: int, out: Path) -> float:
     return int(r.stdout.split()[-1]) / 1024  # ru_maxrss is in kB on Linux
 
 
-@pytest.mark.slow(minutes=1)  # measured: 3 * 10^5 one-sample runs in 8 s of CPU
+@pytest.mark.slow(minutes=1)  # measured: 10 s of CPU for both runs
 def test_montecarlo_memory_stays_flat_for_any_run_count(tmp_path):
     """The rows stream to disk and the summary is read back a column at a time: the peak memory grows by less
     than 50 MB per 10^6 runs from 10^4 to 3 * 10^5 runs (each run took 0.7 kB more: 930 MB after 482 000 runs;
-    reading one column of floats back takes 8 bytes a run: 10^6 runs measured 22 MB above 10^4), and every row
-    is written. The bound per run is the one 10^6 runs were held to with 50 MB, at a third of the CPU."""
+    now, with the columns read back, 10^6 runs measured 22 MB above 10^4 and 2 * 10^5 runs 4 MB), and every row
+    is written. The bound per run is the one 10^6 runs were held to with 50 MB (10 s of CPU here, not 26)."""
     runs = 300_000
     small = _peak_rss_mb(10_000, tmp_path / "small")
     large = _peak_rss_mb(runs, tmp_path / "large")
