@@ -10,6 +10,7 @@ from __future__ import annotations
 
 __all__ = [
     "ARCHITECTURES",
+    "DEFAULT_MAX_WAYPOINTS",
     "MAX_BAUD",
     "MAX_CAMPAIGN_RUNS",
     "MAX_CLOCK_HZ",
@@ -25,6 +26,7 @@ __all__ = [
     "MAX_TABLE_SEGMENTS",
     "MAX_TIMEOUT_S",
     "MAX_TIME_LIMIT_S",
+    "MAX_WAYPOINTS",
     "MAX_WORDLENGTH_RUNS",
     "MAX_WORKERS",
     "MIN_BAUD",
@@ -83,6 +85,13 @@ MAX_SENSOR_ERROR_SPAN = 1.0
 #: Most segments of a ``lookup`` table, whether given by ``segments`` (with a formula) or as ``points`` (one
 #: more than the segments): the ROM's entries are checked, quantised and elaborated one by one.
 MAX_TABLE_SEGMENTS = 4096
+
+#: Most waypoints of a mission loaded at run time (``max_waypoints``): the depth of one iCE40 block RAM
+#: (256 words of 16 bits, 4 kbit), the smallest block RAM of the supported boards; each coordinate column of
+#: the planner's RAM then takes one block RAM per 16 bits of width and bank.
+MAX_WAYPOINTS = 256
+#: ``max_waypoints`` unless the design says otherwise.
+DEFAULT_MAX_WAYPOINTS = 64
 
 #: The values of ``architecture:`` (a design's, a block's, ``build --architecture``): the hardware form of
 #: blocks that have several. Here, beside the limits, because the CLI checks it without loading a design.

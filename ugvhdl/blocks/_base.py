@@ -469,15 +469,17 @@ class Block(ABC):
         begin: Value | None = None,
         origin: int | None = None,
         clear: Value | None = None,
+        rams: Mapping[str, Any] | None = None,
     ) -> tuple[dict[str, FixedValue], dict[str, Value]]:
         """Build the hardware; returns the outputs (``latency`` cycles after ``ins``) and the state registers.
         ``ready`` is driven high in the cycle the outputs are there; ``enable`` (a block at a lower rate) is high
         in the samples in which its state and output registers load. With ``begin`` (high in the cycle before a
         sample's first), the :attr:`registered_outputs` are loaded from their state then and hold for the sample.
         ``origin`` is the controller's sample cycle of the block's cycle 0 (for the held registers'
-        ``ugvhdl_cycle``, see ``ops.emit``). ``clear`` puts the state but :attr:`REENTER_KEEPS` back to its init."""
+        ``ugvhdl_cycle``, see ``ops.emit``). ``clear`` puts the state but :attr:`REENTER_KEEPS` back to its init.
+        ``rams``: the outside ports of the block's RAMs (``ops.emit.RamPort``, the planner's waypoints)."""
         keep = frozenset(self.REENTER_KEEPS)
-        return emit(m, self.datapath, self.schedule, ins, valid, ready, enable, begin, origin, clear, keep)
+        return emit(m, self.datapath, self.schedule, ins, valid, ready, enable, begin, origin, clear, keep, rams)
 
 
 def _registered(dp: Datapath) -> dict[str, str]:

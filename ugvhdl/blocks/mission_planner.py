@@ -14,6 +14,12 @@ autopilots do on entering AUTO: the re-entry (:attr:`REENTER_KEEPS`) keeps the i
 ``fresh`` back to 1, so the first sample after it takes the truck's position (the inputs ``x``, ``y``) as the
 start of the current segment (``x_start``, ``y_start``, used while ``rejoined``) until the next waypoint is
 reached. ``fresh`` starts at 1, so the first AUTO after power-on starts where the truck is too.
+
+In a design with ``vehicle:`` (:attr:`~ugvhdl.spec.Design.runtime_missions`) the tables are the columns of one
+block RAM of ``max_waypoints`` words (:data:`RAM`), the compiled mission its power-on contents, which the link
+replaces at run time (``rtl.mission``); the index is as wide as ``max_waypoints`` needs, and the mission's
+end is the RAM's ``last`` column instead of a comparison with its length. The models read the same tables, so
+the compiled mission gives the same integers; the hardware reads the RAM a cycle after the index.
 """
 
 from __future__ import annotations
@@ -23,6 +29,12 @@ from ..fixed import FormatError, Rounding, quantize_constant
 from ..ops import select
 from ..spec.schema import FormatRef, Number
 from ._base import Block
+
+
+#: The planner's waypoint RAM (a design with ``vehicle:``): its columns, in this order, are ``x_sp``, ``y_sp``,
+#: ``x_from``, ``y_from`` (each in the planner's format) and ``last`` (1 bit, set at the mission's last waypoint).
+RAM = "waypoints"
+RAM_COLUMNS = ("x_sp", "y_sp", "x_from", "y_from", "last")
 
 
 class MissionPlanner(Block):
@@ -55,6 +67,15 @@ class MissionPlanner(Block):
                             self.mission.waypoint_loc(k, axis),
                         )
                     )
+        runtime = self.design.runtime_missions
+        if runtime and len(self.wx) > self.design.max_waypoints:
+            errors.append(
+                DesignError(
+                    f"mission '{self.mission.name}' has {len(self.wx)} waypoints, more than the planner's RAM "
+                    f"holds (max_waypoints: {self.design.max_waypoints}).",
+                    self.mission.loc,
+                )
+            )
         if errors:
             raise DesignErrors(errors)
         self.n = len(self.wx)
@@ -65,7 +86,7 @@ class MissionPlanner(Block):
         self.thr2 = self.constant(
             "threshold²", self.p["threshold"] ** 2, self.d2_fmt, "threshold", zero_means="no waypoint is ever reached"
         )
-        ibits = max(1, (self.n - 1).bit_length())
+        ibits = max(1, ((self.design.max_waypoints if runtime else self.n) - 1).bit_length())
         self.index_fmt = Format(False, ibits, 0)
         self.out_formats = {
             "x_sp": fmt,
@@ -92,18 +113,23 @@ class MissionPlanner(Block):
         fmt, bit = self.p["format"], self.out_formats["arrived"]
         index = dp.state("index", self.index_fmt, discrete=True)
         arrived = dp.state("arrived", bit, discrete=True)
-        x_sp = dp.rom(self.wx, self.mission.x, index, fmt, name="x_sp")
-        y_sp = dp.rom(self.wy, self.mission.y, index, fmt, name="y_sp")
+        ram = RAM if self.design.runtime_missions else ""
+        x_sp = dp.rom(self.wx, self.mission.x, index, fmt, name="x_sp", ram=ram)
+        y_sp = dp.rom(self.wy, self.mission.y, index, fmt, name="y_sp", ram=ram)
         (sx, sy), (rx, ry) = self.start
-        x_from = dp.rom([sx, *self.wx[:-1]], [rx, *self.mission.x[:-1]], index, fmt, name="x_from")
-        y_from = dp.rom([sy, *self.wy[:-1]], [ry, *self.mission.y[:-1]], index, fmt, name="y_from")
+        x_from = dp.rom([sx, *self.wx[:-1]], [rx, *self.mission.x[:-1]], index, fmt, name="x_from", ram=ram)
+        y_from = dp.rom([sy, *self.wy[:-1]], [ry, *self.mission.y[:-1]], index, fmt, name="y_from", ram=ram)
         dx, dy = (x_sp - ins["x"]).named("dx"), (y_sp - ins["y"]).named("dy")
         if self.reenter:
             x_from, y_from, rejoin = self._rejoin(dp, ins, x_from, y_from)
         d2 = ((dx * dx).named("dx2") + (dy * dy).named("dy2")).named("d2")
         thr2 = self.const(dp, "threshold²").named("threshold2")
         near = (d2 < thr2).named("near")
-        last = (index == dp.const(self.n - 1, self.index_fmt)).named("last")
+        if ram:  # the loaded mission's last waypoint is a column of the RAM: its length is the loaded one's
+            flags = [0] * (self.n - 1) + [1]
+            last = dp.rom(flags, [float(f) for f in flags], index, bit, name="last", ram=ram)
+        else:
+            last = (index == dp.const(self.n - 1, self.index_fmt)).named("last")
         one = dp.const(1, self.index_fmt)
         advance = near & ~last
         dp.update("index", select(advance, (index + one).resize(self.index_fmt), index).named("index_next"))

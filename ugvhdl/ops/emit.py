@@ -24,16 +24,17 @@ synthesised netlist instead of guessing it from the register's name.
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 
-from amaranth.hdl import Array, Const, Module, Signal, Value, signed, unsigned
+from amaranth.hdl import Array, Cat, Const, Module, Signal, Value, signed, unsigned
+from amaranth.lib.memory import Memory
 
 from ..fixed import Fixed, FixedValue, Format, select
 from ..fixed.hdl import add_or_sub, negate_if
 from .graph import BIT, Datapath, Op
-from .schedule import Schedule, is_addsub, is_bits, negated_arm
+from .schedule import Schedule, is_addsub, is_bits, is_ram, negated_arm
 
-__all__ = ["CYCLE_ATTR", "emit"]
+__all__ = ["CYCLE_ATTR", "RamPort", "emit", "ram_columns"]
 
 #: The wire attribute of a held register: the controller's sample cycle at whose end it loads (cycle 0 is the
 #: ``start`` cycle, see ``rtl.controller``); ``back.synth`` carries it to the timing estimate.
@@ -41,6 +42,46 @@ CYCLE_ATTR = "ugvhdl_cycle"
 
 #: Ops that are a name for an existing value (no logic of their own).
 _WIRES = frozenset({"input", "const", "state", "shift", "ideal", "rom"})
+
+
+def ram_columns(dp: Datapath) -> dict[str, list[Op]]:
+    """The tables of each block RAM of ``dp`` (``Datapath.rom(ram=...)``), by RAM name, in op order: the
+    columns of one word, the first in its low bits."""
+    out: dict[str, list[Op]] = {}
+    for o in dp.live():
+        if is_ram(o):
+            out.setdefault(o.attrs["ram"], []).append(o)
+    return out
+
+
+class RamPort:
+    """The outside of a datapath's block RAM (the planner's waypoints): a write port, a second read port and
+    the bank the datapath reads.
+
+    The RAM holds two banks of ``2**index_bits`` words; a word is its columns' raw values side by side (the
+    first column in the low bits, :func:`ram_columns`). Bank 0 holds the tables at power-on, bank 1 zeros. The
+    datapath reads word ``index`` of bank ``bank``; ``we`` writes ``data`` at ``addr`` (bank in the top bit);
+    ``rdata`` is the word at ``raddr`` of the cycle before. Undriven, it is the ROM it was built from.
+    """
+
+    def __init__(self, columns: Sequence[Format], index_bits: int, name: str = "ram") -> None:
+        self.columns = tuple(columns)
+        self.index_bits = index_bits
+        self.width = sum(f.width for f in self.columns)
+        self.we = Signal(name=f"{name}_we")
+        self.addr = Signal(index_bits + 1, name=f"{name}_addr")
+        self.data = Signal(self.width, name=f"{name}_data")
+        self.raddr = Signal(index_bits + 1, name=f"{name}_raddr")
+        self.rdata = Signal(self.width, name=f"{name}_rdata")
+        self.bank = Signal(name=f"{name}_bank")
+
+    def pack(self, raws: Sequence[int]) -> int:
+        """One word from its columns' raw values (two's complement in each column's width)."""
+        word, pos = 0, 0
+        for f, r in zip(self.columns, raws, strict=True):
+            word |= (int(r) & ((1 << f.width) - 1)) << pos
+            pos += f.width
+        return word
 
 
 def _const(fmt: Format, raw: int) -> FixedValue:
@@ -69,8 +110,11 @@ class _Emitter:
         origin: int | None = None,
         clear: Value | None = None,
         keep: frozenset[str] = frozenset(),
+        rams: Mapping[str, RamPort] | None = None,
     ):
         self.m, self.dp, self.sched = m, dp, sched
+        self.rams = dict(rams or {})
+        self._ram_words: dict[str, Signal] = {}
         self.clear, self.keep = clear, keep
         self.enable = enable
         self.begin = begin
@@ -262,6 +306,8 @@ class _Emitter:
             from .loop import loop_value
 
             return loop_value(self, o)
+        if is_ram(o):
+            return self._ram_read(o, c)
         return self.apply(o, [self.at(a, c) for a in (o.args[:1] if k == "ideal" else o.args)])
 
     def apply(self, o: Op, args: list[FixedValue]) -> FixedValue:
@@ -312,6 +358,34 @@ class _Emitter:
             return word
         raise ValueError(f"The hardware has no rule for the op kind '{k}'.")
 
+    def _ram_read(self, o: Op, c: int) -> FixedValue:
+        """Column ``o`` of the word its RAM read with the index of the cycle before (``ops.schedule``)."""
+        name = o.attrs["ram"]
+        cols = ram_columns(self.dp)[name]
+        if name not in self._ram_words:
+            index = o.args[0]
+            if any(x.args[0] is not index or self.sched.cycle[x.index] != c for x in cols):
+                raise AssertionError(f"the columns of RAM '{name}' are read with different indices or cycles")
+            bits = index.fmt.width
+            port = self.rams.get(name) or RamPort([x.fmt for x in cols], bits, name)
+            if port.index_bits != bits or port.columns != tuple(x.fmt for x in cols):
+                raise ValueError(f"The port of RAM '{name}' does not fit its columns.")
+            n = max(len(x.attrs["table"]) for x in cols)
+            rows = [[x.attrs["table"][min(i, len(x.attrs["table"]) - 1)] for x in cols] for i in range(n)]
+            init = [port.pack(r) for r in rows] + [0] * (2 * 2**bits - n)
+            self.m.submodules[f"{self.dp.owner}_{name}"] = mem = Memory(
+                shape=unsigned(port.width), depth=2 * 2**bits, init=init
+            )
+            wp, rp, dl = mem.write_port(), mem.read_port(), mem.read_port()
+            self.m.d.comb += [wp.addr.eq(port.addr), wp.data.eq(port.data), wp.en.eq(port.we)]
+            self.m.d.comb += [rp.addr.eq(Cat(self.at(index, c - 1).raw, port.bank)), dl.addr.eq(port.raddr)]
+            self.m.d.comb += port.rdata.eq(dl.data)
+            self._ram_words[name] = rp.data
+        pos = sum(x.fmt.width for x in cols[: cols.index(o)])
+        word = Signal(Fixed(o.fmt), name=o.name)
+        self.m.d.comb += word.as_value().eq(self._ram_words[name][pos : pos + o.fmt.width])
+        return word
+
     def _one_chain(self, o: Op, args: list[FixedValue]) -> FixedValue | None:
         """A select of a sum and a difference of the same operands as one adder-subtractor, a select of a
         value and its negation as one conditional negation (one carry chain with a LUT per bit, not two
@@ -351,6 +425,7 @@ def emit(
     origin: int | None = None,
     clear: Value | None = None,
     keep: frozenset[str] = frozenset(),
+    rams: Mapping[str, RamPort] | None = None,
 ) -> tuple[dict[str, FixedValue], dict[str, Signal]]:
     """Build ``dp`` into ``m``: the registered outputs and the state registers. ``valid`` is high in the
     cycle in which the inputs belong to a new sample; state registers load only then (delayed to their cycle).
@@ -363,8 +438,10 @@ def emit(
     ``origin``, if given, is the controller's sample cycle of the block's cycle 0: the held registers then carry
     their load cycle (``ugvhdl_cycle``) for the multicycle timing.
     ``clear``, if given, puts every state register but those named in ``keep`` back to its init value in a
-    cycle where it is high (the autopilot's re-entry into AUTO, :attr:`ugvhdl.blocks.Block.REENTER_KEEPS`)."""
-    em = _Emitter(m, dp, sched, ins, valid, enable, begin, origin, clear, keep)
+    cycle where it is high (the autopilot's re-entry into AUTO, :attr:`ugvhdl.blocks.Block.REENTER_KEEPS`).
+    ``rams`` are the outside ports of the datapath's block RAMs by name (:class:`RamPort`; a RAM without one
+    keeps its power-on contents)."""
+    em = _Emitter(m, dp, sched, ins, valid, enable, begin, origin, clear, keep, rams)
     outs, states = em.run()
     if ready is not None:
         m.d.comb += ready.eq(em.valid_at(sched.latency))

@@ -489,11 +489,20 @@ class Datapath:
         """Count an overflow event of ``signal`` in every sample where ``flag`` is 1 (bit-true model only)."""
         self.events.setdefault(signal, []).append(self._materialize(flag.op))
 
-    def rom(self, raws: Sequence[int], reals: Sequence[float], index: Val, fmt: Format, name: str = "") -> Val:
-        """A read-only table indexed by an unsigned value; ``reals`` is the table of the float model."""
+    def rom(
+        self, raws: Sequence[int], reals: Sequence[float], index: Val, fmt: Format, name: str = "", ram: str = ""
+    ) -> Val:
+        """A read-only table indexed by an unsigned value; ``reals`` is the table of the float model.
+
+        ``ram`` names a block RAM that holds the table as one column beside the other tables of that name (the
+        planner's run-time mission): the models read ``raws`` (its power-on contents) as from a ROM; the
+        hardware reads a synchronous port, so the value comes a cycle after its index (``ops.schedule``), and
+        a writer outside the datapath may change the contents (``ops.emit``, :class:`~ugvhdl.ops.emit.RamPort`)."""
         if index.format.signed or index.format.frac != 0:
             raise TypeError(f"A ROM index must be an unsigned integer format, not {index.format}.")
-        v = self.op("rom", fmt, (index,), table=tuple(int(r) for r in raws), reals=tuple(float(r) for r in reals))
+        extra = {"ram": ram} if ram else {}
+        table, table_reals = tuple(int(r) for r in raws), tuple(float(r) for r in reals)
+        v = self.op("rom", fmt, (index,), table=table, reals=table_reals, **extra)
         return v.named(name) if name else v
 
     def ideal(self, fn: Callable[..., Any], impl: Val, *args: Val) -> Val:

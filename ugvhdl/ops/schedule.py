@@ -273,6 +273,11 @@ def negated_arm(o: Op) -> int | None:
     return None
 
 
+def is_ram(o: Op) -> bool:
+    """True for a table read from a block RAM (``Datapath.rom(ram=...)``): its word comes a cycle late."""
+    return o.kind == "rom" and "ram" in o.attrs
+
+
 def is_bits(o: Op) -> bool:
     """The op's result is bits of its first argument (a shift, a slice, a sign extension, a wrapping
     truncation, a sign test): the same wires, no logic and no net of their own."""
@@ -362,7 +367,7 @@ def schedule(
     corners = tuple(delay) if isinstance(delay, (list, tuple)) else (Corner(delay, budget_ns),)
     if not corners:
         raise ValueError("A schedule needs at least one timing corner.")
-    if all(k.multicycle and k.cycle_ns > 0 for k in corners):
+    if all(k.multicycle and k.cycle_ns > 0 for k in corners) and not any(is_ram(o) for o in dp.live()):
         found = _multicycle(dp, corners)
         if found is not None:
             return replace(found, strobes=_strobes(dp, found.loops, corners) if strobe else ())
@@ -429,6 +434,9 @@ def schedule(
                     k += 1  # the results and the carried registers' load multiplexer: a register in between
                 loops[lp] = LoopTiming(c, k, body, lp.n, bool(shifts), _control(lp, corners))
             put(o, loops[lp].done, [0.0] * len(corners))
+            continue
+        if is_ram(o):  # a block RAM's synchronous read: the address in one cycle, the word in the next
+            put(o, c + 1, [0.0] * len(corners))
             continue
         t = reach(o, c)
         late = any(arrival[k][a.index] > 0 for a in timed if cycle[a.index] == c for k in range(len(corners)))

@@ -44,7 +44,8 @@ from amaranth.lib.wiring import In, Out
 from ..blocks import HELD, Block
 from ..fixed import Fixed, FixedValue, Format
 from ..ir import Graph
-from ..ops.emit import CYCLE_ATTR
+from ..blocks.mission_planner import RAM as PLANNER_RAM
+from ..ops.emit import CYCLE_ATTR, RamPort, ram_columns
 from ..spec.design import CORE_PORTS
 
 __all__ = [
@@ -95,11 +96,16 @@ class BlockHardware(Elaboratable):
         #: The block's own state registers, known once elaborated (exposed or not): the signals that a
         #: simulation of the unchanged Verilog reads by their hierarchical names (see ``back.verilog``).
         self.registers: dict[str, Signal] = {}
+        #: The outside ports of the block's RAMs (the planner's waypoints in a design with ``vehicle:``), by name.
+        self.rams: dict[str, RamPort] = {
+            name: RamPort([o.fmt for o in cols], cols[0].args[0].fmt.width, name=f"{block.name}_{name}")
+            for name, cols in ram_columns(block.datapath).items()
+        }
 
     def elaborate(self, platform: object) -> Module:
         m = Module()
         outs, state = self.block.elaborate(
-            m, dict(self.ins), self.valid, self.ready, self.enable, self.begin, self.origin, self.clear
+            m, dict(self.ins), self.valid, self.ready, self.enable, self.begin, self.origin, self.clear, self.rams
         )
         # A block at a lower rate holds its outputs in their registers between its samples: state to report.
         state = {**state, **{f"{HELD}{p}": outs[p] for p in self.block.held_ports}}
@@ -236,6 +242,15 @@ class ControllerTop(wiring.Component):
     def cycles_to_done(self) -> int:
         """Clock cycles from ``start`` to ``done``: the graph's."""
         return self._graph.cycles_to_done
+
+    @property
+    def mission_ram(self) -> RamPort | None:
+        """The planner's waypoint RAM (:data:`~ugvhdl.blocks.mission_planner.RAM`), for the link's mission
+        loader (``rtl.mission``); None where the planner reads a ROM. Not a port of the core's Verilog: a core
+        built alone keeps its power-on mission."""
+        if self._graph.planner is None:
+            return None
+        return self._hw[self._graph.planner].rams.get(PLANNER_RAM)
 
     def state_signals(self) -> dict[str, Value]:
         """``block.state`` -> the raw value of that state register."""

@@ -22,10 +22,12 @@ from ..errors import DesignError, DesignErrors, Location
 from ..fixed import Format, Overflow, Rounding
 from ..limits import (
     ARCHITECTURES,
+    DEFAULT_MAX_WAYPOINTS,
     MAX_CLOCK_HZ,
     MAX_CYCLES_PER_SAMPLE,
     MAX_SAMPLE_PERIOD_S,
     MAX_TIME_LIMIT_S,
+    MAX_WAYPOINTS,
     MIN_CLOCK_HZ,
 )
 from ..plant.model import PLANT_MODELS, Plant, RCTruckPlant
@@ -39,6 +41,7 @@ from .schema import (
     Context,
     Field,
     FormatRef,
+    Integer,
     ListOf,
     Number,
     Record,
@@ -187,6 +190,15 @@ class Design:
     files: tuple[str, ...] = ()
     #: ``vehicle:``, the truck's actuators, receiver and encoder (``ugvhdl.vehicle.Vehicle``), or None.
     vehicle: Any = None
+    #: ``max_waypoints``: the depth of the planner's waypoint RAM (a design with ``vehicle:``, whose missions
+    #: are loaded at run time), and where it is written (the design's place when it is not).
+    max_waypoints: int = 64
+    max_waypoints_loc: Location | None = None
+
+    @property
+    def runtime_missions(self) -> bool:
+        """True if the planner reads a RAM that the link loads (the autopilot's designs, with ``vehicle:``)."""
+        return self.vehicle is not None
 
     @property
     def cycles_per_sample(self) -> int:
@@ -251,6 +263,7 @@ class Design:
             extra["uncertainty"] = {k: v.text for k, v in self.uncertainty.items()}
         if self.vehicle is not None:
             extra["vehicle"] = self.vehicle.to_json()
+            extra["max_waypoints"] = self.max_waypoints
         return {
             "ugvhdl": SCHEMA_VERSION,
             "name": self.name,
@@ -848,6 +861,7 @@ def parse_design(root: Node, path: str, text: str = "") -> Design:
         "sample_period": Number(positive=True, maximum=MAX_SAMPLE_PERIOD_S),
         "time_limit": Number(positive=True, maximum=MAX_TIME_LIMIT_S, default=600.0),
         "architecture": Choice(*ARCHITECTURES, default="auto"),
+        "max_waypoints": Integer(minimum=1, maximum=MAX_WAYPOINTS, default=DEFAULT_MAX_WAYPOINTS),
         "plant": _Pass(),
         "missions": _Pass(),
         "formats": _Pass(default=None),
@@ -949,6 +963,8 @@ def parse_design(root: Node, path: str, text: str = "") -> Design:
         architecture=top["architecture"],
         files=tuple(expansion.files),
         vehicle=vehicle if vehicle_node is not None else None,
+        max_waypoints=top["max_waypoints"],
+        max_waypoints_loc=root.value["max_waypoints"].loc if "max_waypoints" in root.value else root.loc,
     )
 
 
