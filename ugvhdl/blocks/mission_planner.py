@@ -30,7 +30,6 @@ from ..ops import select
 from ..spec.schema import FormatRef, Number
 from ._base import Block
 
-
 #: The planner's waypoint RAM (a design with ``vehicle:``): its columns, in this order, are ``x_sp``, ``y_sp``,
 #: ``x_from``, ``y_from`` (each in the planner's format) and ``last`` (1 bit, set at the mission's last waypoint).
 RAM = "waypoints"

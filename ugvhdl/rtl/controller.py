@@ -42,9 +42,9 @@ from amaranth.lib import wiring
 from amaranth.lib.wiring import In, Out
 
 from ..blocks import HELD, Block
+from ..blocks.mission_planner import RAM as PLANNER_RAM
 from ..fixed import Fixed, FixedValue, Format
 from ..ir import Graph
-from ..blocks.mission_planner import RAM as PLANNER_RAM
 from ..ops.emit import CYCLE_ATTR, RamPort, ram_columns
 from ..spec.design import CORE_PORTS
 
