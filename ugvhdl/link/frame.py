@@ -19,6 +19,11 @@ Wire format (one frame)::
   unstuffed ``SEQ | PAYLOAD`` bytes, sent most significant byte first; a good frame therefore
   leaves the CRC register at the residue 0 after its last byte.
 
+Frames of another kind (the mission frames of :mod:`ugvhdl.link.mission`) open with ``FLAG | ESC | KIND``:
+after an ESC only 0x5E and 0x5D occur in a stuffed frame, so a ``KIND`` byte outside those two cannot be the
+start of a frame of the first kind. A receiver takes the frames of its own kind and skips the others to the
+next FLAG without counting them as errors.
+
 Resynchronisation: a FLAG always starts a new frame, whatever state the receiver is in; a frame
 that was still incomplete is dropped and counted as truncated. After exactly ``1 + payload + 2``
 unstuffed bytes the receiver checks the CRC and then ignores bytes until the next FLAG. So a
@@ -39,6 +44,7 @@ __all__ = [
     "ESC",
     "ESC_XOR",
     "FLAG",
+    "KIND_MISSION",
     "Decoder",
     "Field",
     "Frame",
@@ -50,6 +56,8 @@ __all__ = [
 FLAG = 0x7E
 ESC = 0x7D
 ESC_XOR = 0x20
+#: The kind byte of a mission frame (``FLAG | ESC | KIND_MISSION | ...``): 'M', neither 0x5E nor 0x5D.
+KIND_MISSION = 0x4D
 
 #: CRC-16/CCITT-FALSE: Hamming distance 4 for frames up to 4 KiB, every odd number of bit errors
 #: and every burst up to 16 bits is caught; 8-bit CRCs would let 1 in 256 random corruptions pass.
@@ -136,7 +144,11 @@ class Frame:
 class FrameCodec:
     """The byte layout of one direction of the link, given its payload fields in order."""
 
-    def __init__(self, fields: Iterable[Field | Sequence]) -> None:
+    def __init__(self, fields: Iterable[Field | Sequence], kind: int | None = None) -> None:
+        if kind is not None and (kind in (FLAG ^ ESC_XOR, ESC ^ ESC_XOR, FLAG, ESC) or not 0 <= kind <= 255):
+            raise ValueError(f"A frame kind byte cannot be {kind!r}: it must not read as an escaped byte.")
+        #: The kind byte after ``FLAG | ESC`` (None: the frames of the first kind, which have none).
+        self.kind = kind
         self.fields: tuple[Field, ...] = tuple(_as_field(f) for f in fields)
         names = [f.name for f in self.fields]
         dupes = sorted({n for n in names if names.count(n) > 1})
@@ -199,7 +211,8 @@ class FrameCodec:
 
     def encode(self, seq: int, values: Mapping[str, int]) -> bytes:
         """The frame as sent on the wire: FLAG and the stuffed body."""
-        return bytes((FLAG,)) + stuff(self.body(seq, values))
+        opener = bytes((FLAG,)) if self.kind is None else bytes((FLAG, ESC, self.kind))
+        return opener + stuff(self.body(seq, values))
 
     def decoder(self) -> Decoder:
         return Decoder(self)
@@ -220,6 +233,8 @@ class Decoder:
         self.skipped = 0
         self._in_frame = False
         self._esc = False
+        self._opening = False  # the byte after an ESC that follows the FLAG: a kind byte or an escaped SEQ
+        self._start = False  # the next byte is the first after a FLAG
         self._buf = bytearray()
 
     @property
@@ -230,25 +245,47 @@ class Decoder:
     def feed(self, data: bytes) -> list[Frame]:
         """Consume received bytes and return the good frames completed by them, in order."""
         out: list[Frame] = []
+        kind = self.codec.kind
         for byte in data:
             if byte == FLAG:
-                if self._in_frame and (self._buf or self._esc):
+                if self._in_frame and (self._buf or self._esc or self._opening):
                     self.truncated += 1
-                self._in_frame, self._esc = True, False
+                self._in_frame, self._esc, self._opening, self._start = True, False, False, True
                 self._buf.clear()
-            elif not self._in_frame:
+                continue
+            if not self._in_frame:
                 self.skipped += 1
+                continue
+            if self._start:  # the first byte after the FLAG: an ESC may open a kind byte
+                self._start = False
+                if byte == ESC:
+                    self._opening = True
+                    continue
+                if kind is not None:  # a frame of the first kind: not ours
+                    self._in_frame = False
+                    self.skipped += 1
+                    continue
+            elif self._opening:
+                self._opening = False
+                escaped = byte in (FLAG ^ ESC_XOR, ESC ^ ESC_XOR)
+                if not escaped and byte == kind:
+                    continue
+                if not escaped or kind is not None:  # another kind's byte, or a first-kind frame (not ours)
+                    self._in_frame = False
+                    self.skipped += 1
+                    continue
+                self._esc = True  # the escaped SEQ of a frame of the first kind
             elif byte == ESC and not self._esc:
                 self._esc = True
-            else:
-                self._buf.append(byte ^ ESC_XOR if self._esc else byte)
-                self._esc = False
-                if len(self._buf) == self.codec.body_len:
-                    self._in_frame = False
-                    frame = self._check(bytes(self._buf))
-                    self._buf.clear()
-                    if frame is not None:
-                        out.append(frame)
+                continue
+            self._buf.append(byte ^ ESC_XOR if self._esc else byte)
+            self._esc = False
+            if len(self._buf) == self.codec.body_len:
+                self._in_frame = False
+                frame = self._check(bytes(self._buf))
+                self._buf.clear()
+                if frame is not None:
+                    out.append(frame)
         return out
 
     def _check(self, body: bytes) -> Frame | None:

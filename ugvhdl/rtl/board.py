@@ -39,7 +39,7 @@ from amaranth.lib.wiring import In, Out
 
 from ..back.pll import Pll
 from ..ir import Graph
-from ..link.frame import Field
+from ..link.frame import Field, FrameCodec
 from .controller import ControllerTop, controller_signature, signature_ports
 from .link import ERROR_COUNT_WIDTH, LinkEndpoint
 from .uart import baud_divisor
@@ -78,6 +78,34 @@ def sensor_fields(graph: Graph) -> list[Field]:
 def response_fields(graph: Graph) -> list[Field]:
     """Payload of a response frame: every gateway output raw, the planner status, the link error count."""
     return [*_core_fields(graph, "out", "done"), Field("link_errors", ERROR_COUNT_WIDTH)]
+
+
+def mission_link(graph: Graph, ctrl: ControllerTop) -> tuple[FrameCodec, FrameCodec] | None:
+    """The mission frames' codecs (requests, replies) of a core whose planner reads a RAM, else None."""
+    if ctrl.mission_ram is None:
+        return None
+    from ..link.mission import MissionLink
+
+    ml = MissionLink.of(graph)
+    return ml.request, ml.reply
+
+
+def mission_loader(graph: Graph, ctrl: ControllerTop, link: LinkEndpoint) -> Elaboratable:
+    """The loader of the core's planner RAM (:class:`~ugvhdl.rtl.mission.MissionLoader`), its power-on
+    mission the compiled one."""
+    from ..blocks.mission_planner import RAM_COLUMNS
+    from ..link.mission import MissionLink
+    from ..ops.emit import ram_columns
+    from .mission import MissionLoader
+
+    p = graph.blocks[graph.planner]
+    cols = [o.name for o in ram_columns(p.datapath)[ctrl.mission_ram_name]]
+    if tuple(cols) != RAM_COLUMNS:
+        raise AssertionError(f"The planner's RAM has the columns {cols}, not {list(RAM_COLUMNS)}.")
+    ml = MissionLink.of(graph)
+    raws = list(zip(p.wx, p.wy, strict=True))
+    assert ctrl.mission_ram is not None
+    return MissionLoader(ml, ctrl.mission_ram, link, ml.checksum(raws), len(raws))
 
 
 def sample_cycles(graph: Graph, clk_hz: float, *, exact: bool = True) -> int:
@@ -155,9 +183,15 @@ class BoardCore(wiring.Component):
         m = Module()
         g = self.graph
         ctrl = ControllerTop(g, expose_state=False)
-        link = LinkEndpoint(self.rx_fields, self.tx_fields, clk_hz=self.clk_hz, baud=self.baud)
+        loaded = mission_link(g, ctrl)
+        link = LinkEndpoint(self.rx_fields, self.tx_fields, clk_hz=self.clk_hz, baud=self.baud, mission=loaded)
         restart = Signal()  # resets the controller's registers in this cycle
-        m.submodules.controller = ResetInserter({"sync": restart})(ctrl)
+        reset = Signal()  # a restart, or a new mission in place
+        m.submodules.controller = ResetInserter({"sync": reset})(ctrl)
+        m.d.comb += reset.eq(restart)
+        if loaded is not None:
+            m.submodules.mission = loader = mission_loader(g, ctrl, link)
+            m.d.comb += reset.eq(restart | loader.restart)
         m.submodules.link = link
         m.d.comb += [link.rx.eq(self.rx), self.tx.eq(link.tx), link.clear_errors.eq(self.clear_errors)]
 
@@ -207,7 +241,8 @@ class BoardCore(wiring.Component):
             m.d.sync += pending.eq(0)
         with m.If(ctrl.done | resend):
             m.d.sync += pending.eq(1)
-        m.d.comb += self.idle.eq(~go & ~computing & ~pending & ~link.tx_busy)
+        busy = loader.busy if loaded is not None else 0
+        m.d.comb += self.idle.eq(~go & ~computing & ~pending & ~link.tx_busy & ~busy)
 
         if self.n_leds:
             shown = self.n_leds - 1

@@ -252,6 +252,9 @@ class ControllerTop(wiring.Component):
             return None
         return self._hw[self._graph.planner].rams.get(PLANNER_RAM)
 
+    #: The name of the planner's RAM among its block's RAMs.
+    mission_ram_name = PLANNER_RAM
+
     def state_signals(self) -> dict[str, Value]:
         """``block.state`` -> the raw value of that state register."""
         return {f"{n}.{k}": v.as_value() for n, hw in self._hw.items() for k, v in hw.state.items()}

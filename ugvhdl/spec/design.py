@@ -469,23 +469,39 @@ def _check_missions(node: Node, ctx: Context, what: str) -> dict[str, MissionSpe
             name, node.key_locs[name], f"the mission name '{short}'", "build/sim/DESIGN-MISSION-BACKEND", ctx
         ):
             continue
-        label = f"mission '{name}'"
-        m = _MISSION.check(mnode, ctx, label)
-        if m is INVALID:
-            continue
-        xs, ys = mnode.value["x"], mnode.value["y"]
-        if not m["x"] and not m["y"]:
-            ctx.error(f"{label} has no waypoints; give its lists 'x' and 'y' one value per waypoint.", xs.loc)
-        elif len(m["x"]) != len(m["y"]):
-            ctx.error(
-                f"{label} has {len(m['x'])} x values but {len(m['y'])} y values; every waypoint needs both.",
-                mnode.where,
-            )
-        else:
-            out[name] = MissionSpec(
-                name, m["x"], m["y"], mnode.where, [n.loc for n in xs.value], [n.loc for n in ys.value]
-            )
+        mission = _check_mission(name, mnode, ctx, f"mission '{name}'")
+        if mission is not None:
+            out[name] = mission
     return out
+
+
+def _check_mission(name: str, mnode: Node, ctx: Context, label: str) -> MissionSpec | None:
+    """One mission's waypoint lists ``{x: [...], y: [...]}`` (metres), or None after its errors."""
+    m = _MISSION.check(mnode, ctx, label)
+    if m is INVALID:
+        return None
+    xs, ys = mnode.value["x"], mnode.value["y"]
+    if not m["x"] and not m["y"]:
+        ctx.error(f"{label} has no waypoints; give its lists 'x' and 'y' one value per waypoint.", xs.loc)
+    elif len(m["x"]) != len(m["y"]):
+        ctx.error(
+            f"{label} has {len(m['x'])} x values but {len(m['y'])} y values; every waypoint needs both.",
+            mnode.where,
+        )
+    else:
+        return MissionSpec(name, m["x"], m["y"], mnode.where, [n.loc for n in xs.value], [n.loc for n in ys.value])
+    return None
+
+
+def load_mission_file(path: Path | str) -> MissionSpec:
+    """A mission file, YAML ``{x: [...], y: [...]}`` in metres (a design's ``missions:`` entry), named after
+    the file; :class:`DesignErrors` with every mistake, located in the file."""
+    root = parse_yaml(read_design_text(path), str(path), what="mission file")
+    ctx = Context()
+    mission = _check_mission(Path(path).stem, root, ctx, f"the mission file '{path}'")
+    if ctx.errors or mission is None:
+        raise DesignErrors(ctx.errors)
+    return mission
 
 
 def _check_ports(node: Node, ctx: Context, what: str, plant: type[Plant], record: Record) -> dict[str, PortSpec]:
