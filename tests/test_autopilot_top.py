@@ -82,7 +82,7 @@ def run():
     graph = build_graph(DESIGN, None, clock_hz=CLK)
     vehicle = _vehicle()
     core = AutopilotCore(graph, clk_hz=CLK, vehicle=vehicle, cycles_per_tick=TICK, sample_period_cycles=SAMPLE)
-    cycles, auto_at, take_at, back_at, off_at = 12_600, 1500, 4800, 6400, 10_000
+    cycles, auto_at, take_at, back_at, off_at = 13_000, 1500, 5200, 6800, 10_400
     rc = np.zeros((4, cycles), dtype=np.uint8)
     rc[0] = _rc(cycles, 25, 10, off_at)  # steering
     rc[1] = _rc(cycles, 35, 30, off_at)  # throttle
@@ -152,11 +152,14 @@ def test_manual_passes_the_receiver_through(run):
 def _spells(run):
     """The telemetry frames of the two AUTO spells (each frame sent after a sample: ``samples`` says which one),
     and the samples of the first: the ones before the human took over."""
-    auto = [f for f in run["frames"] if f.values["mode"] == AUTO and f.values["samples"]]
-    held = {f.values["samples"] for f in run["frames"] if f.values["mode"] == MANUAL and f.values["samples"]}
-    assert len(held) == 1  # no sample computed while the human drives
-    (n1,) = held
-    return [f for f in auto if f.values["samples"] <= n1], [f for f in auto if f.values["samples"] > n1], n1
+    frames = run["frames"]
+    held = [k for k, f in enumerate(frames) if f.values["mode"] == MANUAL and f.values["samples"]]
+    assert len({frames[k].values["samples"] for k in held}) == 1  # no sample computed while the human drives
+    n1 = frames[held[0]].values["samples"]
+    # by position: the hand-back's first frame may leave before its first sample (still ``samples`` n1)
+    first = [f for f in frames[: held[0]] if f.values["mode"] == AUTO and f.values["samples"]]
+    second = [f for f in frames[held[-1] :] if f.values["mode"] == AUTO and f.values["samples"] > n1]
+    return first, second, n1
 
 
 def _model_runs(run, n1, n2, re_enter=True):
@@ -295,13 +298,14 @@ def test_build_top_autopilot_writes_the_icebreaker_project_with_its_pins(tmp_pat
     assert r.exit_code == 0, r.output
     board = json.loads((out / "icebreaker" / "board.json").read_text())
     assert board["top"] == "autopilot" and board["strobe"] == "timer" and board["uart_divisor"] == 104
-    assert [f["name"] for f in board["response_frame"]["fields"]][-6:] == [
+    assert [f["name"] for f in board["response_frame"]["fields"]][-7:] == [
         "version",
         "mode",
         "cause",
         "frame_seq",
         "samples",
         "encoder_count",
+        "mission_checksum",
     ]
     assert board["leds"]["0"] == "mode AUTO" and board["leds"]["1"] == "mode HOLD (failsafe)"
     pcf = (out / "icebreaker" / "top.pcf").read_text()

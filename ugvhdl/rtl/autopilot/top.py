@@ -19,7 +19,12 @@ RC takeover, a failsafe HOLD, a wheel encoder and the companion computer's senso
 * The wheel encoder supplies the design's ``wheel_speed`` and ``velocity`` inputs (its counts of the sample
   period just ended, scaled into their formats; the sensor frame's values of them are unused).
 
-Not yet here (issue 24): an H-bridge throttle, missions at run time, and the Xilinx boards.
+* Missions at run time: the link also takes the mission frames of :mod:`ugvhdl.link.mission` (a second frame
+  kind; ``MissionLink.upload_frames`` gives the bytes of an upload for ``rx``). The loader
+  (:mod:`ugvhdl.rtl.mission`) refuses uploads in AUTO, and a mission it puts in place resets the core (waypoint
+  0, initial state), as a restart frame does. No port of the top changes.
+
+Not yet here (issue 24): an H-bridge throttle and the Xilinx boards.
 """
 
 from __future__ import annotations
@@ -36,7 +41,7 @@ from ...ir import Graph
 from ...link.frame import Field
 from ...vehicle.model import AUTO, ENCODER_INPUTS, HOLD, count_scale, pulse_map
 from ...vehicle.spec import DECODER_CYCLES_PER_COUNT, HBridge, Vehicle
-from ..board import _count, _pll_domain, response_fields, sample_cycles, sensor_fields
+from ..board import _count, _pll_domain, mission_link, mission_loader, response_fields, sample_cycles, sensor_fields
 from ..controller import ControllerTop
 from ..link import LinkEndpoint
 from ..uart import baud_divisor
@@ -46,8 +51,9 @@ from .pulse import PulseCapture, PulseGenerator, PulseMapper, TickGenerator
 
 __all__ = ["AUTOPILOT_PINS", "TELEMETRY_VERSION", "AutopilotCore", "AutopilotTop", "telemetry_fields"]
 
-#: The layout version of the telemetry frame, its first field after the link's.
-TELEMETRY_VERSION = 1
+#: The layout version of the telemetry frame, its first field after the link's. Version 2: ``waypoint`` as
+#: wide as ``max_waypoints`` needs, and ``mission_checksum`` (the loaded mission's, ``link.mission``) last.
+TELEMETRY_VERSION = 2
 
 #: Per board, the connector pins of the autopilot's I/O: ``rc`` the receiver inputs (channel 1 first), the
 #: encoder's phases and the servo and ESC outputs. docs/boards.md has the wiring.
@@ -91,6 +97,7 @@ def telemetry_fields(graph: Graph, vehicle: Vehicle) -> list[Field]:
         Field("frame_seq", 8),
         Field("samples", 8),
         Field("encoder_count", bits, signed),
+        *([Field("mission_checksum", 16)] if graph.design.runtime_missions and graph.planner is not None else []),
     ]
 
 
@@ -197,8 +204,17 @@ class AutopilotCore(wiring.Component):
         g, v, rx = self.graph, self.vehicle, self.vehicle.receiver
         ctrl = ControllerTop(g, expose_state=False)
         restart = Signal()
-        m.submodules.controller = ResetInserter({"sync": restart})(ctrl)
-        m.submodules.link = link = LinkEndpoint(self.rx_fields, self.tx_fields, clk_hz=self.clk_hz, baud=self.baud)
+        reset = Signal()  # a restart, or a new mission in place (the loader's)
+        m.submodules.controller = ResetInserter({"sync": reset})(ctrl)
+        loaded = mission_link(g, ctrl)
+        m.submodules.link = link = LinkEndpoint(
+            self.rx_fields, self.tx_fields, clk_hz=self.clk_hz, baud=self.baud, mission=loaded
+        )
+        m.d.comb += reset.eq(restart)
+        if loaded is not None:
+            m.submodules.mission = loader = mission_loader(g, ctrl, link)
+            m.d.comb += reset.eq(restart | loader.restart)
+            m.d.comb += link.tx_data["mission_checksum"].eq(loader.checksum)
         m.d.comb += [link.rx.eq(self.rx), self.tx.eq(link.tx), link.clear_errors.eq(self.clear_errors)]
         for (name,), member, port in ctrl.signature.flatten(ctrl):
             if name in ("start", "done", "reenter"):
@@ -226,6 +242,8 @@ class AutopilotCore(wiring.Component):
             m.d.sync += age.eq(age + 1)
 
         m.submodules.mode = mode = ModeLogic(rx, v.failsafe.until)
+        if loaded is not None:
+            m.d.comb += loader.refuse.eq(mode.mode == AUTO)  # no new mission under a truck that drives itself
         was_auto = Signal()  # the mode of the cycle before: entering AUTO re-enters the core
         m.d.sync += was_auto.eq(mode.mode == AUTO)
         mode_valid = Signal()  # the capture's width is there a cycle after its strobe
@@ -261,7 +279,7 @@ class AutopilotCore(wiring.Component):
         busy, waiting, reenter = Signal(), Signal(), Signal()
         with m.If(go):
             m.d.sync += busy.eq(1)
-        with m.Elif(ctrl.done | restart):  # a restart resets the core mid-sample: no done follows
+        with m.Elif(ctrl.done | reset):  # a restart resets the core mid-sample: no done follows
             m.d.sync += busy.eq(0)
         m.d.comb += reenter.eq((((mode.mode == AUTO) & ~was_auto) | waiting) & ~busy)
         with m.If(reenter):
@@ -274,7 +292,7 @@ class AutopilotCore(wiring.Component):
             m.d.sync += frame_seq.eq(link.rx_seq)  # the frame whose values the core latches now
         with m.If(ctrl.done):
             m.d.sync += samples.eq(samples + 1)
-        with m.If(restart):
+        with m.If(reset):
             m.d.sync += samples.eq(0)
 
         if v.encoder is not None:
