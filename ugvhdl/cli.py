@@ -1245,6 +1245,154 @@ def montecarlo(
         raise SystemExit(_interrupted_code())
 
 
+# --- mission: run-time missions over the link (ugvhdl/link/mission.py) ------------------------------------------
+
+#: Exit codes of ``mission``: the board refused the request (its reason is printed), or gave no answer.
+MISSION_REFUSED, MISSION_NO_ANSWER = 3, 5
+
+
+@cli.group()
+def mission() -> None:
+    """Missions loaded at run time: upload a mission to the board's planner RAM, or read back what it holds.
+
+    The board must run a build of DESIGN (a design with 'vehicle:'); the simulated board of `hil --simulate`
+    (ugvhdl.hil.simboard) takes the same frames. Exit codes: 1 a mistake in the design or mission file, 2 a usage
+    error, 3 the board refused (the reason is printed; it keeps its old mission), 5 no answer from the board.
+    """
+
+
+def _mission_design(design: str):
+    """The design, its graph and its mission frames; the design's mistakes exit 1."""
+    from .link.mission import MissionLink
+
+    d = _load(design)
+    if not d.runtime_missions or not any(b.type == "mission_planner" for b in d.blocks):
+        _fail(
+            DesignErrors(
+                [
+                    DesignError(
+                        f"the design '{d.name}' loads no missions at run time: that takes a 'mission_planner' block "
+                        "and a 'vehicle:' section (the autopilot's designs).",
+                        d.max_waypoints_loc,
+                    )
+                ]
+            )
+        )
+    g = _graph(d, None)
+    return d, g, MissionLink.of(g)
+
+
+def _open_port(port: str, baud: float):
+    import serial
+
+    try:
+        return serial.serial_for_url(port, baudrate=round(baud))
+    except (serial.SerialException, OSError, ValueError) as exc:
+        click.echo(f"error: cannot open the serial port {port!r}: {exc}.", err=True)
+        raise SystemExit(MISSION_NO_ANSWER) from None
+
+
+def _mission_failed(exc) -> None:
+    click.echo(f"error: {exc}", err=True)
+    raise SystemExit(MISSION_NO_ANSWER if exc.status is None else MISSION_REFUSED)
+
+
+_MISSION_PORT = click.option(
+    "--port", "-p", type=opt.PORT, required=True, help="Serial port of the board: a device or a pyserial URL."
+)
+_MISSION_BAUD = click.option("--baud", type=opt.BAUD, default=115200, show_default=True, help="The link's baud rate.")
+_MISSION_TIMEOUT = click.option(
+    "--timeout", type=opt.TIMEOUT, default=0.5, show_default=True, help="Seconds to wait for each reply."
+)
+_MISSION_RETRIES = click.option(
+    "--retries", type=opt.RETRIES, default=4, show_default=True, help="Resends of a frame before giving up."
+)
+
+
+@mission.command("upload")
+@click.argument("design", type=click.Path(dir_okay=False))
+@_MISSION_PORT
+@click.option(
+    "--mission",
+    "-m",
+    "name",
+    required=True,
+    help="A mission of the design by name, or a mission file: YAML {x: [...], y: [...]} in metres.",
+)
+@_MISSION_BAUD
+@_MISSION_TIMEOUT
+@_MISSION_RETRIES
+def mission_upload(design: str, port: str, name: str, baud: float, timeout: float, retries: int) -> None:
+    """Upload a mission to the board: checked against the design's max_waypoints and the planner's format
+    before anything is sent, then sent in chunks, each acknowledged, and the whole mission's checksum
+    acknowledged at the end. The board then starts the new mission at waypoint 0."""
+    from .link.mission import MissionError, upload
+    from .spec.design import load_mission_file
+
+    d, g, link = _mission_design(design)
+    if name in d.missions:
+        spec = d.missions[name]
+    elif Path(name).is_file():
+        try:
+            spec = load_mission_file(name)
+        except DesignErrors as exc:
+            _fail(exc)
+    else:
+        raise click.BadParameter(
+            f"the design has no mission '{name}' (it has {', '.join(d.missions)}) and there is no such file.",
+            param_hint="--mission",
+        )
+    try:
+        raws = link.raws(spec, g.blocks[g.planner].p["format"], d.path)
+    except DesignErrors as exc:
+        _fail(exc)
+    with _open_port(port, baud) as p:
+        try:
+            checksum = upload(p, link, raws, timeout=timeout, retries=retries, name=port)
+        except MissionError as exc:
+            _mission_failed(exc)
+    click.echo(f"uploaded mission '{spec.name}' ({len(raws)} waypoints) to {port}: checksum 0x{checksum:04x}")
+
+
+@mission.command("download")
+@click.argument("design", type=click.Path(dir_okay=False))
+@_MISSION_PORT
+@click.option("--out", "-o", type=click.Path(dir_okay=False), help="Write the mission file here [print it].")
+@_MISSION_BAUD
+@_MISSION_TIMEOUT
+@_MISSION_RETRIES
+def mission_download(design: str, port: str, out: str | None, baud: float, timeout: float, retries: int) -> None:
+    """Read back the mission the board's planner holds, as a mission file (x and y in metres)."""
+    from ._files import OutputError, check_file_target, write_atomic
+    from .link.mission import MissionError, download
+
+    if out is not None:
+        try:
+            check_file_target(Path(out), [design])
+        except OutputError as exc:
+            raise click.BadParameter(str(exc), param_hint="--out") from None
+    _, g, link = _mission_design(design)
+    with _open_port(port, baud) as p:
+        try:
+            raws, checksum = download(p, link, timeout=timeout, retries=retries, name=port)
+        except MissionError as exc:
+            _mission_failed(exc)
+    scale = 2.0 ** -g.blocks[g.planner].p["format"].frac
+    text = (
+        f"# read from {port}: {len(raws)} waypoints, checksum 0x{checksum:04x}\n"
+        f"x: [{', '.join(f'{x * scale:g}' for x, _ in raws)}]\n"
+        f"y: [{', '.join(f'{y * scale:g}' for _, y in raws)}]\n"
+    )
+    if out is None:
+        click.echo(text, nl=False)
+        return
+    try:
+        write_atomic(Path(out), text, inputs=[design])
+    except OutputError as exc:
+        raise click.ClickException(str(exc)) from None
+    click.echo(f"downloaded {len(raws)} waypoints (checksum 0x{checksum:04x}) from {port}; wrote {out}")
+
+
 def main() -> None:
     """The entry point: SIGTERM is handled here, like Ctrl-C (library code installs no handlers)."""
     signal.signal(signal.SIGTERM, _on_sigterm)
