@@ -313,3 +313,58 @@ def test_a_board_that_does_not_answer_is_a_clear_error():
         "Check that the board is connected and powered, that it is programmed with this design's build (its "
         "max_waypoints and planner format), and the baud rate.\n"
     )
+
+
+def test_the_autopilot_refuses_an_upload_in_auto_and_takes_it_in_manual(link):
+    """The autopilot core (the example's I/O at a fast tick): a BEGIN in MANUAL is accepted, one in AUTO refused
+    with the reason code AUTO; the reply waits for no telemetry frame."""
+    from ugvhdl.rtl.autopilot import AutopilotCore
+
+    clk, tick, period = 115_200.0 * DIVISOR, 2, 60
+    v = DESIGN.vehicle
+    out = {"period": period, "low": 20, "centre": 30, "high": 40}
+    rx = replace(v.receiver, pulse_min=15, pulse_max=45, manual_below=26, auto_above=34, lost_after=150)
+    v = replace(v, steering=replace(v.steering, **out), throttle=replace(v.throttle, **out), receiver=rx)
+    g = build_graph(DESIGN, None, clock_hz=clk)
+    core = AutopilotCore(g, clk_hz=clk, vehicle=v, cycles_per_tick=tick, sample_period_cycles=400)
+    cycles, auto_at, manual_begin, auto_begin = 9000, 3500, 1200, 5200
+    rc = np.zeros((3, cycles), dtype=np.uint8)
+    for ch, width in ((0, 30), (1, 30)):
+        for t in range(10, cycles - 80, period * tick):
+            rc[ch, t : t + width * tick] = 1
+    for t in range(50, cycles - 80, period * tick):
+        rc[2, t : t + (20 if t < auto_at else 40) * tick] = 1
+    line = [1] * cycles
+    sensor = FrameCodec(core.rx_fields)
+    raw = FixedBackend(core.graph).gateway_in_one(
+        {"x": np.array([0.0]), "y": np.array([0.0]), "heading": np.array([0.0]), "velocity": np.array([0.0])}
+    )
+    for start, data in (
+        (100, sensor.encode(1, {**raw, "flags": 0})),
+        (manual_begin, link.request.encode(20, link._values("BEGIN", 3))),
+        (auto_begin - 1200, sensor.encode(2, {**raw, "flags": 0})),  # not stale in AUTO
+        (auto_begin, link.request.encode(21, link._values("BEGIN", 3))),
+    ):
+        bits = _uart(data)
+        line[start : start + len(bits)] = bits
+    tx, modes = [], {}
+
+    async def bench(ctx):
+        for k in range(cycles):
+            ctx.set(core.rc, int(rc[0, k] | rc[1, k] << 1 | rc[2, k] << 2))
+            ctx.set(core.rx, line[k])
+            tx.append(ctx.get(core.tx))
+            if k in (manual_begin, auto_begin):
+                modes[k] = ctx.get(core.led) & 1  # LED 0: mode AUTO
+            await ctx.tick()
+
+    sim = Simulator(core)
+    sim.add_clock(1 / clk)
+    sim.add_testbench(bench)
+    sim.run()
+    replies = link.reply.decoder().feed(_uart_bytes(tx))
+    assert modes == {manual_begin: 0, auto_begin: 1}
+    assert [(f.seq, f.values["op"], f.values["status"]) for f in replies] == [
+        (20, OPS["BEGIN"], 0),
+        (21, OPS["BEGIN"], STATUS["AUTO"]),
+    ]

@@ -47,7 +47,7 @@ class LinkEndpoint(wiring.Component):
     * With ``mission`` (two codecs of the kind ``KIND_MISSION``, ``link.mission``): ``mission_rx``,
       ``mission_seq`` and ``mission_valid`` as ``rx_data``, ``rx_seq`` and ``frame_valid`` for the frames of
       that kind; ``mission_send`` (held until ``mission_taken``) sends ``mission_tx`` echoing ``mission_seq``
-      once no response frame is due. Frames of a kind the endpoint does not take are skipped, not errors.
+      before any further response frame (``tx_busy`` is high while it waits), so telemetry cannot starve it. Frames of a kind the endpoint does not take are skipped, not errors.
 
     ``clk_hz`` and ``baud`` give the UART divisor through :func:`baud_divisor`, which rejects a
     baud rate more than 2 % off what the clock can make.
@@ -208,6 +208,7 @@ class LinkEndpoint(wiring.Component):
 
         parts = parts_of(codec, self.tx_data, self.rx_seq, "tx")
         mission = self.mission[1] if self.mission is not None else None
+        mparts = parts_of(mission, self.mission_tx, self.mission_seq, "mtx") if mission is not None else []
         n_kept = 1 + codec.payload_len
         n_max = max(n_kept, 1 + mission.payload_len) if mission is not None else n_kept
         buf = Signal(8 * n_max)
@@ -230,15 +231,14 @@ class LinkEndpoint(wiring.Component):
 
         with m.FSM(name="tx") as fsm:
             with m.State("IDLE"):
-                with m.If(self.send):
-                    m.d.sync += [buf.eq(Cat(*parts)), index.eq(0), kind.eq(0)]
-                    m.next = "FLAG"
-                if mission is not None:
-                    with m.Elif(self.mission_send):  # the response frame first: the HIL loop waits for it
-                        mparts = parts_of(mission, self.mission_tx, self.mission_seq, "mtx")
+                if mission is not None:  # a mission reply first: tx_busy holds the response frames back for it
+                    with m.If(self.mission_send):
                         m.d.sync += [buf.eq(Cat(*mparts)), index.eq(0), kind.eq(1)]
                         m.d.comb += self.mission_taken.eq(1)
                         m.next = "FLAG"
+                with m.Elif(self.send) if mission is not None else m.If(self.send):
+                    m.d.sync += [buf.eq(Cat(*parts)), index.eq(0), kind.eq(0)]
+                    m.next = "FLAG"
             with m.State("FLAG"):
                 m.d.comb += [utx.data.eq(FLAG), utx.valid.eq(1)]
                 with m.If(utx.ready):
@@ -268,4 +268,5 @@ class LinkEndpoint(wiring.Component):
                 m.d.comb += [utx.data.eq(cur ^ ESC_XOR), utx.valid.eq(1)]
                 with m.If(utx.ready):
                     advance()
-        m.d.comb += self.tx_busy.eq(~fsm.ongoing("IDLE") | ~utx.ready)
+        busy = ~fsm.ongoing("IDLE") | ~utx.ready
+        m.d.comb += self.tx_busy.eq(busy if mission is None else busy | self.mission_send)
