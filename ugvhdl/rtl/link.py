@@ -47,7 +47,8 @@ class LinkEndpoint(wiring.Component):
     * With ``mission`` (two codecs of the kind ``KIND_MISSION``, ``link.mission``): ``mission_rx``,
       ``mission_seq`` and ``mission_valid`` as ``rx_data``, ``rx_seq`` and ``frame_valid`` for the frames of
       that kind; ``mission_send`` (held until ``mission_taken``) sends ``mission_tx`` echoing ``mission_seq``
-      before any further response frame (``tx_busy`` is high while it waits), so telemetry cannot starve it. Frames of a kind the endpoint does not take are skipped, not errors.
+      before any further response frame (``tx_busy`` is high while it waits), so telemetry cannot starve it.
+      Frames of a kind the endpoint does not take are skipped, not errors.
 
     ``clk_hz`` and ``baud`` give the UART divisor through :func:`baud_divisor`, which rejects a
     baud rate more than 2 % off what the clock can make.
