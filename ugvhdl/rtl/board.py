@@ -186,10 +186,11 @@ class BoardCore(wiring.Component):
         loaded = mission_link(g, ctrl)
         link = LinkEndpoint(self.rx_fields, self.tx_fields, clk_hz=self.clk_hz, baud=self.baud, mission=loaded)
         restart = Signal()  # resets the controller's registers in this cycle
-        reset = Signal()  # a restart, or a new mission in place
-        m.submodules.controller = ResetInserter({"sync": reset})(ctrl)
-        m.d.comb += reset.eq(restart)
-        if loaded is not None:
+        if loaded is None:
+            m.submodules.controller = ResetInserter({"sync": restart})(ctrl)
+        else:
+            reset = Signal()  # a restart, or a new mission in place
+            m.submodules.controller = ResetInserter({"sync": reset})(ctrl)
             m.submodules.mission = loader = mission_loader(g, ctrl, link)
             m.d.comb += reset.eq(restart | loader.restart)
         m.submodules.link = link
@@ -241,8 +242,8 @@ class BoardCore(wiring.Component):
             m.d.sync += pending.eq(0)
         with m.If(ctrl.done | resend):
             m.d.sync += pending.eq(1)
-        busy = loader.busy if loaded is not None else 0
-        m.d.comb += self.idle.eq(~go & ~computing & ~pending & ~link.tx_busy & ~busy)
+        idle = ~go & ~computing & ~pending & ~link.tx_busy
+        m.d.comb += self.idle.eq(idle if loaded is None else idle & ~loader.busy)
 
         if self.n_leds:
             shown = self.n_leds - 1

@@ -170,21 +170,24 @@ class LinkEndpoint(wiring.Component):
             with m.Else():
                 m.d.comb += [crc.data.eq(byte), crc.valid.eq(1), crc.start.eq(count == 0)]
                 m.d.sync += [esc.eq(0), count.eq(count + 1)]
+
+                def first_kind() -> None:
+                    with m.If(count < n_kept):
+                        m.d.sync += buf.eq(Cat(buf[8:], byte))
+                    with m.If(count == n_body - 1):
+                        m.d.sync += [in_frame.eq(0), check.eq(1)]
+
                 if mission is None:
-                    first = 1
+                    first_kind()
                 else:
-                    first = ~kind
                     m.d.sync += [start.eq(0), opening.eq(0)]
                     with m.If(kind):
                         with m.If(count < n_body2 - 2):
                             m.d.sync += buf2.eq(Cat(buf2[8:], byte))
                         with m.If(count == n_body2 - 1):
                             m.d.sync += [in_frame.eq(0), check2.eq(1)]
-                with m.If(first):
-                    with m.If(count < n_kept):
-                        m.d.sync += buf.eq(Cat(buf[8:], byte))
-                    with m.If(count == n_body - 1):
-                        m.d.sync += [in_frame.eq(0), check.eq(1)]
+                    with m.Else():
+                        first_kind()
         return bad
 
     def _error_counter(self, m: Module, bad: Signal) -> None:
@@ -215,10 +218,7 @@ class LinkEndpoint(wiring.Component):
         buf = Signal(8 * n_max)
         index = Signal(range(n_max + 2))
         kind = Signal()  # sending a frame of the second kind
-        if mission is None:
-            n_now = n_kept
-        else:
-            n_now = Mux(kind, 1 + mission.payload_len, n_kept)
+        n_now = n_kept if mission is None else Mux(kind, 1 + mission.payload_len, n_kept)
         cur = Signal(8)
         m.d.comb += cur.eq(Mux(index < n_now, buf[:8], Mux(index == n_now, crc.crc[8:], crc.crc[:8])))
         escape = (cur == FLAG) | (cur == ESC)
@@ -238,7 +238,9 @@ class LinkEndpoint(wiring.Component):
                         m.d.comb += self.mission_taken.eq(1)
                         m.next = "FLAG"
                 with m.Elif(self.send) if mission is not None else m.If(self.send):
-                    m.d.sync += [buf.eq(Cat(*parts)), index.eq(0), kind.eq(0)]
+                    m.d.sync += [buf.eq(Cat(*parts)), index.eq(0)]
+                    if mission is not None:
+                        m.d.sync += kind.eq(0)
                     m.next = "FLAG"
             with m.State("FLAG"):
                 m.d.comb += [utx.data.eq(FLAG), utx.valid.eq(1)]
