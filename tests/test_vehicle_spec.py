@@ -314,6 +314,7 @@ def test_the_example_is_the_thesis_design_plus_its_vehicle():
     assert plain.vehicle is None and "vehicle" not in plain.to_json()
     example = load_design(EXAMPLE).to_json()
     assert example.pop("vehicle")
+    assert example.pop("max_waypoints") == 64  # the planner's RAM, which only a design with vehicle: has
     assert example.pop("name") == "rc_truck_autopilot"
     reference = plain.to_json()
     reference.pop("name")
