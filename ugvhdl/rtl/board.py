@@ -26,6 +26,10 @@ Sample strobe (``strobe``):
 The controller's timing is in clock cycles, so it runs unchanged at any board clock; the UART divisor and
 the sample divider are computed from the board's clock (``clk_hz``), not from the design's ``clock_hz``.
 
+A core whose planner reads a RAM (a design with ``vehicle:``) also takes the mission frames of
+:mod:`ugvhdl.link.mission` on the same link (:func:`mission_loader`): a new mission in place restarts the
+controller as a restart flag does.
+
 LEDs: the top LED shows the sticky link error (a frame was dropped), the others the waypoint index
 (bit 0 on LED 0). ``clear_errors`` (button 0 on the boards) clears the error.
 """
