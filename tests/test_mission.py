@@ -105,14 +105,14 @@ def test_host_frames_against_the_rtl_endpoint(graph, link):
         sensor.fields, [("a", 8)], clk_hz=115_200.0 * DIVISOR, baud=115_200, mission=(link.request, link.reply)
     )
     raw_in = {f.name: (k * 37) % 100 for k, f in enumerate(sensor.fields)}
-    wps = [(-5, 7), (120, -300), (2047, -2048), (0, 1)]
+    wps = [(-5, 7), (120, -300), (2047, -2048), (0, 1)][:CHUNK]
     req = link._values("CHUNK", 4, wps)
     bad = bytearray(link.request.encode(9, req))
     bad[8] ^= 0x01
     wire = sensor.encode(3, raw_in) + link.request.encode(8, req) + bytes(bad) + link.request.encode(10, req)
     line = _uart(wire) + [1] * 100
     reply = {**{f.name: 0 for f in link.reply_fields()}, "version": 1, "op": 2, "status": 5, "arg": 9, "count": 3}
-    reply.update({"checksum": 0xBEEF, "x0": -1, "y3": 2047})
+    reply.update({"checksum": 0xBEEF, "x0": -1, f"y{CHUNK - 1}": 2047})
     seen, tx = [], []
 
     async def bench(ctx):
@@ -269,7 +269,7 @@ def test_a_corrupted_upload_is_rejected_and_the_old_mission_kept(server, link):
     assert end.values["status"] == STATUS["ORDER"] or end.values["status"] == STATUS["INCOMPLETE"]
     after = _cli("download", EXAMPLE, "--port", server.port)
     assert after.output == before.output
-    (skip,) = _ask(server.port, link, link._values("CHUNK", 4, wps[4:]), 43)  # out of order: refused
+    (skip,) = _ask(server.port, link, link._values("CHUNK", 4, wps[4:]), 43)  # out of order (due: 0): refused
     assert skip.values["status"] == STATUS["ORDER"] and skip.values["op"] == OPS["CHUNK"]
 
 

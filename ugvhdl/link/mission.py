@@ -5,18 +5,18 @@ status codes and checksum from here. A mission frame is a frame of :mod:`ugvhdl.
 :data:`~ugvhdl.link.frame.KIND_MISSION` (``FLAG | ESC | 0x4D | stuffed(SEQ | payload | CRC)``), so the sensor
 and response frames of the same link stay as they are. Layout version :data:`MISSION_VERSION`::
 
-    request  version | op | arg (16 bits) | x0 | y0 | ... | x3 | y3
-    reply    version | op | status | arg (16) | count (16) | checksum (16) | x0 | y0 | ... | x3 | y3
+    request  version | op | arg (16 bits) | x0 | y0 | x1 | y1
+    reply    version | op | status | arg (16) | count (16) | checksum (16) | x0 | y0 | x1 | y1
 
 Each coordinate is the raw integer of the planner's format (signed, whole bytes, little-endian, as every
 field). A request carries :data:`CHUNK` waypoints; the reply echoes the request's sequence number and op.
 
 * ``BEGIN`` (arg: the number of waypoints) starts an upload into the bank the planner does not read.
-* ``CHUNK`` (arg: its first waypoint's number, which must be the next one due) writes up to 4 waypoints; the
+* ``CHUNK`` (arg: its first waypoint's number, which must be the next one due) writes up to 2 waypoints; the
   reply's arg is the number of waypoints written so far.
 * ``END`` (arg: the host's checksum) makes the new mission the planner's, if every waypoint came and the
   board's checksum equals the host's, and restarts the controller at waypoint 0; anything else keeps the old.
-* ``READ`` (arg: the first waypoint) answers with 4 waypoints of the mission the planner reads.
+* ``READ`` (arg: the first waypoint) answers with 2 waypoints of the mission the planner reads.
 
 Every reply carries the count and the checksum of the mission the planner reads (after the request). The
 checksum is CRC-16/CCITT-FALSE over the waypoints' coordinate bytes in frame order (x then y, per waypoint).
@@ -50,8 +50,10 @@ __all__ = [
 
 #: The layout version of mission frames, their first field.
 MISSION_VERSION = 1
-#: Waypoints per request and reply.
-CHUNK = 4
+#: Waypoints per request and reply: 2 keeps the frame buffers small (each waypoint costs its bits in the
+#: receiver's buffer, the request's and the loader's registers and the reply's; on the iCE40UP5K, which the
+#: autopilot fills to about 80 %, 4 waypoints a frame cost about 800 flip-flops more than none).
+CHUNK = 2
 #: The op codes.
 OPS = {"BEGIN": 1, "CHUNK": 2, "END": 3, "READ": 4}
 OK = 0
