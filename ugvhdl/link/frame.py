@@ -21,8 +21,8 @@ Wire format (one frame)::
 
 Frames of another kind (the mission frames of :mod:`ugvhdl.link.mission`) open with ``FLAG | ESC | KIND``:
 after an ESC only 0x5E and 0x5D occur in a stuffed frame, so a ``KIND`` byte outside those two cannot be the
-start of a frame of the first kind. A receiver takes the frames of its own kind and skips the others to the
-next FLAG without counting them as errors.
+start of a frame of the first kind. :class:`Decoder` (and an RTL endpoint built to take mission frames) takes
+the frames of its own kind and skips the others to the next FLAG without counting them as errors.
 
 Resynchronisation: a FLAG always starts a new frame, whatever state the receiver is in; a frame
 that was still incomplete is dropped and counted as truncated. After exactly ``1 + payload + 2``
