@@ -144,6 +144,9 @@ def test_host_frames_against_the_rtl_endpoint(graph, link):
     # and the host's decoders skip the other kind's frames without counting errors
     dec = FrameCodec(sensor.fields).decoder()
     assert dec.feed(link.request.encode(1, req) + sensor.encode(2, raw_in))[0].seq == 2 and dec.errors == 0
+    mdec = link.request.decoder()
+    assert [f.seq for f in mdec.feed(sensor.encode(0x7E, raw_in) + link.request.encode(0x7D, req))] == [0x7D]
+    assert mdec.errors == 0 and mdec.skipped > 0  # a stuffed SEQ after the FLAG is not a kind byte
 
 
 def _words(link, raws):
