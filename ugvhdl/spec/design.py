@@ -22,10 +22,12 @@ from ..errors import DesignError, DesignErrors, Location
 from ..fixed import Format, Overflow, Rounding
 from ..limits import (
     ARCHITECTURES,
+    DEFAULT_MAX_WAYPOINTS,
     MAX_CLOCK_HZ,
     MAX_CYCLES_PER_SAMPLE,
     MAX_SAMPLE_PERIOD_S,
     MAX_TIME_LIMIT_S,
+    MAX_WAYPOINTS,
     MIN_CLOCK_HZ,
 )
 from ..plant.model import PLANT_MODELS, Plant, RCTruckPlant
@@ -39,6 +41,7 @@ from .schema import (
     Context,
     Field,
     FormatRef,
+    Integer,
     ListOf,
     Number,
     Record,
@@ -203,6 +206,15 @@ class Design:
     vehicle: Any = None
     #: ``assert:``, the design's named claims, in file order.
     asserts: dict[str, AssertSpec] = field(default_factory=dict)
+    #: ``max_waypoints``: the depth of the planner's waypoint RAM (a design with ``vehicle:``, whose missions
+    #: are loaded at run time), and where it is written (the design's place when it is not).
+    max_waypoints: int = 64
+    max_waypoints_loc: Location | None = None
+
+    @property
+    def runtime_missions(self) -> bool:
+        """True if the planner reads a RAM that the link loads (the autopilot's designs, with ``vehicle:``)."""
+        return self.vehicle is not None
 
     @property
     def cycles_per_sample(self) -> int:
@@ -267,6 +279,7 @@ class Design:
             extra["uncertainty"] = {k: v.text for k, v in self.uncertainty.items()}
         if self.vehicle is not None:
             extra["vehicle"] = self.vehicle.to_json()
+            extra["max_waypoints"] = self.max_waypoints
         return {
             "ugvhdl": SCHEMA_VERSION,
             "name": self.name,
@@ -515,23 +528,39 @@ def _check_missions(node: Node, ctx: Context, what: str) -> dict[str, MissionSpe
             name, node.key_locs[name], f"the mission name '{short}'", "build/sim/DESIGN-MISSION-BACKEND", ctx
         ):
             continue
-        label = f"mission '{name}'"
-        m = _MISSION.check(mnode, ctx, label)
-        if m is INVALID:
-            continue
-        xs, ys = mnode.value["x"], mnode.value["y"]
-        if not m["x"] and not m["y"]:
-            ctx.error(f"{label} has no waypoints; give its lists 'x' and 'y' one value per waypoint.", xs.loc)
-        elif len(m["x"]) != len(m["y"]):
-            ctx.error(
-                f"{label} has {len(m['x'])} x values but {len(m['y'])} y values; every waypoint needs both.",
-                mnode.where,
-            )
-        else:
-            out[name] = MissionSpec(
-                name, m["x"], m["y"], mnode.where, [n.loc for n in xs.value], [n.loc for n in ys.value]
-            )
+        mission = _check_mission(name, mnode, ctx, f"mission '{name}'")
+        if mission is not None:
+            out[name] = mission
     return out
+
+
+def _check_mission(name: str, mnode: Node, ctx: Context, label: str) -> MissionSpec | None:
+    """One mission's waypoint lists ``{x: [...], y: [...]}`` (metres), or None after its errors."""
+    m = _MISSION.check(mnode, ctx, label)
+    if m is INVALID:
+        return None
+    xs, ys = mnode.value["x"], mnode.value["y"]
+    if not m["x"] and not m["y"]:
+        ctx.error(f"{label} has no waypoints; give its lists 'x' and 'y' one value per waypoint.", xs.loc)
+    elif len(m["x"]) != len(m["y"]):
+        ctx.error(
+            f"{label} has {len(m['x'])} x values but {len(m['y'])} y values; every waypoint needs both.",
+            mnode.where,
+        )
+    else:
+        return MissionSpec(name, m["x"], m["y"], mnode.where, [n.loc for n in xs.value], [n.loc for n in ys.value])
+    return None
+
+
+def load_mission_file(path: Path | str) -> MissionSpec:
+    """A mission file, YAML ``{x: [...], y: [...]}`` in metres (a design's ``missions:`` entry), named after
+    the file; :class:`DesignErrors` with every mistake, located in the file."""
+    root = parse_yaml(read_design_text(path), str(path), what="mission file")
+    ctx = Context()
+    mission = _check_mission(Path(path).stem, root, ctx, f"the mission file '{path}'")
+    if ctx.errors or mission is None:
+        raise DesignErrors(ctx.errors)
+    return mission
 
 
 def _check_ports(node: Node, ctx: Context, what: str, plant: type[Plant], record: Record) -> dict[str, PortSpec]:
@@ -907,6 +936,7 @@ def parse_design(root: Node, path: str, text: str = "") -> Design:
         "sample_period": Number(positive=True, maximum=MAX_SAMPLE_PERIOD_S),
         "time_limit": Number(positive=True, maximum=MAX_TIME_LIMIT_S, default=600.0),
         "architecture": Choice(*ARCHITECTURES, default="auto"),
+        "max_waypoints": Integer(minimum=1, maximum=MAX_WAYPOINTS, default=DEFAULT_MAX_WAYPOINTS),
         "plant": _Pass(),
         "missions": _Pass(),
         "formats": _Pass(default=None),
@@ -1012,6 +1042,8 @@ def parse_design(root: Node, path: str, text: str = "") -> Design:
         files=tuple(expansion.files),
         vehicle=vehicle if vehicle_node is not None else None,
         asserts=asserts,
+        max_waypoints=top["max_waypoints"],
+        max_waypoints_loc=root.value["max_waypoints"].loc if "max_waypoints" in root.value else root.loc,
     )
 
 
