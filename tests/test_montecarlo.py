@@ -415,7 +415,8 @@ def test_unknown_top_level_key_still_lists_the_keys():
     assert _errors("zzz: 1\n\nplant:") == [
         f"mc.yaml:{_line('zzz: 1' + chr(10) + chr(10) + 'plant:', 'zzz: 1')}:1: error: unknown top-level key 'zzz'; "
         "the keys are 'ugvhdl', 'name', 'description', 'clock_hz', 'sample_period', 'time_limit', 'architecture', "
-        "'plant', 'missions', 'formats', 'inputs', 'outputs', 'blocks', 'sensors', 'uncertainty' and 'vehicle'."
+        "'max_waypoints', 'plant', 'missions', 'formats', 'inputs', 'outputs', 'blocks', 'sensors', 'uncertainty', "
+        "'vehicle' and 'assert'."
     ]
 
 

@@ -514,7 +514,7 @@ class Record(Field):
                 hint = f"; did you mean '{guess}'?"
                 suggested.add(guess)
             else:
-                hint = f"; the {noun}s are {one_of(list(fields), word='and')}." if len(fields) <= 16 else "."
+                hint = f"; the {noun}s are {one_of(list(fields), word='and')}." if len(fields) <= 20 else "."
             where = f"unknown top-level {noun}" if what == "the design" else f"unknown {noun}"
             place = "" if what == "the design" else f" in {what}"
             ctx.error(f"{where} '{key}'{place}{hint}", node.key_locs[key])
