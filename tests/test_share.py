@@ -6,6 +6,7 @@ from registers), no unit is used twice in a cycle, and the hardware equals the b
 from __future__ import annotations
 
 import functools
+import itertools
 import json
 from pathlib import Path
 
@@ -13,7 +14,7 @@ import pytest
 
 from ugvhdl.errors import DesignErrors
 from ugvhdl.ir import build_graph
-from ugvhdl.ops.share import plan, violations
+from ugvhdl.ops.share import lifetimes, plan, violations
 from ugvhdl.sim.loop import run_mission
 from ugvhdl.spec import load_design, parse_design_text
 
@@ -83,6 +84,32 @@ def test_violations_see_a_unit_result_read_later_without_its_register() -> None:
     o, a = later[0]
     s.held = s.held - {a.index}
     assert f"{o.name} reads {a.name} in cycle {s.read_cycle(o)} without its register." in violations(p)
+
+
+@pytest.mark.parametrize("name", DESIGNS)
+def test_unit_results_share_registers_by_lifetime(name: str) -> None:
+    p = plan(_graph(name))
+    s, life = p.schedule, lifetimes(p)
+    results = [i for i in s.shared if i in life]  # the unit results read in a later cycle
+    owners = {s.registers.get(i, i) for i in results}
+    assert len(owners) < len(results)
+    assert all(s.shared[i] == s.shared[o] for i, o in s.registers.items())  # one unit's product bits
+    for o in owners:  # left edge: each register's values one after the other
+        spans = sorted(life[i] for i, k in s.registers.items() if k == o)
+        assert all(b[0] >= a[1] for a, b in itertools.pairwise(spans))
+
+
+def test_violations_see_two_values_live_in_one_register() -> None:
+    p = plan(_graph("rc_truck.yaml"))
+    s, ops, life = p.schedule, p.joined.dp.ops, lifetimes(p)
+    a, b = next(
+        (a, b) for a in s.shared for b in s.shared if a in life and b in life and life[a][0] < life[b][0] < life[a][1]
+    )
+    s.registers = {a: a, b: a}
+    assert violations(p) == [
+        f"{ops[b].name} is loaded into the register of {ops[a].name} in cycle {life[b][0]}, "
+        f"while {ops[a].name} is still read in cycle {life[a][1]}."
+    ]
 
 
 def test_dump_shows_cycles_and_units() -> None:

@@ -106,6 +106,7 @@ class _Emitter:
         #: A shared unit (``Schedule.shared``) -> its product, whose operand registers are connected last.
         self.units: dict[tuple[str, int], Signal] = {}
         self._operands: dict[tuple[str, int], tuple[Signal, Signal, list[Op]]] = {}
+        self._bound: dict[int, Signal] = {}  # a register of several unit results, by its owner
         self._state_of_next = {s.next.index: s.name for s in dp.states.values() if s.next is not None}
 
     def owner(self, role: str, op: str, cycle: int | None = None, block: str | None = None) -> dict[str, str]:
@@ -161,6 +162,9 @@ class _Emitter:
         name = self._state_of_next.get(o.index)
         if name is not None and c > self.sched.update[name]:
             return self.states[name]  # the state register holds the next value
+        if o.index not in self.held and o.index in self.sched.registers:
+            reg = self.bound_register(self.sched.registers[o.index])
+            self.held[o.index] = FixedValue(o.fmt, reg[: o.fmt.width])
         if o.index not in self.held:
             load = self.sched.cycle[o.index]
             reg = Signal(Fixed(o.fmt), name=o.name, attrs=self.owner("pipeline", o.name, load, o.attrs.get("block")))
@@ -280,6 +284,24 @@ class _Emitter:
             p = self.unit(self.sched.shared[o.index])
             return FixedValue(o.fmt, p[: o.fmt.width])
         return self.apply(o, [self.at(a, c) for a in (o.args[:1] if k == "ideal" else o.args)])
+
+    def bound_register(self, owner: int) -> Signal:
+        """The held register that the unit results bound to ``owner``'s share (``Schedule.registers``): loaded
+        from the unit's product in each of their cycles, as wide as the widest. It has no ``ugvhdl_cycle``: it
+        loads in several, so the timing takes its paths in one period."""
+        if owner not in self._bound:
+            ops = [self.dp.ops[i] for i, k in self.sched.registers.items() if k == owner]
+            key = self.sched.shared[owner]
+            p = self.unit(key)
+            name = f"{key[0]}{key[1]}_{self.dp.ops[owner].name}"
+            reg = Signal(max(o.fmt.width for o in ops), name=name, attrs=self.owner("pipeline", name))
+            load = self.valid_at(self.sched.cycle[ops[0].index])
+            for o in ops[1:]:
+                load = load | self.valid_at(self.sched.cycle[o.index])
+            with self.m.If(load):
+                self.m.d.sync += reg.eq(p[: len(reg)])
+            self._bound[owner] = reg
+        return self._bound[owner]
 
     def unit(self, key: tuple[str, int]) -> Signal:
         """The product of shared multiplier ``key``: its operand registers times each other, as wide as the

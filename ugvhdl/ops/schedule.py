@@ -144,6 +144,9 @@ class Schedule:
     #: Ops bound to a shared unit (``architecture: shared``): op -> (unit kind, unit number). The unit's operand
     #: registers load in the cycle before the op's (from registers: see :func:`schedule`'s ``units``).
     shared: dict[int, tuple[str, int]] = field(default_factory=dict)
+    #: Held registers bound by lifetime (``ops.share.bind``): op -> the op whose register it shares (one that
+    #: the other values of the register never overlap). An op not here has a register of its own.
+    registers: dict[int, int] = field(default_factory=dict)
 
     def clock_misses(self, dp: Datapath) -> list[tuple[str, str, float, float]]:
         """(path, corner, delay, period) of every path the model says misses one clock period, clock to setup:
