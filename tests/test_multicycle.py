@@ -33,7 +33,7 @@ def _ff(name: str, d: int, q: int, ce: int | str = "1") -> Cell:
     return _cell(name, "FDRE", {"C": [1], "CE": [ce], "D": [d], "Q": [q], "R": ["0"]}, ("Q",))
 
 
-def _chain(src_cycle: int | None, end_cycle: int | None, fam: str = "xc2vp") -> Netlist:
+def _chain(src_cycle: int | str | None, end_cycle: int | str | None, fam: str = "xc2vp") -> Netlist:
     """Register ``a`` (cycle ``src_cycle``) -> LUTS LUT1s -> register ``b`` (cycle ``end_cycle``); ``a``'s D and
     the enable of both come from input ports (single-cycle paths)."""
     cells = [_ff("a", 2, 10, ce=3), _ff("b", 10 + LUTS, 100, ce=3)]
@@ -118,6 +118,27 @@ def test_data_folded_into_an_enable_is_multicycle_the_strobe_is_not():
     rep = analyze(multi, "xc2vp", "-7", 3.0, n_paths=50, sample_interval=10)
     ends = {(p.start, p.end, p.end_pin): p.cycles for p in rep.paths}
     assert ends[("a", "b", "CE")] == 3 and ends[("en", "b", "CE")] == 1
+
+
+@pytest.mark.parametrize(("loads", "k"), [("1,6", 3), ("1,3", 1), ("5,8", 6)])
+def test_a_register_loaded_in_several_cycles_counts_from_its_last_load_before_the_end(loads: str, k: int):
+    """A register of values bound by lifetime (``ops.share.bind``): the end (cycle 4) takes the value of its
+    last load before cycle 4, or of its last load in the previous sample (S = 10)."""
+    rep = analyze(_chain(loads, 4), "xc2vp", "-7", 100.0, n_paths=20, sample_interval=10)
+    path = next(p for p in rep.paths if (p.start, p.end) == ("a", "b"))
+    start = tuple(int(c) for c in loads.split(","))
+    assert (path.cycles, path.start_cycle, path.end_cycle) == (k, start, 4)
+    if k > 1:
+        assert rep.multicycle_pairs == [(start, 4, k)]
+        net = _chain(loads, 4)
+        net.register_names.update({10: "core.mult0_dx2[0]", 100: "core.pi.out"})
+        text = multicycle_ucf(net, analyze(net, "xc2vp", "-7", 10.0, n_paths=5, sample_interval=10), "TSclk")
+        group = loads.replace(",", "x")
+        insts = [f'INST "core/mult0_dx2_0" TNM = "UGV_C{group}";', 'INST "core/pi/out" TNM = "UGV_C4";']
+        assert text.splitlines()[2:] == [
+            *(insts if start[0] < 4 else insts[::-1]),  # the groups by their first cycle
+            f'TIMESPEC "TS_UGV_{group}_4" = FROM "UGV_C{group}" TO "UGV_C4" TSclk * {k};',
+        ]
 
 
 def test_only_families_with_multicycle_signoff_use_it():

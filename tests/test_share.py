@@ -99,6 +99,20 @@ def test_unit_results_share_registers_by_lifetime(name: str) -> None:
         assert all(b[0] >= a[1] for a, b in itertools.pairwise(spans))
 
 
+def test_a_bound_register_names_every_cycle_it_loads_in() -> None:
+    """For the multicycle timing and the UCF (``back.timing``): sample cycles, the core's cycle 0 being 1."""
+    from amaranth.back import rtlil
+
+    from ugvhdl.rtl.controller import ControllerTop
+
+    g = _graph("rc_truck.yaml", "shared")
+    s = g.shared.schedule
+    text = rtlil.convert(ControllerTop(g))
+    for owner in set(s.registers.values()):
+        cycles = sorted(1 + s.cycle[i] for i, o in s.registers.items() if o == owner)
+        assert len(cycles) > 1 and f'attribute \\ugvhdl_cycle "{",".join(map(str, cycles))}"' in text
+
+
 def test_violations_see_two_values_live_in_one_register() -> None:
     p = plan(_graph("rc_truck.yaml"))
     s, ops, life = p.schedule, p.joined.dp.ops, lifetimes(p)

@@ -104,8 +104,8 @@ class TimingPath:
     #: slack is ``cycles`` times the clock period minus its delay.
     cycles: int = 1
     #: The sample cycles at whose end the start and end registers load (None: not a held register).
-    start_cycle: int | None = None
-    end_cycle: int | None = None
+    start_cycle: Cycles = None
+    end_cycle: Cycles = None
 
     @property
     def per_cycle_ns(self) -> float:
@@ -156,7 +156,7 @@ class TimingReport:
     sample_interval: int | None = None
     #: (start cycle, end cycle, periods) of every class of multicycle paths found (periods > 1): what the
     #: vendor tool's FROM:TO constraints must say (``constraints.multicycle_ucf``).
-    multicycle_pairs: list[tuple[int, int, int]] = field(default_factory=list)
+    multicycle_pairs: list[tuple[Cycles, Cycles, int]] = field(default_factory=list)
 
     @property
     def endpoints(self) -> int:
@@ -186,6 +186,25 @@ class TimingReport:
             "delay_model": self.delay_model,
             "warnings": list(self.warnings),
         }
+
+
+#: The load cycles of a held register: one, several (a bound register, a tuple), or None (not held).
+Cycles = int | tuple[int, ...] | None
+
+
+def parse_cycles(text: str | None) -> Cycles:
+    """A ``ugvhdl_cycle`` attribute's cycles: "3" is 3, "3,9" is (3, 9), None is None."""
+    if text is None:
+        return None
+    cycles = tuple(int(x) for x in text.split(","))
+    return cycles[0] if len(cycles) == 1 else cycles
+
+
+def _pair_key(pair: tuple[Cycles, Cycles, int]) -> tuple:
+    def one(c: Cycles) -> tuple[int, ...]:
+        return (-1,) if c is None else c if isinstance(c, tuple) else (c,)
+
+    return (one(pair[0]), one(pair[1]), pair[2])
 
 
 # ---------------------------------------------------------------------------------------------------------
@@ -276,21 +295,29 @@ class _Graph:
 
     # -- arrival times -----------------------------------------------------------------------------------
 
-    def cycle_of(self, q_bit: int) -> int | None:
+    def cycle_of(self, q_bit: int) -> Cycles:
         """The sample cycle at whose end the held register driving ``q_bit`` loads (its ``ugvhdl_cycle``
-        attribute), or None: not a held register, or the analysis is single-cycle."""
+        attribute), or None: not a held register, or the analysis is single-cycle. A register that loads in
+        several cycles (values bound to one register, ``ops.share.bind``) gives them all, "3,9": (3, 9)."""
         if self.sample_interval is None:
             return None
-        text = self.netlist.register_owners.get(q_bit, {}).get(CYCLE_ATTR)
-        return int(text) if text is not None else None
+        return parse_cycles(self.netlist.register_owners.get(q_bit, {}).get(CYCLE_ATTR))
 
-    def periods(self, src: int | None, end: int | None) -> int:
+    def periods(self, src: Cycles, end: Cycles) -> int:
         """Clock periods a path from a register loaded at the end of cycle ``src`` to one loaded at the end of
         cycle ``end`` may take: ``end - src``, or ``end - src + S`` where the end loads first in the sample (it
-        takes the start's value of the previous sample; S is the minimum sample interval); 1 without both."""
+        takes the start's value of the previous sample; S is the minimum sample interval); 1 without both.
+        A start that loads in several cycles counts from its last load before the end's; an end that loads
+        in several takes the least of its loads."""
         if src is None or end is None or self.sample_interval is None:
             return 1
-        return end - src if end > src else end - src + self.sample_interval
+        srcs = src if isinstance(src, tuple) else (src,)
+
+        def one(e: int) -> int:
+            before = [s for s in srcs if s < e]
+            return e - max(before) if before else e - max(srcs) + self.sample_interval
+
+        return min(one(e) for e in (end if isinstance(end, tuple) else (end,)))
 
     def _start_arrival(self, bit: int) -> tuple[float, tuple | None] | None:
         drv = self.drivers.get(bit)
@@ -373,7 +400,7 @@ class _Graph:
 
     # -- endpoints ----------------------------------------------------------------------------------------
 
-    def _end_cycle(self, name: str, pin: str) -> int | None:
+    def _end_cycle(self, name: str, pin: str) -> Cycles:
         """The load cycle of the held register whose input ``pin`` is (None for a memory or multiplier input).
 
         Every input pin of a held register counts, its clock enable too: synthesis folds data into the enable
@@ -422,7 +449,7 @@ class _Graph:
 
     # -- paths -------------------------------------------------------------------------------------------
 
-    def trace(self, bit: int, load: _Load, cls: int | None = None) -> tuple[list[Step], tuple | None]:
+    def trace(self, bit: int, load: _Load, cls: Cycles = None) -> tuple[list[Step], tuple | None]:
         """The steps from the path's start (of class ``cls``) to the net into ``load`` (in order), and the
         start record."""
         steps: list[Step] = []
@@ -470,8 +497,8 @@ class _End:
     bit: int
     setup: float
     param: str
-    cls: int | None
-    end: int | None
+    cls: Cycles
+    end: Cycles
 
     @property
     def per_period(self) -> float:
@@ -617,7 +644,7 @@ def analyze(
         endpoint_cycles=[e.periods for e in critical],
         worst_cycles=worst.periods if worst else 1,
         sample_interval=interval,
-        multicycle_pairs=sorted({(e.cls, e.end, e.periods) for e in ends if e.periods > 1}),
+        multicycle_pairs=sorted({(e.cls, e.end, e.periods) for e in ends if e.periods > 1}, key=_pair_key),
     )
 
 

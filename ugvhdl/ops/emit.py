@@ -287,14 +287,20 @@ class _Emitter:
 
     def bound_register(self, owner: int) -> Signal:
         """The held register that the unit results bound to ``owner``'s share (``Schedule.registers``): loaded
-        from the unit's product in each of their cycles, as wide as the widest. It has no ``ugvhdl_cycle``: it
-        loads in several, so the timing takes its paths in one period."""
+        from the unit's product in each of their cycles, as wide as the widest. Its ``ugvhdl_cycle`` lists them
+        all ("3,9"): a path from it counts from its last load before the path's end (``back.timing``)."""
         if owner not in self._bound:
-            ops = [self.dp.ops[i] for i, k in self.sched.registers.items() if k == owner]
+            ops = sorted(
+                (self.dp.ops[i] for i, k in self.sched.registers.items() if k == owner),
+                key=lambda o: self.sched.cycle[o.index],
+            )
             key = self.sched.shared[owner]
             p = self.unit(key)
             name = f"{key[0]}{key[1]}_{self.dp.ops[owner].name}"
-            reg = Signal(max(o.fmt.width for o in ops), name=name, attrs=self.owner("pipeline", name))
+            attrs = self.owner("pipeline", name)
+            if self.origin is not None:
+                attrs[CYCLE_ATTR] = ",".join(str(self.origin + self.sched.cycle[o.index]) for o in ops)
+            reg = Signal(max(o.fmt.width for o in ops), name=name, attrs=attrs)
             load = self.valid_at(self.sched.cycle[ops[0].index])
             for o in ops[1:]:
                 load = load | self.valid_at(self.sched.cycle[o.index])
