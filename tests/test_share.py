@@ -141,6 +141,12 @@ def test_shared_is_chosen_design_wide_and_counts_its_cycles() -> None:
     assert all(b.architecture in (None, "serial") for b in g.blocks.values())
     same = _graph("rc_truck.yaml", "shared")
     assert same.shared is not None and same.cycles_to_done == g.cycles_to_done
+    s = g.shared.schedule
+    shared = json.loads(json.dumps(g.summary()))["shared"]
+    assert shared["products"] == len(s.shared) and shared["units"] == {"mult": 1}
+    results = shared["result_registers"]
+    assert results["registers"] == results["results"] - len(s.registers) + len(set(s.registers.values())) > 0
+    assert results["registers"] < results["results"] <= len(s.shared)
 
 
 def test_shared_on_one_block_is_a_located_error() -> None:

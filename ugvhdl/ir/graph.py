@@ -220,7 +220,13 @@ class Graph:
             "min_sample_interval_cycles": self.min_interval,
             "scheduled_for": list(self.targets),
             **(
-                {"shared": {"units": dict(self.shared.units), "products": len(self.shared.schedule.shared)}}
+                {
+                    "shared": {
+                        "units": dict(self.shared.units),
+                        "products": len(self.shared.schedule.shared),
+                        "result_registers": self.shared.result_registers(),
+                    }
+                }
                 if self.shared is not None
                 else {}
             ),

@@ -46,6 +46,12 @@ class SharedPlan:
         cover every state's update too)."""
         return self.schedule.latency
 
+    def result_registers(self) -> dict[str, int]:
+        """The unit results read in a later cycle and the held registers they take (:func:`bind`)."""
+        s = self.schedule
+        results = [i for i in s.shared if i in lifetimes(self)]
+        return {"results": len(results), "registers": len({s.registers.get(i, i) for i in results})}
+
     def dump(self) -> str:
         """The joined graph with each op's cycle and, on a shared unit, its unit (``@12 mult0``)."""
         s = self.schedule
