@@ -6,6 +6,7 @@ from registers), no unit is used twice in a cycle, and the hardware equals the b
 from __future__ import annotations
 
 import functools
+import itertools
 import json
 from pathlib import Path
 
@@ -13,7 +14,7 @@ import pytest
 
 from ugvhdl.errors import DesignErrors
 from ugvhdl.ir import build_graph
-from ugvhdl.ops.share import plan, violations
+from ugvhdl.ops.share import lifetimes, plan, violations
 from ugvhdl.sim.loop import run_mission
 from ugvhdl.spec import load_design, parse_design_text
 
@@ -85,6 +86,46 @@ def test_violations_see_a_unit_result_read_later_without_its_register() -> None:
     assert f"{o.name} reads {a.name} in cycle {s.read_cycle(o)} without its register." in violations(p)
 
 
+@pytest.mark.parametrize("name", DESIGNS)
+def test_unit_results_share_registers_by_lifetime(name: str) -> None:
+    p = plan(_graph(name))
+    s, life = p.schedule, lifetimes(p)
+    results = [i for i in s.shared if i in life]  # the unit results read in a later cycle
+    owners = {s.registers.get(i, i) for i in results}
+    assert len(owners) < len(results)
+    assert all(s.shared[i] == s.shared[o] for i, o in s.registers.items())  # one unit's product bits
+    for o in owners:  # left edge: each register's values one after the other
+        spans = sorted(life[i] for i, k in s.registers.items() if k == o)
+        assert all(b[0] >= a[1] for a, b in itertools.pairwise(spans))
+
+
+def test_a_bound_register_names_every_cycle_it_loads_in() -> None:
+    """For the multicycle timing and the UCF (``back.timing``): sample cycles, the core's cycle 0 being 1."""
+    from amaranth.back import rtlil
+
+    from ugvhdl.rtl.controller import ControllerTop
+
+    g = _graph("rc_truck.yaml", "shared")
+    s = g.shared.schedule
+    text = rtlil.convert(ControllerTop(g))
+    for owner in set(s.registers.values()):
+        cycles = sorted(1 + s.cycle[i] for i, o in s.registers.items() if o == owner)
+        assert len(cycles) > 1 and f'attribute \\ugvhdl_cycle "{",".join(map(str, cycles))}"' in text
+
+
+def test_violations_see_two_values_live_in_one_register() -> None:
+    p = plan(_graph("rc_truck.yaml"))
+    s, ops, life = p.schedule, p.joined.dp.ops, lifetimes(p)
+    a, b = next(
+        (a, b) for a in s.shared for b in s.shared if a in life and b in life and life[a][0] < life[b][0] < life[a][1]
+    )
+    s.registers = {a: a, b: a}
+    assert violations(p) == [
+        f"{ops[b].name} is loaded into the register of {ops[a].name} in cycle {life[b][0]}, "
+        f"while {ops[a].name} is still read in cycle {life[a][1]}."
+    ]
+
+
 def test_dump_shows_cycles_and_units() -> None:
     p = plan(_graph("rc_truck_proposed.yaml"))
     text = p.dump()
@@ -100,6 +141,12 @@ def test_shared_is_chosen_design_wide_and_counts_its_cycles() -> None:
     assert all(b.architecture in (None, "serial") for b in g.blocks.values())
     same = _graph("rc_truck.yaml", "shared")
     assert same.shared is not None and same.cycles_to_done == g.cycles_to_done
+    s = g.shared.schedule
+    shared = json.loads(json.dumps(g.summary()))["shared"]
+    assert shared["products"] == len(s.shared) and shared["units"] == {"mult": 1}
+    results = shared["result_registers"]
+    assert results["registers"] == results["results"] - len(s.registers) + len(set(s.registers.values())) > 0
+    assert results["registers"] < results["results"] <= len(s.shared)
 
 
 def test_shared_on_one_block_is_a_located_error() -> None:
