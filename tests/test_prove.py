@@ -166,7 +166,7 @@ def test_a_failed_property_exits_with_3_and_writes_the_report(tmp_path: Path, mo
         (
             ["--property", "links"],
             "Invalid value for '--property': 'links' is not one of 'handshake', 'hold', 'ranges', 'assert', 'pulses', "
-            "'failsafe', 'link'.",
+            "'failsafe', 'mission', 'link'.",
         ),
         (["--depth", "0"], "Invalid value for '--depth': 0 is not in the range 1<=x<=65536."),
         (["--timeout", "0"], "Invalid value for '--timeout': 0.0 is not in the range 0<x<=86400."),
@@ -277,3 +277,38 @@ def test_the_autopilot_pulses_and_failsafe_are_proved_and_planted_faults_are_not
     assert text.count(silent) == 3
     (r,) = prove(g, tmp_path / "blind", ["failsafe"], autopilot_verilog=text.replace(silent, "assign lost = 1'h0;"))
     assert (r.result, r.failed_assertion, r.vcd, r.trace) == ("failed", "hold_when_lost", "failsafe.vcd", None)
+
+
+def test_the_mission_ram_is_not_written_in_auto_and_a_loader_that_ignores_the_mode_fails(tmp_path: Path) -> None:
+    from ugvhdl.back.prove import _vcd_steps
+
+    g = build_graph(load_design(AUTOPILOT), None)
+    for folder in ("good", "blind", "own"):
+        (tmp_path / folder).mkdir()
+    (ok,) = prove(g, tmp_path / "good", ["mission"])
+    assert (ok.name, ok.kind, ok.result, ok.vcd) == ("mission", "autopilot", "proved", None)
+    sv = (tmp_path / "good" / "mission.sv").read_text()
+    assert "if (we) planner_bank_not_written: assert(addr[6] != bank);" in sv  # 64 waypoints a bank: bit 6
+    assert "if (restart) no_restart_in_auto: assert(mode != 1);" in sv
+    assert "if (past && bank != prev_bank) no_switch_in_auto: assert(!prev_auto);" in sv
+    sby = (tmp_path / "good" / "mission.sby").read_text()
+    for cut in ("controller", "link", "rc_steering", "rc_throttle", "rc_mode"):
+        assert f"cutpoint ugvhdl_autopilot/{cut}\n" in sby
+    assert "cutpoint ugvhdl_autopilot/mission" not in sby and "cutpoint ugvhdl_autopilot/mode" not in sby
+    text = (tmp_path / "good" / "ugvhdl_autopilot.v").read_text()
+    head, sep, rest = text.partition("module \\ugvhdl_autopilot.mission ")
+    loader, end, tail = rest.partition("endmodule")
+    # the planted fault: a loader that ignores the mode, taking uploads in AUTO
+    refuse = "end else if (refuse) begin"
+    assert loader.count(refuse) > 0
+    blind = head + sep + loader.replace(refuse, "end else if (1'h0) begin") + end + tail
+    (r,) = prove(g, tmp_path / "blind", ["mission"], autopilot_verilog=blind)
+    # from reset: AUTO, then an upload whose END restarts the core in AUTO (the bank switches the cycle after)
+    assert (r.result, r.failed_assertion, r.vcd, r.trace) == ("failed", "no_restart_in_auto", "mission.vcd", None)
+    steps = _vcd_steps(tmp_path / "blind" / "mission.vcd", {"mode", "restart"})
+    assert steps[-1] == {"mode": "01", "restart": "1"}
+    # a loader that writes the bank the planner reads
+    own, n = re.subn(r"(planner_waypoints_addr = \{ )\\\$\d+ (, due)", r"\1planner_waypoints_bank \2", loader)
+    assert n == 1
+    (r,) = prove(g, tmp_path / "own", ["mission"], autopilot_verilog=head + sep + own + end + tail)
+    assert (r.result, r.failed_assertion, r.vcd) == ("failed", "planner_bank_not_written", "mission.vcd")

@@ -22,6 +22,11 @@ PROPERTIES: dict[str, tuple[str, str]] = {
         "autopilot",
         "the autopilot top holds (HOLD) the cycle after its receiver has been lost for the configured time",
     ),
+    "mission": (
+        "autopilot",
+        "the autopilot top's mission loader never writes the bank the planner reads, and switches banks only "
+        "outside AUTO",
+    ),
     "link": (
         "link",
         "the frame receiver accepts exactly the frames whose CRC is right, from any state, and "

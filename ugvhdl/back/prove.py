@@ -16,8 +16,8 @@ nothing about the datapath enters, which is why its registers and their 32-bit p
 in the induction. ``ranges`` asserts the bounds of ``ugvhdl.ops.intervals`` on the outputs and their blocks'
 output registers; ``link`` checks the boards' frame receiver against a monitor of the frame format
 (:func:`_link_check`); ``assert.NAME`` the design file's assertions at every ``done`` (their datapath as a
-monitor, :func:`_assert_monitor`), ``pulses`` and ``failsafe`` the autopilot top with the core cut away
-(:func:`_autopilot_check`). A counterexample from reset of a core property also becomes a replay file
+monitor, :func:`_assert_monitor`), ``pulses``, ``failsafe`` and ``mission`` the autopilot top with the core
+cut away (:func:`_autopilot_check`). A counterexample from reset of a core property also becomes a replay file
 (:func:`write_trace`, ``ugvhdl.sim.replay``). docs/prove.md has the whole story and the figures.
 """
 
@@ -171,9 +171,14 @@ def prove(
         reads = assertion_registers(graph, set(by_name)) if "assert" in properties else {}
         for a in graph.assertions if "assert" in properties else []:
             held_widths.update({r: len(by_name[r]) for r in reads[a.name].values() if r in by_name})
-        # pulses, failsafe: only a design with 'vehicle:' has an autopilot top
+        # pulses, failsafe, mission: only a design with 'vehicle:' has an autopilot top, and mission a planner
         autopilot = graph.design.vehicle is not None
-        runs = [(p, None) for p in properties if p != "assert" and (PROPERTIES[p][0] != "autopilot" or autopilot)]
+        loader = autopilot and graph.planner is not None
+        runs = [
+            (p, None)
+            for p in properties
+            if p != "assert" and (PROPERTIES[p][0] != "autopilot" or autopilot) and (p != "mission" or loader)
+        ]
         if "assert" in properties:  # in the order of PROPERTIES: before link
             at = next((i for i, (p, _) in enumerate(runs) if p == "link"), len(runs))
             runs[at:at] = [("assert", a) for a in graph.assertions]
@@ -197,8 +202,8 @@ def prove(
                 # cycles on (a sample's value shows only at its done): a failure there is a counterexample
                 reach = graph.cycles_to_done + 3
                 bmc = _sby_file(core, stem, reach, timeout, exposed, port_names, [f"{stem}_monitor.v"], "bmc")
-            elif prop in ("pulses", "failsafe"):
-                pulse_v, sv, sby = _autopilot_check(graph, prop, depth, timeout)
+            elif prop in ("pulses", "failsafe", "mission"):
+                pulse_v, sv, sby, steps = _autopilot_check(graph, prop, depth, timeout)
                 pulse_v = autopilot_verilog if autopilot_verilog is not None else pulse_v
                 (folder / "ugvhdl_autopilot.v").write_text(pulse_v)
                 (tmp / "ugvhdl_autopilot.v").write_text(pulse_v)
@@ -584,10 +589,11 @@ def _run(tmp: Path, bin_dir: Path, prop: str, depth: int, timeout: float, folder
     raise ProveError(f"SBY could not check {prop} ({status}):\n{tail}")
 
 
-def _autopilot_check(graph: Graph, prop: str, depth: int, timeout: float) -> tuple[str, str, str]:
-    """The autopilot top (``rtl/autopilot``, for the design's ``vehicle:``) as Verilog, and the wrapper and SBY
-    file of ``pulses`` or ``failsafe``, with the controller core cut away (``cutpoint``: its outputs and ``done``
-    free in every cycle, so for any controller output); the receiver's pins and the sensor link are free inputs.
+def _autopilot_check(graph: Graph, prop: str, depth: int, timeout: float) -> tuple[str, str, str, int]:
+    """The autopilot top (``rtl/autopilot``, for the design's ``vehicle:``) as Verilog, and the wrapper, SBY
+    file and depth of ``pulses``, ``failsafe`` or ``mission``, with the controller core cut away (``cutpoint``:
+    its outputs and ``done`` free in every cycle, so for any controller output); the receiver's pins and the
+    sensor link are free inputs.
 
     ``pulses``: the width each pulse generator latches for a period (its pin is high for exactly that many ticks
     of the period), and the mapper's command it takes in AUTO, stay within the output's ``low``..``high`` ticks
@@ -596,7 +602,14 @@ def _autopilot_check(graph: Graph, prop: str, depth: int, timeout: float) -> tup
     ``failsafe``: a monitor counts, per receiver channel (steering, throttle, mode), the ticks since its last
     valid pulse, saturating at ``lost_after`` (where it starts: lost from power-on); the cycle after any channel
     reaches it, the mode is HOLD. So HOLD follows a lost receiver within ``lost_after`` ticks and one cycle. A
-    sync assertion (the monitor's count equals the capture's) makes it 1-inductive."""
+    sync assertion (the monitor's count equals the capture's) makes it 1-inductive.
+
+    ``mission``: on the port between the loader (``rtl/mission.py``) and the core's RAM, a write never goes to
+    the bank the planner reads (in any mode), and the bank switches, and the loader's restart pulses, only in a
+    cycle whose mode is not AUTO. The link and the receiver's captures are cut away too (the loader's requests
+    and handshake, the captures' widths and losses free), the mode logic and the loader kept: the mode reaches
+    AUTO a few cycles after reset, so a loader that ignores the mode fails from reset within the depth, one
+    upload of one waypoint. 1-inductive: each assertion is of one cycle's transition."""
     from amaranth.back import verilog
     from amaranth.hdl import Shape
     from amaranth.lib.wiring import In
@@ -616,6 +629,12 @@ def _autopilot_check(graph: Graph, prop: str, depth: int, timeout: float) -> tup
     lines += [f"  wire {_vec(w, False)}{n};" for n, w, i in ports if not i]
     regs: list[tuple[str, str, int]] = []  # the top's signal, the wrapper's wire, its width
     checks: list[str] = []
+    cut = ["controller"]  # the instances whose outputs become free
+    steps = depth
+    # the mode logic's instance: Amaranth may have given it a suffix ('mode$102') beside a signal 'mode'
+    found = re.search(r"^  \\ugvhdl_autopilot\.(mode(?:\$\d+)?) ", text, re.MULTILINE)
+    if found is None and prop != "pulses":
+        raise ProveError("the autopilot top's Verilog has no mode logic to check.")
     if prop == "pulses":
         for role in ("steering", "throttle"):
             out = getattr(v, role)
@@ -624,11 +643,36 @@ def _autopilot_check(graph: Graph, prop: str, depth: int, timeout: float) -> tup
                 wire = f"p{len(regs)}"
                 regs.append((reg, wire, w))
                 checks.append(f"  always @(*) {label}: assert({wire} >= {out.low} && {wire} <= {out.high});")
+    elif prop == "mission":
+        from ..link.mission import MissionLink
+        from ..vehicle.model import AUTO
+
+        # the loader's RAM port (the RamPort's names): its bank, and the write address with the bank on top
+        loader = text.partition("module \\ugvhdl_autopilot.mission ")[2].partition("endmodule")[0]
+        bank = re.search(r"^  output (\w+)_bank;$", loader, re.MULTILINE)
+        addr = bank and re.search(rf"^  output \[(\d+):0\] {bank[1]}_addr;$", loader, re.MULTILINE)
+        if found is None or bank is None or addr is None:
+            raise ProveError("the autopilot top's Verilog has no mission loader to check.")
+        top_bit = int(addr[1])
+        regs += [(f"{found[1]}.mode", "mode", 2), ("mission.restart", "restart", 1)]
+        regs += [(f"mission.{bank[1]}_{n}", n, top_bit + 1 if n == "addr" else 1) for n in ("we", "addr", "bank")]
+        checks += [
+            "  reg past = 0, prev_bank = 0, prev_auto = 0;  // the cycle before: no reset; its bank; AUTO",
+            f"  always @(posedge clk) begin past <= !rst; prev_bank <= bank; prev_auto <= mode == {AUTO}; end",
+            "  always @(*) begin",
+            f"    if (we) planner_bank_not_written: assert(addr[{top_bit}] != bank);",
+            f"    if (restart) no_restart_in_auto: assert(mode != {AUTO});",
+            "    if (past && bank != prev_bank) no_switch_in_auto: assert(!prev_auto);",
+            "  end",
+        ]
+        cut += ["link", "rc_steering", "rc_throttle", "rc_mode"]
+        # from reset, an upload of one waypoint: BEGIN and its reply (2 cycles), a chunk (taken, written, its
+        # coordinates' bytes into the checksum, done, replied: 4 + 2 bytes a coordinate), END, and the cycle
+        # after; the mode reaches AUTO meanwhile (HOLD, MANUAL, AUTO: the captures are free)
+        nb = (MissionLink.of(graph).width + 7) // 8
+        steps = max(depth, 1 + 2 + 4 + 2 * nb + 1 + 1)
     else:
-        # the mode logic's instance: Amaranth may have given it a suffix ('mode$102') beside a signal 'mode'
-        found = re.search(r"^  \\ugvhdl_autopilot\.(mode(?:\$\d+)?) ", text, re.MULTILINE)
-        if found is None:
-            raise ProveError("the autopilot top's Verilog has no mode logic to check.")
+        assert found is not None
         lost = v.receiver.lost_after
         w = lost.bit_length()
         regs.append((f"{found[1]}.mode", "mode", 2))
@@ -655,16 +699,17 @@ def _autopilot_check(graph: Graph, prop: str, depth: int, timeout: float) -> tup
     lines += [*checks, "endmodule"]
     sby = (
         f"# {prop}: {PROPERTIES[prop][1]}.\n"
-        f"[options]\nmode prove\ndepth {depth}\ntimeout {max(1, round(timeout))}\n\n"
+        f"[options]\nmode prove\ndepth {steps}\ntimeout {max(1, round(timeout))}\n\n"
         "[engines]\nsmtbmc boolector\n\n"
         "[script]\nread_verilog ugvhdl_autopilot.v\nhierarchy -top ugvhdl_autopilot\nproc\n"
-        "# the controller core cut away: its outputs are free\n"
-        "cutpoint ugvhdl_autopilot/controller\nflatten\n"
+        f"# cut away: {', '.join(cut)} (their outputs are free)\n"
+        + "".join(f"cutpoint ugvhdl_autopilot/{c}\n" for c in cut)
+        + "flatten\n"
         f"expose {' '.join(f'w:{r}' for r, *_ in regs)}\n"
         f"read_verilog -formal {prop}.sv\nhierarchy -top ugvhdl_prove\nproc -norom\nprep -flatten -top ugvhdl_prove\n\n"
         f"[files]\nugvhdl_autopilot.v\n{prop}.sv\n"
     )
-    return text, "\n".join(lines) + "\n", sby
+    return text, "\n".join(lines) + "\n", sby, steps
 
 
 def _link_check(graph: Graph, depth: int, timeout: float) -> tuple[str, str, str, int]:
