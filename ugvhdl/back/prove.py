@@ -718,7 +718,8 @@ def _link_check(graph: Graph, depth: int, timeout: float) -> tuple[str, str, str
     counterexample from reset).
 
     The UART's bit receiver is cut away (``cutpoint``): its byte strobe, byte and stop-bit error are free in
-    every cycle, so the checks hold for any byte sequence at any timing. A monitor parses the frame format as
+    every cycle, so the checks hold for any byte sequence at any timing, within the UART's contract (its byte
+    is there the cycle before its strobe, and no strobe the cycle after a reset). A monitor parses the frame format as
     docs/boards.md gives it, with its own CRC: the receiver accepts exactly the frames whose CRC is right, a
     FLAG always starts a frame afresh (so no byte sequence locks it up: from any state the next good frame is
     taken), and the values it drives to the core change only when it accepts one. The sync assertions (the
@@ -736,6 +737,12 @@ def _link_check(graph: Graph, depth: int, timeout: float) -> tuple[str, str, str
     except ValueError as exc:
         raise ProveError(f"the link cannot be built for this design: {exc}") from None
     text = verilog.convert(link, name="ugvhdl_link", emit_src=False)
+    # the wires the bit receiver drives, by the names Amaranth gave them in the top (another 'data' may be there)
+    inst = re.search(r"^  \\ugvhdl_link\.uart_rx  uart_rx \((.*?)\n  \);", text, re.MULTILINE | re.DOTALL)
+    conns = dict(re.findall(r"^    \.(\w+)\(\\?(\S+?) ?\),?$", inst[1], re.MULTILINE)) if inst else {}
+    if not {"valid", "data", "frame_error"} <= set(conns):
+        raise ProveError("the link's Verilog has no bit receiver to cut away.")
+    uart = {port: conns[port] for port in ("valid", "data", "frame_error")}
     body = link.rx_codec.body_len
     rx_w, tx_w = Shape.cast(link.rx_data.shape()).width, Shape.cast(link.tx_data.shape()).width
     cw = body.bit_length()
@@ -750,8 +757,9 @@ module ugvhdl_prove(input clk, input rst, input clear_errors, input send, input 
   wire [{cw - 1}:0] r_count;
   wire [15:0] r_crc;
   ugvhdl_link link(.clk(clk), .rst(rst), .clear_errors(clear_errors), .send(send), .tx_data(tx_data), .rx(1'b1),
-    .rx_data(rx_data), .rx_seq(rx_seq), .frame_valid(frame_valid), .valid(b_valid), .data(b_data),
-    .frame_error(b_error), .in_frame(r_in), .count(r_count), .esc(r_esc), .check(r_check), .\\rx_crc.crc_reg (r_crc));
+    .rx_data(rx_data), .rx_seq(rx_seq), .frame_valid(frame_valid), .{_ident(uart["valid"])}(b_valid),
+    .{_ident(uart["data"])}(b_data), .{_ident(uart["frame_error"])}(b_error), .in_frame(r_in), .count(r_count),
+    .esc(r_esc), .check(r_check), .\\rx_crc.crc_reg (r_crc));
   function [15:0] crc_byte(input [15:0] c, input [7:0] b);
     integer i;
     reg [15:0] r;
@@ -783,6 +791,12 @@ module ugvhdl_prove(input clk, input rst, input clear_errors, input send, input 
       if (m_count == {body - 1}) begin m_in <= 0; m_check <= 1; end
     end
   end
+  // the UART's contract (rtl/uart.py), which the receiver relies on (it compares the byte a cycle early):
+  // its byte is there a whole bit before valid, and no byte ends the cycle after a reset or power-on
+  reg [7:0] prev_byte;
+  reg was_rst = 1;
+  always @(posedge clk) begin prev_byte <= b_data; was_rst <= rst; end
+  always @(*) if (b_valid) uart: assume(!was_rst && b_data == prev_byte);
   reg [{rx_w - 1}:0] prev_data;
   reg [7:0] prev_seq;
   reg past = 0;  // the previous cycle was no reset (a reset clears rx_data: that is no frame)
@@ -803,7 +817,7 @@ endmodule
         "[script]\nread_verilog ugvhdl_link.v\nhierarchy -top ugvhdl_link\nproc\n"
         "# the UART's bit receiver cut away: its byte stream is free\n"
         "cutpoint ugvhdl_link/uart_rx\nflatten\n"
-        "expose w:valid w:data w:frame_error w:in_frame w:count w:esc w:check w:rx_crc.crc_reg\n"
+        f"expose {' '.join(f'w:{w}' for w in uart.values())} w:in_frame w:count w:esc w:check w:rx_crc.crc_reg\n"
         "read_verilog -formal link.sv\nhierarchy -top ugvhdl_prove\nproc -norom\nprep -flatten -top ugvhdl_prove\n\n"
         "[files]\nugvhdl_link.v\nlink.sv\n"
     )
