@@ -168,6 +168,11 @@ def test_a_failed_property_exits_with_3_and_writes_the_report(tmp_path: Path, mo
             "Invalid value for '--property': 'links' is not one of 'handshake', 'hold', 'ranges', 'assert', 'pulses', "
             "'failsafe', 'mission', 'link'.",
         ),
+        (
+            ["--property", "mission"],
+            f"Invalid value for --property: {RC_TRUCK} has no 'vehicle:' section, so no autopilot top to prove "
+            "pulses, failsafe or mission of.",
+        ),
         (["--depth", "0"], "Invalid value for '--depth': 0 is not in the range 1<=x<=65536."),
         (["--timeout", "0"], "Invalid value for '--timeout': 0.0 is not in the range 0<x<=86400."),
     ],

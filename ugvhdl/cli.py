@@ -787,6 +787,8 @@ def prove(
                any controller output, in any mode, each pulse is within its low..high ticks
     failsafe   the autopilot top is in HOLD the cycle after a receiver channel has had no valid pulse for
                its lost_after ticks
+    mission    the planner's waypoint RAM (a design with 'vehicle:'): the bank the planner reads is never
+               written, and the bank switch and the loader's restart happen only outside AUTO
     link       the board's frame receiver (its UART cut away: any byte in any cycle) accepts exactly the
                frames whose CRC is right, from any state, and drives the core only from them
 
@@ -824,7 +826,7 @@ def prove(
         raise click.BadParameter(f"{design} has no assertions ('assert:') to prove.", param_hint="--property")
     if any(PROPERTIES[p][0] == "autopilot" for p in properties) and d.vehicle is None:
         raise click.BadParameter(
-            f"{design} has no 'vehicle:' section, so no autopilot top to prove pulses or failsafe of.",
+            f"{design} has no 'vehicle:' section, so no autopilot top to prove pulses, failsafe or mission of.",
             param_hint="--property",
         )
 
