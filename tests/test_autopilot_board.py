@@ -4,9 +4,9 @@
 In AUTO the closed loop through the pins is the bit-true model's (``simulate -b fixed`` with the vehicle
 section, on the graph the board runs) on every sample of 20.1 s of each mission, compared as integers (pulse
 widths in ticks, encoder counts, the core's outputs and status from telemetry) and the truck's state exactly.
-Scenarios: a human takes over and hands back, the receiver goes silent, the companion's frames stop and resume.
-Each prints its reaction times measured at the pins. (Missions uploaded at run time are another item: a scenario
-for them drives its frames through ``BoardLevel.fly``'s ``on_period`` hook and ``BoardLevel.send_bytes``.)
+Scenarios: a human takes over and hands back, the receiver goes silent, the companion's frames stop and resume,
+a mission uploaded through ``rx`` in MANUAL is flown (and a corrupted upload keeps it), an upload in AUTO is
+refused. Each prints its reaction times measured at the pins.
 """
 
 from __future__ import annotations
@@ -16,11 +16,12 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from ugvhdl.link.frame import FrameCodec
+from ugvhdl.link.frame import ESC, FLAG, FrameCodec
+from ugvhdl.link.mission import OPS, STATUS
 from ugvhdl.sim.backends import FixedBackend
 from ugvhdl.sim.board_level import FRAME_GUARD, BoardLevel, Period
 from ugvhdl.sim.loop import run_mission
-from ugvhdl.spec import load_design
+from ugvhdl.spec import MissionSpec, load_design
 from ugvhdl.vehicle import AUTO, HOLD, MANUAL, pulse_map, pulse_ticks
 from ugvhdl.vehicle.model import CAUSE_NONE, CAUSE_RC_LOST, CAUSE_STALE, count_scale, counts_raw, reenter
 
@@ -59,10 +60,11 @@ def _ticks(board, raw):
     )
 
 
-def _model(board, periods, re_enter=True):
+def _model(board, periods, re_enter=True, graph=None):
     """The bit-true model's raw (steering, motor voltage) of each AUTO sample, from the inputs the board had:
-    the last sensor frame it latched, the encoder's counts; re-entered at the start of each AUTO spell."""
-    graph = board.graph
+    the last sensor frame it latched, the encoder's counts; re-entered at the start of each AUTO spell. ``graph``:
+    the board's (default) or the one of a mission uploaded before the first AUTO sample."""
+    graph = board.graph if graph is None else graph
     backend = FixedBackend(graph)
     out, last, spell = {}, None, False
     for p in periods:
@@ -99,6 +101,26 @@ def _check_auto_samples(board, periods, model):
             assert p.drive == ticks and set(p.servo[1:]) == {ticks[0]} and set(p.esc[1:]) == {ticks[1]}, p.j
 
 
+def _check_trace(periods, rows):
+    """The periods of an AUTO spell from power-on (or a new mission) equal the bit-true model's rows sample by
+    sample: the truck's state to the last bit, the frames, the counts, the outputs, the waypoint and the pulses."""
+    assert len(rows) == len(periods)
+    before = None
+    for row, p in zip(rows, periods, strict=True):
+        t = _auto(p)
+        assert t is not None and t["samples"] == (row["sample"] + 1) % 256, p.j
+        assert {k: row[k] for k in p.truck} == p.truck, p.j  # the same truck, to the last bit
+        assert {k: p.sent[k] for k in ("x", "y", "heading")} == {k: row[f"in_{k}"] for k in ("x", "y", "heading")}
+        assert t["frame_seq"] == p.seq and row["io_encoder_counts"] == p.counts == t["encoder_count"], p.j
+        assert (t["steering"], t["motor_voltage"]) == (row["out_steering"], row["out_motor_voltage"]), p.j
+        assert (t["waypoint"], t["arrived"]) == (row["state_planner.index"], row["state_planner.arrived"]), p.j
+        ticks = (row["io_steering_ticks"], row["io_throttle_ticks"])
+        assert p.drive == ticks and set(p.servo[1:]) == {ticks[0]} and set(p.esc[1:]) == {ticks[1]}, p.j
+        if before is not None:  # the period's first frame still carries the sample before
+            assert (p.servo[0], p.esc[0]) == before, p.j
+        before = ticks
+
+
 def _first_pulse(board, pin, after, width):
     return next(t for t, w in board.pulses[pin] if t >= after and w == width * board.cycles_per_tick)
 
@@ -119,21 +141,7 @@ def test_auto_trace_at_the_pins_equals_the_bit_true_model(mission):
     board = BoardLevel(DESIGN, mission)
     board.fly(FIRST + samples, _pilot((0, MANUAL, *CENTRE.values()), (AUTO_FROM, AUTO, *CENTRE.values())))
     rows = run_mission(board.graph, "fixed", time_limit=samples * DESIGN.sample_period).rows
-    assert len(rows) == samples
-    before = None
-    for row, p in zip(rows, board.periods[FIRST:], strict=True):
-        t = _auto(p)
-        assert t is not None and t["samples"] == (row["sample"] + 1) % 256, p.j
-        assert {k: row[k] for k in p.truck} == p.truck, p.j  # the same truck, to the last bit
-        assert {k: p.sent[k] for k in ("x", "y", "heading")} == {k: row[f"in_{k}"] for k in ("x", "y", "heading")}
-        assert t["frame_seq"] == p.seq and row["io_encoder_counts"] == p.counts == t["encoder_count"], p.j
-        assert (t["steering"], t["motor_voltage"]) == (row["out_steering"], row["out_motor_voltage"]), p.j
-        assert (t["waypoint"], t["arrived"]) == (row["state_planner.index"], row["state_planner.arrived"]), p.j
-        ticks = (row["io_steering_ticks"], row["io_throttle_ticks"])
-        assert p.drive == ticks and set(p.servo[1:]) == {ticks[0]} and set(p.esc[1:]) == {ticks[1]}, p.j
-        if before is not None:  # the period's first frame still carries the sample before
-            assert (p.servo[0], p.esc[0]) == before, p.j
-        before = ticks
+    _check_trace(board.periods[FIRST:], rows)
     # a real flight: the truck went tens of metres, steered both ways and changed speed
     assert max(abs(r["x"]) + abs(r["y"]) for r in rows) > 30
     assert len({r["io_steering_ticks"] for r in rows}) > 10 and len({r["io_throttle_ticks"] for r in rows}) > 10
@@ -345,3 +353,135 @@ def test_a_frame_complete_just_after_the_strobe_waits_for_the_next_sample():
     assert [_auto(ps[j])["frame_seq"] for j in late] == [j - 1 for j in late]  # the frame before, not the late one
     assert [_auto(ps[j + 1])["frame_seq"] for j in late] == [j + 1 for j in late]
     _check_auto_samples(board, ps, _model(board, ps))
+
+
+#: A mission for an upload: its first waypoint is reached about 1 s after AUTO, its second about 2.2 s.
+UPLOADED = MissionSpec("uploaded", [5.0, 8.0, 2.0], [1.0, 6.0, 8.0], DESIGN.missions["star"].loc)
+
+
+def _raws(graph):
+    p = graph.blocks[graph.planner]
+    return list(zip(p.wx, p.wy, strict=True))
+
+
+class _Host:
+    """The companion's side of an upload, through the hook: from period ``first`` on, one request a period at the
+    start of the line's free cycles; its reply comes within the period (stop and wait at the period's pace)."""
+
+    def __init__(self, frames, first):
+        self.frames, self.first = frames, first
+        self.sent = []  # (period, cycle its last stop bit ends) of each request
+
+    def __call__(self, board, j):
+        k = j - self.first
+        if 0 <= k < len(self.frames):
+            start, stop = board.free_line(j)
+            end = start + 10 * board.divisor * len(self.frames[k])
+            assert end <= stop
+            board.send_bytes(end, self.frames[k])
+            self.sent.append((j, end))
+
+    def replies(self, board):
+        """Per request, its reply (the one frame on ``tx`` between its end and the period's), or None."""
+        out = []
+        for j, end in self.sent:
+            got = [(t, f) for t, f in board.replies if end < t <= (j + 1) * board.sample_cycles]
+            assert len(got) <= 1
+            out.append(got[0] if got else None)
+        return out
+
+
+def _summary(reply):
+    """(op, status, arg, count, checksum) of a reply."""
+    return tuple(reply.values[k] for k in ("op", "status", "arg", "count", "checksum"))
+
+
+@pytest.mark.slow(minutes=1)
+def test_a_mission_uploaded_in_manual_is_flown_and_a_corrupted_upload_keeps_it():
+    board = BoardLevel(DESIGN, "star")
+    ml, dt = board.mission, DESIGN.sample_period
+    new = board.with_mission(UPLOADED)
+    old_sum, new_sum = ml.checksum(_raws(board.graph)), ml.checksum(_raws(new))
+    assert old_sum != new_sum
+    # periods 0-3 (MANUAL): BEGIN, two chunks, END; AUTO from strobe 5 to 23; MANUAL again from period 23, with
+    # another upload whose first chunk has a broken CRC (periods 24-27); AUTO again from strobe 30 to the end
+    good = _Host(ml.upload_frames(_raws(new), 10), 0)
+    other = board.with_mission(replace(UPLOADED, name="other", x=[-5.0, -8.0, -2.0], y=[-1.0, -6.0, -8.0]))
+    frames = ml.upload_frames(_raws(other), 20)
+    damaged = bytearray(frames[1])
+    damaged[-1] ^= 0x10
+    assert FLAG not in damaged[1:] and damaged[-2] != ESC  # still one whole frame: only its CRC is wrong
+    bad = _Host([frames[0], bytes(damaged), *frames[2:]], 24)
+    spell, again, end = (5, 23), 30, 40
+    board.fly(
+        end,
+        _pilot(
+            (0, MANUAL, *CENTRE.values()),
+            ((spell[0] - 1) * FRAMES, AUTO, *CENTRE.values()),
+            (spell[1] * FRAMES, MANUAL, *CENTRE.values()),
+            ((again - 1) * FRAMES, AUTO, *CENTRE.values()),
+        ),
+        on_period=lambda b, j: (good(b, j), bad(b, j)),
+    )
+    ps = board.periods
+    # every request acknowledged; the reply carries the mission the planner reads after the request
+    acks = good.replies(board)
+    assert None not in acks and [f.seq for _, f in acks] == [10, 11, 12, 13]
+    assert [_summary(f) for _, f in acks] == [
+        (OPS["BEGIN"], 0, 0, 6, old_sum),
+        (OPS["CHUNK"], 0, 2, 6, old_sum),
+        (OPS["CHUNK"], 0, 3, 6, old_sum),
+        (OPS["END"], 0, new_sum, 3, new_sum),
+    ]
+    switched = acks[-1][0]
+    assert {f.values["mission_checksum"] for t, f in board.telemetry if t < switched} == {old_sum}
+    assert {f.values["mission_checksum"] for t, f in board.telemetry if t > switched} == {new_sum}
+    assert [p.j for p in ps if _auto(p) is not None] == [*range(spell[0], spell[1] + 1), *range(again, end)]
+    # the new mission flown: every sample is its bit-true model's, through its first waypoint switch
+    rows = run_mission(new, "fixed", time_limit=(spell[1] - spell[0]) * dt).rows
+    _check_trace(ps[spell[0] : spell[1]], rows)
+    assert [r["state_planner.index"] for r in rows].count(0) > 5 and rows[-1]["state_planner.index"] == 1
+    # the corrupted upload: the chunk dropped (no reply, counted), the next refused as out of order, END as
+    # incomplete; the mission, its checksum and the waypoint the truck goes to stay
+    refused = bad.replies(board)
+    assert refused[1] is None
+    assert [_summary(f) for _, f in (refused[0], *refused[2:])] == [
+        (OPS["BEGIN"], 0, 0, 3, new_sum),
+        (OPS["CHUNK"], STATUS["ORDER"], 2, 3, new_sum),
+        (OPS["END"], STATUS["INCOMPLETE"], ml.checksum(_raws(other)), 3, new_sum),
+    ]
+    dropped = bad.sent[1][1]
+    assert {f.values["link_errors"] for t, f in board.telemetry if t < dropped} == {0}
+    assert {f.values["link_errors"] for t, f in board.telemetry if t > dropped} == {1}
+    # both spells (the second re-entered where MANUAL left the truck) equal the uploaded mission's model
+    _check_auto_samples(board, ps, _model(board, ps, graph=new))
+    assert min(_auto(ps[j])["waypoint"] for j in range(again, end)) >= 1  # not restarted at waypoint 0
+    (_, end_sent), ack = good.sent[-1], acks[-1][0]
+    taken = end_sent - board.divisor // 2  # the link takes a byte at its stop bit's middle
+    print(
+        f"\nboard-level upload: the ack's first start bit {board.tx_frame_start(ack) - taken} cycles after the link "
+        f"took END, its last stop bit {_ms(board, ack - end_sent)} ms after END's"
+    )
+
+
+@pytest.mark.slow(minutes=1)
+def test_an_upload_in_auto_is_refused_and_the_mission_and_samples_unchanged():
+    board = BoardLevel(DESIGN, "star")
+    ml = board.mission
+    old_sum = ml.checksum(_raws(board.graph))
+    host = _Host(ml.upload_frames(_raws(board.with_mission(UPLOADED)), 30), FIRST + 1)  # periods 3-6, in AUTO
+    samples = 10
+    board.fly(
+        FIRST + samples, _pilot((0, MANUAL, *CENTRE.values()), (AUTO_FROM, AUTO, *CENTRE.values())), on_period=host
+    )
+    replies = host.replies(board)
+    assert [f.seq for _, f in replies] == [30, 31, 32, 33]
+    assert [_summary(f)[:2] + _summary(f)[3:] for _, f in replies] == [
+        (OPS[op], STATUS["AUTO"], 6, old_sum) for op in ("BEGIN", "CHUNK", "CHUNK", "END")
+    ]
+    assert {f.values["mission_checksum"] for _, f in board.telemetry} == {old_sum}
+    rows = run_mission(board.graph, "fixed", time_limit=samples * DESIGN.sample_period).rows
+    _check_trace(board.periods[FIRST:], rows)
+    assert not any(f.values["link_errors"] for _, f in board.telemetry)
+    (_, sent), (t, _) = host.sent[-1], replies[-1]
+    print(f"\nboard-level upload in AUTO: END's last stop bit to the refusal's last stop bit {_ms(board, t - sent)} ms")

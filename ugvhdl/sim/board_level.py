@@ -21,8 +21,8 @@ sample timer's; P the sample period in cycles):
 
 So a sample in AUTO computes from the state of the truck at its strobe, exactly as a ``simulate -b fixed`` sample
 does, and the truck follows the pulses the pins carry. Outputs: the width in ticks of every pulse of ``servo``
-and ``esc`` (:attr:`BoardLevel.pulses`), and the telemetry frames decoded from ``tx`` (:attr:`telemetry`, with the
-cycle each one ended).
+and ``esc`` (:attr:`BoardLevel.pulses`), and the telemetry frames and mission replies decoded from ``tx``
+(:attr:`telemetry`, :attr:`replies`, with the cycle each one ended).
 """
 
 from __future__ import annotations
@@ -31,7 +31,7 @@ import ctypes
 import heapq
 from bisect import bisect_right
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -39,9 +39,12 @@ import numpy as np
 from amaranth.back import verilog
 
 from ..back.board_build import board_graph, board_platform
-from ..link.frame import Frame, FrameCodec
+from ..ir import Graph, build_graph
+from ..link.frame import FLAG, Frame, FrameCodec
+from ..link.mission import MissionLink
 from ..plant.model import plant_model
 from ..rtl.autopilot import AutopilotTop
+from ..spec.design import MissionSpec
 from ..vehicle.model import encoder_phases, encoder_position, pulse_value
 from ..vehicle.spec import DECODER_CYCLES_PER_COUNT
 from .backends import FixedBackend
@@ -185,6 +188,14 @@ class BoardLevel:
         self._telemetry = FrameCodec(core.tx_fields).decoder()
         #: (end cycle, frame) of every telemetry frame decoded from ``tx``
         self.telemetry: list[tuple[int, Frame]] = []
+        g = self.graph
+        #: The mission frames of the planner's RAM (None: the planner has a ROM)
+        self.mission = MissionLink.of(g) if g.planner is not None and g.design.runtime_missions else None
+        self._replies = self.mission.reply.decoder() if self.mission is not None else None
+        #: (end cycle, frame) of every mission reply decoded from ``tx``
+        self.replies: list[tuple[int, Frame]] = []
+        #: (end cycle of its stop bit, byte) of every byte on ``tx``
+        self.tx_bytes: list[tuple[int, int]] = []
         #: (start cycle, width in cycles) of every pulse the receiver sent, by role
         self.rc_pulses: dict[str, list[tuple[int, int]]] = {r: [] for r in _ROLES}
         self._sensor = FrameCodec(core.rx_fields)
@@ -240,8 +251,17 @@ class BoardLevel:
             for k in range(got):
                 self._output(self._at[k], self._what[k])
         for end, byte in self._uart.bytes_until(self.cycle):
+            self.tx_bytes.append((end, byte))
             for frame in self._telemetry.feed(bytes([byte])):
                 self.telemetry.append((end, frame))
+            for frame in self._replies.feed(bytes([byte])) if self._replies is not None else ():
+                self.replies.append((end, frame))
+
+    def tx_frame_start(self, end: int) -> int:
+        """The cycle the start bit of the opening FLAG begins, of the frame on ``tx`` whose last byte ended at
+        cycle ``end`` (a FLAG occurs only at a frame's start)."""
+        at = max(t for t, byte in self.tx_bytes if byte == FLAG and t <= end)
+        return at - 10 * self.divisor
 
     def _output(self, at: int, what: int) -> None:
         name, level = _WATCH[what >> 1], what & 1
@@ -280,6 +300,16 @@ class BoardLevel:
     def send_frame(self, end: int, values: dict[str, int], seq: int) -> int:
         """A sensor frame (raw input values, flags 0) whose stop bit ends at cycle ``end``; returns its start."""
         return self.send_bytes(end, self._sensor.encode(seq % 256, {**values, "flags": 0}))
+
+    def with_mission(self, mission: MissionSpec) -> Graph:
+        """The graph the core runs with ``mission`` in its planner's RAM (an upload's): the bit-true model of
+        flying it, the board's in all else (family, targets, clock, re-entrant)."""
+        g = self.graph
+        design = replace(g.design, missions={mission.name: mission})
+        return build_graph(
+            design, mission.name, family=g.family, targets=g.targets, clock_hz=g.clock_hz,
+            architecture=g.architecture, reenter=True,
+        )  # fmt: skip
 
     def free_line(self, j: int) -> tuple[int, int]:
         """The cycles of sample period ``j`` in which :meth:`fly` sends nothing on ``rx``: from the second PWM
