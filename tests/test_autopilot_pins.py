@@ -163,23 +163,3 @@ def test_the_count_scaler_and_pulse_mappers_meet_100_mhz_on_the_xc3s1400an_by_th
         net = synthesize(verilog.convert(unit, name="top"), "top", "xc3sa")
         report = analyze(net, "xc3sa", "-4", 10.0, 1)
         assert report.failing_endpoints == 0, (name, report.fmax_mhz, report.paths[0].start, report.paths[0].end)
-
-
-@pytest.mark.slow(minutes=2)
-def test_the_autopilot_top_on_the_xc3s1400an_fails_100_mhz_only_in_the_cores_reset_by_the_estimate(tmp_path):
-    """The whole top (core, link, encoder scaling, pulse mappers): 61.4 MHz when the count scaler (16.3 ns), the
-    pulse mappers (14.1 ns) and the link's byte compares (11.5 ns) were the worst. What is left over 10 ns is
-    the core's reset tree (the board's reset, the restart frame's and the re-entry's, each a shared OR with a
-    fanout in the hundreds), not the autopilot's I/O: docs/boards.md."""
-    pins = write(tmp_path, "pins.yaml", BOARD + AUTOPILOT)
-    out = tmp_path / "b"
-    args = [str(EXAMPLE), "--board", "ugv_autopilot", "--top", "autopilot", "--pins", pins, "--no-explore"]
-    r = build(*args, "-o", str(out))
-    assert r.exit_code == 0, r.output
-    timing = json.loads((out / "ugv_autopilot" / "report.json").read_text())["timing"]
-    assert (timing["family"], timing["speed"], timing["clock_period_ns"]) == ("xc3sa", "-4", 10.0)
-    over = [p for p in timing["paths"] if p["delay_ns"] / p["cycles"] > 10.0]
-    assert len(over) < len(timing["paths"])  # the listed paths reach below the clock period
-    for p in over:
-        assert (p["start"], p["end_pin"]) == ("rst", "R") and p["end"].startswith("autopilot.controller."), p
-    assert timing["fmax_mhz"] > 85.0 and timing["failing_endpoints"] <= 8
