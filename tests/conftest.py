@@ -1,5 +1,6 @@
 import os
 import shutil
+import signal
 import sys
 import tempfile
 from pathlib import Path
@@ -14,6 +15,18 @@ os.chdir(ROOT)  # design paths in the tests are relative to the repository
 
 
 def pytest_configure(config):
+    _take_ctrl_c()
+    _share_synthesis(config)
+
+
+def _take_ctrl_c() -> None:
+    """A suite started in the background without job control (``cmd &`` in a script, some CI runners) inherits
+    SIGINT ignored, and so would every command the tests start; the tests of Ctrl-C need it delivered."""
+    if signal.getsignal(signal.SIGINT) is signal.SIG_IGN:
+        signal.signal(signal.SIGINT, signal.default_int_handler)
+
+
+def _share_synthesis(config) -> None:
     """One synthesis cache for the whole session (``UGVHDL_SYNTH_CACHE``, unless the caller set one): the same
     Verilog synthesised by several tests (the designs' builds, the design-space candidates, the word-length
     figures) runs yosys once. Made by the main process before the xdist workers start, which inherit it."""
