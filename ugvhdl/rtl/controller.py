@@ -228,6 +228,15 @@ class ControllerTop(wiring.Component):
             for k, f in b.state_formats.items()
         }
         self._shared_registers: dict[str, Signal] = {}
+        #: ``architecture: shared``: the outside ports of the joined datapath's RAMs (the planner's waypoints).
+        self._shared_rams: dict[str, RamPort] = (
+            {
+                name: RamPort([o.fmt for o in cols], cols[0].args[0].fmt.width, name=f"shared_{name}")
+                for name, cols in ram_columns(graph.shared.joined.dp).items()
+            }
+            if graph.shared is not None
+            else {}
+        )
 
     def _members(self, flow: wiring.Flow, exclude: tuple[str, ...]) -> dict[str, Value]:
         """The signature's members of one flow but ``exclude``, by name, in the signature's order."""
@@ -261,6 +270,8 @@ class ControllerTop(wiring.Component):
         built alone keeps its power-on mission."""
         if self._graph.planner is None:
             return None
+        if self._graph.shared is not None:
+            return self._shared_rams.get(PLANNER_RAM)
         return self._hw[self._graph.planner].rams.get(PLANNER_RAM)
 
     #: The name of the planner's RAM among its block's RAMs.
@@ -357,7 +368,9 @@ class ControllerTop(wiring.Component):
         keep = frozenset(f"{n}.{k}" for n, b in g.blocks.items() for k in b.REENTER_KEEPS)
         reenter = self.reenter if g.reenter else None
         done_at = Signal(name=f"valid{g.latency}")
-        outs, states = emit(core, dp, plan.schedule, latched, valid0, done_at, None, self.start, 1, reenter, keep)
+        outs, states = emit(
+            core, dp, plan.schedule, latched, valid0, done_at, None, self.start, 1, reenter, keep, self._shared_rams
+        )
         m.submodules.shared = core
         m.d.sync += self.done.eq(done_at)
         for k, sig in self._shared_state.items():
