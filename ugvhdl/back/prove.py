@@ -713,9 +713,10 @@ def _autopilot_check(graph: Graph, prop: str, depth: int, timeout: float) -> tup
 
 
 def _link_check(graph: Graph, depth: int, timeout: float) -> tuple[str, str, str, int]:
-    """The board's frame receiver (``rtl/link.py`` with the design's sensor and response frames) as Verilog,
-    its wrapper and its SBY file, and the depth (at least one whole frame, so a wrongly accepted frame is a
-    counterexample from reset).
+    """The board's frame receiver (``rtl/link.py`` with the design's sensor and response frames; with
+    ``vehicle:`` the autopilot top's, with its telemetry and, where a planner reads a RAM, the mission frames) as
+    Verilog, its wrapper and its SBY file, and the depth (at least one whole frame of the longer kind, so a
+    wrongly accepted frame is a counterexample from reset).
 
     The UART's bit receiver is cut away (``cutpoint``): its byte strobe, byte and stop-bit error are free in
     every cycle, so the checks hold for any byte sequence at any timing, within the UART's contract (its byte
@@ -723,17 +724,33 @@ def _link_check(graph: Graph, depth: int, timeout: float) -> tuple[str, str, str
     docs/boards.md gives it, with its own CRC: the receiver accepts exactly the frames whose CRC is right, a
     FLAG always starts a frame afresh (so no byte sequence locks it up: from any state the next good frame is
     taken), and the values it drives to the core change only when it accepts one. The sync assertions (the
-    monitor's frame position and CRC equal the receiver's) make it 1-inductive.
+    monitor's frame position and CRC equal the receiver's) make it 1-inductive. With the mission frames the
+    monitor also reads the kind byte after ``FLAG ESC`` (a kind the receiver does not take skips the frame) and
+    checks ``mission_valid``, ``mission_rx`` and ``mission_seq`` as ``frame_valid``, ``rx_data`` and ``rx_seq``.
     """
     from amaranth.back import verilog
     from amaranth.hdl import Shape
 
-    from ..link.frame import CRC_ALGORITHM, ESC, ESC_XOR, FLAG
+    from ..link.frame import CRC_ALGORITHM, ESC, ESC_XOR, FLAG, KIND_MISSION
     from ..rtl.board import response_fields, sensor_fields
     from ..rtl.link import LinkEndpoint
 
+    vehicle = graph.design.vehicle
     try:
-        link = LinkEndpoint(sensor_fields(graph), response_fields(graph), clk_hz=graph.clock_hz, baud=115_200)
+        if vehicle is None:
+            link = LinkEndpoint(sensor_fields(graph), response_fields(graph), clk_hz=graph.clock_hz, baud=115_200)
+        else:  # the receiver the autopilot top instantiates (rtl/autopilot/top.py), mission frames where it has them
+            from ..link.mission import MissionLink
+            from ..rtl.autopilot.top import telemetry_fields
+
+            ml = MissionLink.of(graph) if graph.planner is not None else None
+            link = LinkEndpoint(
+                sensor_fields(graph),
+                telemetry_fields(graph, vehicle),
+                clk_hz=graph.clock_hz,
+                baud=float(vehicle.link.baud),
+                mission=(ml.request, ml.reply) if ml is not None else None,
+            )
     except ValueError as exc:
         raise ProveError(f"the link cannot be built for this design: {exc}") from None
     text = verilog.convert(link, name="ugvhdl_link", emit_src=False)
@@ -745,19 +762,72 @@ def _link_check(graph: Graph, depth: int, timeout: float) -> tuple[str, str, str
     uart = {port: conns[port] for port in ("valid", "data", "frame_error")}
     body = link.rx_codec.body_len
     rx_w, tx_w = Shape.cast(link.rx_data.shape()).width, Shape.cast(link.tx_data.shape()).width
-    cw = body.bit_length()
+    kinds = link.mission is not None
+    body2 = link.mission[0].body_len if link.mission is not None else 0
+    cw = max(body, body2).bit_length()
     algo = CRC_ALGORITHM
-    steps = max(depth, 2 * body + 4)  # FLAG, a body of escaped bytes, the check and the accept
+    steps = max(depth, 2 * max(body, body2) + 4 + 2 * kinds)  # FLAG, (ESC KIND,) escaped bytes, check, accept
+    # the second kind's wires and checks: all empty for a receiver of one kind, whose wrapper stays as it was
+    ports = wires = conn = regs = flag_set = kind_branch = data_set = asserts = ""
+    head2 = rst_set = prev2 = clear2 = accept2 = ""
+    crc_when = "m_check"
+    last = f"if (m_count == {body - 1}) begin m_in <= 0; m_check <= 1; end"
+    state: dict[str, str] = {}
+    if link.mission is not None:
+        state = _mission_registers(text, uart["data"])
+        m_w = Shape.cast(link.mission_rx.shape()).width
+        mt_w = Shape.cast(link.mission_tx.shape()).width
+        ports = f", input mission_send, input [{mt_w - 1}:0] mission_tx"
+        wires = (
+            "  wire mission_valid, mission_taken, r_start, r_open, r_kind, r_check2;\n"
+            f"  wire [7:0] mission_seq;\n  wire [{m_w - 1}:0] mission_rx;\n"
+        )
+        conn = (
+            "    .mission_send(mission_send), .mission_tx(mission_tx), .mission_rx(mission_rx),"
+            " .mission_seq(mission_seq),\n    .mission_valid(mission_valid), .mission_taken(mission_taken), "
+            + ", ".join(f".{_ident(state[k])}({w})" for k, w in _MISSION_WIRES.items())
+            + ",\n"
+        )
+        regs = (
+            "  // after FLAG: the first byte (start), after FLAG ESC: the kind byte (open), a mission frame (kind)\n"
+            "  reg m_start = 0, m_open = 0, m_kind = 0, m_check2 = 0, accept2 = 0;\n"
+        )
+        flag_set = " m_start <= 1; m_open <= 0; m_kind <= 0;"
+        kind_branch = (
+            f"    else if (b_valid && m_in && m_open && b_data != 8'h{FLAG ^ ESC_XOR:02x}"
+            f" && b_data != 8'h{ESC ^ ESC_XOR:02x}) begin\n"
+            "      m_open <= 0; m_esc <= 0;  // the kind byte, not an escaped sequence number\n"
+            f"      if (b_data == 8'h{KIND_MISSION:02x}) m_kind <= 1; else m_in <= 0;  // another kind: skipped\n"
+            "    end\n"
+        )
+        data_set = " m_start <= 0; m_open <= 0;"
+        crc_when = "m_check || m_check2"
+        last = (
+            f"if (m_count == (m_kind ? {body2 - 1} : {body - 1})) begin\n"
+            "        m_in <= 0; if (m_kind) m_check2 <= 1; else m_check <= 1;\n      end"
+        )
+        head2 = _MISSION_FORMAT.format(kind=KIND_MISSION, body2=body2)
+        rst_set = " accept2 <= 0; m_start <= 0; m_open <= 0; m_kind <= 0;"
+        prev2 = _MISSION_PREV.format(w=m_w - 1)
+        clear2, accept2 = "    m_check2 <= 0;\n", "    accept2 <= m_check2 && m_crc == 0;\n"
+        asserts = (
+            "    sync_kind: assert(m_check2 == r_check2);\n"
+            "    if (m_in) sync_opening: assert(m_start == r_start && m_open == r_open && m_kind == r_kind);\n"
+            "    accepts_exactly_the_good_missions: assert(mission_valid == accept2);\n"
+            "    if (past && !mission_valid) drives_only_good_missions:\n"
+            "      assert(mission_rx == prev_mission && mission_seq == prev_mseq);\n"
+        )
+    esc_set = " m_esc <= 1;" if not kinds else " begin m_esc <= 1; m_open <= m_start; m_start <= 0; end"
     sv = f"""// link: the frame receiver accepts exactly the frames whose CRC is right, from any state, and drives
 // the core only from them.
-module ugvhdl_prove(input clk, input rst, input clear_errors, input send, input [{tx_w - 1}:0] tx_data);
+module ugvhdl_prove(input clk, input rst, input clear_errors, input send, input [{tx_w - 1}:0] tx_data{ports});
   wire frame_valid, b_valid, b_error, r_in, r_esc, r_check;
   wire [7:0] b_data, rx_seq;
   wire [{rx_w - 1}:0] rx_data;
   wire [{cw - 1}:0] r_count;
   wire [15:0] r_crc;
-  ugvhdl_link link(.clk(clk), .rst(rst), .clear_errors(clear_errors), .send(send), .tx_data(tx_data), .rx(1'b1),
-    .rx_data(rx_data), .rx_seq(rx_seq), .frame_valid(frame_valid), .{_ident(uart["valid"])}(b_valid),
+{wires}  ugvhdl_link link(.clk(clk), .rst(rst), .clear_errors(clear_errors), .send(send), .tx_data(tx_data), .rx(1'b1),
+{conn}    .rx_data(rx_data), .rx_seq(rx_seq), .frame_valid(frame_valid), .{_ident(uart["valid"])}(b_valid),
     .{_ident(uart["data"])}(b_data), .{_ident(uart["frame_error"])}(b_error), .in_frame(r_in), .count(r_count),
     .esc(r_esc), .check(r_check), .\\rx_crc.crc_reg (r_crc));
   function [15:0] crc_byte(input [15:0] c, input [7:0] b);
@@ -772,23 +842,23 @@ module ugvhdl_prove(input clk, input rst, input clear_errors, input send, input 
   // the frame format: FLAG {FLAG:02x} opens a frame, ESC {ESC:02x} escapes the next byte (xor {ESC_XOR:02x}),
   // {body} bytes follow (sequence, payload, the CRC big-endian, so that the CRC over all of them is 0); a
   // stop-bit error drops the frame
-  reg m_in = 0, m_esc = 0, m_check = 0, accept = 0;
-  reg [{cw - 1}:0] m_count = 0;
+{head2}  reg m_in = 0, m_esc = 0, m_check = 0, accept = 0;
+{regs}  reg [{cw - 1}:0] m_count = 0;
   reg [15:0] m_crc = 16'h{algo.initial_crc:04x};
   wire [7:0] byte_ = m_esc ? b_data ^ 8'h{ESC_XOR:02x} : b_data;
   wire [15:0] next_crc = crc_byte(m_count == 0 ? 16'h{algo.initial_crc:04x} : m_crc, byte_);
   always @(posedge clk) begin
     m_check <= 0;
-    accept <= m_check && m_crc == 0;
-    if (rst) begin m_in <= 0; m_esc <= 0; m_count <= 0; accept <= 0; end
+{clear2}    accept <= m_check && m_crc == 0;
+{accept2}    if (rst) begin m_in <= 0; m_esc <= 0; m_count <= 0; accept <= 0;{rst_set} end
     else if (b_error) m_in <= 0;
-    else if (b_valid && b_data == 8'h{FLAG:02x}) begin m_in <= 1; m_esc <= 0; m_count <= 0; end
-    else if (b_valid && m_in && b_data == 8'h{ESC:02x} && !m_esc) m_esc <= 1;
+    else if (b_valid && b_data == 8'h{FLAG:02x}) begin m_in <= 1; m_esc <= 0; m_count <= 0;{flag_set} end
+{kind_branch}    else if (b_valid && m_in && b_data == 8'h{ESC:02x} && !m_esc){esc_set}
     else if (b_valid && m_in) begin
-      m_esc <= 0;
+      m_esc <= 0;{data_set}
       m_count <= m_count + 1;
       m_crc <= next_crc;
-      if (m_count == {body - 1}) begin m_in <= 0; m_check <= 1; end
+      {last}
     end
   end
   // the UART's contract (rtl/uart.py), which the receiver relies on (it compares the byte a cycle early):
@@ -799,17 +869,18 @@ module ugvhdl_prove(input clk, input rst, input clear_errors, input send, input 
   always @(*) if (b_valid) uart: assume(!was_rst && b_data == prev_byte);
   reg [{rx_w - 1}:0] prev_data;
   reg [7:0] prev_seq;
-  reg past = 0;  // the previous cycle was no reset (a reset clears rx_data: that is no frame)
+{prev2}  reg past = 0;  // the previous cycle was no reset (a reset clears rx_data: that is no frame)
   always @(posedge clk) begin prev_data <= rx_data; prev_seq <= rx_seq; past <= !rst; end
   always @(*) begin
     sync_frame: assert(m_in == r_in && m_check == r_check);
     if (m_in) sync_position: assert(m_count == r_count && m_esc == r_esc);
-    if ((m_in && m_count != 0) || m_check) sync_crc: assert(m_crc == r_crc);
+    if ((m_in && m_count != 0) || {crc_when}) sync_crc: assert(m_crc == r_crc);
     accepts_exactly_the_good_frames: assert(frame_valid == accept);
     if (past && !frame_valid) drives_only_good_frames: assert(rx_data == prev_data && rx_seq == prev_seq);
-  end
+{asserts}  end
 endmodule
 """
+    exposed = " ".join(f"w:{chr(92) if n.startswith('$') else ''}{n}" for n in state.values())
     sby = (
         f"# link: {PROPERTIES['link'][1]}.\n"
         f"[options]\nmode prove\ndepth {steps}\ntimeout {max(1, round(timeout))}\n\n"
@@ -817,11 +888,70 @@ endmodule
         "[script]\nread_verilog ugvhdl_link.v\nhierarchy -top ugvhdl_link\nproc\n"
         "# the UART's bit receiver cut away: its byte stream is free\n"
         "cutpoint ugvhdl_link/uart_rx\nflatten\n"
-        f"expose {' '.join(f'w:{w}' for w in uart.values())} w:in_frame w:count w:esc w:check w:rx_crc.crc_reg\n"
+        f"expose {' '.join(f'w:{w}' for w in uart.values())} w:in_frame w:count w:esc w:check w:rx_crc.crc_reg"
+        f"{' ' + exposed if exposed else ''}\n"
         "read_verilog -formal link.sv\nhierarchy -top ugvhdl_prove\nproc -norom\nprep -flatten -top ugvhdl_prove\n\n"
         "[files]\nugvhdl_link.v\nlink.sv\n"
     )
     return text, sv, sby, steps
+
+
+#: The receiver's registers of the second kind (``rtl/link.py`` leaves them unnamed) -> the wrapper's wires.
+_MISSION_WIRES = {"start": "r_start", "opening": "r_open", "kind": "r_kind", "check2": "r_check2"}
+_MISSION_FORMAT = """\
+  // a mission frame opens with FLAG ESC {kind:02x} (a kind byte no escape makes), {body2} bytes follow; after FLAG ESC
+  // another byte that no escape makes is a kind the receiver does not take: it skips the frame
+"""
+_MISSION_PREV = "  reg [{w}:0] prev_mission;\n  reg [7:0] prev_mseq;\n" + (
+    "  always @(posedge clk) begin prev_mission <= mission_rx; prev_mseq <= mission_seq; end\n"
+)
+
+
+def _mission_registers(text: str, data: str) -> dict[str, str]:
+    """The names Amaranth gave the receiver's unnamed registers of the second kind (``start``, ``opening``,
+    ``kind``, ``check2`` in ``rtl/link.py``), found by what they do in the top module's Verilog."""
+    from ..link.frame import ESC_XOR, FLAG, KIND_MISSION
+
+    top = text.partition("module ugvhdl_link(")[2].partition("endmodule")[0]
+    name = r"(\\\S+|\w+)\s*"  # a Verilog identifier, escaped or not
+
+    def tok(n: str) -> str:
+        return re.escape(n) + r"\s*"
+
+    def block_of(reg: str) -> str:  # the process that computes a register's next value
+        nxt = re.search(rf"always @\(posedge clk\)\n\s+{tok(reg)}<=\s*{name};", top)
+        for chunk in top.split("  always @* begin\n")[1:] if nxt else []:
+            body = chunk.partition("\n  end\n")[0]
+            if re.search(rf"^\s+{tok(nxt[1])}=\s*{tok(reg)};", body, re.MULTILINE):
+                return body
+        return ""
+
+    found: dict[str, str] = {}
+    d = tok(_ident(data).strip())
+    no_escape = re.search(rf"assign {name}=\s*{d}!=\s*\d+'h{FLAG ^ ESC_XOR:x};", top)
+    opening = no_escape and re.search(rf"assign {name}=\s*{name}&\s*{tok(no_escape[1])};", top)
+    if opening:
+        found["opening"] = opening[2]
+        start = re.findall(rf"^\s+\S+\s*=\s*{name};", block_of(opening[2]), re.MULTILINE)
+        others = [s for s in start if s != opening[2]]
+        if len(others) == 1:
+            found["start"] = others[0]
+    is_kind = re.search(rf"assign {name}=\s*{d}==\s*\d+'h{KIND_MISSION:x};", top)
+    set_kind = is_kind and re.search(rf"if \({tok(is_kind[1])}\) begin\n\s+{name}=\s*1'h1;", top)
+    kind = set_kind and re.search(rf"always @\(posedge clk\)\n\s+{name}<=\s*{tok(set_kind[1])};", top)
+    if kind:
+        found["kind"] = kind[1]
+    crc_checks = re.findall(
+        rf"if \({name}\) begin\n\s+\(\* full_case = 1 \*\)\n\s+if \(match_detected\) begin\n\s+end else begin\n"
+        r"\s+bad = 1'h1;",
+        top,
+    )
+    others = [c for c in crc_checks if c != "check"]
+    if len(others) == 1:
+        found["check2"] = others[0]
+    if set(found) != set(_MISSION_WIRES):
+        raise ProveError("the link's Verilog has no receiver of mission frames to check.")
+    return {k: found[k].removeprefix("\\") for k in _MISSION_WIRES}
 
 
 def _vcd_steps(vcd: Path, names: set[str]) -> list[dict[str, str]]:
