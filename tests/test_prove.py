@@ -317,3 +317,31 @@ def test_the_mission_ram_is_not_written_in_auto_and_a_loader_that_ignores_the_mo
     assert n == 1
     (r,) = prove(g, tmp_path / "own", ["mission"], autopilot_verilog=head + sep + own + end + tail)
     assert (r.result, r.failed_assertion, r.vcd) == ("failed", "planner_bank_not_written", "mission.vcd")
+
+
+def test_the_autopilot_link_takes_exactly_the_good_mission_frames_and_one_that_skips_their_crc_fails(
+    tmp_path: Path,
+) -> None:
+    g = build_graph(load_design(AUTOPILOT), None)
+    for sub in ("ok", "bad"):
+        (tmp_path / sub).mkdir()
+    (ok,) = prove(g, tmp_path / "ok", ["link"])
+    assert (ok.name, ok.kind, ok.result, ok.vcd) == ("link", "link", "proved", None)
+    assert ok.depth >= 2 * 16 + 4 + 2  # FLAG ESC KIND and the longer kind's escaped body fit the bounded check
+    sv = (tmp_path / "ok" / "link.sv").read_text()
+    assert "if (b_data == 8'h4d) m_kind <= 1; else m_in <= 0;  // another kind: skipped" in sv
+    assert "accepts_exactly_the_good_missions: assert(mission_valid == accept2);" in sv
+    text = (tmp_path / "ok" / "ugvhdl_link.v").read_text()
+    # the planted fault: the mission frames' CRC check always matches (the first kind's stays as it is)
+    broken, n = text, 0
+    for port in ("mission_valid", "mission_seq", "mission_rx"):
+        (nxt,) = re.findall(rf"^    {port} <= (\\\$\d+) ;$", text, re.MULTILINE)
+        for block in re.findall(r"  always @\* begin\n.*?\n  end\n", text, re.DOTALL):
+            if f"    {nxt}  = " in block and "match_detected" in block:
+                broken = broken.replace(block, block.replace("if (match_detected)", "if (1'h1)"))
+                n += 1
+    assert n == 3
+    (bad,) = prove(g, tmp_path / "bad", ["link"], link_verilog=broken)
+    assert (bad.result, bad.vcd, bad.trace) == ("failed", "link.vcd", None)
+    assert bad.failed_assertion == "accepts_exactly_the_good_missions"
+    assert {"b_data", "mission_valid", "accept2"} <= _vcd_vars(tmp_path / "bad" / "link.vcd")
