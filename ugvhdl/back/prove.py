@@ -811,7 +811,7 @@ def _link_check(graph: Graph, depth: int, timeout: float) -> tuple[str, str, str
         prev2 = _MISSION_PREV.format(w=m_w - 1)
         clear2, accept2 = "    m_check2 <= 0;\n", "    accept2 <= m_check2 && m_crc == 0;\n"
         asserts = (
-            "    sync_kind: assert(m_check2 == r_check2);\n"
+            "    sync_mission_check: assert(m_check2 == r_check2);\n"
             "    if (m_in) sync_opening: assert(m_start == r_start && m_open == r_open && m_kind == r_kind);\n"
             "    accepts_exactly_the_good_missions: assert(mission_valid == accept2);\n"
             "    if (past && !mission_valid) drives_only_good_missions:\n"
