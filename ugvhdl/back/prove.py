@@ -774,7 +774,7 @@ def _link_check(graph: Graph, depth: int, timeout: float) -> tuple[str, str, str
     last = f"if (m_count == {body - 1}) begin m_in <= 0; m_check <= 1; end"
     state: dict[str, str] = {}
     if link.mission is not None:
-        state = _mission_registers(text, uart["data"])
+        state = _mission_registers(text)
         m_w = Shape.cast(link.mission_rx.shape()).width
         mt_w = Shape.cast(link.mission_tx.shape()).width
         ports = f", input mission_send, input [{mt_w - 1}:0] mission_tx"
@@ -907,51 +907,14 @@ _MISSION_PREV = "  reg [{w}:0] prev_mission;\n  reg [7:0] prev_mseq;\n" + (
 )
 
 
-def _mission_registers(text: str, data: str) -> dict[str, str]:
-    """The names Amaranth gave the receiver's unnamed registers of the second kind (``start``, ``opening``,
-    ``kind``, ``check2`` in ``rtl/link.py``), found by what they do in the top module's Verilog."""
-    from ..link.frame import ESC_XOR, FLAG, KIND_MISSION
-
+def _mission_registers(text: str) -> dict[str, str]:
+    """The receiver's registers of the second kind (``start``, ``opening``, ``kind``, ``check2`` in
+    ``rtl/link.py``), by the names the link gives them."""
     top = text.partition("module ugvhdl_link(")[2].partition("endmodule")[0]
-    name = r"(\\\S+|\w+)\s*"  # a Verilog identifier, escaped or not
-
-    def tok(n: str) -> str:
-        return re.escape(n) + r"\s*"
-
-    def block_of(reg: str) -> str:  # the process that computes a register's next value
-        nxt = re.search(rf"always @\(posedge clk\)\n\s+{tok(reg)}<=\s*{name};", top)
-        for chunk in top.split("  always @* begin\n")[1:] if nxt else []:
-            body = chunk.partition("\n  end\n")[0]
-            if re.search(rf"^\s+{tok(nxt[1])}=\s*{tok(reg)};", body, re.MULTILINE):
-                return body
-        return ""
-
-    found: dict[str, str] = {}
-    d = tok(_ident(data).strip())
-    no_escape = re.search(rf"assign {name}=\s*{d}!=\s*\d+'h{FLAG ^ ESC_XOR:x};", top)
-    opening = no_escape and re.search(rf"assign {name}=\s*{name}&\s*{tok(no_escape[1])};", top)
-    if opening:
-        found["opening"] = opening[2]
-        start = re.findall(rf"^\s+\S+\s*=\s*{name};", block_of(opening[2]), re.MULTILINE)
-        others = [s for s in start if s != opening[2]]
-        if len(others) == 1:
-            found["start"] = others[0]
-    is_kind = re.search(rf"assign {name}=\s*{d}==\s*\d+'h{KIND_MISSION:x};", top)
-    set_kind = is_kind and re.search(rf"if \({tok(is_kind[1])}\) begin\n\s+{name}=\s*1'h1;", top)
-    kind = set_kind and re.search(rf"always @\(posedge clk\)\n\s+{name}<=\s*{tok(set_kind[1])};", top)
-    if kind:
-        found["kind"] = kind[1]
-    crc_checks = re.findall(
-        rf"if \({name}\) begin\n\s+\(\* full_case = 1 \*\)\n\s+if \(match_detected\) begin\n\s+end else begin\n"
-        r"\s+bad = 1'h1;",
-        top,
-    )
-    others = [c for c in crc_checks if c != "check"]
-    if len(others) == 1:
-        found["check2"] = others[0]
-    if set(found) != set(_MISSION_WIRES):
+    names = {k: f"mission_{k}" for k in ("start", "opening", "kind")} | {"check2": "mission_check"}
+    if not all(re.search(rf"\breg\b[^;]*\b{n}\b", top) for n in names.values()):
         raise ProveError("the link's Verilog has no receiver of mission frames to check.")
-    return {k: found[k].removeprefix("\\") for k in _MISSION_WIRES}
+    return names
 
 
 def _vcd_steps(vcd: Path, names: set[str]) -> list[dict[str, str]]:

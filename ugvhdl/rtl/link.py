@@ -124,7 +124,9 @@ class LinkEndpoint(wiring.Component):
         # so the frame logic's enables are not behind an 8-bit compare (the autopilot top at 100 MHz).
         is_flag, is_esc = Signal(), Signal()
         m.d.sync += [is_flag.eq(urx.data == FLAG), is_esc.eq(urx.data == ESC)]
-        start, opening, kind, check2 = Signal(), Signal(), Signal(), Signal()  # the second kind's frames
+        # the second kind's frames; named, so that `prove`'s link check finds them in the Verilog
+        start, opening = Signal(name="mission_start"), Signal(name="mission_opening")
+        kind, check2 = Signal(name="mission_kind"), Signal(name="mission_check")
         buf2 = Signal(8 * (n_body2 - 2) if mission is not None else 1)
 
         m.d.sync += [check.eq(0), self.frame_valid.eq(0)]
